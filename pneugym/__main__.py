@@ -1,0 +1,5 @@
+import sys
+
+from pneugym.cli import main
+
+sys.exit(main())

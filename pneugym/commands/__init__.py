@@ -1,0 +1,1 @@
+"""Subcommands of the ``pneugym`` command, one module each (see :mod:`pneugym.cli`)."""
