@@ -1,0 +1,415 @@
+"""Compiled (numba) kernel: advance a batch of channels over one interval.
+
+This is the fast path of :class:`pneugym.fluid.stepper.FluidStepper`. It implements
+exactly the scheme of :mod:`pneugym.fluid.scheme` on the finite volumes of
+:mod:`pneugym.fluid.geometry`, one channel after another, each with its own adaptive step
+sequence, so a batched call gives bit-for-bit the results of one-by-one calls. The readable
+numpy twin is :mod:`pneugym.fluid._reference`; ``tests/fluid/test_kernel_vs_reference.py``
+checks that they agree.
+
+Conventions: gauge pressure p (Pa), flux F in (p + p_atm) * m^3/s, positive toward +x;
+``f[i] = F[i-1/2] - F[i+1/2]`` is the rate of change of the cell mass (p + p_atm) a h.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from pneugym.fluid.scheme import (
+    BC_PRESSURE, BC_SEALED, BC_VALVE, C0, C1, D, ERR_CONST, ERR_W0, ERR_W1, ERR_W2,
+    FAC_MAX, FAC_MIN, FAILED_STEP_TOO_SMALL, GAMMA, GL_W, GL_X, N_FLUXES, N_JACOBIANS,
+    N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_MAX_ITER, NEWTON_TOL, OK,
+    ORDER_EXP, SAFETY,
+)
+
+_X0, _X1, _X2 = GL_X
+_W0, _W1, _W2 = GL_W
+
+
+@njit(cache=True, inline="always")
+def _area(A, S, p):
+    a = 0.0
+    da = 0.0
+    for j in range(A.shape[0]):
+        u = 1.0 + S[j] * p
+        a += A[j] * u * u
+        da += 2.0 * A[j] * S[j] * u
+    return a, da
+
+
+@njit(cache=True, inline="always")
+def _perm(R, T, p):
+    res = 0.0
+    dsum = 0.0
+    for j in range(R.shape[0]):
+        v = 1.0 / (1.0 + T[j] * p)
+        v4 = v * v * v * v
+        res += R[j] * v4
+        dsum += 4.0 * R[j] * T[j] * v4 * v
+    k = 1.0 / res
+    return k, k * k * dsum
+
+
+@njit(cache=True, inline="always")
+def _g(R, T, q, pa):
+    """Kirchhoff integrand g(q) = K(q)(q + p_atm) and its derivative."""
+    k, dk = _perm(R, T, q)
+    return k * (q + pa), dk * (q + pa) + k
+
+
+@njit(cache=True)
+def _kirchhoff(R, T, pl, pr, pa, mu, dist):
+    """Flux left -> right over ``dist`` in one law: int_pr^pl K(q)(q+pa) dq / (mu dist)."""
+    dp = pl - pr
+    q0 = pr + _X0 * dp
+    q1 = pr + _X1 * dp
+    q2 = pr + _X2 * dp
+    g0, dg0 = _g(R, T, q0, pa)
+    g1, dg1 = _g(R, T, q1, pa)
+    g2, dg2 = _g(R, T, q2, pa)
+    s = _W0 * g0 + _W1 * g1 + _W2 * g2
+    sx = _W0 * dg0 * _X0 + _W1 * dg1 * _X1 + _W2 * dg2 * _X2
+    s1x = _W0 * dg0 * (1.0 - _X0) + _W1 * dg1 * (1.0 - _X1) + _W2 * dg2 * (1.0 - _X2)
+    c = 1.0 / (mu * dist)
+    return dp * s * c, (s + dp * sx) * c, (-s + dp * s1x) * c
+
+
+@njit(cache=True)
+def _interface(Rl, Tl, hl, Rr, Tr, hr, pl, pr, pa, mu):
+    """Flux across a law jump: harmonic half-cell conductances at the mean pressure."""
+    pm = 0.5 * (pl + pr)
+    kl, dkl = _perm(Rl, Tl, pm)
+    kr, dkr = _perm(Rr, Tr, pm)
+    res = 0.5 * hl / kl + 0.5 * hr / kr
+    g = 1.0 / res
+    dg = g * g * (0.5 * hl * dkl / (kl * kl) + 0.5 * hr * dkr / (kr * kr))
+    dphi = 0.5 * ((pl + pa) ** 2 - (pr + pa) ** 2)
+    return g * dphi / mu, (g * (pl + pa) + 0.5 * dg * dphi) / mu, (-g * (pr + pa) + 0.5 * dg * dphi) / mu
+
+
+@njit(cache=True)
+def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
+            f, dfa, dfb, want_jac):
+    """Face fluxes and their derivatives; returns (F_in, dF_in/dp0, F_out, dF_out/dp_last).
+
+    f[i] receives the net inflow rate of cell i; dfa[k], dfb[k] the derivatives of the flux
+    through interior face k (between cells k, k+1) with respect to p[k] and p[k+1].
+    """
+    m = p.shape[0]
+    for i in range(m):
+        f[i] = 0.0
+    for k in range(m - 1):
+        if same[k]:
+            fl, da, db = _kirchhoff(R[k], T[k], p[k], p[k + 1], pa, mu, 0.5 * (h[k] + h[k + 1]))
+        else:
+            fl, da, db = _interface(R[k], T[k], h[k], R[k + 1], T[k + 1], h[k + 1],
+                                    p[k], p[k + 1], pa, mu)
+        f[k] -= fl
+        f[k + 1] += fl
+        if want_jac:
+            dfa[k] = da
+            dfb[k] = db
+    # inlet face at x = 0 (flux positive into the channel)
+    f_in = 0.0
+    df_in = 0.0
+    if in_kind == BC_PRESSURE:
+        f_in, da, db = _kirchhoff(R[0], T[0], p_in, p[0], pa, mu, 0.5 * h[0])
+        df_in = db
+    elif in_kind == BC_VALVE and g_in > 0.0:
+        k0, dk0 = _perm(R[0], T[0], p[0])
+        rt = 1.0 / g_in + 0.5 * h[0] / k0
+        dphi = 0.5 * ((p_in + pa) ** 2 - (p[0] + pa) ** 2)
+        f_in = dphi / (rt * mu)
+        df_in = (-(p[0] + pa) / rt + dphi * (0.5 * h[0] * dk0 / (k0 * k0)) / (rt * rt)) / mu
+    # far end at x = L (flux positive out of the channel)
+    f_out = 0.0
+    df_out = 0.0
+    if out_kind == BC_PRESSURE:
+        f_out, da, db = _kirchhoff(R[m - 1], T[m - 1], p[m - 1], p_out, pa, mu, 0.5 * h[m - 1])
+        df_out = da
+    f[0] += f_in
+    f[m - 1] -= f_out
+    return f_in, df_in, f_out, df_out
+
+
+@njit(cache=True)
+def _mass(p, h, A, S, pa, out, dout):
+    total = 0.0
+    for i in range(p.shape[0]):
+        a, da = _area(A[i], S[i], p[i])
+        out[i] = (p[i] + pa) * a * h[i]
+        dout[i] = (a + (p[i] + pa) * da) * h[i]
+        total += out[i]
+    return total
+
+
+@njit(cache=True)
+def _thomas(lo, di, up, rhs, x, cp, dp):
+    """Solve the tridiagonal system (lo[i] p[i-1] + di[i] p[i] + up[i] p[i+1] = rhs[i])."""
+    m = di.shape[0]
+    cp[0] = up[0] / di[0]
+    dp[0] = rhs[0] / di[0]
+    for i in range(1, m):
+        den = di[i] - lo[i] * cp[i - 1]
+        cp[i] = up[i] / den
+        dp[i] = (rhs[i] - lo[i] * dp[i - 1]) / den
+    x[m - 1] = dp[m - 1]
+    for i in range(m - 2, -1, -1):
+        x[i] = dp[i] - cp[i] * x[i + 1]
+
+
+@njit(cache=True)
+def _valid(p, S, T, pa):
+    for i in range(p.shape[0]):
+        if not math.isfinite(p[i]) or p[i] + pa <= 0.0:
+            return False
+        for j in range(S.shape[1]):
+            if 1.0 + S[i, j] * p[i] <= 0.0 or 1.0 + T[i, j] * p[i] <= 0.0:
+                return False
+    return True
+
+
+@njit(cache=True)
+def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
+            f, dfa, dfb, mval, dm, lo, di, up, rhs, dx, cp, dq, counters):
+    """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out)."""
+    m = p.shape[0]
+    prev = 0.0
+    for it in range(NEWTON_MAX_ITER):
+        f_in, df_in, f_out, df_out = _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in,
+                                             g_in, out_kind, p_out, f, dfa, dfb, True)
+        _mass(p, h, A, S, pa, mval, dm)
+        counters[N_FLUXES] += 1
+        for i in range(m):
+            rhs[i] = -(mval[i] - psi[i] - c * f[i])
+            # d f_i / d p_i = dF_{i-1/2}/dp_i - dF_{i+1/2}/dp_i
+            dd = 0.0
+            if i > 0:
+                dd += dfb[i - 1]
+                lo[i] = -c * dfa[i - 1]
+            else:
+                lo[i] = 0.0
+            if i < m - 1:
+                dd -= dfa[i]
+                up[i] = c * dfb[i]
+            else:
+                up[i] = 0.0
+            di[i] = dm[i] - c * dd
+        di[0] -= c * df_in
+        di[m - 1] += c * df_out
+        _thomas(lo, di, up, rhs, dx, cp, dq)
+        counters[N_NEWTON] += 1
+        counters[N_JACOBIANS] += 1
+        norm = 0.0
+        for i in range(m):
+            p[i] += dx[i]
+            v = abs(dx[i]) / (abs(p[i] + pa) + 1e-300)
+            if not v <= 1e300:  # NaN or inf
+                return False, 0.0, 0.0
+            if v > norm:
+                norm = v
+        if not _valid(p, S, T, pa):
+            return False, 0.0, 0.0
+        if it == 0:
+            done = norm <= NEWTON_TOL
+        else:
+            theta = norm / prev if prev > 0.0 else 0.0
+            if theta >= 1.0 and it >= 2:
+                return False, 0.0, 0.0
+            done = norm <= NEWTON_TOL or (theta < 1.0 and theta / (1.0 - theta) * norm <= NEWTON_TOL)
+        prev = norm
+        if done:
+            # fluxes at the converged state, for the mass update and the error estimate
+            f_in, df_in, f_out, df_out = _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind,
+                                                 p_in, g_in, out_kind, p_out, f, dfa, dfb,
+                                                 False)
+            counters[N_FLUXES] += 1
+            return True, f_in, f_out
+    return False, 0.0, 0.0
+
+
+@njit(cache=True)
+def _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, tol):
+    """True when the pressure is uniform and no boundary would drive a flow (within tol Pa)."""
+    lo = p[0]
+    hi = p[0]
+    for i in range(p.shape[0]):
+        lo = min(lo, p[i])
+        hi = max(hi, p[i])
+    if hi - lo > tol:
+        return False
+    if in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0):
+        if max(abs(in_p0 - lo), abs(in_p0 - hi), abs(in_p1 - lo), abs(in_p1 - hi)) > tol:
+            return False
+    if out_kind == BC_PRESSURE and max(abs(p_out - lo), abs(p_out - hi)) > tol:
+        return False
+    return True
+
+
+@njit(cache=True)
+def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
+                 p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters):
+    """Advance one channel from t0 to t1 in place. state = [h_last, inflow, mp_worst]."""
+    m = p.shape[0]
+    f_n = np.empty(m)
+    f_g = np.empty(m)
+    f_1 = np.empty(m)
+    dfa = np.empty(max(m - 1, 1))
+    dfb = np.empty(max(m - 1, 1))
+    m_n = np.empty(m)
+    m_g = np.empty(m)
+    dm = np.empty(m)
+    psi = np.empty(m)
+    p_g = np.empty(m)
+    p_1 = np.empty(m)
+    lo = np.empty(m)
+    di = np.empty(m)
+    up = np.empty(m)
+    rhs = np.empty(m)
+    dx = np.empty(m)
+    cp = np.empty(m)
+    dq = np.empty(m)
+    est = np.empty(m)
+
+    span = t1 - t0
+    if span <= 0.0:
+        return OK
+    t = t0
+    hstep = h_fixed if h_fixed > 0.0 else state[0]
+    if not hstep > 0.0:
+        hstep = 1e-3 * span
+    h_min = 1e-13 * max(span, abs(t1))
+    inflow = state[1]
+    slope_in = (in_p1 - in_p0) / span
+
+    if rest_tol > 0.0 and _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rest_tol):
+        return OK  # gas at rest and boundaries agree: nothing moves, skip the solve
+
+    f_in_n, _a, f_out_n, _b = _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind,
+                                      in_p0, g_in, out_kind, p_out, f_n, dfa, dfb, False)
+    counters[N_FLUXES] += 1
+    _mass(p, h, A, S, pa, m_n, dm)
+    while t < t1:
+        last = False
+        h_unclipped = hstep
+        if t + hstep >= t1 - 1e-12 * span:
+            hstep = t1 - t
+            last = True
+        # stage 1: trapezoidal rule to t + GAMMA h
+        pin_g = in_p0 + slope_in * (t + GAMMA * hstep - t0)
+        pin_1 = in_p0 + slope_in * (t + hstep - t0)
+        c = D * hstep
+        for i in range(m):
+            psi[i] = m_n[i] + c * f_n[i]
+            p_g[i] = p[i]
+        ok, f_in_g, f_out_g = _newton(p_g, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
+                                      pin_g, g_in, out_kind, p_out, f_g, dfa, dfb, m_g, dm,
+                                      lo, di, up, rhs, dx, cp, dq, counters)
+        if ok:
+            _mass(p_g, h, A, S, pa, m_g, dm)
+            # stage 2: BDF2 to t + h, predictor extrapolated from p and p_g
+            for i in range(m):
+                psi[i] = C1 * m_g[i] - C0 * m_n[i]
+                p_1[i] = p[i] + (p_g[i] - p[i]) / GAMMA
+            if not _valid(p_1, S, T, pa):
+                for i in range(m):
+                    p_1[i] = p_g[i]
+            ok, f_in_1, f_out_1 = _newton(p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
+                                          pin_1, g_in, out_kind, p_out, f_1, dfa, dfb, m_g,
+                                          dm, lo, di, up, rhs, dx, cp, dq, counters)
+            # m_g was used as scratch for the stage-2 masses; rebuild below if accepted
+        if not ok:
+            counters[N_REJECTED] += 1
+            if h_fixed > 0.0 and hstep <= h_min:
+                return FAILED_STEP_TOO_SMALL
+            hstep *= NEWTON_FAIL_SHRINK
+            if hstep < h_min:
+                return FAILED_STEP_TOO_SMALL
+            continue
+
+        # error estimate, filtered through the stage-2 Newton matrix (lo, di, up)
+        err = 0.0
+        if h_fixed <= 0.0:
+            for i in range(m):
+                rhs[i] = ERR_CONST * hstep * (ERR_W0 * f_n[i] + ERR_W1 * f_g[i] + ERR_W2 * f_1[i])
+            _thomas(lo, di, up, rhs, est, cp, dq)
+            for i in range(m):
+                e = abs(est[i]) / (atol + rtol * abs(p_1[i]))
+                if e > err:
+                    err = e
+        # discrete maximum principle: the new state stays within the initial range and
+        # the boundary values of this step (beyond a slack tied to the tolerance)
+        lo_b = p[0]
+        hi_b = p[0]
+        for i in range(m):
+            lo_b = min(lo_b, p[i])
+            hi_b = max(hi_b, p[i])
+        if in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0):
+            lo_b = min(lo_b, min(in_p0 + slope_in * (t - t0), pin_1))
+            hi_b = max(hi_b, max(in_p0 + slope_in * (t - t0), pin_1))
+        if out_kind == BC_PRESSURE:
+            lo_b = min(lo_b, p_out)
+            hi_b = max(hi_b, p_out)
+        over = 0.0
+        for i in range(m):
+            over = max(over, lo_b - p_1[i], p_1[i] - hi_b)
+        if h_fixed <= 0.0 and over > mp_slack * atol:
+            err = max(err, 2.0)  # treat as an error-test failure
+
+        if h_fixed <= 0.0 and not (err <= 1.0):
+            counters[N_REJECTED] += 1
+            hstep *= max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)) if err < 1e300 else FAC_MIN
+            if hstep < h_min:
+                return FAILED_STEP_TOO_SMALL
+            continue
+
+        # accept
+        counters[N_STEPS] += 1
+        if over > state[2]:
+            state[2] = over
+        b_n = f_in_n - f_out_n
+        b_g = f_in_g - f_out_g
+        b_1 = f_in_1 - f_out_1
+        inflow_g = inflow + D * hstep * (b_n + b_g)
+        inflow = C1 * inflow_g - C0 * inflow + D * hstep * b_1
+        for i in range(m):
+            p[i] = p_1[i]
+            f_n[i] = f_1[i]
+        f_in_n = f_in_1
+        f_out_n = f_out_1
+        _mass(p, h, A, S, pa, m_n, dm)
+        t = t1 if last else t + hstep
+        if h_fixed <= 0.0:
+            fac = FAC_MAX if err == 0.0 else min(FAC_MAX, max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)))
+            if last:
+                state[0] = max(h_unclipped, hstep * fac)
+            else:
+                hstep *= fac
+    state[1] = inflow
+    return OK
+
+
+@njit(cache=True)
+def advance_batch(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
+                  p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters,
+                  status):
+    """Advance every channel b of the batch from t0 to t1 (arrays indexed [b, ...])."""
+    for b in range(p.shape[0]):
+        status[b] = _advance_one(p[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
+                                 in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
+                                 p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
+                                 rest_tol * atol[b], state[b], counters[b])
+
+
+@njit(cache=True)
+def channel_mass(p, h, A, S, pa):
+    """Gas in each channel of the batch, (p + p_atm) * volume summed over cells (Pa m^3)."""
+    out = np.empty(p.shape[0])
+    tmp = np.empty(p.shape[1])
+    dtmp = np.empty(p.shape[1])
+    for b in range(p.shape[0]):
+        out[b] = _mass(p[b], h[b], A[b], S[b], pa[b], tmp, dtmp)
+    return out

@@ -1,0 +1,229 @@
+"""Readable numpy reference of the stepper: one channel, same scheme as the kernel.
+
+Slower than :mod:`pneugym.fluid._kernel` (per-call numpy overhead) but written as
+vectorised physics, and it accepts any laws object with ``area(p)``, ``permeability(p)``
+and ``take(idx)`` -- so user-supplied laws a(x, p), q_1(x, p) (Eq. 11) run here.
+``tests/fluid/test_kernel_vs_reference.py`` checks that both paths agree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.linalg import solve_banded
+
+from pneugym.fluid import scheme as sc
+
+
+class _Channel:
+    """The finite-volume operator of one channel: masses, fluxes and the Jacobian."""
+
+    def __init__(self, widths, laws, same_law, p_atm, mu):
+        self.h = np.asarray(widths, float)
+        self.laws = laws
+        self.same = np.asarray(same_law, bool)
+        self.pa = float(p_atm)
+        self.mu = float(mu)
+        m = self.h.size
+        self.left = laws.take(np.arange(m - 1))       # law of the left cell of each face
+        self.right = laws.take(np.arange(1, m))
+        self.first = laws.take(np.array([0]))
+        self.last = laws.take(np.array([m - 1]))
+        self.dist = 0.5 * (self.h[:-1] + self.h[1:])
+        self.gl_x = np.asarray(sc.GL_X)
+        self.gl_w = np.asarray(sc.GL_W)
+
+    # --- laws --------------------------------------------------------------------------
+    def mass(self, p):
+        """Cell masses (p + p_atm) a(p) h and their derivatives, Pa m^3."""
+        a, da = self.laws.area(p)
+        return (p + self.pa) * a * self.h, (a + (p + self.pa) * da) * self.h
+
+    def _kirchhoff(self, laws, pl, pr, dist):
+        """int_pr^pl K(q)(q + p_atm) dq / (mu dist), by 3-point Gauss-Legendre."""
+        dp = pl - pr
+        q = pr[:, None] + dp[:, None] * self.gl_x[None, :]
+        k, dk = laws.permeability(q)
+        g = k * (q + self.pa)
+        dg = dk * (q + self.pa) + k
+        s = g @ self.gl_w
+        c = 1.0 / (self.mu * dist)
+        return (dp * s * c, (s + dp * ((dg * self.gl_x) @ self.gl_w)) * c,
+                (-s + dp * ((dg * (1 - self.gl_x)) @ self.gl_w)) * c)
+
+    def _interface(self, pl, pr):
+        """Harmonic half-cell conductances at the mean pressure, for faces across law jumps."""
+        pm = 0.5 * (pl + pr)
+        kl, dkl = self.left.permeability(pm)
+        kr, dkr = self.right.permeability(pm)
+        hl, hr = self.h[:-1], self.h[1:]
+        g = 1.0 / (0.5 * hl / kl + 0.5 * hr / kr)
+        dg = g * g * (0.5 * hl * dkl / kl**2 + 0.5 * hr * dkr / kr**2)
+        dphi = 0.5 * ((pl + self.pa) ** 2 - (pr + self.pa) ** 2)
+        return (g * dphi / self.mu, (g * (pl + self.pa) + 0.5 * dg * dphi) / self.mu,
+                (-g * (pr + self.pa) + 0.5 * dg * dphi) / self.mu)
+
+    def fluxes(self, p, bc):
+        """Net inflow rate of each cell, boundary fluxes, and Jacobian pieces."""
+        pl, pr = p[:-1], p[1:]
+        fk, dak, dbk = self._kirchhoff(self.left, pl, pr, self.dist)
+        fi, dai, dbi = self._interface(pl, pr) if (~self.same).any() else (fk, dak, dbk)
+        face = np.where(self.same, fk, fi)
+        da = np.where(self.same, dak, dai)
+        db = np.where(self.same, dbk, dbi)
+        f_in = df_in = f_out = df_out = 0.0
+        if bc.in_kind == sc.BC_PRESSURE:
+            r = self._kirchhoff(self.first, np.array([bc.p_in]), p[:1], np.array([0.5 * self.h[0]]))
+            f_in, df_in = r[0][0], r[2][0]
+        elif bc.in_kind == sc.BC_VALVE and bc.g_in > 0:
+            k0, dk0 = self.first.permeability(p[:1])
+            rt = 1.0 / bc.g_in + 0.5 * self.h[0] / k0[0]
+            dphi = 0.5 * ((bc.p_in + self.pa) ** 2 - (p[0] + self.pa) ** 2)
+            f_in = dphi / (rt * self.mu)
+            df_in = (-(p[0] + self.pa) / rt + dphi * 0.5 * self.h[0] * dk0[0] / k0[0] ** 2 / rt**2) / self.mu
+        if bc.out_kind == sc.BC_PRESSURE:
+            r = self._kirchhoff(self.last, p[-1:], np.array([bc.p_out]), np.array([0.5 * self.h[-1]]))
+            f_out, df_out = r[0][0], r[1][0]
+        f = np.zeros_like(p)
+        f[:-1] -= face
+        f[1:] += face
+        f[0] += f_in
+        f[-1] -= f_out
+        return f, f_in, f_out, (da, db, df_in, df_out)
+
+    def newton_matrix(self, dm, c, jac):
+        """Banded (1, 1) form of dm/dp - c df/dp."""
+        da, db, df_in, df_out = jac
+        ab = np.zeros((3, dm.size))
+        diag = dm.copy()
+        diag[1:] -= c * db
+        diag[:-1] += c * da
+        diag[0] -= c * df_in
+        diag[-1] += c * df_out
+        ab[1] = diag
+        ab[0, 1:] = c * db        # upper: d R_i / d p_{i+1} = c dF_{i+1/2}/dp_{i+1}
+        ab[2, :-1] = -c * da      # lower: d R_i / d p_{i-1} = -c dF_{i-1/2}/dp_{i-1}
+        return ab
+
+    def valid(self, p):
+        if not np.all(np.isfinite(p)) or np.any(p + self.pa <= 0):
+            return False
+        return bool(np.all(p > self.laws.collapse_limit()))
+
+
+class _BC:
+    def __init__(self, in_kind, p_in, g_in, out_kind, p_out):
+        self.in_kind, self.p_in, self.g_in, self.out_kind, self.p_out = in_kind, p_in, g_in, out_kind, p_out
+
+
+def _newton(ch, p, psi, c, bc, counters):
+    prev = 0.0
+    for it in range(sc.NEWTON_MAX_ITER):
+        f, _, _, jac = ch.fluxes(p, bc)
+        mval, dm = ch.mass(p)
+        counters[sc.N_FLUXES] += 1
+        ab = ch.newton_matrix(dm, c, jac)
+        dx = solve_banded((1, 1), ab, -(mval - psi - c * f))
+        counters[sc.N_NEWTON] += 1
+        counters[sc.N_JACOBIANS] += 1
+        p = p + dx
+        if not np.all(np.isfinite(dx)) or not ch.valid(p):
+            return None
+        norm = float(np.max(np.abs(dx) / np.abs(p + ch.pa)))
+        if it == 0:
+            done = norm <= sc.NEWTON_TOL
+        else:
+            theta = norm / prev if prev > 0 else 0.0
+            if theta >= 1.0 and it >= 2:
+                return None
+            done = norm <= sc.NEWTON_TOL or (theta < 1 and theta / (1 - theta) * norm <= sc.NEWTON_TOL)
+        prev = norm
+        if done:
+            f, f_in, f_out, _ = ch.fluxes(p, bc)
+            counters[sc.N_FLUXES] += 1
+            return p, f, f_in, f_out, ab
+    return None
+
+
+def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_in, out_kind,
+                p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters):
+    """Advance one channel from t0 to t1 in place; same contract as the kernel's."""
+    ch = _Channel(widths, laws, same_law, p_atm, mu)
+    span = t1 - t0
+    if span <= 0:
+        return sc.OK
+    if rest_tol > 0:
+        bvals = []
+        if in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0):
+            bvals += [in_p0, in_p1]
+        if out_kind == sc.BC_PRESSURE:
+            bvals += [p_out]
+        vals = np.concatenate([p, bvals])
+        if vals.max() - vals.min() <= rest_tol:
+            return sc.OK
+    slope = (in_p1 - in_p0) / span
+    bc_at = lambda tt: _BC(in_kind, in_p0 + slope * (tt - t0), g_in, out_kind, p_out)  # noqa: E731
+    t = t0
+    h = h_fixed if h_fixed > 0 else (state[0] if state[0] > 0 else 1e-3 * span)
+    h_min = 1e-13 * max(span, abs(t1))
+    inflow = state[1]
+    f_n, fin_n, fout_n, _ = ch.fluxes(p, bc_at(t0))
+    counters[sc.N_FLUXES] += 1
+    m_n, _ = ch.mass(p)
+    while t < t1:
+        last = False
+        h_unclipped = h
+        if t + h >= t1 - 1e-12 * span:
+            h, last = t1 - t, True
+        c = sc.D * h
+        r1 = _newton(ch, p.copy(), m_n + c * f_n, c, bc_at(t + sc.GAMMA * h), counters)
+        r2 = None
+        if r1 is not None:
+            p_g, f_g, fin_g, fout_g, _ = r1
+            m_g, _ = ch.mass(p_g)
+            guess = p + (p_g - p) / sc.GAMMA
+            if not ch.valid(guess):
+                guess = p_g.copy()
+            r2 = _newton(ch, guess, sc.C1 * m_g - sc.C0 * m_n, c, bc_at(t + h), counters)
+        if r2 is None:
+            counters[sc.N_REJECTED] += 1
+            h *= sc.NEWTON_FAIL_SHRINK
+            if h < h_min:
+                return sc.FAILED_STEP_TOO_SMALL
+            continue
+        p_1, f_1, fin_1, fout_1, ab = r2
+        err = 0.0
+        if h_fixed <= 0:
+            est_m = sc.ERR_CONST * h * (sc.ERR_W0 * f_n + sc.ERR_W1 * f_g + sc.ERR_W2 * f_1)
+            est = solve_banded((1, 1), ab, est_m)
+            err = float(np.max(np.abs(est) / (atol + rtol * np.abs(p_1))))
+        bnd = [p.min(), p.max()]
+        if in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0):
+            bnd += [in_p0 + slope * (t - t0), in_p0 + slope * (t + h - t0)]
+        if out_kind == sc.BC_PRESSURE:
+            bnd += [p_out]
+        over = max(0.0, float(np.max(min(bnd) - p_1)), float(np.max(p_1 - max(bnd))))
+        if h_fixed <= 0 and over > mp_slack * atol:
+            err = max(err, 2.0)
+        if h_fixed <= 0 and not err <= 1.0:
+            counters[sc.N_REJECTED] += 1
+            h *= max(sc.FAC_MIN, sc.SAFETY * err ** (-sc.ORDER_EXP))
+            if h < h_min:
+                return sc.FAILED_STEP_TOO_SMALL
+            continue
+        counters[sc.N_STEPS] += 1
+        state[2] = max(state[2], over)
+        b_n, b_g, b_1 = fin_n - fout_n, fin_g - fout_g, fin_1 - fout_1
+        inflow_g = inflow + sc.D * h * (b_n + b_g)
+        inflow = sc.C1 * inflow_g - sc.C0 * inflow + sc.D * h * b_1
+        p[:] = p_1
+        f_n, fin_n, fout_n = f_1, fin_1, fout_1
+        m_n, _ = ch.mass(p)
+        t = t1 if last else t + h
+        if h_fixed <= 0:
+            fac = sc.FAC_MAX if err == 0 else min(sc.FAC_MAX, max(sc.FAC_MIN, sc.SAFETY * err ** (-sc.ORDER_EXP)))
+            if last:
+                state[0] = max(h_unclipped, h * fac)
+            else:
+                h *= fac
+    state[1] = inflow
+    return sc.OK

@@ -1,0 +1,265 @@
+"""Channel geometry and the finite-volume grids built from it.
+
+* :class:`Segment` -- a stretch of uniform thin-shell tube (length, radius, wall, modulus).
+* :class:`SegmentedChannel` -- any channel as a sequence of segments; an arbitrary
+  r_c(x), w_c(x) is sampled into one segment per cell (:meth:`SegmentedChannel.from_profile`).
+* :class:`BladderActuator` -- the periodic layout of Eq. 18: N cells, each a connecting
+  channel (radius r_1, first part of the cell) followed by a bladder (radius r_2). Defaults
+  are the paper's Fig. 4 actuator.
+* :class:`Grid` -- what the stepper needs: cell widths, cell laws, which faces join cells
+  of the same law, and interpolation weights for probe points (bladder centres).
+
+The resolved model (Eq. 11/17) puts faces on every radius jump; the long-wave model
+(Eq. 20) uses a uniform coarse grid with the cell-averaged laws of Eq. 21-23 (``"full"``)
+or the bladder-volume / channel-resistance form of Eq. 25 (``"dominant"``).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from typing import Callable, Sequence
+
+import numpy as np
+
+from pneugym.errors import ParameterError, check_choice, check_int, check_positive, check_range
+from pneugym.fluid.laws import CellLaws, shell_compliance, validate_shell
+
+MODELS = ("resolved", "longwave")
+LONGWAVE_FORMS = ("full", "dominant")
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A uniform thin-shell tube stretch: length (m), rest radius (m), wall (m), modulus (Pa)."""
+
+    length: float
+    radius: float
+    wall: float
+    youngs: float
+    cells: int = 1
+
+    def __post_init__(self):
+        check_positive("segment length", self.length, "m")
+        validate_shell("segment", self.radius, self.wall, self.youngs)
+        check_int("segment cells", self.cells, 1)
+
+
+@dataclass(frozen=True)
+class Grid:
+    """Finite-volume grid: cells along [0, length] with their laws.
+
+    ``same_law[f]`` is True where the face between cells f and f+1 joins cells of one law
+    (the stepper then uses the exact Kirchhoff flux there); ``segment`` numbers the uniform
+    segment each cell belongs to. ``probe_*`` interpolate cell
+    values linearly to the probe points ``probe_x`` (m).
+    """
+
+    widths: np.ndarray
+    laws: CellLaws
+    same_law: np.ndarray
+    segment: np.ndarray | None = None
+    probe_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    probe_left: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
+    probe_weight: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    @property
+    def n_cells(self) -> int:
+        return self.widths.size
+
+    @property
+    def length(self) -> float:
+        return float(self.widths.sum())
+
+    @property
+    def faces(self) -> np.ndarray:
+        return np.concatenate([[0.0], np.cumsum(self.widths)])
+
+    @property
+    def centres(self) -> np.ndarray:
+        f = self.faces
+        return 0.5 * (f[1:] + f[:-1])
+
+    def probe(self, p: np.ndarray) -> np.ndarray:
+        """Cell values (..., cells) interpolated to the probe points (..., probes)."""
+        left = p[..., self.probe_left]
+        right = p[..., np.minimum(self.probe_left + 1, self.n_cells - 1)]
+        return left + self.probe_weight * (right - left)
+
+    def with_probes(self, x) -> "Grid":
+        """A copy probing at points ``x`` (m); interpolation stays inside one segment."""
+        x = np.atleast_1d(np.asarray(x, float))
+        check_range("probe position", x, 0.0, self.length, unit="m")
+        c = self.centres
+        seg = np.zeros(self.n_cells, int) if self.segment is None else self.segment
+        left = np.clip(np.searchsorted(c, x) - 1, 0, self.n_cells - 1)
+        weight = np.zeros_like(x)
+        for k, (xi, i) in enumerate(zip(x, left)):
+            if xi <= c[0]:
+                left[k], weight[k] = 0, 0.0
+            elif i + 1 < self.n_cells and seg[i] == seg[i + 1] and xi > c[i]:
+                weight[k] = (xi - c[i]) / (c[i + 1] - c[i])
+            else:  # nearest cell of the probe's own segment
+                j = i + 1 if (i + 1 < self.n_cells and abs(c[i + 1] - xi) < abs(c[i] - xi)) else i
+                left[k], weight[k] = j, 0.0
+        return Grid(self.widths, self.laws, self.same_law, self.segment, x, left, weight)
+
+
+@dataclass(frozen=True)
+class SegmentedChannel:
+    """A channel made of uniform segments (faces fall on every property jump)."""
+
+    segments: tuple[Segment, ...]
+
+    def __post_init__(self):
+        if len(self.segments) == 0:
+            raise ParameterError("segments must hold at least one Segment")
+
+    @classmethod
+    def uniform(cls, length, radius, wall, youngs, cells=50) -> "SegmentedChannel":
+        """A straight uniform tube (the setting of Eq. 26 when used resolved)."""
+        return cls((Segment(length, radius, wall, youngs, cells),))
+
+    @classmethod
+    def from_profile(cls, length: float, radius: Callable, wall: Callable, youngs: float,
+                     cells: int = 200) -> "SegmentedChannel":
+        """Sample r_c(x) and w_c(x) (callables of x in m) at the centres of ``cells`` cells."""
+        check_positive("length", length, "m")
+        cells = check_int("cells", cells, 1)
+        h = length / cells
+        x = (np.arange(cells) + 0.5) * h
+        r = np.broadcast_to(np.asarray(radius(x), float), x.shape)
+        w = np.broadcast_to(np.asarray(wall(x), float), x.shape)
+        return cls(tuple(Segment(h, float(ri), float(wi), youngs, 1) for ri, wi in zip(r, w)))
+
+    @property
+    def length(self) -> float:
+        return float(sum(s.length for s in self.segments))
+
+    def grid(self) -> Grid:
+        widths, radius, wall, youngs, seg_id = [], [], [], [], []
+        for k, s in enumerate(self.segments):
+            widths += [s.length / s.cells] * s.cells
+            radius += [s.radius] * s.cells
+            wall += [s.wall] * s.cells
+            youngs += [s.youngs] * s.cells
+            seg_id += [k] * s.cells
+        radius, wall, youngs = map(np.asarray, (radius, wall, youngs))
+        laws = CellLaws.single_tube(radius, wall, youngs)
+        same = (radius[1:] == radius[:-1]) & (wall[1:] == wall[:-1]) & (youngs[1:] == youngs[:-1])
+        return Grid(np.asarray(widths), laws, same, np.asarray(seg_id))
+
+
+@dataclass(frozen=True)
+class BladderActuator:
+    """The periodic bladder actuator of Eq. 18 (defaults: the paper's Fig. 4).
+
+    Each of the ``n_bladders`` cells of length L/N starts with a connecting channel of
+    radius ``r_channel`` over ``channel_fraction`` of the cell, followed by a bladder of
+    radius ``r_bladder``. The inlet is at x = 0, the far end at x = L.
+    """
+
+    length: float = 0.10
+    n_bladders: int = 10
+    r_channel: float = 50e-6
+    r_bladder: float = 1e-3
+    w_channel: float = 5e-6
+    w_bladder: float = 5e-6
+    youngs: float = 10e6
+    channel_fraction: float = 0.5
+
+    def __post_init__(self):
+        check_positive("length", self.length, "m")
+        check_int("n_bladders", self.n_bladders, 1, 10_000)
+        validate_shell("channel", self.r_channel, self.w_channel, self.youngs)
+        validate_shell("bladder", self.r_bladder, self.w_bladder, self.youngs)
+        check_range("channel_fraction", self.channel_fraction, 0.0, 1.0, low_open=True,
+                    high_open=True)
+
+    @property
+    def cell_length(self) -> float:
+        return self.length / self.n_bladders
+
+    @property
+    def channel_length(self) -> float:
+        """Length l_1 of one connecting channel, m."""
+        return self.cell_length * self.channel_fraction
+
+    @property
+    def bladder_length(self) -> float:
+        """Length l_2 of one bladder, m."""
+        return self.cell_length * (1.0 - self.channel_fraction)
+
+    @property
+    def bladder_centres(self) -> np.ndarray:
+        """x of each bladder centre, m."""
+        i = np.arange(self.n_bladders)
+        return (i + self.channel_fraction + 0.5 * (1.0 - self.channel_fraction)) * self.cell_length
+
+    def collapse_pressure(self) -> float:
+        """Gauge pressure (Pa) at which the softest tube collapses (ERRATA item 9)."""
+        s = max(shell_compliance(self.r_channel, self.w_channel, self.youngs),
+                shell_compliance(self.r_bladder, self.w_bladder, self.youngs))
+        return -1.0 / float(s)
+
+    def volume_at_rest(self) -> float:
+        """Gas volume at zero gauge pressure, m^3."""
+        n = self.n_bladders
+        return float(np.pi * n * (self.r_channel**2 * self.channel_length
+                                  + self.r_bladder**2 * self.bladder_length))
+
+    def resolved_channel(self, cells_per_channel: int = 4, cells_per_bladder: int = 1
+                         ) -> SegmentedChannel:
+        """The channel of Eq. 18 as alternating segments, resolved by the grid."""
+        segs = []
+        for _ in range(self.n_bladders):
+            segs.append(Segment(self.channel_length, self.r_channel, self.w_channel,
+                                self.youngs, cells_per_channel))
+            segs.append(Segment(self.bladder_length, self.r_bladder, self.w_bladder,
+                                self.youngs, cells_per_bladder))
+        return SegmentedChannel(tuple(segs))
+
+    def longwave_laws(self, cells: int, form: str = "full") -> CellLaws:
+        """Cell-averaged laws of Eq. 21-23 (``"full"``) or Eq. 25 (``"dominant"``)."""
+        check_choice("longwave_form", form, LONGWAVE_FORMS)
+        phi_c, phi_b = self.channel_fraction, 1.0 - self.channel_fraction
+        s_c = shell_compliance(self.r_channel, self.w_channel, self.youngs)
+        s_b = shell_compliance(self.r_bladder, self.w_bladder, self.youngs)
+        if form == "full":  # Eq. 22 (volume average) and Eq. 23 (resistance average)
+            a = [np.pi * self.r_channel**2 * phi_c, np.pi * self.r_bladder**2 * phi_b]
+            r = [phi_c * 8.0 / (np.pi * self.r_channel**4), phi_b * 8.0 / (np.pi * self.r_bladder**4)]
+        else:  # Eq. 25: the bladders hold the volume, the channels make the resistance
+            a = [np.pi * self.r_bladder**2, 0.0]
+            r = [8.0 / (np.pi * self.r_channel**4), 0.0]
+        comp = [s_c, s_b] if form == "full" else [s_b, s_c]
+        ones = np.ones((cells, 1))
+        if form == "full":
+            return CellLaws(ones * a, ones * comp, ones * r, ones * comp)
+        return CellLaws(ones * a[:1], ones * [s_b], ones * r[:1], ones * [s_c])
+
+    def grid(self, model: str = "resolved", *, cells_per_channel: int = 4,
+             cells_per_bladder: int = 1, longwave_cells: int | None = None,
+             longwave_form: str = "full") -> Grid:
+        """The grid of the chosen model, probing at the bladder centres."""
+        check_choice("model", model, MODELS)
+        if model == "resolved":
+            ch = self.resolved_channel(check_int("cells_per_channel", cells_per_channel, 1),
+                                       check_int("cells_per_bladder", cells_per_bladder, 1))
+            return ch.grid().with_probes(self.bladder_centres)
+        cells = default_longwave_cells(self.n_bladders) if longwave_cells is None else longwave_cells
+        cells = check_int("longwave_cells", cells, 2)
+        laws = self.longwave_laws(cells, longwave_form)
+        g = Grid(np.full(cells, self.length / cells), laws, np.ones(cells - 1, bool))
+        return g.with_probes(self.bladder_centres)
+
+
+def default_longwave_cells(n_bladders: int) -> int:
+    """Long-wave grid size: 4 cells per bladder, at least 40 (the profile is smooth)."""
+    return max(40, 4 * n_bladders)
+
+
+def stack_grids(grids: Sequence[Grid]) -> Grid:
+    """Check that a batch of grids shares one cell count (what the batched kernel needs)."""
+    m = {g.n_cells for g in grids}
+    if len(m) != 1:
+        raise ParameterError(f"all channels of a batch need the same number of cells, got {sorted(m)}")
+    return grids[0]

@@ -1,0 +1,177 @@
+"""Constitutive laws of the channel: cross-section area a(p) and permeability K(p).
+
+The paper's thin-shell law (Eq. 12, 13, 16) for a tube of rest radius r, wall w and
+Young's modulus E::
+
+    r(p) = r (1 + s p),   s = r / (E w)      [1/Pa]   (Eq. 12)
+    a(p) = pi r^2 (1 + s p)^2                 [m^2]    (Eq. 13)
+    K(p) = (pi/8) r^4 (1 + s p)^4             [m^4]    (Eq. 16, K = -q_1)
+
+A *cell law* mixes J such tubes, which covers both the resolved model (one tube per
+cell) and the long-wave averages of Eq. 21-23 (volume-weighted areas, resistance-weighted
+permeabilities)::
+
+    a(p)     = sum_j A_j (1 + S_j p)^2
+    1 / K(p) = sum_j R_j (1 + T_j p)^-4
+
+The paper's q_1 is negative (flux against the gradient); pneugym uses K = -q_1 > 0 and
+writes the flux as -(K/mu) dp/dx. Pressures are gauge, in Pa.
+
+Under suction the thin-shell radius reaches zero at p = -1/s = -E w / r (ERRATA item 9):
+pneugym refuses any boundary pressure at or below that limit (see
+:func:`collapse_pressure`), and the discrete maximum principle keeps the interior above it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from pneugym.errors import ParameterError, check_positive
+
+
+def shell_compliance(radius, wall, youngs):
+    """Radial compliance s = r/(E w) of the thin-shell law (Eq. 12), 1/Pa."""
+    return np.asarray(radius, float) / (np.asarray(youngs, float) * np.asarray(wall, float))
+
+
+def collapse_pressure(radius, wall, youngs):
+    """Gauge pressure (Pa) at which the thin-shell radius of Eq. 12 reaches zero: -E w / r."""
+    return -1.0 / shell_compliance(radius, wall, youngs)
+
+
+def shell_area(p, radius, wall, youngs):
+    """Cross-section area of Eq. 13, m^2."""
+    return np.pi * radius**2 * (1.0 + shell_compliance(radius, wall, youngs) * p) ** 2
+
+
+def shell_permeability(p, radius, wall, youngs):
+    """Integral permeability K = -q_1 of Eq. 16, m^4."""
+    return np.pi / 8.0 * radius**4 * (1.0 + shell_compliance(radius, wall, youngs) * p) ** 4
+
+
+@dataclass(frozen=True)
+class CellLaws:
+    """Per-cell mixtures of thin-shell tubes (arrays of shape (cells, J)).
+
+    ``area_coef`` A_j (m^2) and ``area_comp`` S_j (1/Pa) give a(p); ``res_coef`` R_j
+    (1/m^4) and ``res_comp`` T_j (1/Pa) give 1/K(p). A zero coefficient drops a term.
+    """
+
+    area_coef: np.ndarray
+    area_comp: np.ndarray
+    res_coef: np.ndarray
+    res_comp: np.ndarray
+
+    @classmethod
+    def single_tube(cls, radius, wall, youngs) -> "CellLaws":
+        """One thin-shell tube per cell (the resolved model, Eq. 17)."""
+        r = np.atleast_1d(np.asarray(radius, float))
+        s = shell_compliance(r, wall, youngs) * np.ones_like(r)
+        col = lambda v: np.asarray(v, float).reshape(-1, 1)  # noqa: E731
+        return cls(col(np.pi * r**2), col(s), col(8.0 / (np.pi * r**4)), col(s))
+
+    @property
+    def n_cells(self) -> int:
+        return self.area_coef.shape[0]
+
+    def collapse_limit(self) -> float:
+        """Highest gauge pressure (Pa) at which any tube of any cell collapses."""
+        comps = np.concatenate([self.area_comp[self.area_coef > 0], self.res_comp[self.res_coef > 0]])
+        comps = comps[comps > 0]
+        return float(-1.0 / comps.max()) if comps.size else -np.inf
+
+    def area(self, p):
+        """a(p) and da/dp for pressures p of shape (cells,) or (cells, k)."""
+        p = np.asarray(p, float)
+        extra = (slice(None),) + (None,) * (p.ndim - 1) + (slice(None),)
+        A, S = self.area_coef[extra], self.area_comp[extra]
+        u = 1.0 + S * p[..., None]
+        return (A * u * u).sum(-1), (2.0 * A * S * u).sum(-1)
+
+    def permeability(self, p):
+        """K(p) and dK/dp for pressures p of shape (cells,) or (cells, k)."""
+        p = np.asarray(p, float)
+        extra = (slice(None),) + (None,) * (p.ndim - 1) + (slice(None),)
+        R, T = self.res_coef[extra], self.res_comp[extra]
+        v = 1.0 / (1.0 + T * p[..., None])
+        v4 = v**4
+        resistance = (R * v4).sum(-1)
+        k = 1.0 / resistance
+        dk = k * k * (4.0 * R * T * v4 * v).sum(-1)
+        return k, dk
+
+
+def validate_shell(name: str, radius, wall, youngs) -> None:
+    """Raise ParameterError unless radius, wall and modulus are finite and positive."""
+    check_positive(f"{name} radius", radius, "m")
+    check_positive(f"{name} wall thickness", wall, "m")
+    check_positive(f"{name} Young's modulus", youngs, "Pa")
+
+
+__all__ = [
+    "CellLaws",
+    "ParameterError",
+    "collapse_pressure",
+    "shell_area",
+    "shell_compliance",
+    "shell_permeability",
+    "validate_shell",
+]
+
+
+def _take(self: CellLaws, idx) -> CellLaws:
+    return CellLaws(self.area_coef[idx], self.area_comp[idx], self.res_coef[idx], self.res_comp[idx])
+
+
+CellLaws.take = _take  # the laws of a subset of cells
+
+
+@dataclass(frozen=True)
+class UserLaws:
+    """User-supplied laws a(x, p) (m^2) and K(x, p) = -q_1(x, p) (m^4), as Eq. 11 allows.
+
+    ``area`` and ``permeability`` are callables of (x, p) with x the cell centre (m) and p
+    the gauge pressure (Pa), broadcasting over arrays. Derivatives are taken by central
+    differences unless ``d_area`` / ``d_permeability`` are given. Only the numpy reference
+    backend runs these (the compiled kernel knows the thin-shell mixtures only).
+    ``collapse`` is the gauge pressure below which the laws are invalid (Pa).
+    """
+
+    x: np.ndarray
+    area_fn: object
+    permeability_fn: object
+    d_area_fn: object = None
+    d_permeability_fn: object = None
+    collapse: float = -np.inf
+
+    @property
+    def n_cells(self) -> int:
+        return self.x.size
+
+    def collapse_limit(self) -> float:
+        return float(self.collapse)
+
+    def take(self, idx) -> "UserLaws":
+        return UserLaws(self.x[idx], self.area_fn, self.permeability_fn, self.d_area_fn,
+                        self.d_permeability_fn, self.collapse)
+
+    def _eval(self, fn, dfn, p):
+        p = np.asarray(p, float)
+        x = self.x.reshape((-1,) + (1,) * (p.ndim - 1))
+        val = np.broadcast_to(np.asarray(fn(x, p), float), p.shape).copy()
+        if dfn is not None:
+            der = np.broadcast_to(np.asarray(dfn(x, p), float), p.shape).copy()
+        else:
+            step = 1e-6 * (np.abs(p) + 1e3)
+            der = (np.asarray(fn(x, p + step), float) - np.asarray(fn(x, p - step), float)) / (2 * step)
+        if not (np.all(np.isfinite(val)) and np.all(val > 0)):
+            raise ParameterError("user law returned a non-positive or non-finite value")
+        return val, der
+
+    def area(self, p):
+        return self._eval(self.area_fn, self.d_area_fn, p)
+
+    def permeability(self, p):
+        return self._eval(self.permeability_fn, self.d_permeability_fn, p)

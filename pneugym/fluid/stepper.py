@@ -1,0 +1,313 @@
+"""The public fluid stepper: B independent channels advanced together.
+
+:class:`FluidStepper` holds the state of a batch of channels (gauge pressure in every
+cell, the cumulative inflow, work counters) and advances it over requested intervals
+with the adaptive, L-stable, conservative TR-BDF2 scheme of :mod:`pneugym.fluid.scheme`.
+Each channel may have its own geometry, gas, boundary conditions and tolerance; all
+channels of one stepper share the cell count and the time. The compiled kernel
+(``backend="numba"``) and the numpy reference (``backend="reference"``) run the same
+scheme.
+
+Boundary conditions, per channel, switchable between any two calls to :meth:`advance`:
+
+* inlet ``"pressure"``: the inlet face is held at a gauge pressure (it may ramp linearly
+  within one call: ``advance(dt, inlet_pressure_end=...)``);
+* inlet ``"valve"``: the inlet connects through a lumped viscous conductance G (m^3;
+  flux = G ((p_r + p_atm)^2 - (p_0 + p_atm)^2) / (2 mu)) to a reservoir at gauge pressure
+  p_r -- a supply, or 0 for atmosphere;
+* inlet ``"sealed"``: no flux (a closed valve);
+* far end ``"sealed"`` (default) or ``"pressure"``.
+
+Every boundary pressure must be above -p_atm (absolute pressure positive) and above the
+thin-shell collapse pressure -E w / r of every tube (ERRATA item 9); the scheme's
+discrete maximum principle then keeps every cell above both.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Sequence
+
+import numpy as np
+
+from pneugym.errors import ParameterError, SolverError, check_choice, check_positive, check_range
+from pneugym.fluid import scheme as sc
+from pneugym.fluid.geometry import Grid
+from pneugym.fluid.laws import CellLaws
+
+INLET_KINDS = {"pressure": sc.BC_PRESSURE, "valve": sc.BC_VALVE, "sealed": sc.BC_SEALED}
+OUTLET_KINDS = {"pressure": sc.BC_PRESSURE, "sealed": sc.BC_SEALED}
+BACKENDS = ("auto", "numba", "reference")
+
+#: Default valve conductance, m^3: a short, wide restriction (about the conductance of a
+#: 1 mm long tube of 0.3 mm radius), so the valve is fast next to the actuator channels.
+DEFAULT_VALVE_CONDUCTANCE = float(np.pi / 8 * (0.3e-3) ** 4 / 1e-3)
+
+
+@dataclass(frozen=True)
+class Gas:
+    """Gas and ambient properties (SI). ``specific_gas_constant * temperature`` converts
+    pneugym's mass unit, (p + p_atm) * volume in Pa m^3, to kg."""
+
+    viscosity: float = 18.5e-6
+    p_atm: float = 1e5
+    specific_gas_constant: float = 287.05
+    temperature: float = 293.15
+
+    def __post_init__(self):
+        check_positive("viscosity", self.viscosity, "Pa s")
+        check_positive("p_atm", self.p_atm, "Pa (absolute)")
+        check_positive("specific_gas_constant", self.specific_gas_constant, "J/(kg K)")
+        check_positive("temperature", self.temperature, "K")
+
+    @property
+    def rt(self) -> float:
+        """R * T, J/kg: mass in kg = (p + p_atm) * volume / (R T)."""
+        return self.specific_gas_constant * self.temperature
+
+
+def _per_channel(name, value, batch, dtype=float):
+    arr = np.asarray(value, dtype=dtype)
+    if arr.ndim == 0:
+        arr = np.full(batch, arr, dtype=dtype)
+    if arr.shape != (batch,):
+        raise ParameterError(f"{name} must be a scalar or have shape ({batch},), got shape {arr.shape}")
+    return arr
+
+
+class FluidStepper:
+    """Advance B channels of the lubrication model (Eq. 11/17 or long-wave Eq. 20).
+
+    Parameters
+    ----------
+    grids : Grid or sequence of B Grids (same cell count)
+    gas : Gas or sequence of B Gas
+    rtol : relative tolerance of the local error per step (default 1e-4)
+    atol : absolute tolerance, Pa; default ``rtol`` times the pressure scale of each
+        interval (largest |p| in the channel and at its boundaries, at least 1 Pa)
+    backend : "auto" (numba when the laws allow), "numba" or "reference"
+    fixed_step : if given (s), take steps of this size with no error control (for
+        convergence studies); the last step of each interval is shortened to land on it
+    initial_pressure : gauge pressure at rest, Pa (scalar, (B,) or (B, cells))
+    """
+
+    def __init__(self, grids: Grid | Sequence[Grid], gas: Gas | Sequence[Gas] = Gas(), *,
+                 rtol: float = 1e-4, atol: float | None = None, backend: str = "auto",
+                 fixed_step: float | None = None, initial_pressure=0.0,
+                 max_principle_slack: float = 1.0, rest_tolerance: float = 1e-3):
+        grids = [grids] if isinstance(grids, Grid) else list(grids)
+        if not grids:
+            raise ParameterError("grids must hold at least one Grid")
+        m = {g.n_cells for g in grids}
+        if len(m) != 1:
+            raise ParameterError(f"all channels of a batch need one cell count, got {sorted(m)}")
+        self.grids = grids
+        self.batch_size = b = len(grids)
+        self.n_cells = grids[0].n_cells
+        gases = [gas] * b if isinstance(gas, Gas) else list(gas)
+        if len(gases) != b:
+            raise ParameterError(f"gas must be one Gas or {b} of them, got {len(gases)}")
+        self.gases = gases
+        self.rtol = _per_channel("rtol", check_range("rtol", rtol, 1e-12, 1.0, low_open=False), b)
+        self.atol = None if atol is None else _per_channel("atol", check_positive("atol", atol, "Pa"), b)
+        self.fixed_step = 0.0 if fixed_step is None else check_positive("fixed_step", fixed_step, "s")
+        self.max_principle_slack = check_positive("max_principle_slack", max_principle_slack)
+        self.rest_tolerance = check_range("rest_tolerance", rest_tolerance, 0.0, 1.0)
+        check_choice("backend", backend, BACKENDS)
+        all_cell = all(isinstance(g.laws, CellLaws) for g in grids)
+        if backend == "auto":
+            backend = "numba" if all_cell else "reference"
+        if backend == "numba" and not all_cell:
+            raise ParameterError("backend 'numba' needs thin-shell CellLaws; use backend='reference' for user laws")
+        self.backend = backend
+
+        self.p_atm = np.array([g.p_atm for g in gases])
+        self.mu = np.array([g.viscosity for g in gases])
+        self.collapse = np.array([g.laws.collapse_limit() for g in grids])
+        self.p_floor = np.maximum(-self.p_atm, self.collapse)  # boundary pressures must exceed this
+        if backend == "numba":
+            J = max(g.laws.area_coef.shape[1] for g in grids)
+            pad = lambda a: np.pad(a, ((0, 0), (0, J - a.shape[1])))  # noqa: E731
+            self._A = np.stack([pad(g.laws.area_coef) for g in grids])
+            self._S = np.stack([pad(g.laws.area_comp) for g in grids])
+            self._R = np.stack([pad(g.laws.res_coef) for g in grids])
+            self._T = np.stack([pad(g.laws.res_comp) for g in grids])
+            self._h = np.stack([g.widths for g in grids]).astype(float)
+            self._same = np.stack([g.same_law if g.n_cells > 1 else np.ones(1, bool) for g in grids])
+
+        p0 = np.asarray(initial_pressure, float)
+        if p0.ndim == 1 and p0.size == b:
+            p0 = p0[:, None]                      # one uniform pressure per channel
+        elif p0.ndim == 1 and b == 1 and p0.size == self.n_cells:
+            p0 = p0[None, :]                      # one channel's cell pressures
+        if p0.ndim > 2 or not all(s in (1, t) for s, t in zip(p0.shape[::-1], (self.n_cells, b))):
+            raise ParameterError(f"initial_pressure must be a scalar, shape ({b},) or ({b}, {self.n_cells}), got {p0.shape}")
+        p0 = np.broadcast_to(p0, (b, self.n_cells))
+        self._check_pressure("initial_pressure", p0)
+        self.p = np.array(p0, dtype=float)
+        self.t = 0.0
+        self.inflow = np.zeros(b)
+        self._state = np.zeros((b, 3))  # h_last, inflow (integrated inside the kernel), worst max-principle overshoot
+        self.counters = np.zeros((b, len(sc.COUNTER_NAMES)), dtype=np.int64)
+        self.in_kind = np.full(b, sc.BC_PRESSURE, dtype=np.int64)
+        self.in_p = np.zeros(b)
+        self.in_g = np.full(b, np.inf)
+        self.out_kind = np.full(b, sc.BC_SEALED, dtype=np.int64)
+        self.out_p = np.zeros(b)
+        self._mass0 = self.mass()
+
+    # --- boundary conditions ---------------------------------------------------------
+    def _check_pressure(self, name, p):
+        p = np.asarray(p, float)
+        if not np.all(np.isfinite(p)):
+            raise ParameterError(f"{name} must be finite, got {p}")
+        floor = self.p_floor.reshape((-1,) + (1,) * (p.ndim - 1)) if p.ndim else self.p_floor
+        bad = ~(p > floor)
+        if np.any(bad):
+            lim = float(np.max(np.broadcast_to(floor, p.shape)[bad]))
+            raise ParameterError(
+                f"{name} must be > {lim:g} Pa gauge (absolute pressure positive and above the "
+                f"thin-shell collapse pressure -E w / r, ERRATA item 9), got {np.min(p[bad]):g}")
+
+    def _channels(self, channels):
+        idx = np.arange(self.batch_size) if channels is None else np.atleast_1d(channels)
+        if idx.dtype == bool:
+            idx = np.flatnonzero(idx)
+        return idx
+
+    def set_inlet(self, kind: str | Sequence[str] = "pressure", pressure=None, conductance=None,
+                  channels=None) -> None:
+        """Set the inlet of some or all channels: "pressure", "valve" or "sealed".
+
+        ``pressure`` (Pa gauge) is the held pressure or the valve's reservoir pressure;
+        ``conductance`` (m^3) the valve's (default :data:`DEFAULT_VALVE_CONDUCTANCE`).
+        """
+        idx = self._channels(channels)
+        kinds = [kind] * idx.size if isinstance(kind, str) else list(kind)
+        if len(kinds) != idx.size:
+            raise ParameterError(f"kind must be one name or {idx.size} of them")
+        codes = np.array([INLET_KINDS[check_choice("inlet kind", k, tuple(INLET_KINDS))] for k in kinds])
+        if pressure is not None:
+            pr = _per_channel("inlet pressure", pressure, idx.size)
+            self._check_inlet_pressure(pr, idx, codes)
+            self.in_p[idx] = np.where(codes == sc.BC_SEALED, self.in_p[idx], pr)
+        if conductance is not None or np.any(codes == sc.BC_VALVE):
+            g = DEFAULT_VALVE_CONDUCTANCE if conductance is None else conductance
+            g = _per_channel("valve conductance", g, idx.size)
+            if np.any(~(g >= 0)) or np.any(~np.isfinite(g)):
+                raise ParameterError(f"valve conductance must be finite and >= 0 m^3, got {g}")
+            self.in_g[idx] = np.where(codes == sc.BC_VALVE, g, np.inf)
+        self.in_kind[idx] = codes
+
+    def _check_inlet_pressure(self, pr, idx, codes):
+        if not np.all(np.isfinite(pr)):
+            raise ParameterError(f"inlet pressure must be finite, got {pr}")
+        live = codes != sc.BC_SEALED
+        bad = live & ~(pr > self.p_floor[idx])
+        if np.any(bad):
+            k = np.flatnonzero(bad)[0]
+            raise ParameterError(
+                f"inlet pressure must be > {self.p_floor[idx][k]:g} Pa gauge (absolute pressure "
+                f"positive and above the thin-shell collapse pressure, ERRATA item 9), got {pr[k]:g}")
+
+    def set_outlet(self, kind: str = "sealed", pressure=None, channels=None) -> None:
+        """Set the far end: "sealed" or "pressure" (held at ``pressure`` Pa gauge)."""
+        idx = self._channels(channels)
+        code = OUTLET_KINDS[check_choice("outlet kind", kind, tuple(OUTLET_KINDS))]
+        if code == sc.BC_PRESSURE:
+            if pressure is None:
+                raise ParameterError("outlet 'pressure' needs a pressure (Pa gauge)")
+            pr = _per_channel("outlet pressure", pressure, idx.size)
+            self._check_inlet_pressure(pr, idx, np.zeros(idx.size))
+            self.out_p[idx] = pr
+        self.out_kind[idx] = code
+
+    # --- stepping ----------------------------------------------------------------------
+    def advance(self, dt: float, *, inlet_pressure_end=None) -> "FluidStepper":
+        """Advance all channels by ``dt`` seconds.
+
+        With ``inlet_pressure_end`` (Pa gauge; scalar or (B,)), the inlet or reservoir
+        pressure ramps linearly from its current value to this one over the interval and
+        keeps it afterwards.
+        """
+        dt = check_positive("dt", dt, "s")
+        b = self.batch_size
+        p_start = self.in_p.copy()
+        p_end = p_start if inlet_pressure_end is None else _per_channel("inlet_pressure_end", inlet_pressure_end, b)
+        if inlet_pressure_end is not None:
+            self._check_inlet_pressure(p_end, np.arange(b), self.in_kind)
+        live_in = self.in_kind != sc.BC_SEALED
+        scale = np.max(np.abs(self.p), axis=1)
+        scale = np.maximum(scale, np.where(live_in, np.maximum(np.abs(p_start), np.abs(p_end)), 0.0))
+        scale = np.maximum(scale, np.where(self.out_kind == sc.BC_PRESSURE, np.abs(self.out_p), 0.0))
+        atol = self.rtol * np.maximum(scale, 1.0) if self.atol is None else self.atol
+        g_in = np.where(np.isfinite(self.in_g), self.in_g, 0.0)
+        status = np.zeros(b, dtype=np.int64)
+        self._state[:, 1] = self.inflow
+        t0, t1 = self.t, self.t + dt
+        if self.backend == "numba":
+            from pneugym.fluid._kernel import advance_batch
+
+            advance_batch(self.p, self._h, self._A, self._S, self._R, self._T, self._same,
+                          self.p_atm, self.mu, self.in_kind, p_start, p_end, g_in,
+                          self.out_kind, self.out_p, t0, t1, self.rtol, atol,
+                          self.fixed_step, self.max_principle_slack, self.rest_tolerance,
+                          self._state, self.counters, status)
+        else:
+            from pneugym.fluid._reference import advance_one
+
+            for k, g in enumerate(self.grids):
+                status[k] = advance_one(
+                    self.p[k], g.widths, g.laws, g.same_law, self.p_atm[k], self.mu[k],
+                    self.in_kind[k], p_start[k], p_end[k], g_in[k], self.out_kind[k],
+                    self.out_p[k], t0, t1, self.rtol[k], atol[k], self.fixed_step,
+                    self.max_principle_slack, self.rest_tolerance * atol[k], self._state[k],
+                    self.counters[k])
+        if np.any(status != sc.OK):
+            k = int(np.flatnonzero(status != sc.OK)[0])
+            raise SolverError(
+                f"channel {k}: the step size fell below 1e-13 of the interval between t={t0:g} s "
+                f"and t={t1:g} s (Newton did not converge or the error test kept failing); "
+                f"the state is left at its last accepted step. Loosen rtol or check the inputs.")
+        self.inflow = self._state[:, 1].copy()
+        self.in_p = p_end.copy()
+        self.t = t1
+        return self
+
+    # --- read-outs ---------------------------------------------------------------------
+    def mass(self) -> np.ndarray:
+        """Gas in each channel, (p + p_atm) * volume summed over cells, Pa m^3 (shape (B,))."""
+        out = np.empty(self.batch_size)
+        for k, g in enumerate(self.grids):
+            a, _ = g.laws.area(self.p[k])
+            out[k] = np.sum((self.p[k] + self.p_atm[k]) * a * g.widths)
+        return out
+
+    def mass_kg(self) -> np.ndarray:
+        """Gas in each channel, kg (ideal gas at the Gas temperature)."""
+        return self.mass() / np.array([g.rt for g in self.gases])
+
+    def mass_balance_error(self) -> np.ndarray:
+        """(mass - initial mass - cumulative inflow) / initial mass: zero up to round-off."""
+        return (self.mass() - self._mass0 - self.inflow) / self._mass0
+
+    def probe_pressure(self) -> np.ndarray:
+        """Gauge pressure at each grid's probe points (bladder centres), Pa, shape (B, N)."""
+        return np.stack([g.probe(self.p[k]) for k, g in enumerate(self.grids)])
+
+    def end_pressure(self) -> np.ndarray:
+        """Gauge pressure at the far end x = L, Pa, shape (B,)."""
+        return np.where(self.out_kind == sc.BC_PRESSURE, self.out_p, self.p[:, -1])
+
+    def inlet_pressure(self) -> np.ndarray:
+        """The current inlet (or valve reservoir) pressure setting, Pa gauge, shape (B,)."""
+        return self.in_p.copy()
+
+    def work(self) -> dict:
+        """Work counters summed over the batch (steps, rejected steps, Newton iterations, ...)."""
+        return {name: int(self.counters[:, k].sum()) for k, name in enumerate(sc.COUNTER_NAMES)}
+
+    @property
+    def max_principle_overshoot(self) -> np.ndarray:
+        """Largest accepted excursion (Pa) beyond the range of the initial and boundary values."""
+        return self._state[:, 2].copy()
