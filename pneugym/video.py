@@ -1,0 +1,173 @@
+"""Write frames to MP4 or GIF, and draw a bladder-pressure panel beside each frame.
+
+The container follows the file suffix: ``.mp4`` (H.264 through the ffmpeg that ships with
+imageio-ffmpeg; frames are streamed, never all held) or ``.gif`` (Pillow).  The panel is
+plain numpy (a few tens of microseconds per frame), no matplotlib.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+import numpy as np
+
+from pneugym.chain.colormap import pressure_rgb
+from pneugym.errors import ParameterError, check_finite, check_int, check_positive
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
+
+_BACKGROUND = 246
+_AXIS = 90
+_GRID = 215
+
+
+def _check_frame(frame, shape=None) -> np.ndarray:
+    arr = np.asarray(frame)
+    if arr.dtype != np.uint8 or arr.ndim != 3 or arr.shape[2] != 3:
+        raise ParameterError(f"frames must be uint8 arrays of shape (height, width, 3), got "
+                             f"dtype {arr.dtype} and shape {arr.shape}")
+    if shape is not None and arr.shape != shape:
+        raise ParameterError(f"all frames must have the same shape {shape}, got {arr.shape}")
+    return arr
+
+
+def _pad_even(frame: np.ndarray) -> np.ndarray:
+    """H.264 in yuv420p needs even sizes: repeat the last row/column when odd."""
+    h, w = frame.shape[:2]
+    if h % 2 == 0 and w % 2 == 0:
+        return frame
+    return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+
+
+def write_video(path, frames: Iterable, fps: float = 30.0) -> Path:
+    """Write uint8 (H, W, 3) ``frames`` (list or iterator) to ``path``; returns the path.
+
+    ``.mp4``: H.264/yuv420p, odd sizes padded by one edge row/column.  ``.gif``: looping,
+    frame duration round(1000 / fps) ms (GIF counts in 10 ms, so players may round it).
+    At least one frame is required.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in VIDEO_SUFFIXES:
+        raise ParameterError(f"path must end in one of {', '.join(VIDEO_SUFFIXES)}, got "
+                             f"{str(path)!r}")
+    fps = check_positive("fps", fps, "frames/s")
+    iterator = iter(frames)
+    try:
+        first = _check_frame(next(iterator))
+    except StopIteration:
+        raise ParameterError("frames must contain at least one frame") from None
+    path.parent.mkdir(parents=True, exist_ok=True)
+    if suffix == ".mp4":
+        _write_mp4(path, first, iterator, fps)
+    else:
+        _write_gif(path, first, iterator, fps)
+    return path
+
+
+def _write_mp4(path: Path, first: np.ndarray, rest: Iterator, fps: float) -> None:
+    import imageio.v2 as imageio
+
+    writer = imageio.get_writer(str(path), format="FFMPEG", fps=fps, codec="libx264",
+                                pixelformat="yuv420p", macro_block_size=1,
+                                ffmpeg_log_level="error")
+    try:
+        writer.append_data(_pad_even(first))
+        for frame in rest:
+            writer.append_data(_pad_even(_check_frame(frame, first.shape)))
+    finally:
+        writer.close()
+
+
+def _write_gif(path: Path, first: np.ndarray, rest: Iterator, fps: float) -> None:
+    import imageio.v3 as iio
+
+    duration_ms = max(1, round(1000.0 / fps))
+    with iio.imopen(str(path), "w", plugin="pillow") as file:
+        file.write(first, is_batch=False, duration=duration_ms, loop=0)
+        for frame in rest:
+            file.write(_check_frame(frame, first.shape), is_batch=False,
+                       duration=duration_ms, loop=0)
+
+
+def pressure_panel(p, p_max: float, height: int, width: int, *, p_min: float = 0.0) -> np.ndarray:
+    """uint8 (height, width, 3) bar chart of bladder pressures along the actuator.
+
+    Bladder 1 (inlet side) is on the left.  The vertical axis runs from ``p_min`` (bottom)
+    to ``p_max`` (top), in Pa gauge; bars start at 0 Pa (or ``p_min`` if that is above 0),
+    are clipped to the axis, and have the links' colours (viridis, 0 -> p_max).  Light grid
+    lines mark quarters of the axis; the dark horizontal line is 0 Pa.
+    """
+    p = np.asarray(check_finite("p", p), dtype=float)
+    if p.ndim != 1 or p.size == 0:
+        raise ParameterError(f"p must be a 1-D array of bladder pressures (Pa), got shape "
+                             f"{p.shape}")
+    p_max = check_finite("p_max", p_max)
+    p_min = check_finite("p_min", p_min)
+    if not p_max > p_min:
+        raise ParameterError(f"p_max must be > p_min, got p_max={p_max:g}, p_min={p_min:g}")
+    height = check_int("height", height, low=8)
+    width = check_int("width", width, low=8)
+
+    panel = np.full((height, width, 3), _BACKGROUND, dtype=np.uint8)
+    margin = max(2, min(height, width) // 20)
+    top, bottom = margin, height - margin           # rows [top, bottom) are the plot
+    left, right = margin, width - margin
+    plot_h, plot_w = bottom - top, right - left
+
+    def row_of(value):  # pressure -> row (float), p_max at `top`, p_min at `bottom`
+        u = (np.clip(value, p_min, p_max) - p_min) / (p_max - p_min)
+        return bottom - u * plot_h
+
+    for q in (0.25, 0.5, 0.75, 1.0):
+        r = int(round(bottom - q * plot_h))
+        panel[min(r, bottom - 1), left:right] = _GRID
+
+    # Column -> bladder, with a one-pixel gap between bars when they are wide enough.
+    cols = np.arange(plot_w)
+    bladder = np.minimum(cols * p.size // plot_w, p.size - 1)
+    edges = np.arange(p.size + 1) * plot_w // p.size
+    gap = (plot_w // p.size) >= 4
+    is_gap = gap & np.isin(cols, edges[1:] - 1)
+    base_row = row_of(max(0.0, p_min))
+    bar_row = row_of(p)[bladder]
+    rows = np.arange(plot_h)[:, None] + top + 0.5
+    lo, hi = np.minimum(bar_row, base_row), np.maximum(bar_row, base_row)
+    mask = (rows >= lo) & (rows < hi) & ~is_gap
+    rgb = (pressure_rgb(p, p_max if p_max > 0 else 1.0) * 255).astype(np.uint8)[bladder]
+    plot = panel[top:bottom, left:right]
+    plot[mask] = np.broadcast_to(rgb, (plot_h, plot_w, 3))[mask]
+
+    zero = int(min(bottom - 1, row_of(max(0.0, p_min))))
+    panel[zero, left:right] = _AXIS
+    panel[top:bottom, left] = _AXIS
+    return panel
+
+
+def compose_with_panel(frame, p, p_max: float, *, panel_width: int | None = None,
+                       p_min: float = 0.0) -> np.ndarray:
+    """``frame`` with :func:`pressure_panel` of ``p`` on its right (same height).
+
+    ``panel_width`` defaults to half the frame height.
+    """
+    frame = _check_frame(frame)
+    h = frame.shape[0]
+    panel_width = max(8, h // 2) if panel_width is None else panel_width
+    panel = pressure_panel(p, p_max, h, panel_width, p_min=p_min)
+    return np.concatenate([frame, panel], axis=1)
+
+
+def frames_with_panel(frames: Iterable, pressures: Iterable, p_max: float, **kwargs) -> Iterator:
+    """Lazily apply :func:`compose_with_panel` to matching frames and pressure vectors.
+
+    ParameterError if one runs out before the other."""
+    sentinel = object()
+    frames, pressures = iter(frames), iter(pressures)
+    while True:
+        frame, p = next(frames, sentinel), next(pressures, sentinel)
+        if frame is sentinel and p is sentinel:
+            return
+        if frame is sentinel or p is sentinel:
+            raise ParameterError("frames and pressures must have the same length")
+        yield compose_with_panel(frame, p, p_max, **kwargs)
