@@ -19,8 +19,7 @@ import numpy as np
 from numba import njit
 
 from pneugym.fluid.scheme import (
-    BC_PRESSURE, BC_SEALED, BC_VALVE, C0, C1, D, ERR_CONST, ERR_W0, ERR_W1, ERR_W2,
-    FAC_MAX, FAC_MIN, FAILED_STEP_TOO_SMALL, GAMMA, GL_W, GL_X, N_FLUXES, N_JACOBIANS,
+    B1, B2, BC_PRESSURE, BC_SEALED, BC_VALVE, ERR_CONST, FAC_MAX, FAC_MIN, FAILED_STEP_TOO_SMALL, GAMMA, GL_W, GL_X, N_FLUXES, N_JACOBIANS,
     N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_MAX_ITER, NEWTON_TOL, OK,
     ORDER_EXP, SAFETY,
 )
@@ -30,46 +29,46 @@ _W0, _W1, _W2 = GL_W
 
 
 @njit(cache=True, inline="always")
-def _area(A, S, p):
+def _area(A, S, i, p):
     a = 0.0
     da = 0.0
-    for j in range(A.shape[0]):
-        u = 1.0 + S[j] * p
-        a += A[j] * u * u
-        da += 2.0 * A[j] * S[j] * u
+    for j in range(A.shape[1]):
+        u = 1.0 + S[i, j] * p
+        a += A[i, j] * u * u
+        da += 2.0 * A[i, j] * S[i, j] * u
     return a, da
 
 
 @njit(cache=True, inline="always")
-def _perm(R, T, p):
+def _perm(R, T, i, p):
     res = 0.0
     dsum = 0.0
-    for j in range(R.shape[0]):
-        v = 1.0 / (1.0 + T[j] * p)
+    for j in range(R.shape[1]):
+        v = 1.0 / (1.0 + T[i, j] * p)
         v4 = v * v * v * v
-        res += R[j] * v4
-        dsum += 4.0 * R[j] * T[j] * v4 * v
+        res += R[i, j] * v4
+        dsum += 4.0 * R[i, j] * T[i, j] * v4 * v
     k = 1.0 / res
     return k, k * k * dsum
 
 
 @njit(cache=True, inline="always")
-def _g(R, T, q, pa):
-    """Kirchhoff integrand g(q) = K(q)(q + p_atm) and its derivative."""
-    k, dk = _perm(R, T, q)
+def _g(R, T, i, q, pa):
+    """Kirchhoff integrand g(q) = K(q)(q + p_atm) and its derivative (law of cell i)."""
+    k, dk = _perm(R, T, i, q)
     return k * (q + pa), dk * (q + pa) + k
 
 
 @njit(cache=True)
-def _kirchhoff(R, T, pl, pr, pa, mu, dist):
+def _kirchhoff(R, T, i, pl, pr, pa, mu, dist):
     """Flux left -> right over ``dist`` in one law: int_pr^pl K(q)(q+pa) dq / (mu dist)."""
     dp = pl - pr
     q0 = pr + _X0 * dp
     q1 = pr + _X1 * dp
     q2 = pr + _X2 * dp
-    g0, dg0 = _g(R, T, q0, pa)
-    g1, dg1 = _g(R, T, q1, pa)
-    g2, dg2 = _g(R, T, q2, pa)
+    g0, dg0 = _g(R, T, i, q0, pa)
+    g1, dg1 = _g(R, T, i, q1, pa)
+    g2, dg2 = _g(R, T, i, q2, pa)
     s = _W0 * g0 + _W1 * g1 + _W2 * g2
     sx = _W0 * dg0 * _X0 + _W1 * dg1 * _X1 + _W2 * dg2 * _X2
     s1x = _W0 * dg0 * (1.0 - _X0) + _W1 * dg1 * (1.0 - _X1) + _W2 * dg2 * (1.0 - _X2)
@@ -78,11 +77,12 @@ def _kirchhoff(R, T, pl, pr, pa, mu, dist):
 
 
 @njit(cache=True)
-def _interface(Rl, Tl, hl, Rr, Tr, hr, pl, pr, pa, mu):
-    """Flux across a law jump: harmonic half-cell conductances at the mean pressure."""
+def _interface(R, T, k, hl, hr, pl, pr, pa, mu):
+    """Flux across the law jump between cells k, k+1: harmonic half-cell conductances
+    evaluated at the mean pressure."""
     pm = 0.5 * (pl + pr)
-    kl, dkl = _perm(Rl, Tl, pm)
-    kr, dkr = _perm(Rr, Tr, pm)
+    kl, dkl = _perm(R, T, k, pm)
+    kr, dkr = _perm(R, T, k + 1, pm)
     res = 0.5 * hl / kl + 0.5 * hr / kr
     g = 1.0 / res
     dg = g * g * (0.5 * hl * dkl / (kl * kl) + 0.5 * hr * dkr / (kr * kr))
@@ -103,10 +103,9 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
         f[i] = 0.0
     for k in range(m - 1):
         if same[k]:
-            fl, da, db = _kirchhoff(R[k], T[k], p[k], p[k + 1], pa, mu, 0.5 * (h[k] + h[k + 1]))
+            fl, da, db = _kirchhoff(R, T, k, p[k], p[k + 1], pa, mu, 0.5 * (h[k] + h[k + 1]))
         else:
-            fl, da, db = _interface(R[k], T[k], h[k], R[k + 1], T[k + 1], h[k + 1],
-                                    p[k], p[k + 1], pa, mu)
+            fl, da, db = _interface(R, T, k, h[k], h[k + 1], p[k], p[k + 1], pa, mu)
         f[k] -= fl
         f[k + 1] += fl
         if want_jac:
@@ -116,10 +115,10 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     f_in = 0.0
     df_in = 0.0
     if in_kind == BC_PRESSURE:
-        f_in, da, db = _kirchhoff(R[0], T[0], p_in, p[0], pa, mu, 0.5 * h[0])
+        f_in, da, db = _kirchhoff(R, T, 0, p_in, p[0], pa, mu, 0.5 * h[0])
         df_in = db
     elif in_kind == BC_VALVE and g_in > 0.0:
-        k0, dk0 = _perm(R[0], T[0], p[0])
+        k0, dk0 = _perm(R, T, 0, p[0])
         rt = 1.0 / g_in + 0.5 * h[0] / k0
         dphi = 0.5 * ((p_in + pa) ** 2 - (p[0] + pa) ** 2)
         f_in = dphi / (rt * mu)
@@ -128,7 +127,7 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     f_out = 0.0
     df_out = 0.0
     if out_kind == BC_PRESSURE:
-        f_out, da, db = _kirchhoff(R[m - 1], T[m - 1], p[m - 1], p_out, pa, mu, 0.5 * h[m - 1])
+        f_out, da, db = _kirchhoff(R, T, m - 1, p[m - 1], p_out, pa, mu, 0.5 * h[m - 1])
         df_out = da
     f[0] += f_in
     f[m - 1] -= f_out
@@ -139,7 +138,7 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
 def _mass(p, h, A, S, pa, out, dout):
     total = 0.0
     for i in range(p.shape[0]):
-        a, da = _area(A[i], S[i], p[i])
+        a, da = _area(A, S, i, p[i])
         out[i] = (p[i] + pa) * a * h[i]
         dout[i] = (a + (p[i] + pa) * da) * h[i]
         total += out[i]
@@ -254,17 +253,16 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
                  p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters):
     """Advance one channel from t0 to t1 in place. state = [h_last, inflow, mp_worst]."""
     m = p.shape[0]
-    f_n = np.empty(m)
-    f_g = np.empty(m)
     f_1 = np.empty(m)
+    f_2 = np.empty(m)
     dfa = np.empty(max(m - 1, 1))
     dfb = np.empty(max(m - 1, 1))
     m_n = np.empty(m)
-    m_g = np.empty(m)
+    mval = np.empty(m)
     dm = np.empty(m)
     psi = np.empty(m)
-    p_g = np.empty(m)
     p_1 = np.empty(m)
+    p_2 = np.empty(m)
     lo = np.empty(m)
     di = np.empty(m)
     up = np.empty(m)
@@ -273,10 +271,20 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
     cp = np.empty(m)
     dq = np.empty(m)
     est = np.empty(m)
+    slope = np.zeros(m)  # dp/dt of the last accepted step, for the stage-1 predictor
 
     span = t1 - t0
     if span <= 0.0:
         return OK
+    if atol <= 0.0:  # automatic: rtol times the pressure scale of this interval
+        scale = max(abs(in_p0), abs(in_p1)) if (in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0)) else 0.0
+        if out_kind == BC_PRESSURE:
+            scale = max(scale, abs(p_out))
+        for i in range(m):
+            scale = max(scale, abs(p[i]))
+        atol = rtol * max(scale, 1.0)
+    if rest_tol > 0.0 and _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rest_tol * atol):
+        return OK  # gas at rest and boundaries agree: nothing moves, skip the solve
     t = t0
     hstep = h_fixed if h_fixed > 0.0 else state[0]
     if not hstep > 0.0:
@@ -284,13 +292,6 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
     h_min = 1e-13 * max(span, abs(t1))
     inflow = state[1]
     slope_in = (in_p1 - in_p0) / span
-
-    if rest_tol > 0.0 and _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rest_tol):
-        return OK  # gas at rest and boundaries agree: nothing moves, skip the solve
-
-    f_in_n, _a, f_out_n, _b = _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind,
-                                      in_p0, g_in, out_kind, p_out, f_n, dfa, dfb, False)
-    counters[N_FLUXES] += 1
     _mass(p, h, A, S, pa, m_n, dm)
     while t < t1:
         last = False
@@ -298,64 +299,71 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
         if t + hstep >= t1 - 1e-12 * span:
             hstep = t1 - t
             last = True
-        # stage 1: trapezoidal rule to t + GAMMA h
-        pin_g = in_p0 + slope_in * (t + GAMMA * hstep - t0)
-        pin_1 = in_p0 + slope_in * (t + hstep - t0)
-        c = D * hstep
+        c = GAMMA * hstep
+        # stage 1 (backward-Euler-like, to t + GAMMA h)
         for i in range(m):
-            psi[i] = m_n[i] + c * f_n[i]
-            p_g[i] = p[i]
-        ok, f_in_g, f_out_g = _newton(p_g, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
-                                      pin_g, g_in, out_kind, p_out, f_g, dfa, dfb, m_g, dm,
-                                      lo, di, up, rhs, dx, cp, dq, counters)
-        if ok:
-            _mass(p_g, h, A, S, pa, m_g, dm)
-            # stage 2: BDF2 to t + h, predictor extrapolated from p and p_g
+            psi[i] = m_n[i]
+            p_1[i] = p[i] + c * slope[i]
+        if not _valid(p_1, S, T, pa):
             for i in range(m):
-                psi[i] = C1 * m_g[i] - C0 * m_n[i]
-                p_1[i] = p[i] + (p_g[i] - p[i]) / GAMMA
-            if not _valid(p_1, S, T, pa):
+                p_1[i] = p[i]
+        ok, fin_1, fout_1 = _newton(p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
+                                    in_p0 + slope_in * (t + c - t0), g_in, out_kind, p_out,
+                                    f_1, dfa, dfb, mval, dm, lo, di, up, rhs, dx, cp, dq,
+                                    counters)
+        if ok:
+            # stage 2 (to t + h), predictor extrapolated from p and p_1
+            for i in range(m):
+                psi[i] = m_n[i] + B1 * hstep * f_1[i]
+                p_2[i] = p[i] + (p_1[i] - p[i]) / GAMMA
+            if not _valid(p_2, S, T, pa):
                 for i in range(m):
-                    p_1[i] = p_g[i]
-            ok, f_in_1, f_out_1 = _newton(p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
-                                          pin_1, g_in, out_kind, p_out, f_1, dfa, dfb, m_g,
-                                          dm, lo, di, up, rhs, dx, cp, dq, counters)
-            # m_g was used as scratch for the stage-2 masses; rebuild below if accepted
+                    p_2[i] = p_1[i]
+            ok, fin_2, fout_2 = _newton(p_2, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
+                                        in_p0 + slope_in * (t + hstep - t0), g_in, out_kind,
+                                        p_out, f_2, dfa, dfb, mval, dm, lo, di, up, rhs, dx,
+                                        cp, dq, counters)
         if not ok:
             counters[N_REJECTED] += 1
-            if h_fixed > 0.0 and hstep <= h_min:
-                return FAILED_STEP_TOO_SMALL
             hstep *= NEWTON_FAIL_SHRINK
             if hstep < h_min:
                 return FAILED_STEP_TOO_SMALL
             continue
 
-        # error estimate, filtered through the stage-2 Newton matrix (lo, di, up)
         err = 0.0
+        over = 0.0
         if h_fixed <= 0.0:
+            # error estimate, filtered through the stage-2 Newton matrix (lo, di, up)
             for i in range(m):
-                rhs[i] = ERR_CONST * hstep * (ERR_W0 * f_n[i] + ERR_W1 * f_g[i] + ERR_W2 * f_1[i])
+                rhs[i] = ERR_CONST * hstep * (f_2[i] - f_1[i])
             _thomas(lo, di, up, rhs, est, cp, dq)
+            # weigh each cell by its share of gas capacity dm/dp: the tolerance is on the
+            # gas content, so the tiny channel cells (quasi-static, slaved to their
+            # neighbours) do not force steps down to their 1e-8 s relaxation time
+            cmax = 0.0
             for i in range(m):
-                e = abs(est[i]) / (atol + rtol * abs(p_1[i]))
+                cmax = max(cmax, dm[i])
+            for i in range(m):
+                e = abs(est[i]) * (dm[i] / cmax) / (atol + rtol * abs(p_2[i]))
                 if e > err:
                     err = e
-        # discrete maximum principle: the new state stays within the initial range and
-        # the boundary values of this step (beyond a slack tied to the tolerance)
+        # discrete maximum principle: the new state stays within the range of the old one
+        # and of this step's boundary values (beyond a slack tied to the tolerance)
         lo_b = p[0]
         hi_b = p[0]
         for i in range(m):
             lo_b = min(lo_b, p[i])
             hi_b = max(hi_b, p[i])
         if in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0):
-            lo_b = min(lo_b, min(in_p0 + slope_in * (t - t0), pin_1))
-            hi_b = max(hi_b, max(in_p0 + slope_in * (t - t0), pin_1))
+            pa_t = in_p0 + slope_in * (t - t0)
+            pb_t = in_p0 + slope_in * (t + hstep - t0)
+            lo_b = min(lo_b, min(pa_t, pb_t))
+            hi_b = max(hi_b, max(pa_t, pb_t))
         if out_kind == BC_PRESSURE:
             lo_b = min(lo_b, p_out)
             hi_b = max(hi_b, p_out)
-        over = 0.0
         for i in range(m):
-            over = max(over, lo_b - p_1[i], p_1[i] - hi_b)
+            over = max(over, lo_b - p_2[i], p_2[i] - hi_b)
         if h_fixed <= 0.0 and over > mp_slack * atol:
             err = max(err, 2.0)  # treat as an error-test failure
 
@@ -370,16 +378,10 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
         counters[N_STEPS] += 1
         if over > state[2]:
             state[2] = over
-        b_n = f_in_n - f_out_n
-        b_g = f_in_g - f_out_g
-        b_1 = f_in_1 - f_out_1
-        inflow_g = inflow + D * hstep * (b_n + b_g)
-        inflow = C1 * inflow_g - C0 * inflow + D * hstep * b_1
+        inflow += hstep * (B1 * (fin_1 - fout_1) + B2 * (fin_2 - fout_2))
         for i in range(m):
-            p[i] = p_1[i]
-            f_n[i] = f_1[i]
-        f_in_n = f_in_1
-        f_out_n = f_out_1
+            slope[i] = (p_2[i] - p[i]) / hstep
+            p[i] = p_2[i]
         _mass(p, h, A, S, pa, m_n, dm)
         t = t1 if last else t + hstep
         if h_fixed <= 0.0:
@@ -401,7 +403,7 @@ def advance_batch(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, o
         status[b] = _advance_one(p[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
                                  in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
                                  p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
-                                 rest_tol * atol[b], state[b], counters[b])
+                                 rest_tol, state[b], counters[b])
 
 
 @njit(cache=True)
@@ -413,3 +415,16 @@ def channel_mass(p, h, A, S, pa):
     for b in range(p.shape[0]):
         out[b] = _mass(p[b], h[b], A[b], S[b], pa[b], tmp, dtmp)
     return out
+
+
+def warm_up() -> None:
+    """Compile (or load from the cache) the kernel on a 2-cell channel, so that a timed run
+    measures the solver and not numba."""
+    b, m = 1, 2
+    one = np.ones((b, m, 1))
+    advance_batch(np.zeros((b, m)), np.ones((b, m)), one, one * 1e-7, one, one * 1e-7,
+                  np.ones((b, 1), dtype=np.bool_), np.ones(b) * 1e5, np.ones(b) * 1e-5,
+                  np.zeros(b, dtype=np.int64), np.ones(b), np.ones(b), np.zeros(b),
+                  np.full(b, 2, dtype=np.int64), np.zeros(b), 0.0, 1e-3, np.full(b, 1e-3),
+                  np.zeros(b), 0.0, 1.0, 1e-3, np.zeros((b, 3)), np.zeros((b, 5), dtype=np.int64),
+                  np.zeros(b, dtype=np.int64))

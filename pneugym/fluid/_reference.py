@@ -151,6 +151,12 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
     span = t1 - t0
     if span <= 0:
         return sc.OK
+    if atol <= 0:  # automatic: rtol times the pressure scale of this interval
+        live = in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0)
+        scale = max(np.abs(p).max(), max(abs(in_p0), abs(in_p1)) if live else 0.0,
+                    abs(p_out) if out_kind == sc.BC_PRESSURE else 0.0)
+        atol = rtol * max(scale, 1.0)
+    rest_tol = rest_tol * atol
     if rest_tol > 0:
         bvals = []
         if in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0):
@@ -166,42 +172,41 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
     h = h_fixed if h_fixed > 0 else (state[0] if state[0] > 0 else 1e-3 * span)
     h_min = 1e-13 * max(span, abs(t1))
     inflow = state[1]
-    f_n, fin_n, fout_n, _ = ch.fluxes(p, bc_at(t0))
-    counters[sc.N_FLUXES] += 1
     m_n, _ = ch.mass(p)
+    slope_p = np.zeros_like(p)  # dp/dt of the last accepted step, for the stage-1 predictor
     while t < t1:
         last = False
         h_unclipped = h
         if t + h >= t1 - 1e-12 * span:
             h, last = t1 - t, True
-        c = sc.D * h
-        r1 = _newton(ch, p.copy(), m_n + c * f_n, c, bc_at(t + sc.GAMMA * h), counters)
+        c = sc.GAMMA * h
+        guess = p + c * slope_p
+        r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters)
         r2 = None
         if r1 is not None:
-            p_g, f_g, fin_g, fout_g, _ = r1
-            m_g, _ = ch.mass(p_g)
-            guess = p + (p_g - p) / sc.GAMMA
+            p_1, f_1, fin_1, fout_1, _ = r1
+            guess = p + (p_1 - p) / sc.GAMMA
             if not ch.valid(guess):
-                guess = p_g.copy()
-            r2 = _newton(ch, guess, sc.C1 * m_g - sc.C0 * m_n, c, bc_at(t + h), counters)
+                guess = p_1.copy()
+            r2 = _newton(ch, guess, m_n + sc.B1 * h * f_1, c, bc_at(t + h), counters)
         if r2 is None:
             counters[sc.N_REJECTED] += 1
             h *= sc.NEWTON_FAIL_SHRINK
             if h < h_min:
                 return sc.FAILED_STEP_TOO_SMALL
             continue
-        p_1, f_1, fin_1, fout_1, ab = r2
+        p_2, f_2, fin_2, fout_2, ab = r2
         err = 0.0
         if h_fixed <= 0:
-            est_m = sc.ERR_CONST * h * (sc.ERR_W0 * f_n + sc.ERR_W1 * f_g + sc.ERR_W2 * f_1)
-            est = solve_banded((1, 1), ab, est_m)
-            err = float(np.max(np.abs(est) / (atol + rtol * np.abs(p_1))))
+            est = solve_banded((1, 1), ab, sc.ERR_CONST * h * (f_2 - f_1))
+            _, cap = ch.mass(p_2)  # weigh cells by gas capacity (see the kernel)
+            err = float(np.max(np.abs(est) * (cap / cap.max()) / (atol + rtol * np.abs(p_2))))
         bnd = [p.min(), p.max()]
         if in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0):
             bnd += [in_p0 + slope * (t - t0), in_p0 + slope * (t + h - t0)]
         if out_kind == sc.BC_PRESSURE:
             bnd += [p_out]
-        over = max(0.0, float(np.max(min(bnd) - p_1)), float(np.max(p_1 - max(bnd))))
+        over = max(0.0, float(np.max(min(bnd) - p_2)), float(np.max(p_2 - max(bnd))))
         if h_fixed <= 0 and over > mp_slack * atol:
             err = max(err, 2.0)
         if h_fixed <= 0 and not err <= 1.0:
@@ -212,11 +217,9 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
             continue
         counters[sc.N_STEPS] += 1
         state[2] = max(state[2], over)
-        b_n, b_g, b_1 = fin_n - fout_n, fin_g - fout_g, fin_1 - fout_1
-        inflow_g = inflow + sc.D * h * (b_n + b_g)
-        inflow = sc.C1 * inflow_g - sc.C0 * inflow + sc.D * h * b_1
-        p[:] = p_1
-        f_n, fin_n, fout_n = f_1, fin_1, fout_1
+        inflow += h * (sc.B1 * (fin_1 - fout_1) + sc.B2 * (fin_2 - fout_2))
+        slope_p = (p_2 - p) / h
+        p[:] = p_2
         m_n, _ = ch.mass(p)
         t = t1 if last else t + h
         if h_fixed <= 0:

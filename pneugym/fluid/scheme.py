@@ -1,39 +1,42 @@
 """The time-integration scheme shared by the compiled kernel and the numpy reference.
 
-TR-BDF2 (Bank et al. 1985; the method of MATLAB's ``ode23tb``), applied to the mass form
-dm/dt = f(p) of the finite-volume equations, m = (p + p_atm) a(p) h:
+Alexander's two-stage SDIRK method (1977), L-stable and second order, applied to the mass
+form dm/dt = f(p) of the finite-volume equations, m = (p + p_atm) a(p) h:
 
-    stage 1 (trapezoidal, t -> t + GAMMA h):  m(p_g) - D h f(p_g) = m_n + D h f_n
-    stage 2 (BDF2 on t, t + GAMMA h, t + h):  m(p_1) - D h f(p_1) = C1 m(p_g) - C0 m_n
+    stage 1:  m(p_1) - G h f(p_1) = m_n                          (at t + G h)
+    stage 2:  m(p_2) - G h f(p_2) = m_n + (1 - G) h f(p_1)       (at t + h)
 
-with GAMMA = 2 - sqrt(2), so both stages share the coefficient D = GAMMA/2. The method is
-second order and L-stable, and because every stage updates the mass m with fluxes that
-telescope between cells, the channel mass changes by exactly the boundary fluxes: the
-cumulative inflow is integrated with the same weights, so mass minus inflow is constant
-to round-off (given converged Newton iterations).
+with G = 1 - 1/sqrt(2); p_{n+1} = p_2 (stiffly accurate). Both stages share the Newton
+coefficient G h. Every stage updates the cell masses with fluxes that telescope between
+cells, so the channel mass changes by exactly the boundary fluxes: the cumulative inflow is
+integrated with the same weights, and mass minus inflow is constant to round-off (Newton is
+converged to NEWTON_TOL).
 
-The local error estimate is ERR_CONST * h * (f_n/GAMMA - f_g/(GAMMA(1-GAMMA)) + f_1/(1-GAMMA)),
-a divided-difference estimate of C h^3 m''' with C = (-3 GAMMA^2 + 4 GAMMA - 2)/(12 (2 - GAMMA)),
-mapped to pressure through the stage-2 Newton matrix (Shampine's filtering for stiff
-problems). Steps grow or shrink by SAFETY * err^(-1/3), within [FAC_MIN, FAC_MAX].
+Why this method and not TR-BDF2: an RL agent changes the inlet pressure every control
+step, which makes the initial data of each step inconsistent (a pressure jump at the inlet
+face). TR-BDF2 evaluates f at the start of the step, where that jump makes it huge, and its
+error estimate then forces steps down to the 1e-7 s relaxation time of the first channel
+cells. This SDIRK evaluates f only at implicit stage values, after the stiff transient has
+been damped (L-stability), so the step size follows the physical (bladder) time scales.
+
+Local error estimate: ERR_CONST * h * (f(p_2) - f(p_1)), the difference to the embedded
+first-order solution m_n + h f(p_1), mapped to pressure through the stage-2 Newton matrix
+(Shampine's filtering for stiff problems). It is O(h^2), so steps change by
+SAFETY * err^(-1/2) within [FAC_MIN, FAC_MAX], and the accepted second-order solution is
+more accurate than the tolerance (local extrapolation).
 """
 
 import math
 
-GAMMA = 2.0 - math.sqrt(2.0)
-D = GAMMA / 2.0
-C1 = 1.0 / (GAMMA * (2.0 - GAMMA))
-C0 = (1.0 - GAMMA) ** 2 / (GAMMA * (2.0 - GAMMA))
-LTE_CONST = (-3.0 * GAMMA**2 + 4.0 * GAMMA - 2.0) / (12.0 * (2.0 - GAMMA))
-ERR_CONST = 2.0 * LTE_CONST
-ERR_W0 = 1.0 / GAMMA
-ERR_W1 = -1.0 / (GAMMA * (1.0 - GAMMA))
-ERR_W2 = 1.0 / (1.0 - GAMMA)
+GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
+B1 = 1.0 - GAMMA            # weight of f(p_1) in the second stage and the final update
+B2 = GAMMA                  # weight of f(p_2)
+ERR_CONST = GAMMA
 
 SAFETY = 0.9
 FAC_MIN = 0.2
 FAC_MAX = 5.0
-ORDER_EXP = 1.0 / 3.0
+ORDER_EXP = 1.0 / 2.0
 
 NEWTON_MAX_ITER = 10
 NEWTON_TOL = 1e-12          # converged when the predicted update error < this * (p + p_atm)

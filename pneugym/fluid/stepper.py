@@ -32,6 +32,7 @@ import numpy as np
 
 from pneugym.errors import ParameterError, SolverError, check_choice, check_positive, check_range
 from pneugym.fluid import scheme as sc
+from pneugym.fluid._kernel import advance_batch
 from pneugym.fluid.geometry import Grid
 from pneugym.fluid.laws import CellLaws
 
@@ -151,10 +152,12 @@ class FluidStepper:
         self.counters = np.zeros((b, len(sc.COUNTER_NAMES)), dtype=np.int64)
         self.in_kind = np.full(b, sc.BC_PRESSURE, dtype=np.int64)
         self.in_p = np.zeros(b)
-        self.in_g = np.full(b, np.inf)
         self.out_kind = np.full(b, sc.BC_SEALED, dtype=np.int64)
         self.out_p = np.zeros(b)
         self._mass0 = self.mass()
+        self._status = np.zeros(b, dtype=np.int64)
+        self._auto_atol = np.zeros(b)
+        self._g_kernel = np.zeros(b)  # valve conductance (m^3) as the kernel reads it (0 = none)
 
     # --- boundary conditions ---------------------------------------------------------
     def _check_pressure(self, name, p):
@@ -179,24 +182,39 @@ class FluidStepper:
                   channels=None) -> None:
         """Set the inlet of some or all channels: "pressure", "valve" or "sealed".
 
-        ``pressure`` (Pa gauge) is the held pressure or the valve's reservoir pressure;
-        ``conductance`` (m^3) the valve's (default :data:`DEFAULT_VALVE_CONDUCTANCE`).
+        ``pressure`` (Pa gauge; scalar or one per channel) is the held pressure or the
+        valve's reservoir pressure; ``conductance`` (m^3) the valve's (default
+        :data:`DEFAULT_VALVE_CONDUCTANCE`). A sealed inlet keeps its last pressure setting.
         """
-        idx = self._channels(channels)
-        kinds = [kind] * idx.size if isinstance(kind, str) else list(kind)
-        if len(kinds) != idx.size:
-            raise ParameterError(f"kind must be one name or {idx.size} of them")
-        codes = np.array([INLET_KINDS[check_choice("inlet kind", k, tuple(INLET_KINDS))] for k in kinds])
+        idx = slice(None) if channels is None else self._channels(channels)
+        n = self.batch_size if channels is None else idx.size
+        if isinstance(kind, str):
+            if kind not in INLET_KINDS:
+                check_choice("inlet kind", kind, tuple(INLET_KINDS))
+            codes = np.full(n, INLET_KINDS[kind], dtype=np.int64)
+        else:
+            kinds = list(kind)
+            if len(kinds) != n:
+                raise ParameterError(f"kind must be one name or {n} of them, got {len(kinds)}")
+            codes = np.array([INLET_KINDS[check_choice("inlet kind", k, tuple(INLET_KINDS))]
+                              for k in kinds], dtype=np.int64)
         if pressure is not None:
-            pr = _per_channel("inlet pressure", pressure, idx.size)
-            self._check_inlet_pressure(pr, idx, codes)
-            self.in_p[idx] = np.where(codes == sc.BC_SEALED, self.in_p[idx], pr)
-        if conductance is not None or np.any(codes == sc.BC_VALVE):
+            pr = np.broadcast_to(np.asarray(pressure, dtype=float), (n,)) if np.ndim(pressure) == 0 \
+                else _per_channel("inlet pressure", pressure, n)
+            live = codes != sc.BC_SEALED
+            ok = pr > self.p_floor[idx]  # False for NaN too
+            if not ok[live].all():
+                self._check_inlet_pressure(pr, np.arange(self.batch_size)[idx], codes)
+            self.in_p[idx] = np.where(live, pr, self.in_p[idx])
+        valve = codes == sc.BC_VALVE
+        if conductance is not None or valve.any():
             g = DEFAULT_VALVE_CONDUCTANCE if conductance is None else conductance
-            g = _per_channel("valve conductance", g, idx.size)
-            if np.any(~(g >= 0)) or np.any(~np.isfinite(g)):
+            g = _per_channel("valve conductance", g, n)
+            if not (np.all(g >= 0) and np.all(np.isfinite(g))):
                 raise ParameterError(f"valve conductance must be finite and >= 0 m^3, got {g}")
-            self.in_g[idx] = np.where(codes == sc.BC_VALVE, g, np.inf)
+            self._g_kernel[idx] = np.where(valve, g, 0.0)
+        else:
+            self._g_kernel[idx] = 0.0
         self.in_kind[idx] = codes
 
     def _check_inlet_pressure(self, pr, idx, codes):
@@ -230,26 +248,23 @@ class FluidStepper:
         pressure ramps linearly from its current value to this one over the interval and
         keeps it afterwards.
         """
-        dt = check_positive("dt", dt, "s")
+        if not (isinstance(dt, (int, float, np.floating)) and 0.0 < dt < np.inf):
+            dt = check_positive("dt", dt, "s")
         b = self.batch_size
-        p_start = self.in_p.copy()
-        p_end = p_start if inlet_pressure_end is None else _per_channel("inlet_pressure_end", inlet_pressure_end, b)
-        if inlet_pressure_end is not None:
+        p_start = self.in_p
+        if inlet_pressure_end is None:
+            p_end = p_start
+        else:
+            p_end = _per_channel("inlet_pressure_end", inlet_pressure_end, b)
             self._check_inlet_pressure(p_end, np.arange(b), self.in_kind)
-        live_in = self.in_kind != sc.BC_SEALED
-        scale = np.max(np.abs(self.p), axis=1)
-        scale = np.maximum(scale, np.where(live_in, np.maximum(np.abs(p_start), np.abs(p_end)), 0.0))
-        scale = np.maximum(scale, np.where(self.out_kind == sc.BC_PRESSURE, np.abs(self.out_p), 0.0))
-        atol = self.rtol * np.maximum(scale, 1.0) if self.atol is None else self.atol
-        g_in = np.where(np.isfinite(self.in_g), self.in_g, 0.0)
-        status = np.zeros(b, dtype=np.int64)
+        # atol <= 0 tells the kernel to use rtol times each channel's pressure scale
+        atol = self._auto_atol if self.atol is None else self.atol
         self._state[:, 1] = self.inflow
-        t0, t1 = self.t, self.t + dt
+        t0, t1 = self.t, self.t + float(dt)
+        status = self._status
         if self.backend == "numba":
-            from pneugym.fluid._kernel import advance_batch
-
             advance_batch(self.p, self._h, self._A, self._S, self._R, self._T, self._same,
-                          self.p_atm, self.mu, self.in_kind, p_start, p_end, g_in,
+                          self.p_atm, self.mu, self.in_kind, p_start, p_end, self._g_kernel,
                           self.out_kind, self.out_p, t0, t1, self.rtol, atol,
                           self.fixed_step, self.max_principle_slack, self.rest_tolerance,
                           self._state, self.counters, status)
@@ -259,18 +274,19 @@ class FluidStepper:
             for k, g in enumerate(self.grids):
                 status[k] = advance_one(
                     self.p[k], g.widths, g.laws, g.same_law, self.p_atm[k], self.mu[k],
-                    self.in_kind[k], p_start[k], p_end[k], g_in[k], self.out_kind[k],
+                    self.in_kind[k], p_start[k], p_end[k], self._g_kernel[k], self.out_kind[k],
                     self.out_p[k], t0, t1, self.rtol[k], atol[k], self.fixed_step,
-                    self.max_principle_slack, self.rest_tolerance * atol[k], self._state[k],
+                    self.max_principle_slack, self.rest_tolerance, self._state[k],
                     self.counters[k])
-        if np.any(status != sc.OK):
-            k = int(np.flatnonzero(status != sc.OK)[0])
+        if status.any():
+            k = int(np.flatnonzero(status)[0])
             raise SolverError(
                 f"channel {k}: the step size fell below 1e-13 of the interval between t={t0:g} s "
                 f"and t={t1:g} s (Newton did not converge or the error test kept failing); "
                 f"the state is left at its last accepted step. Loosen rtol or check the inputs.")
         self.inflow = self._state[:, 1].copy()
-        self.in_p = p_end.copy()
+        if p_end is not p_start:
+            self.in_p = p_end.copy()
         self.t = t1
         return self
 
