@@ -125,7 +125,9 @@ class FluidStepper:
         self.p_atm = np.array([g.p_atm for g in gases])
         self.mu = np.array([g.viscosity for g in gases])
         self.collapse = np.array([g.laws.collapse_limit() for g in grids])
-        self.p_floor = np.maximum(-self.p_atm, self.collapse)  # boundary pressures must exceed this
+        # boundary pressures must exceed this (a 1e-9 relative margin keeps round-off in
+        # -E w / r from letting the exact limit through)
+        self.p_floor = np.maximum(-self.p_atm, self.collapse) * (1.0 - 1e-9)
         if backend == "numba":
             J = max(g.laws.area_coef.shape[1] for g in grids)
             pad = lambda a: np.pad(a, ((0, 0), (0, J - a.shape[1])))  # noqa: E731
@@ -202,7 +204,7 @@ class FluidStepper:
             pr = np.broadcast_to(np.asarray(pressure, dtype=float), (n,)) if np.ndim(pressure) == 0 \
                 else _per_channel("inlet pressure", pressure, n)
             live = codes != sc.BC_SEALED
-            ok = pr > self.p_floor[idx]  # False for NaN too
+            ok = (pr > self.p_floor[idx]) & (pr < np.inf)  # False for NaN too
             if not ok[live].all():
                 self._check_inlet_pressure(pr, np.arange(self.batch_size)[idx], codes)
             self.in_p[idx] = np.where(live, pr, self.in_p[idx])

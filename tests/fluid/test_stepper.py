@@ -1,0 +1,227 @@
+"""The stepper's contract: conservation, batching, backends, boundary conditions, errors."""
+
+import numpy as np
+import pytest
+
+from pneugym.errors import ParameterError
+from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
+from pneugym.fluid.laws import CellLaws, UserLaws, shell_area, shell_permeability
+from pneugym.fluid.geometry import Grid
+
+ACT = BladderActuator()
+
+
+def _valve_schedule(stepper, n=40, dt=0.05, seed=0):
+    """Random valve states every control step: supply, hold, vent, held pressure."""
+    rng = np.random.default_rng(seed)
+    for _ in range(n):
+        state = rng.integers(4)
+        if state == 0:
+            stepper.set_inlet("valve", 1e5)
+        elif state == 1:
+            stepper.set_inlet("sealed")
+        elif state == 2:
+            stepper.set_inlet("valve", 0.0)
+        else:
+            stepper.set_inlet("pressure", rng.uniform(0, 2e5))
+        stepper.advance(dt)
+
+
+@pytest.mark.parametrize("model", ["resolved", "longwave"])
+def test_mass_minus_inflow_is_constant(model):
+    """Discrete conservation of Eq. 11: mass - cumulative inflow constant to 1e-10 relative,
+    through valve switching, venting, sealing and an open far end."""
+    s = FluidStepper(ACT.grid(model), rtol=1e-4)
+    s.set_outlet("pressure", 2e4)
+    _valve_schedule(s)
+    assert abs(s.mass_balance_error()[0]) < 1e-10
+    assert s.work()["steps"] > 40
+
+
+def test_sealed_channel_keeps_its_gas():
+    """A sealed channel redistributes its gas but holds the amount (no inflow)."""
+    s = FluidStepper(ACT.grid("resolved"), rtol=1e-4)
+    s.set_inlet("pressure", 1e5)
+    s.advance(0.3)
+    m = s.mass()[0]
+    q = s.inflow[0]
+    s.set_inlet("sealed")
+    s.advance(2.0)
+    assert s.inflow[0] == pytest.approx(q, rel=1e-14)
+    assert s.mass()[0] == pytest.approx(m, rel=1e-12)
+    p = s.probe_pressure()[0]
+    assert p.max() - p.min() < 0.3 * (p.max() + 1)  # it evens out
+
+
+def test_batch_equals_one_by_one():
+    """B channels with different geometry, gas, tolerance and boundaries in one call equal
+    the same channels run alone (to 1e-12)."""
+    acts = [BladderActuator(), BladderActuator(youngs=5e6), BladderActuator(r_channel=70e-6)]
+    gases = [Gas(), Gas(viscosity=30e-6), Gas(p_atm=0.5e5)]
+    grids = [a.grid("resolved") for a in acts]
+    batch = FluidStepper(grids, gases, rtol=1e-4)
+    singles = [FluidStepper(g, gs, rtol=1e-4) for g, gs in zip(grids, gases)]
+    inlets = [("pressure", 1e5), ("valve", 2e5), ("pressure", 5e4)]
+    for k, (kind, pr) in enumerate(inlets):
+        batch.set_inlet(kind, pr, channels=[k])
+        singles[k].set_inlet(kind, pr)
+    batch.set_outlet("pressure", 1e4, channels=[2])
+    singles[2].set_outlet("pressure", 1e4)
+    for _ in range(5):
+        batch.advance(0.1)
+        for s in singles:
+            s.advance(0.1)
+    one = np.vstack([s.p for s in singles])
+    assert np.abs(batch.p - one).max() <= 1e-12 * 1e5
+    assert np.allclose(batch.inflow, [s.inflow[0] for s in singles], rtol=1e-12, atol=0)
+
+
+@pytest.mark.parametrize("model", ["resolved", "longwave"])
+def test_kernel_agrees_with_reference(model):
+    """The compiled kernel and the numpy reference run the same scheme: same step sequence
+    (work counters) and the same pressures to 1e-9 relative. A stale numba cache of the
+    scheme constants (see scheme.py) fails here."""
+    runs = {}
+    for backend in ("numba", "reference"):
+        s = FluidStepper(ACT.grid(model), rtol=1e-4, backend=backend)
+        s.set_outlet("pressure", 1e4)
+        _valve_schedule(s, n=10, dt=0.1, seed=3)
+        runs[backend] = s
+    a, b = runs["numba"], runs["reference"]
+    assert a.work() == b.work()
+    assert np.abs(a.p - b.p).max() < 1e-9 * 1e5
+    assert a.inflow[0] == pytest.approx(b.inflow[0], rel=1e-9)
+
+
+def test_user_laws_equal_thin_shell_laws():
+    """User-supplied a(x,p), K(x,p) (Eq. 11) written as the thin-shell Eq. 13/16 give the
+    same solution as the built-in laws (reference backend; derivatives by differences)."""
+    r, w, E = 50e-6, 5e-6, 10e6
+    ch = SegmentedChannel.uniform(0.02, r, w, E, cells=20)
+    g = ch.grid()
+    user = UserLaws(g.centres, lambda x, p: shell_area(p, r, w, E),
+                    lambda x, p: shell_permeability(p, r, w, E), collapse=-E * w / r)
+    gu = Grid(g.widths, user, np.zeros(g.n_cells - 1, bool))
+    gi = Grid(g.widths, g.laws, np.zeros(g.n_cells - 1, bool))  # same face formula as the user grid
+    out = []
+    for grid in (gu, gi):
+        s = FluidStepper(grid, rtol=1e-6, backend="reference")
+        s.set_inlet("pressure", 1e5)
+        s.advance(0.5)
+        out.append(s.p[0].copy())
+    assert np.abs(out[0] - out[1]).max() < 1e-6 * 1e5
+
+
+def test_thin_shell_laws_eq13_eq16():
+    """Eq. 12/13/16: r(p) = r(1 + p r/(E w)); a = pi r(p)^2; K = (pi/8) r(p)^4."""
+    r, w, E, p = 1e-3, 5e-6, 10e6, 1e5
+    rp = r * (1 + p * r / (E * w))
+    assert rp == pytest.approx(3 * r)  # ERRATA item 4: the Fig. 4 bladders triple at 1 bar
+    laws = CellLaws.single_tube(r, w, E)
+    a, da = laws.area(np.array([p]))
+    k, dk = laws.permeability(np.array([p]))
+    assert a[0] == pytest.approx(np.pi * rp**2)
+    assert k[0] == pytest.approx(np.pi / 8 * rp**4)
+    eps = 1.0
+    assert da[0] == pytest.approx((laws.area(np.array([p + eps]))[0][0] - laws.area(np.array([p - eps]))[0][0]) / (2 * eps), rel=1e-6)
+    assert dk[0] == pytest.approx((laws.permeability(np.array([p + eps]))[0][0] - laws.permeability(np.array([p - eps]))[0][0]) / (2 * eps), rel=1e-6)
+
+
+def test_longwave_averages_eq22_eq23():
+    """Eq. 22 (volume-averaged area) and Eq. 23 (resistance-averaged permeability)."""
+    act = BladderActuator(channel_fraction=0.3)
+    laws = act.longwave_laws(1)
+    p = 4e4
+    a1 = shell_area(p, act.r_channel, act.w_channel, act.youngs)
+    a2 = shell_area(p, act.r_bladder, act.w_bladder, act.youngs)
+    k1 = shell_permeability(p, act.r_channel, act.w_channel, act.youngs)
+    k2 = shell_permeability(p, act.r_bladder, act.w_bladder, act.youngs)
+    l1, l2 = act.channel_length, act.bladder_length
+    a, _ = laws.area(np.array([p]))
+    k, _ = laws.permeability(np.array([p]))
+    assert a[0] == pytest.approx((a1 * l1 + a2 * l2) / act.cell_length, rel=1e-13)
+    assert k[0] == pytest.approx(k1 * k2 * act.cell_length / (l2 * k1 + l1 * k2), rel=1e-13)
+    dom = act.longwave_laws(1, "dominant")  # Eq. 25: bladder volume, channel resistance
+    assert dom.area(np.array([p]))[0][0] == pytest.approx(a2, rel=1e-13)
+    assert dom.permeability(np.array([p]))[0][0] == pytest.approx(k1, rel=1e-13)
+
+
+def test_valve_vents_and_fills():
+    """A valve to atmosphere empties the channel toward 0 gauge; to a supply, fills it."""
+    s = FluidStepper(ACT.grid("longwave"), rtol=1e-4)
+    s.set_inlet("valve", 1e5)
+    s.advance(20.0)
+    assert s.probe_pressure()[0].min() > 0.95e5
+    s.set_inlet("valve", 0.0)
+    s.advance(20.0)
+    assert s.probe_pressure()[0].max() < 0.05e5
+    assert s.p.min() >= -1e-6  # never below the lowest boundary value (maximum principle)
+
+
+def test_gas_at_rest_is_not_solved():
+    """No solve while the gas is at rest and the inlet agrees (work counters stay zero)."""
+    s = FluidStepper(ACT.grid("resolved"))
+    s.set_inlet("pressure", 0.0)
+    s.advance(1.0)
+    assert s.work()["steps"] == 0
+    s.set_inlet("pressure", 1e3)
+    s.advance(0.05)
+    assert s.work()["steps"] > 0
+
+
+def test_inlet_ramp_reaches_its_end_value():
+    s = FluidStepper(ACT.grid("longwave"))
+    s.set_inlet("pressure", 0.0)
+    s.advance(0.2, inlet_pressure_end=5e4)
+    assert s.inlet_pressure()[0] == 5e4
+    assert 0 < s.probe_pressure()[0][0] < 5e4
+
+
+@pytest.mark.parametrize("kwargs,name", [
+    (dict(r_channel=-1e-6), "channel radius"),
+    (dict(w_bladder=0.0), "bladder wall thickness"),
+    (dict(youngs=float("nan")), "Young's modulus"),
+    (dict(length=0.0), "length"),
+    (dict(n_bladders=0), "n_bladders"),
+    (dict(channel_fraction=1.0), "channel_fraction"),
+])
+def test_bad_geometry_is_rejected(kwargs, name):
+    with pytest.raises(ParameterError, match=name):
+        BladderActuator(**kwargs)
+
+
+def test_bad_gas_and_settings_are_rejected():
+    with pytest.raises(ParameterError, match="viscosity"):
+        Gas(viscosity=0.0)
+    with pytest.raises(ParameterError, match="p_atm"):
+        Gas(p_atm=-1.0)
+    with pytest.raises(ParameterError, match="model"):
+        ACT.grid("euler")
+    with pytest.raises(ParameterError, match="rtol"):
+        FluidStepper(ACT.grid(), rtol=0.0)
+    s = FluidStepper(ACT.grid())
+    with pytest.raises(ParameterError, match="dt"):
+        s.advance(-1.0)
+    with pytest.raises(ParameterError, match="dt"):
+        s.advance(float("nan"))
+    with pytest.raises(ParameterError, match="inlet kind"):
+        s.set_inlet("open")
+    with pytest.raises(ParameterError, match="inlet pressure"):
+        s.set_inlet("pressure", float("inf"))
+
+
+def test_suction_past_collapse_is_a_clear_error():
+    """ERRATA item 9: the Fig. 4 bladders collapse at -E w / r = -0.5 bar gauge; any boundary
+    pressure at or below that (or below -p_atm) is refused with the limit in the message."""
+    s = FluidStepper(ACT.grid())
+    assert ACT.collapse_pressure() == pytest.approx(-0.5e5)
+    with pytest.raises(ParameterError, match="collapse"):
+        s.set_inlet("pressure", -0.5e5)
+    with pytest.raises(ParameterError, match="collapse"):
+        s.set_inlet("valve", -0.6e5)
+    s.set_inlet("pressure", -0.45e5)  # just above the limit is allowed and stays above it
+    s.advance(2.0)
+    assert s.p.min() > -0.5e5
+    hard = FluidStepper(BladderActuator(youngs=1e9).grid())  # stiff walls: -p_atm binds first
+    with pytest.raises(ParameterError, match="absolute pressure"):
+        hard.set_inlet("pressure", -1.2e5)
