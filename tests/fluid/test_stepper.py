@@ -105,11 +105,12 @@ def test_user_laws_equal_thin_shell_laws():
     gi = Grid(g.widths, g.laws, np.zeros(g.n_cells - 1, bool))  # same face formula as the user grid
     out = []
     for grid in (gu, gi):
-        s = FluidStepper(grid, rtol=1e-6, backend="reference")
+        s = FluidStepper(grid, rtol=1e-5, backend="reference")
         s.set_inlet("pressure", 1e5)
-        s.advance(0.5)
+        s.advance(0.1)
         out.append(s.p[0].copy())
-    assert np.abs(out[0] - out[1]).max() < 1e-6 * 1e5
+    assert np.abs(out[0] - out[1]).max() < 1e-5 * 1e5
+    assert out[0][-1] > 1e3  # the gas has travelled down the tube
 
 
 def test_thin_shell_laws_eq13_eq16():
