@@ -251,7 +251,11 @@ def _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, tol):
 @njit(cache=True)
 def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
                  p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters):
-    """Advance one channel from t0 to t1 in place. state = [h_last, inflow, mp_worst]."""
+    """Advance one channel from t0 to t1 in place.
+
+    state = [h_last, inflow, worst max-principle excursion, jump step constant,
+             last inlet pressure, last inlet kind] (kept between calls).
+    """
     m = p.shape[0]
     f_1 = np.empty(m)
     f_2 = np.empty(m)
@@ -284,11 +288,23 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
             scale = max(scale, abs(p[i]))
         atol = rtol * max(scale, 1.0)
     if rest_tol > 0.0 and _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rest_tol * atol):
+        state[4] = in_p1
+        state[5] = in_kind
         return OK  # gas at rest and boundaries agree: nothing moves, skip the solve
     t = t0
     hstep = h_fixed if h_fixed > 0.0 else state[0]
     if not hstep > 0.0:
         hstep = 1e-3 * span
+    # A jump of the boundary pressure at the start of the call starts a fast inlet
+    # transient; the step that suits it scales as sqrt(atol / jump) (second-order error
+    # estimate), with a constant learned from the previous jump (state[3]).
+    jump = 0.0
+    live = in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0)
+    if live and h_fixed <= 0.0:
+        jump = abs(in_p0 - state[4]) if state[5] == in_kind else abs(in_p0 - p[0])
+        if jump > atol and state[3] > 0.0:
+            hstep = min(hstep, state[3] * math.sqrt(atol / jump))
+    first = True
     h_min = 1e-13 * max(span, abs(t1))
     inflow = state[1]
     slope_in = (in_p1 - in_p0) / span
@@ -386,11 +402,16 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
         t = t1 if last else t + hstep
         if h_fixed <= 0.0:
             fac = FAC_MAX if err == 0.0 else min(FAC_MAX, max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)))
+            if first and jump > atol and not last:
+                state[3] = hstep * min(fac, 2.0) * math.sqrt(jump / atol)
+            first = False
             if last:
                 state[0] = max(h_unclipped, hstep * fac)
             else:
                 hstep *= fac
     state[1] = inflow
+    state[4] = in_p1
+    state[5] = in_kind
     return OK
 
 
@@ -426,5 +447,5 @@ def warm_up() -> None:
                   np.ones((b, 1), dtype=np.bool_), np.ones(b) * 1e5, np.ones(b) * 1e-5,
                   np.zeros(b, dtype=np.int64), np.ones(b), np.ones(b), np.zeros(b),
                   np.full(b, 2, dtype=np.int64), np.zeros(b), 0.0, 1e-3, np.full(b, 1e-3),
-                  np.zeros(b), 0.0, 1.0, 1e-3, np.zeros((b, 3)), np.zeros((b, 5), dtype=np.int64),
+                  np.zeros(b), 0.0, 1.0, 1e-3, np.zeros((b, 6)), np.zeros((b, 5), dtype=np.int64),
                   np.zeros(b, dtype=np.int64))

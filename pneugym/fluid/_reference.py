@@ -165,11 +165,19 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
             bvals += [p_out]
         vals = np.concatenate([p, bvals])
         if vals.max() - vals.min() <= rest_tol:
+            state[4], state[5] = in_p1, in_kind
             return sc.OK
     slope = (in_p1 - in_p0) / span
     bc_at = lambda tt: _BC(in_kind, in_p0 + slope * (tt - t0), g_in, out_kind, p_out)  # noqa: E731
     t = t0
     h = h_fixed if h_fixed > 0 else (state[0] if state[0] > 0 else 1e-3 * span)
+    jump = 0.0  # boundary-pressure jump at the start of the call (see the kernel)
+    live = in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0)
+    if live and h_fixed <= 0:
+        jump = abs(in_p0 - state[4]) if state[5] == in_kind else abs(in_p0 - p[0])
+        if jump > atol and state[3] > 0:
+            h = min(h, state[3] * np.sqrt(atol / jump))
+    first = True
     h_min = 1e-13 * max(span, abs(t1))
     inflow = state[1]
     m_n, _ = ch.mass(p)
@@ -224,9 +232,13 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
         t = t1 if last else t + h
         if h_fixed <= 0:
             fac = sc.FAC_MAX if err == 0 else min(sc.FAC_MAX, max(sc.FAC_MIN, sc.SAFETY * err ** (-sc.ORDER_EXP)))
+            if first and jump > atol and not last:
+                state[3] = h * min(fac, 2.0) * np.sqrt(jump / atol)
+            first = False
             if last:
                 state[0] = max(h_unclipped, h * fac)
             else:
                 h *= fac
     state[1] = inflow
+    state[4], state[5] = in_p1, in_kind
     return sc.OK

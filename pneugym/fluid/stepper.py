@@ -150,7 +150,10 @@ class FluidStepper:
         self.p = np.array(p0, dtype=float)
         self.t = 0.0
         self.inflow = np.zeros(b)
-        self._state = np.zeros((b, 3))  # h_last, inflow (integrated inside the kernel), worst max-principle overshoot
+        # per-channel integrator memory, see _kernel._advance_one: h_last, inflow,
+        # worst max-principle excursion, jump step constant, last inlet pressure and kind
+        self._state = np.zeros((b, 6))
+        self._state[:, 5] = -1.0
         self.counters = np.zeros((b, len(sc.COUNTER_NAMES)), dtype=np.int64)
         self.in_kind = np.full(b, sc.BC_PRESSURE, dtype=np.int64)
         self.in_p = np.zeros(b)

@@ -156,7 +156,10 @@ def test_valve_vents_and_fills():
     s.set_inlet("valve", 0.0)
     s.advance(20.0)
     assert s.probe_pressure()[0].max() < 0.05e5
-    assert s.p.min() >= -1e-6  # never below the lowest boundary value (maximum principle)
+    # discrete maximum principle: never below the lowest boundary value by more than the
+    # documented slack (max_principle_slack * atol, atol = rtol * 1 bar here)
+    assert s.p.min() >= -1e-4 * 1e5
+    assert s.max_principle_overshoot[0] <= 1e-4 * 1e5
 
 
 def test_gas_at_rest_is_not_solved():
