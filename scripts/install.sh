@@ -21,4 +21,4 @@ fi
 
 # torch is pinned to the CPU wheel (see pyproject.toml); the constraint keeps any
 # dependency from pulling a CUDA build.
-python -m pip install -q --disable-pip-version-check -e ".[test,train,video]" -c scripts/constraints.txt
+python -m pip install -q --disable-pip-version-check -e ".[test,train,video,ray]" -c scripts/constraints.txt

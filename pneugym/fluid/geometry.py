@@ -227,9 +227,14 @@ class BladderActuator:
         if form == "full":  # Eq. 22 (volume average) and Eq. 23 (resistance average)
             a = [np.pi * self.r_channel**2 * phi_c, np.pi * self.r_bladder**2 * phi_b]
             r = [phi_c * 8.0 / (np.pi * self.r_channel**4), phi_b * 8.0 / (np.pi * self.r_bladder**4)]
-        else:  # Eq. 25: the bladders hold the volume, the channels make the resistance
-            a = [np.pi * self.r_bladder**2, 0.0]
-            r = [8.0 / (np.pi * self.r_channel**4), 0.0]
+        else:
+            # Eq. 25's meaning: the bladders hold the volume, the channels make the
+            # resistance -- the dominant terms of Eq. 22 and 23, each with its length
+            # fraction. (Eq. 25 as printed carries (l_1 + l_2)/l_cell instead, which counts
+            # the bladder area and the channel resistance over the whole cell: for Fig. 4's
+            # half-and-half cells that doubles both, a 4x slower actuator.)
+            a = [np.pi * self.r_bladder**2 * phi_b, 0.0]
+            r = [phi_c * 8.0 / (np.pi * self.r_channel**4), 0.0]
         comp = [s_c, s_b] if form == "full" else [s_b, s_c]
         ones = np.ones((cells, 1))
         if form == "full":

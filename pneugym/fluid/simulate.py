@@ -11,7 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pneugym.errors import ParameterError, check_finite, check_positive
+from pneugym.errors import ParameterError, check_finite
 from pneugym.fluid.geometry import BladderActuator
 from pneugym.fluid.stepper import FluidStepper, Gas
 
@@ -109,4 +109,4 @@ def parse_times(text: str) -> list[float]:
     return vals
 
 
-__all__ = ["DEFAULT_TIMES", "SimulationResult", "check_positive", "parse_times", "simulate"]
+__all__ = ["DEFAULT_TIMES", "SimulationResult", "parse_times", "simulate"]

@@ -143,8 +143,11 @@ def test_longwave_averages_eq22_eq23():
     assert a[0] == pytest.approx((a1 * l1 + a2 * l2) / act.cell_length, rel=1e-13)
     assert k[0] == pytest.approx(k1 * k2 * act.cell_length / (l2 * k1 + l1 * k2), rel=1e-13)
     dom = act.longwave_laws(1, "dominant")  # Eq. 25: bladder volume, channel resistance
-    assert dom.area(np.array([p]))[0][0] == pytest.approx(a2, rel=1e-13)
-    assert dom.permeability(np.array([p]))[0][0] == pytest.approx(k1, rel=1e-13)
+    assert dom.area(np.array([p]))[0][0] == pytest.approx(a2 * l2 / act.cell_length, rel=1e-13)
+    assert dom.permeability(np.array([p]))[0][0] == pytest.approx(k1 * act.cell_length / l1, rel=1e-13)
+    # ... and it is the limit of the full averages when the bladders dwarf the channels
+    assert a[0] == pytest.approx(dom.area(np.array([p]))[0][0], rel=1e-2)
+    assert k[0] == pytest.approx(dom.permeability(np.array([p]))[0][0], rel=1e-2)
 
 
 def test_valve_vents_and_fills():

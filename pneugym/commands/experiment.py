@@ -1,0 +1,183 @@
+"""``pneugym experiment``: scripted valve-timing runs and parameter sweeps.
+
+* ``pneugym experiment valve --schedule open:0.5,hold:1,vent:0.5 --out DIR [--video F]``
+* ``pneugym experiment sweep --param open_time --values 0.1,0.2,0.5 --out DIR [--workers N]``
+
+The code lives in :mod:`pneugym.experiments`; this module only parses arguments.
+"""
+
+NAME = "experiment"
+HELP = "valve-timing experiments (valve) and parallel, resumable parameter sweeps (sweep)"
+
+_DEFAULTS = dict(length=0.10, bladders=10, r_channel=50e-6, r_bladder=1e-3, wall=5e-6, youngs=10e6,
+                 viscosity=18.5e-6, p_atm=1e5, supply=1e5, compliance=3.0, dt_out=0.01, rtol=1e-4)
+
+
+def _valve_arguments(p):
+    d = _DEFAULTS
+    g = p.add_argument_group("schedule")
+    g.add_argument("--schedule", default=None,
+                   help="phases STATE:SECONDS, comma separated; states open (valve to the supply), "
+                        "hold (sealed), vent (valve to atmosphere); default open:0.5,hold:1,vent:0.5")
+    g.add_argument("--events", metavar="FILE", default=None,
+                   help="switching events (time_s, state) from a .json or .csv file instead of "
+                        "--schedule; end with (T, end) or give --duration")
+    g.add_argument("--duration", type=float, default=None,
+                   help="total run time, s, for an --events file without an 'end' event")
+    g.add_argument("--repeat", type=int, default=1, help="run the schedule N times (default 1)")
+    a = p.add_argument_group("actuator and valve")
+    a.add_argument("--model", default="resolved", help="resolved (Eq. 11/17) or longwave (Eq. 20); default resolved")
+    a.add_argument("--bladders", type=int, default=d["bladders"], help="number of bladders N (default 10)")
+    a.add_argument("--length", type=float, default=d["length"], help="actuator length L, m (default 0.1)")
+    a.add_argument("--r-channel", type=float, default=d["r_channel"], help="connecting-channel radius r_1, m (default 50e-6)")
+    a.add_argument("--r-bladder", type=float, default=d["r_bladder"], help="bladder radius r_2, m (default 1e-3)")
+    a.add_argument("--wall", type=float, default=d["wall"], help="wall thickness, m (default 5e-6)")
+    a.add_argument("--youngs", type=float, default=d["youngs"], help="Young's modulus E, Pa (default 10e6)")
+    a.add_argument("--viscosity", type=float, default=d["viscosity"], help="gas viscosity, Pa s (default 18.5e-6)")
+    a.add_argument("--p-atm", type=float, default=d["p_atm"], help="atmospheric pressure, Pa absolute (default 1e5)")
+    a.add_argument("--supply", type=float, default=d["supply"], help="supply pressure, Pa gauge (default 1e5)")
+    a.add_argument("--conductance", default=None,
+                   help="valve conductance, m^3 (default: pneugym.fluid.DEFAULT_VALVE_CONDUCTANCE, "
+                        "a 1 mm x 0.3 mm tube), or 'ideal' (the inlet face takes the valve pressure)")
+    a.add_argument("--compliance", type=float, default=d["compliance"],
+                   help="bend per bladder, degrees per bar (Eq. 19; default 3)")
+    o = p.add_argument_group("solver and output")
+    o.add_argument("--dt-out", type=float, default=d["dt_out"], help="output interval, s (default 0.01)")
+    o.add_argument("--rtol", type=float, default=d["rtol"], help="solver relative tolerance (default 1e-4)")
+    o.add_argument("--cells-per-channel", type=int, default=4, help="resolved: cells per channel (default 4)")
+    o.add_argument("--cells-per-bladder", type=int, default=1, help="resolved: cells per bladder (default 1)")
+    o.add_argument("--longwave-cells", type=int, default=None, help="long-wave: cells (default max(40, 4N))")
+    o.add_argument("--backend", default="auto", help="auto, numba or reference (default auto)")
+
+
+def add_arguments(parser) -> None:
+    sub = parser.add_subparsers(dest="experiment", metavar="EXPERIMENT")
+    sub.required = True
+    v = sub.add_parser("valve", help="run a valve schedule; write CSV, JSON, plots and a video",
+                       description="Run a valve schedule on the actuator (far end sealed) and write "
+                                   "valve.csv, valve.json, valve_heatmap.png and valve_tip.png.")
+    _valve_arguments(v)
+    v.add_argument("--out", default="out/valve", help="output folder (default out/valve)")
+    v.add_argument("--no-plots", action="store_true", help="skip the PNG plots")
+    v.add_argument("--video", metavar="FILE", default=None, help="also render a .mp4 or .gif of the chain")
+    v.add_argument("--video-fps", type=float, default=25.0, help="video frame rate (default 25)")
+    v.add_argument("--video-speed", type=float, default=1.0, help="playback speed vs real time (default 1)")
+    v.add_argument("--video-size", default="320x240", help="frame size WxH (default 320x240)")
+    v.set_defaults(_experiment=_run_valve)
+
+    s = sub.add_parser("sweep", help="the same schedule over a grid of parameter values, in parallel",
+                       description="Run the schedule at every point of a parameter grid; one JSON "
+                                   "line per finished point in OUT/sweep.jsonl (rerun to resume), "
+                                   "then OUT/sweep.json and OUT/sweep.png.")
+    s.add_argument("--param", required=True,
+                   help="parameter: open_time, hold_time, vent_time (every phase of that state), "
+                        "repeat, pi_E (sets E so that the bladders' E w / (p_in r) has the value, "
+                        "p_in = supply), pi_P (sets p_atm = value x supply), bladders (N), length, "
+                        "r_channel, r_bladder, wall, youngs, supply_pa, conductance_m3, model, ... "
+                        "(any ValveConfig field)")
+    s.add_argument("--values", required=True, help="comma list, lin:A,B,N or geom:A,B,N")
+    s.add_argument("--param2", default=None, help="a second parameter (grid = product)")
+    s.add_argument("--values2", default=None, help="values of --param2")
+    _valve_arguments(s)
+    s.add_argument("--out", default="out/sweep", help="output folder (default out/sweep)")
+    s.add_argument("--metric", default=None,
+                   help="metric to plot (default final_heading_deg when --param is a schedule "
+                        "duration, delay_s otherwise); any key of the lines' 'metrics'")
+    s.add_argument("--workers", type=int, default=None, help="parallel workers (default: all cores)")
+    s.add_argument("--ray", default=None, metavar="MODE",
+                   help="run on Ray: local (start one with --workers CPUs), auto, or HOST:PORT")
+    s.add_argument("--fresh", action="store_true", help="discard earlier results in OUT/sweep.jsonl")
+    s.add_argument("--max-points", type=int, default=None, help="stop after this many new points")
+    s.add_argument("--no-progress", action="store_true", help="no progress bar")
+    s.add_argument("--no-plots", action="store_true", help="skip sweep.png")
+    s.set_defaults(_experiment=_run_sweep)
+
+
+def _schedule(args):
+    from pneugym.errors import ParameterError
+    from pneugym.experiments.schedule import DEFAULT_SCHEDULE, Schedule
+
+    if args.schedule and args.events:
+        raise ParameterError("give either --schedule or --events, not both")
+    if args.events:
+        sched = Schedule.load(args.events, args.duration)
+    else:
+        if args.duration is not None:
+            raise ParameterError("--duration goes with --events (a --schedule sets its own duration)")
+        sched = Schedule.parse(args.schedule or DEFAULT_SCHEDULE)
+    return sched.repeated(args.repeat)
+
+
+def _config(args):
+    from pneugym.experiments.valve import ValveConfig
+
+    kw = {}
+    if args.conductance is not None:
+        kw["conductance_m3"] = args.conductance
+    return ValveConfig(length=args.length, bladders=args.bladders, r_channel=args.r_channel,
+                       r_bladder=args.r_bladder, wall=args.wall, youngs=args.youngs,
+                       viscosity=args.viscosity, p_atm=args.p_atm, model=args.model,
+                       supply_pa=args.supply, compliance_deg_per_bar=args.compliance,
+                       dt_out=args.dt_out, rtol=args.rtol, cells_per_channel=args.cells_per_channel,
+                       cells_per_bladder=args.cells_per_bladder, longwave_cells=args.longwave_cells,
+                       backend=args.backend, **kw)
+
+
+def _size(text):
+    from pneugym.errors import ParameterError
+
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise ParameterError(f"--video-size must be WxH, e.g. 320x240, got {text!r}") from None
+    return w, h
+
+
+def _run_valve(args) -> int:
+    from pneugym.experiments.valve import render_video, run_valve
+
+    sched, cfg = _schedule(args), _config(args)
+    size = _size(args.video_size) if args.video else None
+    res = run_valve(sched, cfg)
+    paths = res.save(args.out, plots=not args.no_plots)
+    if args.video:
+        paths["video"] = render_video(res, args.video, fps=args.video_fps, speed=args.video_speed,
+                                      size=size)
+    s = res.summary()
+    delay = "not reached" if s["delay_s"] is None else f"{s['delay_s']:.3g} s"
+    print(f"{cfg.model}, N = {cfg.bladders}: {sched.to_text()} ({sched.duration:g} s, {res.t.size} samples); "
+          f"final heading {s['final_heading_deg']:.3f} deg (steady {s['steady_heading_deg']:.3g}), "
+          f"90% delay {delay}; mass balance error {s['mass_balance_error']:.1e}; "
+          f"solver {1e3 * res.solver_seconds:.1f} ms")
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def _run_sweep(args) -> int:
+    from pathlib import Path
+
+    from pneugym.errors import ParameterError
+    from pneugym.experiments.sweep import grid_points, parse_values, run_sweep, write_summary
+
+    axes = [(args.param, parse_values(args.param, args.values))]
+    if (args.param2 is None) != (args.values2 is None):
+        raise ParameterError("--param2 and --values2 go together")
+    if args.param2:
+        axes.append((args.param2, parse_values(args.param2, args.values2)))
+    points = grid_points(axes)
+    sched, cfg = _schedule(args), _config(args)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    rep = run_sweep(points, cfg, sched, out / "sweep.jsonl", workers=args.workers, ray=args.ray,
+                    progress=not args.no_progress, fresh=args.fresh, max_points=args.max_points)
+    paths = write_summary(rep, cfg, sched, out, args.metric, plot=not args.no_plots)
+    errors = sum(1 for r in rep.records if r.get("error"))
+    print(f"sweep of {len(points)} points: {rep.computed} computed ({rep.backend}, {rep.workers} "
+          f"workers, {rep.seconds:.2f} s), {rep.skipped} already done"
+          + (f", {errors} failed (see 'error' in the lines)" if errors else "")
+          + f"; wrote {rep.path}, " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
+def run(args) -> int:
+    return args._experiment(args)
