@@ -231,6 +231,31 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
 
 
 @njit(cache=True)
+def _interval_atol(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol):
+    """atol as given, or (atol <= 0) rtol times the pressure scale of the interval."""
+    if atol > 0.0:
+        return atol
+    live = in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0)
+    scale = max(abs(in_p0), abs(in_p1)) if live else 0.0
+    if out_kind == BC_PRESSURE:
+        scale = max(scale, abs(p_out))
+    for i in range(p.shape[0]):
+        scale = max(scale, abs(p[i]))
+    return rtol * max(scale, 1.0)
+
+
+@njit(cache=True)
+def rest_mask(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol, rest_tol, out):
+    """out[b] = True where advance_batch would skip channel b (gas at rest, boundaries agree)."""
+    for b in range(p.shape[0]):
+        tol = rest_tol * _interval_atol(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b],
+                                        out_kind[b], p_out[b], rtol[b], atol[b])
+        out[b] = tol > 0.0 and _at_rest(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b],
+                                        out_kind[b], p_out[b], tol)
+    return out
+
+
+@njit(cache=True)
 def _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, tol):
     """True when the pressure is uniform and no boundary would drive a flow (within tol Pa)."""
     lo = p[0]
@@ -280,13 +305,7 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
     span = t1 - t0
     if span <= 0.0:
         return OK
-    if atol <= 0.0:  # automatic: rtol times the pressure scale of this interval
-        scale = max(abs(in_p0), abs(in_p1)) if (in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0)) else 0.0
-        if out_kind == BC_PRESSURE:
-            scale = max(scale, abs(p_out))
-        for i in range(m):
-            scale = max(scale, abs(p[i]))
-        atol = rtol * max(scale, 1.0)
+    atol = _interval_atol(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol)
     if rest_tol > 0.0 and _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rest_tol * atol):
         state[4] = in_p1
         state[5] = in_kind

@@ -32,7 +32,7 @@ import numpy as np
 
 from pneugym.errors import ParameterError, SolverError, check_choice, check_positive, check_range
 from pneugym.fluid import scheme as sc
-from pneugym.fluid._kernel import advance_batch
+from pneugym.fluid._kernel import advance_batch, rest_mask
 from pneugym.fluid.geometry import Grid
 from pneugym.fluid.laws import CellLaws
 
@@ -161,6 +161,7 @@ class FluidStepper:
         self.out_p = np.zeros(b)
         self._mass0 = self.mass()
         self._status = np.zeros(b, dtype=np.int64)
+        self._rest_out = np.zeros(b, dtype=np.bool_)
         self._auto_atol = np.zeros(b)
         self._g_kernel = np.zeros(b)  # valve conductance (m^3) as the kernel reads it (0 = none)
 
@@ -294,6 +295,17 @@ class FluidStepper:
             self.in_p = p_end.copy()
         self.t = t1
         return self
+
+    def at_rest(self, inlet_pressure_end=None) -> np.ndarray:
+        """(B,) True where :meth:`advance` would leave the channel untouched: its gas is
+        uniform and no open boundary disagrees, within ``rest_tolerance * atol``. (The same
+        compiled test the kernel applies, so skipping a call when all are at rest changes
+        no number.)"""
+        p_end = self.in_p if inlet_pressure_end is None else _per_channel(
+            "inlet_pressure_end", inlet_pressure_end, self.batch_size)
+        atol = self._auto_atol if self.atol is None else self.atol
+        return rest_mask(self.p, self.in_kind, self.in_p, p_end, self._g_kernel, self.out_kind,
+                         self.out_p, self.rtol, atol, self.rest_tolerance, self._rest_out).copy()
 
     # --- read-outs ---------------------------------------------------------------------
     def mass(self) -> np.ndarray:

@@ -1,0 +1,183 @@
+"""``pneugym rollout``: one episode of a reach task, with an optional video and plot.
+
+    pneugym rollout --video out/rollout.mp4 --plot out/rollout.png
+    pneugym rollout --env PneuGym/ValveReach-v0 --policy constant --seed 3
+    pneugym rollout --policy models/ppo_bend.zip --algo ppo --set observation=end
+
+Prints one line: the return, the final tip-to-target distance, and the solver work.
+"""
+
+from __future__ import annotations
+
+import ast
+
+NAME = "rollout"
+HELP = ("run one episode of a PneuGym task with a scripted or saved policy; write a video "
+        "(.mp4/.gif) and a plot of pressures, tip and target")
+
+DEFAULT_ENV = "PneuGym/BendReach-v0"
+DEFAULT_POLICY = "bangbang"
+
+
+def add_arguments(parser) -> None:
+    parser.add_argument("--env", default=DEFAULT_ENV, metavar="ID",
+                        help=f"environment id (default {DEFAULT_ENV})")
+    parser.add_argument("--policy", default=DEFAULT_POLICY, metavar="NAME|PATH",
+                        help="random, constant (static inverse), bangbang (fill, then hold; "
+                             "default) or the path of a saved stable-baselines3 model")
+    parser.add_argument("--algo", default="auto", choices=("auto", "ppo", "sac"),
+                        help="algorithm of a saved model (auto: try PPO, then SAC)")
+    parser.add_argument("--seed", type=int, default=0, help="reset seed (default 0)")
+    parser.add_argument("--steps", type=int, default=None, metavar="N",
+                        help="episode length in steps (default: the registration's, 120 = 6 s)")
+    parser.add_argument("--video", default=None, metavar="FILE",
+                        help="write the episode as a video (.mp4 or .gif, by suffix)")
+    parser.add_argument("--plot", default=None, metavar="FILE",
+                        help="write a plot of bladder pressures, tip and target over time")
+    parser.add_argument("--set", dest="settings", action="append", default=[],
+                        metavar="KEY=VALUE",
+                        help="override a PneuConfig setting (repeatable), e.g. "
+                             "--set fluid_model=longwave --set p_max_pa=2e5")
+
+
+def parse_settings(items) -> dict:
+    """``["key=value", ...]`` -> dict; values are Python literals, else strings."""
+    from pneugym.errors import ParameterError
+
+    out = {}
+    for item in items:
+        key, sep, text = item.partition("=")
+        if not sep or not key.strip():
+            raise ParameterError(f"--set needs KEY=VALUE, got {item!r}")
+        try:
+            value = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            value = text
+        out[key.strip()] = value
+    return out
+
+
+def run(args) -> int:
+    import gymnasium as gym
+    import numpy as np
+
+    import pneugym.envs  # noqa: F401  (registers the ids)
+    from pneugym.envs.policies import make_policy
+    from pneugym.errors import ParameterError, check_int
+
+    if args.video is not None:
+        from pneugym.video import VIDEO_SUFFIXES
+
+        if not str(args.video).lower().endswith(VIDEO_SUFFIXES):
+            raise ParameterError(f"--video must end in {' or '.join(VIDEO_SUFFIXES)}, got "
+                                 f"{args.video!r}")
+    settings = parse_settings(args.settings)
+    make_kwargs = dict(settings)
+    if args.steps is not None:
+        make_kwargs["max_episode_steps"] = check_int("--steps", args.steps, low=1)
+    if args.video is not None:
+        make_kwargs["render_mode"] = "rgb_array"
+    try:
+        env = gym.make(args.env, **make_kwargs)
+    except gym.error.Error as exc:
+        raise ParameterError(f"--env: {exc}") from None
+    try:
+        policy = make_policy(args.policy, env, args.algo)
+        record = _run_episode(env, policy, args.seed, args.video)
+    finally:
+        env.close()
+    if args.plot is not None:
+        _plot(record, args.plot, env.unwrapped.config)
+    final = record["infos"][-1]
+    length = env.unwrapped.config.length_m
+    work = final["fluid_work"]
+    print(f"{args.env} policy={args.policy} seed={args.seed} steps={len(record['rewards'])} "
+          f"return={float(np.sum(record['rewards'])):.4f} "
+          f"final_distance={final['distance']:.4g} L ({final['distance'] * length * 1e3:.3g} mm) "
+          f"solver_steps={work['steps']}"
+          + (f" video={args.video}" if args.video else "")
+          + (f" plot={args.plot}" if args.plot else ""))
+    return 0
+
+
+def _run_episode(env, policy, seed, video_path):
+    """Step one episode; frames (with a pressure panel) stream into the video writer."""
+    record = {"infos": [], "rewards": []}
+    p_max = env.unwrapped.config.p_max_pa
+
+    def frames():
+        obs, info = env.reset(seed=seed)
+        policy.reset(seed)
+        record["infos"].append(info)
+        if video_path is not None:
+            yield _frame(env, info, p_max)
+        while True:
+            obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+            record["rewards"].append(float(reward))
+            record["infos"].append(info)
+            if video_path is not None:
+                yield _frame(env, info, p_max)
+            if terminated or truncated:
+                return
+
+    if video_path is None:
+        for _ in frames():
+            pass
+    else:
+        from pneugym.video import write_video
+
+        write_video(video_path, frames(), fps=env.metadata["render_fps"])
+    return record
+
+
+def _frame(env, info, p_max):
+    from pneugym.video import compose_with_panel
+
+    return compose_with_panel(env.render(), info["bladder_pressure_pa"], p_max)
+
+
+def _plot(record, path, config) -> None:
+    from pathlib import Path
+
+    import numpy as np
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
+    infos = record["infos"]
+    t = np.array([i["time_s"] for i in infos])
+    p = np.array([i["bladder_pressure_pa"] for i in infos]) / 1e5
+    inlet = np.array([i["inlet_pressure_pa"] for i in infos]) / 1e5
+    tip = np.array([i["tip_m"] for i in infos]) * 1e3
+    target = np.array([i["target_m"] for i in infos]) * 1e3
+    dist = np.array([i["distance"] for i in infos]) * config.length_m * 1e3
+    n = p.shape[1]
+
+    fig = Figure(figsize=(8.0, 8.0), layout="constrained")
+    FigureCanvasAgg(fig)
+    ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
+    from matplotlib import colormaps
+
+    colours = colormaps["viridis"](np.linspace(0.0, 0.9, n))  # inlet side dark, far end light
+    for k in range(n):
+        ax1.plot(t, p[:, k], color=colours[k], lw=1.2, label=f"bladder {k + 1}" if k in (0, n - 1) else None)
+    ax1.plot(t, inlet, "k--", lw=1.0, label="inlet")
+    ax1.axhline(infos[-1]["target_pressure_pa"] / 1e5, color="r", ls=":", lw=1.0,
+                label="target pressure")
+    ax1.set_ylabel("gauge pressure (bar)")
+    ax1.legend(loc="lower right", fontsize=8)
+    ax1.grid(alpha=0.3)
+    for j, name in enumerate("xy"):
+        line, = ax2.plot(t, tip[:, j], lw=1.5, label=f"tip {name}")
+        ax2.plot(t, target[:, j], ls="--", color=line.get_color(), lw=1.0, label=f"target {name}")
+    ax2.set_ylabel("position (mm)")
+    ax2.legend(loc="center right", fontsize=8)
+    ax2.grid(alpha=0.3)
+    ax3.plot(t, dist, color="C3")
+    ax3.set_ylabel("tip-target distance (mm)")
+    ax3.set_xlabel("time (s)")
+    ax3.set_yscale("log" if np.all(dist > 0) else "linear")
+    ax3.grid(alpha=0.3, which="both")
+    fig.suptitle(f"return {np.sum(record['rewards']):.3f}, final distance {dist[-1]:.3g} mm")
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)

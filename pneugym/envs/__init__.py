@@ -1,0 +1,57 @@
+"""Gymnasium tasks of the pneumatic bending actuator (registered on import).
+
+After ``import pneugym.envs``::
+
+    env = gymnasium.make("PneuGym/BendReach-v0")            # pressure regulator, Box(-1, 1)
+    env = gymnasium.make("PneuGym/ValveReach-v0")           # 3-way valve, Discrete(3)
+    envs = gymnasium.make_vec("PneuGym/BendReach-v0", num_envs=64,
+                              vectorization_mode="vector_entry_point")  # one batched solve
+
+Both take ``config=PneuConfig(...)`` and/or any PneuConfig field as a keyword
+(``gym.make("PneuGym/BendReach-v0", fluid_model="longwave", observation="end")``).
+Episodes are truncated after ``max_episode_steps`` = 120 steps (6 s at 0.05 s per step).
+
+Modules: :mod:`~pneugym.envs.config` (PneuConfig), :mod:`~pneugym.envs.core` (the batched
+simulation), :mod:`~pneugym.envs.reach` (single environments, whose docstrings are the
+manual), :mod:`~pneugym.envs.vector` (vector environments), :mod:`~pneugym.envs.policies`
+(scripted baselines), :mod:`~pneugym.envs.rendering` (render-mode checks).
+"""
+
+from gymnasium.envs.registration import register, registry
+
+from pneugym.envs.config import DEFAULT_EPISODE_STEPS, PneuConfig, make_config
+from pneugym.envs.reach import BendReachEnv, PneuReachEnv, ValveReachEnv
+from pneugym.envs.rendering import DisplayError
+from pneugym.envs.vector import BendReachVectorEnv, PneuReachVectorEnv, ValveReachVectorEnv
+
+#: id -> (entry point, vector entry point)
+ENV_IDS = {
+    "PneuGym/BendReach-v0": ("pneugym.envs.reach:BendReachEnv",
+                             "pneugym.envs.vector:BendReachVectorEnv"),
+    "PneuGym/ValveReach-v0": ("pneugym.envs.reach:ValveReachEnv",
+                              "pneugym.envs.vector:ValveReachVectorEnv"),
+}
+
+
+def _register() -> None:
+    for env_id, (entry, vector_entry) in ENV_IDS.items():
+        if env_id not in registry:  # importing twice (or reloading) must not warn
+            register(id=env_id, entry_point=entry, vector_entry_point=vector_entry,
+                     max_episode_steps=DEFAULT_EPISODE_STEPS)
+
+
+_register()
+
+__all__ = [
+    "BendReachEnv",
+    "BendReachVectorEnv",
+    "DEFAULT_EPISODE_STEPS",
+    "DisplayError",
+    "ENV_IDS",
+    "PneuConfig",
+    "PneuReachEnv",
+    "PneuReachVectorEnv",
+    "ValveReachEnv",
+    "ValveReachVectorEnv",
+    "make_config",
+]

@@ -1,0 +1,218 @@
+"""The one configuration of the reach tasks: :class:`PneuConfig` (frozen, validated).
+
+Every setting of :mod:`pneugym.envs` lives here, with its default, its unit and its check;
+the environments' docstrings quote these defaults and ``tests/envs`` checks they agree.
+Domain randomisation is described by :class:`PneuConfig`'s four ``randomize_*`` ranges and
+applied per episode by :func:`sample_domain`.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from pneugym.errors import (ParameterError, check_choice, check_nonnegative, check_positive,
+                            check_range)
+from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, Gas
+from pneugym.mechanics import DEFAULT_COMPLIANCE_RAD_PER_PA
+
+FLUID_MODELS = ("resolved", "longwave")
+MECHANICS_MODES = ("kinematic", "dynamic")
+OBSERVATION_SETS = ("none", "end", "all")
+CAMERAS = ("bend", "side")
+
+#: Names of the domain-randomisation factors, in the order of ``info["domain_factors"]``.
+DOMAIN_FACTORS = ("pi_e", "pi_p", "viscosity", "compliance")
+
+DEFAULT_P_MAX_PA = 1.0e5          # 1 bar gauge: the paper's Fig. 4 inlet step (ERRATA 4)
+DEFAULT_CONTROL_PERIOD_S = 0.05   # 20 Hz; see the environments' docstrings for why
+DEFAULT_EPISODE_STEPS = 120       # 6 s at 0.05 s: the registered max_episode_steps
+
+
+def _pair(name: str, value, low=0.0, high=math.inf, *, low_open=True, unit=""):
+    try:
+        a, b = (float(v) for v in value)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a (low, high) pair of numbers, got {value!r}") from None
+    check_range(f"{name}[0]", a, low, high, low_open=low_open, unit=unit)
+    check_range(f"{name}[1]", b, low, high, low_open=low_open, unit=unit)
+    if a > b:
+        raise ParameterError(f"{name} must have low <= high, got {value!r}")
+    return (a, b)
+
+
+@dataclass(frozen=True)
+class PneuConfig:
+    """Everything that defines a reach task (SI units; defaults = the paper's Fig. 4 actuator).
+
+    Parameters
+    ----------
+    actuator : BladderActuator
+        Channel geometry and wall (Eq. 18); default the paper's Fig. 4 actuator: 0.1 m,
+        10 bladders, r_channel 50 um, r_bladder 1 mm, walls 5 um, E = 10 MPa.
+    gas : Gas
+        Viscosity (Pa s) and atmospheric pressure (Pa absolute); default air, 1 bar.
+    fluid_model : "resolved" | "longwave"
+        "resolved" = Eq. 11/17 with every radius jump on a face (50 cells by default);
+        "longwave" = the averaged Eq. 20-23 on a uniform grid (40 cells).
+    rtol : float in [1e-8, 1e-1]
+        Relative local-error tolerance of the fluid stepper; default 1e-3, which keeps the
+        bladder pressures within about 2e-4 p_max of a converged solution even when the
+        inlet jumps every control step (measured; 1e-4 gives ~2e-5 at 2.5x the cost).
+    mechanics : "kinematic" | "dynamic"
+        kinematic: the chain takes the Eq. 19 pose of the current bladder pressures (pure
+        numpy; MuJoCo only for frames); dynamic: a MuJoCo chain with position actuators
+        follows those angles with inertia (one MuJoCo model per environment).
+    compliance_rad_per_pa : float > 0
+        c of Eq. 19, rad per Pa of bladder gauge pressure (default 3 deg/bar, ERRATA 5).
+    observation : "none" | "end" | "all"
+        Pressure sensors in the observation: none, the far end only, or every bladder.
+    p_max_pa : float > 0
+        Top of the inlet pressure range (Pa gauge): action +1 of BendReach, the supply of
+        ValveReach, and the normaliser of every pressure in the observation.
+    control_period_s : float > 0
+        Time between actions (s): one ``step`` advances the fluid by this much.
+    regulator_lag_s : float >= 0
+        BendReach only: first-order lag of the pressure regulator (s); 0 = ideal regulator.
+    valve_conductance_m3 : float > 0
+        ValveReach only: conductance G of the valve (m^3, see :class:`FluidStepper`).
+    target_pressure_range : (low, high), fractions of p_max in (0, 1]
+        The target is the steady tip pose of a uniform pressure u * p_max, u ~ U(low, high).
+    distance_weight, gas_weight : float >= 0
+        Weights of the reward terms (see the environments' docstrings).
+    randomize_pi_e, randomize_pi_p, randomize_viscosity, randomize_compliance : (low, high)
+        Domain randomisation: at each reset a factor s ~ log-uniform(low, high) scales
+        Pi_E = E w / (p_in r) through Young's modulus (E -> s E), Pi_P = p_atm / p_in
+        through the atmospheric pressure (p_atm -> s p_atm), the gas viscosity (mu -> s mu)
+        and the bladder compliance (c -> s c). Default (1, 1) each: no randomisation.
+    render_width, render_height : int
+        Frame size (px) of ``render_mode="rgb_array"``.
+    camera : "bend" | "side"
+        Fixed camera of the chain scene ("bend" frames every bend toward +y).
+    """
+
+    actuator: BladderActuator = BladderActuator()
+    gas: Gas = Gas()
+    fluid_model: str = "resolved"
+    rtol: float = 1e-3
+    mechanics: str = "kinematic"
+    compliance_rad_per_pa: float = DEFAULT_COMPLIANCE_RAD_PER_PA
+    observation: str = "all"
+    p_max_pa: float = DEFAULT_P_MAX_PA
+    control_period_s: float = DEFAULT_CONTROL_PERIOD_S
+    regulator_lag_s: float = 0.0
+    valve_conductance_m3: float = DEFAULT_VALVE_CONDUCTANCE
+    target_pressure_range: tuple[float, float] = (0.1, 0.9)
+    distance_weight: float = 1.0
+    gas_weight: float = 0.1
+    randomize_pi_e: tuple[float, float] = (1.0, 1.0)
+    randomize_pi_p: tuple[float, float] = (1.0, 1.0)
+    randomize_viscosity: tuple[float, float] = (1.0, 1.0)
+    randomize_compliance: tuple[float, float] = (1.0, 1.0)
+    render_width: int = 480
+    render_height: int = 480
+    camera: str = "bend"
+
+    def __post_init__(self):
+        set_ = object.__setattr__
+        if not isinstance(self.actuator, BladderActuator):
+            raise ParameterError(f"actuator must be a pneugym.fluid.BladderActuator, got "
+                                 f"{type(self.actuator).__name__}")
+        if not isinstance(self.gas, Gas):
+            raise ParameterError(f"gas must be a pneugym.fluid.Gas, got {type(self.gas).__name__}")
+        check_choice("fluid_model", self.fluid_model, FLUID_MODELS)
+        set_(self, "rtol", check_range("rtol", self.rtol, 1e-8, 1e-1))
+        check_choice("mechanics", self.mechanics, MECHANICS_MODES)
+        set_(self, "compliance_rad_per_pa",
+             check_positive("compliance_rad_per_pa", self.compliance_rad_per_pa, "rad/Pa"))
+        check_choice("observation", self.observation, OBSERVATION_SETS)
+        set_(self, "p_max_pa", check_range("p_max_pa", self.p_max_pa, 0.0, 1e8, low_open=True,
+                                           unit="Pa gauge"))
+        set_(self, "control_period_s",
+             check_range("control_period_s", self.control_period_s, 1e-4, 10.0, unit="s"))
+        set_(self, "regulator_lag_s",
+             check_range("regulator_lag_s", self.regulator_lag_s, 0.0, 1e3, unit="s"))
+        set_(self, "valve_conductance_m3",
+             check_positive("valve_conductance_m3", self.valve_conductance_m3, "m^3"))
+        set_(self, "target_pressure_range",
+             _pair("target_pressure_range", self.target_pressure_range, 0.0, 1.0,
+                   unit="(fraction of p_max)"))
+        set_(self, "distance_weight", check_nonnegative("distance_weight", self.distance_weight))
+        set_(self, "gas_weight", check_nonnegative("gas_weight", self.gas_weight))
+        for name in DOMAIN_FACTORS:
+            field = f"randomize_{name}"
+            set_(self, field, _pair(field, getattr(self, field), 0.0, 1e3))
+        for name in ("render_width", "render_height"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= value <= 4096:
+                raise ParameterError(f"{name} must be an integer in [16, 4096] px, got {value!r}")
+            set_(self, name, int(value))
+        check_choice("camera", self.camera, CAMERAS)
+        # The collapse limit (ERRATA 9) can only rise toward 0 with a softer wall; the
+        # lowest boundary pressure used is 0 (vent), so every Young's factor > 0 is safe.
+        # A randomised p_atm must stay positive: ensured by the (0, high] check above.
+        if self.mechanics == "dynamic":
+            self.chain_substeps()  # raises if the period is not a multiple of the timestep
+
+    # -- derived ------------------------------------------------------------------------
+    @property
+    def n_bladders(self) -> int:
+        return self.actuator.n_bladders
+
+    @property
+    def length_m(self) -> float:
+        """Actuator length L (m): the distance unit of the observation and the reward."""
+        return self.actuator.length
+
+    @property
+    def randomized(self) -> bool:
+        """True when any randomisation range is not the single point (1, 1)."""
+        return any(getattr(self, f"randomize_{n}") != (1.0, 1.0) for n in DOMAIN_FACTORS)
+
+    def chain_substeps(self) -> int:
+        """MuJoCo steps per control period in dynamic mode (ParameterError if not whole)."""
+        from pneugym.chain.builder import DEFAULT_TIMESTEP_S
+
+        n = round(self.control_period_s / DEFAULT_TIMESTEP_S)
+        if n < 1 or abs(n * DEFAULT_TIMESTEP_S - self.control_period_s) > 1e-9:
+            raise ParameterError(
+                f"control_period_s must be a multiple of the MuJoCo timestep "
+                f"{DEFAULT_TIMESTEP_S:g} s in mechanics='dynamic', got {self.control_period_s:g}")
+        return n
+
+    def replace(self, **changes) -> "PneuConfig":
+        """A copy with ``changes`` (validated again)."""
+        return dataclasses.replace(self, **changes)
+
+
+def make_config(config: PneuConfig | None = None, **overrides) -> PneuConfig:
+    """``config`` (default ``PneuConfig()``) with keyword ``overrides`` of its fields.
+
+    This is what ``gymnasium.make(id, **kwargs)`` goes through: unknown names raise a
+    ParameterError listing the valid ones.
+    """
+    if config is None:
+        config = PneuConfig()
+    elif not isinstance(config, PneuConfig):
+        raise ParameterError(f"config must be a PneuConfig, got {type(config).__name__}")
+    names = {f.name for f in dataclasses.fields(PneuConfig)}
+    unknown = sorted(set(overrides) - names)
+    if unknown:
+        raise ParameterError(f"unknown setting(s) {', '.join(unknown)}; valid settings: "
+                             f"{', '.join(sorted(names))}")
+    return dataclasses.replace(config, **overrides) if overrides else config
+
+
+def sample_domain(config: PneuConfig, rng: np.random.Generator) -> np.ndarray:
+    """Factors (pi_e, pi_p, viscosity, compliance) for one episode, each log-uniform.
+
+    Draws nothing from ``rng`` (and returns ones) when the config randomises nothing.
+    """
+    if not config.randomized:
+        return np.ones(len(DOMAIN_FACTORS))
+    lo = np.log([getattr(config, f"randomize_{n}")[0] for n in DOMAIN_FACTORS])
+    hi = np.log([getattr(config, f"randomize_{n}")[1] for n in DOMAIN_FACTORS])
+    return np.exp(lo + (hi - lo) * rng.random(len(DOMAIN_FACTORS)))

@@ -1,0 +1,446 @@
+"""The batched simulation behind every reach environment: B actuators, one fluid stepper.
+
+:class:`ReachCore` owns, for B channels at once: the fluid state (one
+:class:`~pneugym.fluid.FluidStepper` for the whole batch, so one ``step`` is one batched
+solver call), the mechanics (Eq. 19 tip pose, numpy over the batch; MuJoCo chains only in
+dynamic mode), the episode's target and domain factors, the reward terms and the
+observation. It knows nothing of Gymnasium: :mod:`pneugym.envs.reach` (one channel) and
+:mod:`pneugym.envs.vector` (B channels) wrap the same object, which is why a vector
+environment equals B single ones number for number.
+
+The task-specific part -- how an action becomes an inlet boundary condition -- is a small
+:class:`BendTask` (pressure regulator) or :class:`ValveTask` (three-way valve).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from pneugym.envs.config import DOMAIN_FACTORS, PneuConfig, sample_domain
+from pneugym.errors import ParameterError
+from pneugym.fluid import FluidStepper
+from pneugym.fluid import scheme as _sc
+from pneugym.mechanics import Mechanics
+
+WORK_NAMES = _sc.COUNTER_NAMES
+#: Most ramps per control period used to follow the regulator lag (see BendTask).
+MAX_REGULATOR_RAMPS = 8
+#: Bounds of normalised pressures in the observation (they stay in [0, 1] physically).
+PRESSURE_OBS_BOUNDS = (-0.5, 1.5)
+#: Bounds of tip / target coordinates in actuator lengths (|tip| <= L for a chain of length L).
+POSITION_OBS_BOUND = 1.1
+
+
+def uniform_mass(grid, gas, pressure_pa: float) -> float:
+    """Gas in a channel at uniform gauge pressure (Pa m^3, the stepper's mass unit)."""
+    p = np.full(grid.n_cells, float(pressure_pa))
+    a, _ = grid.laws.area(p)
+    return float(np.sum((p + gas.p_atm) * a * grid.widths))
+
+
+class BendTask:
+    """BendReach: a pressure regulator sets the inlet pressure, the far end is sealed.
+
+    Action a in [-1, 1] -> command p_cmd = (a + 1) / 2 * p_max (Pa gauge). With
+    ``regulator_lag_s`` tau = 0 the inlet holds p_cmd over the control period (zero-order
+    hold). With tau > 0 the regulator output follows dp/dt = (p_cmd - p) / tau exactly at
+    the ends of n = min(8, ceil(dt / tau)) equal sub-intervals, and linearly (the stepper's
+    ``inlet_pressure_end`` ramp) within each.
+    """
+
+    name = "bend"
+
+    def __init__(self, config: PneuConfig):
+        self.config = config
+
+    def initial_inlet(self, stepper: FluidStepper, channels) -> None:
+        stepper.set_inlet("pressure", pressure=0.0, channels=channels)
+
+    def inlet_pressure(self, stepper: FluidStepper) -> np.ndarray:
+        return stepper.in_p.copy()  # the regulator output at the inlet face
+
+    def commands(self, actions) -> np.ndarray:
+        """(B, 1) actions -> (B,) pressure commands (Pa); clipped to [-1, 1] first."""
+        a = np.asarray(actions, dtype=float)
+        return (np.clip(a[:, 0], -1.0, 1.0) + 1.0) * (0.5 * self.config.p_max_pa)
+
+    def apply(self, core: "ReachCore", p_cmd: np.ndarray, active: np.ndarray) -> None:
+        st, dt, tau = core.stepper, self.config.control_period_s, self.config.regulator_lag_s
+        p_cmd = np.where(active, p_cmd, st.in_p)  # resetting channels keep their inlet
+        if tau == 0.0:
+            if active.all():
+                st.set_inlet("pressure", pressure=p_cmd)
+            else:
+                st.set_inlet("pressure", pressure=p_cmd[active], channels=np.flatnonzero(active))
+            core.advance(dt)
+            return
+        n = min(MAX_REGULATOR_RAMPS, max(1, math.ceil(dt / tau - 1e-9)))
+        h = dt / n
+        decay = math.exp(-h / tau)
+        for _ in range(n):
+            core.advance(h, p_cmd + (st.in_p - p_cmd) * decay)
+
+
+class ValveTask:
+    """ValveReach: a three-way valve at the inlet, the far end is sealed.
+
+    0 = supply (valve open to a reservoir at p_max through the conductance G), 1 = hold
+    (inlet sealed), 2 = vent (valve open to the atmosphere, 0 Pa gauge, through G).
+    """
+
+    name = "valve"
+    SUPPLY, HOLD, VENT = 0, 1, 2
+
+    def __init__(self, config: PneuConfig):
+        self.config = config
+        if config.regulator_lag_s != 0.0:
+            raise ParameterError("regulator_lag_s applies to BendReach only (ValveReach has a "
+                                 f"valve, not a regulator); got {config.regulator_lag_s:g} s")
+
+    def initial_inlet(self, stepper: FluidStepper, channels) -> None:
+        stepper.set_inlet("sealed", channels=channels)
+
+    def inlet_pressure(self, stepper: FluidStepper) -> np.ndarray:
+        return stepper.p[:, 0].copy()  # a sensor at the inlet port: the first cell
+
+    def commands(self, actions) -> np.ndarray:
+        return np.asarray(actions, dtype=np.int64)
+
+    def apply(self, core: "ReachCore", actions: np.ndarray, active: np.ndarray) -> None:
+        st, cfg = core.stepper, self.config
+        act = np.where(active, actions, self.HOLD)
+        kinds = np.where(act == self.HOLD, "sealed", "valve").tolist()
+        pressure = np.where(act == self.SUPPLY, cfg.p_max_pa, 0.0)
+        st.set_inlet(kinds, pressure=pressure, conductance=cfg.valve_conductance_m3)
+        core.advance(cfg.control_period_s)
+
+
+class ReachCore:
+    """B reach-task channels advanced together (see the module docstring)."""
+
+    def __init__(self, config: PneuConfig, task: str, batch_size: int):
+        self.config = config
+        self.task = BendTask(config) if task == "bend" else ValveTask(config)
+        self.batch_size = b = int(batch_size)
+        n, length = config.n_bladders, config.length_m
+        self.n_bladders = n
+        self._grid_kwargs = {"model": config.fluid_model}
+        self._base_grid = config.actuator.grid(**self._grid_kwargs)
+        self._grid_cache = {1.0: self._base_grid}
+        self._base_mech = Mechanics(n, length / n, config.compliance_rad_per_pa)
+        self.grids = [self._base_grid] * b
+        self.gases = [config.gas] * b
+        self.mechs = [self._base_mech] * b
+        self.factors = np.ones((b, len(DOMAIN_FACTORS)))
+        self.target_pressure = np.zeros(b)
+        self.target = np.zeros((b, 2))
+        self.mass_rest = np.zeros(b)
+        self.mass_full = np.ones(b)
+        self.mass_target = np.zeros(b)
+        self.inflow = np.zeros(b)          # cumulative net inflow this episode, Pa m^3
+        self.last_inflow = np.zeros(b)     # net inflow of the last step
+        self.work = np.zeros((b, len(WORK_NAMES)), dtype=np.int64)
+        self.elapsed = np.zeros(b)         # episode time, s
+        self.tip = np.zeros((b, 3))        # x (m), y (m), heading (rad)
+        self.bladder_p = np.zeros((b, n))
+        self.skipped_solves = 0            # advance calls skipped because all was at rest
+        self._step_inflow = np.zeros(b)
+        self.stepper: FluidStepper | None = None
+        self.scenes = None                 # dynamic mode: one MuJoCo chain per channel
+        self._view = None                  # kinematic mode: one scene for frames, lazily
+        if config.mechanics == "dynamic":
+            from pneugym.chain import ChainScene
+
+            self.scenes = [ChainScene(n_links=n, link_length_m=length / n, mode="dynamic")
+                           for _ in range(b)]
+        # The heading bound of the observation: the largest bend the pressures can make.
+        c_hi = config.compliance_rad_per_pa * config.randomize_compliance[1]
+        self.heading_bound = max(math.pi, 1.5 * n * c_hi * config.p_max_pa * PRESSURE_OBS_BOUNDS[1])
+        self._bounds = self._make_bounds()
+
+    # -- per-episode draws ------------------------------------------------------------------
+    def _grid(self, youngs_factor: float):
+        if youngs_factor not in self._grid_cache:
+            act = self.config.actuator
+            act = dataclasses.replace(act, youngs=act.youngs * youngs_factor)
+            grid = act.grid(**self._grid_kwargs)
+            base = self._base_grid
+            if not (np.array_equal(grid.probe_left, base.probe_left)
+                    and np.array_equal(grid.probe_weight, base.probe_weight)):
+                raise AssertionError("a randomised wall changed the probe layout")  # pragma: no cover
+            if len(self._grid_cache) > 256:
+                self._grid_cache = {1.0: base}
+            self._grid_cache[youngs_factor] = grid
+        return self._grid_cache[youngs_factor]
+
+    def reset(self, channels, rngs) -> None:
+        """Start new episodes in ``channels`` (index array), drawing from ``rngs`` (one each).
+
+        Per channel: u ~ U(target_pressure_range) first, then the domain factors (only if
+        the config randomises), so a seed gives the same target pressure with or without
+        randomisation.
+        """
+        cfg = self.config
+        idx = np.atleast_1d(np.asarray(channels, dtype=int))
+        lo, hi = cfg.target_pressure_range
+        for k, rng in zip(idx, rngs):
+            u = float(rng.uniform(lo, hi))
+            f = sample_domain(cfg, rng)
+            self.factors[k] = f
+            if cfg.randomized:
+                self.grids[k] = self._grid(float(f[0]))
+                self.gases[k] = dataclasses.replace(cfg.gas, p_atm=cfg.gas.p_atm * f[1],
+                                                    viscosity=cfg.gas.viscosity * f[2])
+                self.mechs[k] = Mechanics(self.n_bladders, self._base_mech.link_length_m,
+                                          cfg.compliance_rad_per_pa * f[3])
+            self.target_pressure[k] = u * cfg.p_max_pa
+            tx, ty, _ = self.mechs[k].steady_tip(self.target_pressure[k])
+            self.target[k] = (tx, ty)
+            g, gas = self.grids[k], self.gases[k]
+            self.mass_rest[k] = uniform_mass(g, gas, 0.0)
+            self.mass_full[k] = uniform_mass(g, gas, cfg.p_max_pa)
+            self.mass_target[k] = uniform_mass(g, gas, self.target_pressure[k])
+        self._rebuild_stepper(idx)
+        self.inflow[idx] = 0.0
+        self.last_inflow[idx] = 0.0
+        self.work[idx] = 0
+        self.elapsed[idx] = 0.0
+        self.bladder_p[idx] = 0.0
+        if self.scenes is not None:
+            for k in idx:
+                self.scenes[k].reset()
+        at_rest = np.zeros(self.batch_size, bool)
+        at_rest[idx] = True
+        self._update_pose(at_rest, advance_chain=False)
+
+    def _rebuild_stepper(self, idx) -> None:
+        """A fresh stepper; channels not in ``idx`` keep their gas and boundary conditions.
+
+        (Their adaptive step-size memory restarts, so a partial reset is physically, not
+        bitwise, continuous for them; the environments reset all channels together.)
+        """
+        cfg, old, b = self.config, self.stepper, self.batch_size
+        keep = np.ones(b, bool)
+        keep[idx] = False
+        p0 = 0.0 if old is None or not keep.any() else np.where(keep[:, None], old.p, 0.0)
+        st = FluidStepper(self.grids, self.gases, rtol=cfg.rtol, initial_pressure=p0)
+        if old is not None and keep.any():
+            st.t = old.t
+            names = {v: k for k, v in {"pressure": _sc.BC_PRESSURE, "valve": _sc.BC_VALVE,
+                                       "sealed": _sc.BC_SEALED}.items()}
+            for k in np.flatnonzero(keep):
+                kind = names[int(old.in_kind[k])]
+                g = cfg.valve_conductance_m3 if kind == "valve" else None
+                st.set_inlet(kind, pressure=old.in_p[k], conductance=g, channels=[k])
+                st.in_p[k] = old.in_p[k]  # a sealed inlet keeps its last setting too
+        self.stepper = st
+        self.task.initial_inlet(st, idx)
+
+    # -- stepping ---------------------------------------------------------------------------
+    def advance(self, dt: float, inlet_pressure_end=None) -> None:
+        """One batched solver call over ``dt`` (skipped when every channel is at rest)."""
+        st = self.stepper
+        unchanged = inlet_pressure_end is None or np.array_equal(inlet_pressure_end, st.in_p)
+        if unchanged and st.at_rest().all():
+            st.t = st.t + dt  # the clock runs on, as the skipped call would have moved it
+            self.skipped_solves += 1
+            return
+        c0, i0 = st.counters.copy(), st.inflow.copy()
+        st.advance(dt, inlet_pressure_end=inlet_pressure_end)
+        self.work += st.counters - c0
+        self._step_inflow += st.inflow - i0
+
+    def step(self, commands: np.ndarray, active: np.ndarray | None = None):
+        """Advance every active channel by one control period; returns the reward terms.
+
+        ``commands`` come from ``task.commands``. Inactive channels (just reset by the
+        vector environment) keep their resting inlet, so the solver leaves them alone.
+        """
+        cfg = self.config
+        active = np.ones(self.batch_size, bool) if active is None else active
+        self._step_inflow = np.zeros(self.batch_size)
+        self.task.apply(self, commands, active)
+        self.last_inflow = np.where(active, self._step_inflow, 0.0)
+        self.inflow += self.last_inflow
+        self.elapsed = np.where(active, self.elapsed + cfg.control_period_s, self.elapsed)
+        self._update_pose(active)
+        distance = self.distance()
+        r_dist = -cfg.distance_weight * distance
+        r_gas = -cfg.gas_weight * np.maximum(self.last_inflow, 0.0) / (self.mass_full - self.mass_rest)
+        return r_dist, r_gas
+
+    def _probe(self) -> np.ndarray:
+        # Every channel shares the bladder layout. C order matters: numpy sums a strided
+        # row in another order than a contiguous one, and the vector env must equal B
+        # single envs to the last bit.
+        return np.ascontiguousarray(self._base_grid.probe(self.stepper.p))
+
+    def _update_pose(self, active: np.ndarray, advance_chain: bool = True) -> None:
+        every = bool(active.all())
+        probe = self._probe()
+        self.bladder_p = probe if every else np.where(active[:, None], probe, self.bladder_p)
+        if self.scenes is not None:
+            for k in np.flatnonzero(active):
+                scene = self.scenes[k]
+                if advance_chain:
+                    scene.set_targets(self.mechs[k].joint_angles(self.bladder_p[k]))
+                    scene.advance(self.config.control_period_s)
+                self.tip[k] = scene.tip_pose()
+            return
+        if not self.config.randomized:  # one compliance: the whole batch in one expression
+            pose = np.column_stack(self._base_mech.tip_pose(self.bladder_p))
+        else:
+            pose = np.array([m.tip_pose(p) for m, p in zip(self.mechs, self.bladder_p)])
+        self.tip = pose if every else np.where(active[:, None], pose, self.tip)
+
+    # -- read-outs --------------------------------------------------------------------------
+    def distance(self) -> np.ndarray:
+        """Tip-to-target distance in actuator lengths, (B,)."""
+        d = np.hypot(self.tip[:, 0] - self.target[:, 0], self.tip[:, 1] - self.target[:, 1])
+        return d / self.config.length_m
+
+    def inlet_pressure(self) -> np.ndarray:
+        return self.task.inlet_pressure(self.stepper)
+
+    def end_pressure(self) -> np.ndarray:
+        return self.stepper.end_pressure()
+
+    def observation_size(self) -> int:
+        return 6 + {"none": 0, "end": 1, "all": self.n_bladders}[self.config.observation]
+
+    def observation_bounds(self):
+        """(low, high) float32 bounds of one observation (see the environments' docstrings)."""
+        return self._bounds[0].copy(), self._bounds[1].copy()
+
+    def _make_bounds(self):
+        size = self.observation_size()
+        high = np.full(size, PRESSURE_OBS_BOUNDS[1])
+        low = np.full(size, PRESSURE_OBS_BOUNDS[0])
+        low[[0, 1, 3, 4]], high[[0, 1, 3, 4]] = -POSITION_OBS_BOUND, POSITION_OBS_BOUND
+        low[2], high[2] = -self.heading_bound, self.heading_bound
+        return low.astype(np.float32), high.astype(np.float32)
+
+    def observations(self) -> np.ndarray:
+        """(B, size) float32 observations (layout in the environments' docstrings)."""
+        cfg = self.config
+        length, p_max = cfg.length_m, cfg.p_max_pa
+        parts = [self.tip[:, :2] / length, self.tip[:, 2:3], self.target / length,
+                 (self.inlet_pressure() / p_max)[:, None]]
+        if cfg.observation == "end":
+            parts.append((self.end_pressure() / p_max)[:, None])
+        elif cfg.observation == "all":
+            parts.append(self.bladder_p / p_max)
+        obs = np.concatenate(parts, axis=1)
+        if not np.all(np.isfinite(obs)):
+            raise FloatingPointError(f"non-finite observation {obs} (the fluid state is corrupt)")
+        return np.clip(obs, *self._bounds).astype(np.float32)
+
+    def info(self, k: int) -> dict:
+        """The per-channel ``info`` (reset and step; the step adds the reward terms)."""
+        return {
+            "time_s": float(self.elapsed[k]),
+            "tip_m": self.tip[k, :2].copy(),
+            "tip_heading_rad": float(self.tip[k, 2]),
+            "target_m": self.target[k].copy(),
+            "target_pressure_pa": float(self.target_pressure[k]),
+            "distance": float(self.distance()[k]),
+            "inlet_pressure_pa": float(self.inlet_pressure()[k]),
+            "end_pressure_pa": float(self.end_pressure()[k]),
+            "bladder_pressure_pa": self.bladder_p[k].copy(),
+            "gas_mass_pa_m3": float(self.mass_rest[k] + self.inflow[k]),
+            "target_gas_mass_pa_m3": float(self.mass_target[k]),
+            "domain_factors": self.factors[k].copy(),
+            "fluid_work": {name: int(self.work[k, j]) for j, name in enumerate(WORK_NAMES)},
+        }
+
+    def infos(self) -> dict:
+        """The batched ``info``: every key of :meth:`info` as an array over channels."""
+        dist = self.distance()
+        return {
+            "time_s": self.elapsed.copy(),
+            "tip_m": self.tip[:, :2].copy(),
+            "tip_heading_rad": self.tip[:, 2].copy(),
+            "target_m": self.target.copy(),
+            "target_pressure_pa": self.target_pressure.copy(),
+            "distance": dist,
+            "inlet_pressure_pa": self.inlet_pressure(),
+            "end_pressure_pa": self.end_pressure(),
+            "bladder_pressure_pa": self.bladder_p.copy(),
+            "gas_mass_pa_m3": self.mass_rest + self.inflow,
+            "target_gas_mass_pa_m3": self.mass_target.copy(),
+            "domain_factors": self.factors.copy(),
+            "fluid_work": {name: self.work[:, j].copy() for j, name in enumerate(WORK_NAMES)},
+        }
+
+    # -- frames -----------------------------------------------------------------------------
+    def scene_for(self, k: int):
+        """The MuJoCo chain showing channel ``k`` (posed and coloured by its pressures).
+
+        Dynamic mode: the channel's own chain. Kinematic mode: one scene shared by all
+        channels, made on the first request (so no MuJoCo model exists until a frame is asked).
+        """
+        cfg = self.config
+        if self.scenes is not None:
+            scene = self.scenes[k]
+        else:
+            if self._view is None:
+                from pneugym.chain import ChainScene
+
+                n = self.n_bladders
+                self._view = ChainScene(n_links=n, link_length_m=cfg.length_m / n)
+            scene = self._view
+            scene.set_pose(self.mechs[k].joint_angles(self.bladder_p[k]))
+        scene.set_pressure_colors(self.bladder_p[k], cfg.p_max_pa)
+        return scene
+
+    def render(self, k: int) -> np.ndarray:
+        """uint8 (H, W, 3) frame of channel ``k``: links coloured by pressure, target marked."""
+        cfg = self.config
+        frame = self.scene_for(k).render(cfg.render_width, cfg.render_height, camera=cfg.camera)
+        return draw_target(frame, self.target[k], cfg.length_m, cfg.camera)
+
+    @property
+    def has_renderer(self) -> bool:
+        scenes = self.scenes if self.scenes is not None else [self._view]
+        return any(s is not None and s.has_renderer for s in scenes)
+
+    def close(self) -> None:
+        for s in (self.scenes or []) + [self._view]:
+            if s is not None:
+                s.close()
+        self._view = None
+
+
+def project_to_pixels(xy, length_m: float, camera: str, width: int, height: int):
+    """Chain-plane point (m, relative to the base) -> (column, row) in a frame of ``camera``.
+
+    Both fixed cameras look along the chain plane's normal, so the projection is affine:
+    the camera's view centre maps to the image centre and its half-height to height / 2.
+    """
+    from pneugym.chain import builder as b
+
+    if camera == "bend":
+        centre = np.array(b.BEND_VIEW_CENTER) * length_m
+        half = b.BEND_VIEW_HALF * length_m
+    else:
+        centre, half = np.zeros(2), b.CAMERA_MARGIN * length_m
+    px_per_m = 0.5 * height / half
+    col = 0.5 * width + (xy[0] - centre[0]) * px_per_m
+    row = 0.5 * height - (xy[1] - centre[1]) * px_per_m
+    return col, row
+
+
+def draw_target(frame: np.ndarray, target_m, length_m: float, camera: str) -> np.ndarray:
+    """``frame`` with a red ring at the target (a copy; the scene has no target body)."""
+    h, w = frame.shape[:2]
+    col, row = project_to_pixels(target_m, length_m, camera, w, h)
+    radius = max(3.0, 0.02 * min(h, w))
+    rr, cc = np.ogrid[:h, :w]
+    dist = np.hypot(rr + 0.5 - row, cc + 0.5 - col)
+    ring = np.abs(dist - radius) <= max(1.0, radius / 5)
+    out = frame.copy()
+    out[ring] = (220, 30, 30)
+    return out

@@ -1,0 +1,341 @@
+"""The single-actuator reach tasks: ``PneuGym/BendReach-v0`` and ``PneuGym/ValveReach-v0``.
+
+Each environment is a thin Gymnasium shell around a one-channel
+:class:`~pneugym.envs.core.ReachCore`; :mod:`pneugym.envs.vector` wraps the same core with B
+channels. ``step`` reads as: check the action, advance the core, observe, reward, info.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces, utils
+
+from pneugym.envs.config import PneuConfig, make_config
+from pneugym.envs.core import ReachCore
+from pneugym.envs.rendering import HumanViewer, check_render_mode
+from pneugym.errors import ParameterError
+
+
+def render_fps(control_period_s: float):
+    """Frames per second of one frame per control period (an int when it is whole)."""
+    fps = 1.0 / control_period_s
+    return int(round(fps)) if abs(fps - round(fps)) < 1e-9 * fps else fps
+
+
+# -- action checks (shared with the vector environments) --------------------------------------
+def check_box_actions(actions, batch: int | None) -> np.ndarray:
+    """BendReach actions -> float (B, 1); ValueError naming the action if not finite.
+
+    ``batch=None`` checks one action (shape (1,) or a scalar). Values outside [-1, 1] are
+    allowed here and clipped by the task.
+    """
+    want = (1,) if batch is None else (batch, 1)
+    try:
+        a = np.asarray(actions, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"action must be numbers of shape {want}, got {actions!r}") from None
+    if batch is None and a.shape == ():
+        a = a.reshape(1)
+    if a.shape != want:
+        raise ParameterError(f"action must have shape {want}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"action must be finite, got {actions!r}")
+    return a.reshape(-1, 1)
+
+
+def check_discrete_actions(actions, batch: int | None, n: int = 3) -> np.ndarray:
+    """ValveReach actions -> int (B,); ValueError naming the action unless each is 0..n-1."""
+    want = () if batch is None else (batch,)
+    a = np.asarray(actions)
+    if batch is None and a.shape == (1,):
+        a = a.reshape(())
+    if a.shape != want or a.dtype == bool or a.dtype.kind not in "iuf":
+        raise ParameterError(f"action must be an integer in 0..{n - 1}"
+                             f"{'' if batch is None else f' for each of {batch} environments'}"
+                             f", got {actions!r}")
+    if a.dtype.kind == "f":
+        if not np.all(np.isfinite(a)):
+            raise ParameterError(f"action must be finite (an integer in 0..{n - 1}), got {actions!r}")
+        if not np.all(a == np.round(a)):
+            raise ParameterError(f"action must be an integer in 0..{n - 1}, got {actions!r}")
+    if not np.all((a >= 0) & (a < n)):
+        raise ParameterError(f"action must be an integer in 0..{n - 1}, got {actions!r}")
+    return a.astype(np.int64).reshape(-1)
+
+
+class PneuReachEnv(gym.Env, utils.EzPickle):
+    """Common machinery of the reach tasks (see :class:`BendReachEnv`, :class:`ValveReachEnv`)."""
+
+    metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
+    task = ""
+
+    def __init__(self, config: PneuConfig | None = None, render_mode: str | None = None,
+                 **settings):
+        utils.EzPickle.__init__(self, config, render_mode, **settings)
+        self.config = make_config(config, **settings)
+        self.render_mode = check_render_mode(render_mode)
+        self._core = ReachCore(self.config, self.task, 1)
+        low, high = self._core.observation_bounds()
+        self.observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.action_space = self._make_action_space()
+        self.metadata = {**type(self).metadata, "render_fps": render_fps(self.config.control_period_s)}
+        self._viewer = HumanViewer(self.metadata["render_fps"]) if render_mode == "human" else None
+        self._needs_reset = True
+
+    # -- the Gymnasium API ----------------------------------------------------------------------
+    @property
+    def dt(self) -> float:
+        """Simulated seconds per ``step`` (= ``config.control_period_s``)."""
+        return self.config.control_period_s
+
+    def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed)
+        self._core.reset([0], [self.np_random])
+        self._needs_reset = False
+        if self.render_mode == "human":
+            self.render()
+        return self._core.observations()[0], self._core.info(0)
+
+    def step(self, action):
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        commands = self._core.task.commands(self._check_action(action))
+        r_dist, r_gas = self._core.step(commands)
+        obs = self._core.observations()[0]
+        info = self._core.info(0)
+        info["reward_distance"] = float(r_dist[0])
+        info["reward_gas"] = float(r_gas[0])
+        reward = info["reward_distance"] + info["reward_gas"]
+        if self.render_mode == "human":
+            self.render()
+        # truncation is left to TimeLimit (max_episode_steps of the registration)
+        return obs, reward, False, False, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; make the environment with "
+                            "render_mode='rgb_array' to get frames")
+            return None
+        if self.render_mode == "rgb_array":
+            return self._core.render(0)
+        self._viewer.show(self._core.scene_for(0))
+        return None
+
+    def close(self):
+        if self._viewer is not None:
+            self._viewer.close()
+        self._core.close()
+
+    # -- extras ---------------------------------------------------------------------------------
+    @property
+    def core(self) -> ReachCore:
+        """The simulation (fluid stepper, mechanics, targets) behind this environment."""
+        return self._core
+
+    @property
+    def skipped_solves(self) -> int:
+        """Control periods in which the solver call was skipped (all gas at rest)."""
+        return self._core.skipped_solves
+
+    def _make_action_space(self):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+    def _check_action(self, action):  # pragma: no cover - overridden
+        raise NotImplementedError
+
+
+_COMMON_DOC = r"""
+    ## Observation Space
+
+    A `Box(low, high, (6 + S,), float32)`; S = 0, 1 or N (= 10 by default) pressure sensors
+    for `observation="none"`, `"end"` or `"all"` (default `"all"`). Positions are in actuator
+    lengths L (0.1 m by default) in the chain plane, base at the origin, x along the straight
+    actuator, y toward the side the pressure bends it; pressures are gauge, divided by
+    `p_max_pa`.
+
+    | Num   | Observation                                   | Min   | Max  | Unit            |
+    |-------|-----------------------------------------------|-------|------|-----------------|
+    | 0     | tip x                                         | -1.1  | 1.1  | L               |
+    | 1     | tip y                                         | -1.1  | 1.1  | L               |
+    | 2     | tip heading (angle of the last link to +x)    | -h    | h    | rad             |
+    | 3     | target x                                      | -1.1  | 1.1  | L               |
+    | 4     | target y                                      | -1.1  | 1.1  | L               |
+    | 5     | inlet pressure (see Action Space)             | -0.5  | 1.5  | p_max           |
+    | 6     | `"end"`: pressure at the sealed far end x = L | -0.5  | 1.5  | p_max           |
+    | 6..6+N-1 | `"all"`: pressure at each bladder centre, inlet first | -0.5 | 1.5 | p_max  |
+
+    h = max(pi, 2.25 N c_max p_max) with c_max the largest compliance randomisation allows.
+    Values are clipped to the bounds; physically they stay inside (the tip within L of the
+    base, pressures within [0, 1] by the solver's discrete maximum principle).
+    `"none"` and `"end"` make the task partially observed: the pressure front that travels
+    along the actuator (1-5 s) is then hidden from the agent.
+
+    ## Rewards
+
+    ***reward*** = *reward_distance* + *reward_gas*, both in `info`, summing exactly to it:
+
+    - *reward_distance* = -`distance_weight` * |tip - target| / L (default weight 1), after
+      the step.
+    - *reward_gas* = -`gas_weight` * max(0, M_step) / (M(p_max) - M(0)) (default weight 0.1):
+      the gas drawn through the inlet during the step, M_step (net inflow, Pa m^3 = (p +
+      p_atm) * volume), in units of the gas that fills the actuator from 0 to p_max. Gas
+      that leaves through the inlet is not credited.
+
+    ## Starting State
+
+    Gas at rest at 0 Pa gauge everywhere (straight actuator). The target is the steady tip
+    position of a uniform pressure u * p_max, u ~ U(`target_pressure_range`) = U(0.1, 0.9) by
+    default, drawn from `self.np_random` at each reset (then, if configured, the domain
+    factors); so every target is reachable, and u * p_max is given as
+    `info["target_pressure_pa"]`.
+
+    ## Episode End
+
+    ### Termination
+    The episode never terminates.
+
+    ### Truncation
+    By `TimeLimit`: `max_episode_steps` = 120 in the registration, i.e. 6 s at the default
+    control period. Pass `gym.make(id, max_episode_steps=...)` with another
+    `control_period_s` to keep the duration.
+
+    ## Time scales (why these defaults)
+
+    After an inlet pressure step of 0.1-1 bar on the default actuator
+    (`fluid_model="resolved"`), the tip heading (the mean bladder pressure) reaches half of
+    its final value after ~0.7 s and 90 % after 3.0-4.3 s; the bladder next to the inlet
+    reaches 90 % after 0.7-0.85 s, the far-end bladder after 3.7-5.5 s (the long-wave model
+    is ~10 % faster). The control period of 0.05 s (20 Hz) gives ~15 decisions within the
+    fastest of these responses; 120 steps (6 s) let a constant command cover 95-98 % of the
+    bend, so the task is solvable by the static inverse, yet a policy that overdrives and
+    then holds earns a clearly better return.
+
+    ## Info
+
+    `time_s`, `tip_m` (x, y in m), `tip_heading_rad`, `target_m`, `target_pressure_pa`,
+    `distance` (in L), `inlet_pressure_pa`, `end_pressure_pa`, `bladder_pressure_pa` (N,),
+    `gas_mass_pa_m3` (gas in the actuator), `target_gas_mass_pa_m3` (gas at the target's
+    uniform pressure), `domain_factors` (Pi_E, Pi_P, mu, c scale factors of the episode),
+    `fluid_work` (the solver's counters this episode: steps, rejected_steps,
+    newton_iterations, jacobians, flux_evaluations) and, after a step, the reward terms.
+
+    ## Arguments
+
+    `gym.make(id, config=PneuConfig(...), render_mode=None, **settings)`: `settings` override
+    fields of :class:`~pneugym.envs.config.PneuConfig` (an unknown name raises a
+    ParameterError listing the valid ones); every value is checked at construction.
+
+    | Parameter               | Type             | Default        | Description                                      |
+    |-------------------------|------------------|----------------|--------------------------------------------------|
+    | `actuator`              | BladderActuator  | Fig. 4         | geometry and wall (Eq. 18)                       |
+    | `gas`                   | Gas              | air, 1 bar     | viscosity (Pa s), p_atm (Pa)                     |
+    | `fluid_model`           | str              | `"resolved"`   | `"resolved"` (Eq. 17) or `"longwave"` (Eq. 20)   |
+    | `rtol`                  | float            | `1e-3`         | solver tolerance                                 |
+    | `mechanics`             | str              | `"kinematic"`  | or `"dynamic"` (MuJoCo chain with inertia)       |
+    | `compliance_rad_per_pa` | float            | 5.24e-7        | c of Eq. 19 (3 deg/bar)                          |
+    | `observation`           | str              | `"all"`        | pressure sensors: `"none"`, `"end"`, `"all"`     |
+    | `p_max_pa`              | float            | `1e5`          | top of the pressure range (Pa gauge)             |
+    | `control_period_s`      | float            | `0.05`         | seconds per step                                 |
+    | `regulator_lag_s`       | float            | `0`            | BendReach: regulator time constant (s)           |
+    | `valve_conductance_m3`  | float            | 3.18e-12       | ValveReach: valve conductance G (m^3)            |
+    | `target_pressure_range` | (float, float)   | `(0.1, 0.9)`   | target pressures, fractions of p_max             |
+    | `distance_weight`       | float            | `1`            | weight of *reward_distance*                      |
+    | `gas_weight`            | float            | `0.1`          | weight of *reward_gas*                           |
+    | `randomize_pi_e`        | (float, float)   | `(1, 1)`       | factor range on Pi_E (scales E)                  |
+    | `randomize_pi_p`        | (float, float)   | `(1, 1)`       | factor range on Pi_P (scales p_atm)              |
+    | `randomize_viscosity`   | (float, float)   | `(1, 1)`       | factor range on mu                               |
+    | `randomize_compliance`  | (float, float)   | `(1, 1)`       | factor range on c                                |
+    | `render_width`, `render_height` | int      | `480`, `480`   | frame size (px)                                  |
+    | `camera`                | str              | `"bend"`       | `"bend"` or `"side"`                             |
+
+    Domain randomisation: each factor is drawn log-uniformly in its range at reset;
+    Pi_E = E w / (p_in r) is scaled through Young's modulus, Pi_P = p_atm / p_in through the
+    atmospheric pressure (p_max stays the same gauge pressure), mu and c directly.
+
+    ## Rendering
+
+    `render_mode="rgb_array"`: a uint8 (H, W, 3) frame of the MuJoCo chain, links coloured
+    by bladder pressure (viridis, 0 to p_max), the target as a red ring; the MuJoCo scene and
+    its GL context are made only when the first frame is asked for. `render_mode="human"`
+    opens a MuJoCo viewer window and needs a display: without one (no DISPLAY or
+    WAYLAND_DISPLAY) the constructor raises `DisplayError`. `metadata["render_fps"]` =
+    1 / `control_period_s` (20).
+
+    ## Version History
+
+    * v0: initial release.
+"""
+
+
+class BendReachEnv(PneuReachEnv):
+    __doc__ = r"""
+    ## Description
+
+    A miniature pneumatic bending actuator (the paper's Fig. 4: a 10 cm channel of 10
+    bladders joined by 50 um channels, air at 1 bar) is fed by a pressure regulator at its
+    inlet; its far end is sealed. Gas flows along the channel by the viscous-compressible
+    lubrication model (Eq. 11/17, or long-wave Eq. 20), each bladder bends its joint by
+    c * p (Eq. 19), and the tip of the resulting chain must reach a target. The pressure
+    front takes seconds to travel: the agent must anticipate the delay.
+
+    ## Action Space
+
+    A `Box(-1, 1, (1,), float32)`: the regulator command.
+
+    | Num | Action                  | Min | Max | Unit                                       |
+    |-----|-------------------------|-----|-----|--------------------------------------------|
+    | 0   | inlet pressure command  | -1  | 1   | p_cmd = (a + 1) / 2 * p_max (Pa gauge)     |
+
+    -1 = 0 Pa gauge (atmosphere), +1 = `p_max_pa` (default 1e5 Pa = 1 bar). Actions outside
+    [-1, 1] are clipped; a non-finite action raises ValueError. The regulator holds p_cmd
+    at the inlet for the control period (`regulator_lag_s` = 0, default) or follows it with
+    a first-order lag tau: dp/dt = (p_cmd - p) / tau, exact at the ends of
+    n = min(8, ceil(dt / tau)) sub-intervals and linear within each (the fluid stepper's
+    inlet-pressure ramp). Observation 5 is the regulator output p / p_max.
+    """ + _COMMON_DOC
+
+    task = "bend"
+
+    def _make_action_space(self):
+        return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    def _check_action(self, action):
+        return check_box_actions(action, None)
+
+
+class ValveReachEnv(PneuReachEnv):
+    __doc__ = r"""
+    ## Description
+
+    The actuator of :class:`BendReachEnv` (the paper's Fig. 4, far end sealed) behind a
+    three-way valve instead of a regulator: the agent can only connect the inlet to a supply
+    at `p_max_pa`, close it, or vent it to the atmosphere. To hold the tip at the target it
+    must meter the right amount of gas and then close the valve, while the pressure front is
+    still travelling.
+
+    ## Action Space
+
+    `Discrete(3)`:
+
+    | Num | Action | Inlet boundary condition                                                 |
+    |-----|--------|--------------------------------------------------------------------------|
+    | 0   | supply | valve open to a reservoir at p_max through conductance G                  |
+    | 1   | hold   | inlet sealed (no flow)                                                   |
+    | 2   | vent   | valve open to the atmosphere (0 Pa gauge) through G                       |
+
+    G = `valve_conductance_m3` (default: a 1 mm long, 0.3 mm radius restriction, fast next to
+    the actuator's own channels). The valve starts closed. Anything but an integer 0, 1 or
+    2 raises ValueError. Observation 5 is the gauge pressure in the inlet's first cell (a
+    port sensor), / p_max. `regulator_lag_s` must be 0.
+    """ + _COMMON_DOC
+
+    task = "valve"
+
+    def _make_action_space(self):
+        return spaces.Discrete(3)
+
+    def _check_action(self, action):
+        return check_discrete_actions(action, None)

@@ -1,0 +1,173 @@
+"""Vector versions of the reach tasks: B actuators in one batched fluid solve per step.
+
+``gym.make_vec("PneuGym/BendReach-v0", num_envs=B, vectorization_mode="vector_entry_point")``
+builds :class:`BendReachVectorEnv` (likewise ValveReach). It steps the B channels of one
+:class:`~pneugym.envs.core.ReachCore`: one ``FluidStepper.advance`` call for the whole batch,
+the Eq. 19 tip pose as one numpy expression (MuJoCo only for frames or ``mechanics="dynamic"``).
+
+It behaves exactly like ``SyncVectorEnv`` over B single environments: reset(seed=s) seeds
+sub-environment i with s + i, autoreset is next-step (the step after ``truncated`` returns
+the reset observation, reward 0 and the reset ``info``), truncation after
+``max_episode_steps`` (the registration's 120 unless given), and ``info`` is a dict of
+arrays, each key with its ``_key`` mask, as ``SyncVectorEnv`` builds it.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from pneugym.envs.config import DEFAULT_EPISODE_STEPS, PneuConfig, make_config
+from pneugym.envs.core import ReachCore
+from pneugym.envs.reach import check_box_actions, check_discrete_actions, render_fps
+from pneugym.envs.rendering import check_render_mode
+from pneugym.errors import ParameterError, check_int
+
+REWARD_KEYS = ("reward_distance", "reward_gas")
+
+
+def _masked(info: dict, mask: np.ndarray) -> dict:
+    """``info`` with a ``_key`` mask beside every key (recursively), as SyncVectorEnv does."""
+    out = {}
+    for key, value in info.items():
+        out[key] = _masked(value, mask) if isinstance(value, dict) else value
+        out[f"_{key}"] = mask.copy()
+    return out
+
+
+class PneuReachVectorEnv(VectorEnv):
+    """B reach environments in one batch; see :class:`pneugym.envs.reach.BendReachEnv` for
+    the task (spaces, reward, arguments) and the module docstring for the vector semantics.
+
+    Parameters: ``num_envs`` (B >= 1), ``max_episode_steps`` (steps per episode, None = never
+    truncate), ``render_mode`` (None or "rgb_array": ``render()`` returns a tuple of B
+    frames), ``config`` and ``**settings`` as for the single environment.
+    """
+
+    metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20,
+                                "autoreset_mode": AutoresetMode.NEXT_STEP}
+    task = ""
+
+    def __init__(self, num_envs: int = 1, max_episode_steps: int | None = DEFAULT_EPISODE_STEPS,
+                 render_mode: str | None = None, config: PneuConfig | None = None, **settings):
+        self.num_envs = check_int("num_envs", num_envs, low=1)
+        self.max_episode_steps = (None if max_episode_steps is None
+                                  else check_int("max_episode_steps", max_episode_steps, low=1))
+        self.config = make_config(config, **settings)
+        self.render_mode = check_render_mode(render_mode, ("rgb_array",))
+        self._core = ReachCore(self.config, self.task, self.num_envs)
+        low, high = self._core.observation_bounds()
+        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
+        self.single_action_space = (spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+                                    if self.task == "bend" else spaces.Discrete(3))
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self.metadata = {**type(self).metadata,
+                         "render_fps": render_fps(self.config.control_period_s)}
+        self._rngs: list[np.random.Generator] | None = None
+        self._steps = np.zeros(self.num_envs, dtype=np.int64)
+        self._prev_done = np.zeros(self.num_envs, dtype=bool)
+        self._needs_reset = True
+
+    @property
+    def dt(self) -> float:
+        """Simulated seconds per ``step`` (= ``config.control_period_s``)."""
+        return self.config.control_period_s
+
+    @property
+    def core(self) -> ReachCore:
+        return self._core
+
+    @property
+    def skipped_solves(self) -> int:
+        """Steps in which the batched solver call was skipped (all channels at rest)."""
+        return self._core.skipped_solves
+
+    # -- seeding --------------------------------------------------------------------------------
+    def _seed_channels(self, seed) -> None:
+        b = self.num_envs
+        if seed is None:
+            if self._rngs is None:
+                self._rngs = [seeding.np_random()[0] for _ in range(b)]
+            return
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(b)]
+        else:
+            try:
+                seeds = list(seed)
+            except TypeError:
+                raise ParameterError(f"seed must be None, an int or {b} ints, got {seed!r}") from None
+            if len(seeds) != b:
+                raise ParameterError(f"seed must be None, an int or {b} ints, got {len(seeds)}")
+        self._rngs = [seeding.np_random(s)[0] for s in seeds]
+
+    # -- the VectorEnv API ----------------------------------------------------------------------
+    def reset(self, *, seed=None, options: dict[str, Any] | None = None):
+        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
+        self._seed_channels(seed)
+        every = np.arange(self.num_envs)
+        self._core.reset(every, self._rngs)
+        self._steps[:] = 0
+        self._prev_done[:] = False
+        self._needs_reset = False
+        mask = np.ones(self.num_envs, bool)
+        return self._core.observations(), _masked(self._core.infos(), mask)
+
+    def step(self, actions):
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before step()")
+        b, core = self.num_envs, self._core
+        if self.task == "bend":
+            commands = core.task.commands(check_box_actions(actions, b))
+        else:
+            commands = core.task.commands(check_discrete_actions(actions, b))
+        done = self._prev_done
+        if done.any():  # next-step autoreset: these return their reset observation
+            idx = np.flatnonzero(done)
+            core.reset(idx, [self._rngs[k] for k in idx])
+        active = ~done
+        if active.any():
+            r_dist, r_gas = core.step(commands, active)
+        else:
+            r_dist = r_gas = np.zeros(b)
+        r_dist = np.where(active, r_dist, 0.0)
+        r_gas = np.where(active, r_gas, 0.0)
+        rewards = r_dist + r_gas
+        self._steps = np.where(active, self._steps + 1, 0)
+        terminated = np.zeros(b, dtype=bool)
+        truncated = (active & (self._steps >= self.max_episode_steps)
+                     if self.max_episode_steps is not None else np.zeros(b, dtype=bool))
+        self._prev_done = terminated | truncated
+        info = _masked(core.infos(), np.ones(b, bool))
+        if active.any():  # (an environment that was reset has its reset info: no reward terms)
+            for key, value in zip(REWARD_KEYS, (r_dist, r_gas)):
+                info[key], info[f"_{key}"] = value, active.copy()
+        return core.observations(), rewards, terminated, truncated, info
+
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called with render_mode=None; make the vector "
+                            "environment with render_mode='rgb_array' to get frames")
+            return None
+        return tuple(self._core.render(k) for k in range(self.num_envs))
+
+    def close_extras(self, **kwargs) -> None:
+        self._core.close()
+
+
+class BendReachVectorEnv(PneuReachVectorEnv):
+    """B :class:`~pneugym.envs.reach.BendReachEnv` in one batch (see :class:`PneuReachVectorEnv`)."""
+
+    task = "bend"
+
+
+class ValveReachVectorEnv(PneuReachVectorEnv):
+    """B :class:`~pneugym.envs.reach.ValveReachEnv` in one batch (see :class:`PneuReachVectorEnv`)."""
+
+    task = "valve"
