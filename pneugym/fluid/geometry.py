@@ -82,8 +82,16 @@ class Grid:
     def probe(self, p: np.ndarray) -> np.ndarray:
         """Cell values (..., cells) interpolated to the probe points (..., probes)."""
         left = p[..., self.probe_left]
-        right = p[..., np.minimum(self.probe_left + 1, self.n_cells - 1)]
+        right = p[..., self._probe_right]
         return left + self.probe_weight * (right - left)
+
+    @property
+    def _probe_right(self) -> np.ndarray:
+        right = self.__dict__.get("_right")
+        if right is None:  # cached on the frozen instance: probe() runs every control step
+            right = np.minimum(self.probe_left + 1, self.n_cells - 1)
+            object.__setattr__(self, "_right", right)
+        return right
 
     def with_probes(self, x) -> "Grid":
         """A copy probing at points ``x`` (m); interpolation stays inside one segment."""

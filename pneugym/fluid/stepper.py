@@ -128,6 +128,7 @@ class FluidStepper:
         # boundary pressures must exceed this (a 1e-9 relative margin keeps round-off in
         # -E w / r from letting the exact limit through)
         self.p_floor = np.maximum(-self.p_atm, self.collapse) * (1.0 - 1e-9)
+        self._floor_max = float(self.p_floor.max())
         if backend == "numba":
             J = max(g.laws.area_coef.shape[1] for g in grids)
             pad = lambda a: np.pad(a, ((0, 0), (0, J - a.shape[1])))  # noqa: E731
@@ -192,6 +193,16 @@ class FluidStepper:
         valve's reservoir pressure; ``conductance`` (m^3) the valve's (default
         :data:`DEFAULT_VALVE_CONDUCTANCE`). A sealed inlet keeps its last pressure setting.
         """
+        if channels is None and conductance is None and kind == "pressure" and np.ndim(pressure) == 0:
+            # the hot path of a regulator-driven env: one pressure for every channel
+            pr = float(pressure)
+            if not (pr > self._floor_max and pr < np.inf):
+                self._check_inlet_pressure(np.full(self.batch_size, pr), np.arange(self.batch_size),
+                                           np.zeros(self.batch_size))
+            self.in_p.fill(pr)
+            self._g_kernel.fill(0.0)
+            self.in_kind.fill(sc.BC_PRESSURE)
+            return
         idx = slice(None) if channels is None else self._channels(channels)
         n = self.batch_size if channels is None else idx.size
         if isinstance(kind, str):
