@@ -20,7 +20,7 @@ from numba import njit
 
 from pneugym.fluid.scheme import (
     B1, B2, BC_PRESSURE, BC_SEALED, BC_VALVE, ERR_CONST, FAC_MAX, FAC_MIN, FAILED_STEP_TOO_SMALL, GAMMA, GL_W, GL_X, N_FLUXES, N_JACOBIANS,
-    N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_MAX_ITER, NEWTON_TOL, OK,
+    N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_MASS_TOL, NEWTON_MAX_ITER, NEWTON_TOL, OK,
     ORDER_EXP, SAFETY,
 )
 
@@ -28,7 +28,7 @@ _X0, _X1, _X2 = GL_X
 _W0, _W1, _W2 = GL_W
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _area(A, S, i, p):
     a = 0.0
     da = 0.0
@@ -39,7 +39,7 @@ def _area(A, S, i, p):
     return a, da
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _perm(R, T, i, p):
     res = 0.0
     dsum = 0.0
@@ -52,14 +52,14 @@ def _perm(R, T, i, p):
     return k, k * k * dsum
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _g(R, T, i, q, pa):
     """Kirchhoff integrand g(q) = K(q)(q + p_atm) and its derivative (law of cell i)."""
     k, dk = _perm(R, T, i, q)
     return k * (q + pa), dk * (q + pa) + k
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _kirchhoff(R, T, i, pl, pr, pa, mu, dist):
     """Flux left -> right over ``dist`` in one law: int_pr^pl K(q)(q+pa) dq / (mu dist)."""
     dp = pl - pr
@@ -76,7 +76,7 @@ def _kirchhoff(R, T, i, pl, pr, pa, mu, dist):
     return dp * s * c, (s + dp * sx) * c, (-s + dp * s1x) * c
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _interface(R, T, k, hl, hr, pl, pr, pa, mu):
     """Flux across the law jump between cells k, k+1: harmonic half-cell conductances
     evaluated at the mean pressure."""
@@ -86,11 +86,11 @@ def _interface(R, T, k, hl, hr, pl, pr, pa, mu):
     res = 0.5 * hl / kl + 0.5 * hr / kr
     g = 1.0 / res
     dg = g * g * (0.5 * hl * dkl / (kl * kl) + 0.5 * hr * dkr / (kr * kr))
-    dphi = 0.5 * ((pl + pa) ** 2 - (pr + pa) ** 2)
+    dphi = 0.5 * (pl - pr) * (pl + pr + 2.0 * pa)  # = ((pl+pa)^2 - (pr+pa)^2)/2, no cancellation
     return g * dphi / mu, (g * (pl + pa) + 0.5 * dg * dphi) / mu, (-g * (pr + pa) + 0.5 * dg * dphi) / mu
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
             f, dfa, dfb, want_jac):
     """Face fluxes and their derivatives; returns (F_in, dF_in/dp0, F_out, dF_out/dp_last).
@@ -120,7 +120,7 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     elif in_kind == BC_VALVE and g_in > 0.0:
         k0, dk0 = _perm(R, T, 0, p[0])
         rt = 1.0 / g_in + 0.5 * h[0] / k0
-        dphi = 0.5 * ((p_in + pa) ** 2 - (p[0] + pa) ** 2)
+        dphi = 0.5 * (p_in - p[0]) * (p_in + p[0] + 2.0 * pa)
         f_in = dphi / (rt * mu)
         df_in = (-(p[0] + pa) / rt + dphi * (0.5 * h[0] * dk0 / (k0 * k0)) / (rt * rt)) / mu
     # far end at x = L (flux positive out of the channel)
@@ -134,7 +134,7 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     return f_in, df_in, f_out, df_out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _mass(p, h, A, S, pa, out, dout):
     total = 0.0
     for i in range(p.shape[0]):
@@ -145,7 +145,7 @@ def _mass(p, h, A, S, pa, out, dout):
     return total
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _thomas(lo, di, up, rhs, x, cp, dp):
     """Solve the tridiagonal system (lo[i] p[i-1] + di[i] p[i] + up[i] p[i+1] = rhs[i])."""
     m = di.shape[0]
@@ -160,7 +160,7 @@ def _thomas(lo, di, up, rhs, x, cp, dp):
         x[i] = dp[i] - cp[i] * x[i + 1]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _valid(p, S, T, pa):
     for i in range(p.shape[0]):
         if not math.isfinite(p[i]) or p[i] + pa <= 0.0:
@@ -171,7 +171,7 @@ def _valid(p, S, T, pa):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
             f, dfa, dfb, mval, dm, lo, di, up, rhs, dx, cp, dq, counters):
     """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out)."""
@@ -202,7 +202,12 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
         _thomas(lo, di, up, rhs, dx, cp, dq)
         counters[N_NEWTON] += 1
         counters[N_JACOBIANS] += 1
+        # size of the update, relative to the tolerances: in absolute pressure per cell,
+        # and in gas content summed over the channel (what conservation needs; it matters
+        # near collapse, where a small pressure change is a large change of a(p))
         norm = 0.0
+        mcorr = 0.0
+        mtot = 0.0
         for i in range(m):
             p[i] += dx[i]
             v = abs(dx[i]) / (abs(p[i] + pa) + 1e-300)
@@ -210,15 +215,18 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
                 return False, 0.0, 0.0
             if v > norm:
                 norm = v
+            mcorr += abs(dm[i] * dx[i])
+            mtot += mval[i]
         if not _valid(p, S, T, pa):
             return False, 0.0, 0.0
+        norm = max(norm / NEWTON_TOL, mcorr / (NEWTON_MASS_TOL * mtot))
         if it == 0:
-            done = norm <= NEWTON_TOL
+            done = norm <= 1.0
         else:
             theta = norm / prev if prev > 0.0 else 0.0
             if theta >= 1.0 and it >= 2:
                 return False, 0.0, 0.0
-            done = norm <= NEWTON_TOL or (theta < 1.0 and theta / (1.0 - theta) * norm <= NEWTON_TOL)
+            done = norm <= 1.0 or (theta < 1.0 and theta / (1.0 - theta) * norm <= 1.0)
         prev = norm
         if done:
             # fluxes at the converged state, for the mass update and the error estimate
@@ -230,7 +238,7 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
     return False, 0.0, 0.0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _interval_atol(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol):
     """atol as given, or (atol <= 0) rtol times the pressure scale of the interval."""
     if atol > 0.0:
@@ -244,7 +252,7 @@ def _interval_atol(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol):
     return rtol * max(scale, 1.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def rest_mask(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol, rest_tol, out):
     """out[b] = True where advance_batch would skip channel b (gas at rest, boundaries agree)."""
     for b in range(p.shape[0]):
@@ -255,7 +263,7 @@ def rest_mask(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol, rest_
     return out
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, tol):
     """True when the pressure is uniform and no boundary would drive a flow (within tol Pa)."""
     lo = p[0]
@@ -273,7 +281,7 @@ def _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, tol):
     return True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
                  p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters):
     """Advance one channel from t0 to t1 in place.
@@ -324,7 +332,7 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
         if jump > atol and state[3] > 0.0:
             hstep = min(hstep, state[3] * math.sqrt(atol / jump))
     first = True
-    h_min = 1e-13 * max(span, abs(t1))
+    h_min = 16.0 * 2.220446049250313e-16 * max(abs(t0), abs(t1))  # steps below this vanish in t
     inflow = state[1]
     slope_in = (in_p1 - in_p0) / span
     _mass(p, h, A, S, pa, m_n, dm)
@@ -434,7 +442,7 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
     return OK
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_batch(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
                   p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters,
                   status):
@@ -446,7 +454,7 @@ def advance_batch(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, o
                                  rest_tol, state[b], counters[b])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def channel_mass(p, h, A, S, pa):
     """Gas in each channel of the batch, (p + p_atm) * volume summed over cells (Pa m^3)."""
     out = np.empty(p.shape[0])

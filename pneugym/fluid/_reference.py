@@ -58,7 +58,7 @@ class _Channel:
         hl, hr = self.h[:-1], self.h[1:]
         g = 1.0 / (0.5 * hl / kl + 0.5 * hr / kr)
         dg = g * g * (0.5 * hl * dkl / kl**2 + 0.5 * hr * dkr / kr**2)
-        dphi = 0.5 * ((pl + self.pa) ** 2 - (pr + self.pa) ** 2)
+        dphi = 0.5 * (pl - pr) * (pl + pr + 2.0 * self.pa)
         return (g * dphi / self.mu, (g * (pl + self.pa) + 0.5 * dg * dphi) / self.mu,
                 (-g * (pr + self.pa) + 0.5 * dg * dphi) / self.mu)
 
@@ -77,7 +77,7 @@ class _Channel:
         elif bc.in_kind == sc.BC_VALVE and bc.g_in > 0:
             k0, dk0 = self.first.permeability(p[:1])
             rt = 1.0 / bc.g_in + 0.5 * self.h[0] / k0[0]
-            dphi = 0.5 * ((bc.p_in + self.pa) ** 2 - (p[0] + self.pa) ** 2)
+            dphi = 0.5 * (bc.p_in - p[0]) * (bc.p_in + p[0] + 2.0 * self.pa)
             f_in = dphi / (rt * self.mu)
             df_in = (-(p[0] + self.pa) / rt + dphi * 0.5 * self.h[0] * dk0[0] / k0[0] ** 2 / rt**2) / self.mu
         if bc.out_kind == sc.BC_PRESSURE:
@@ -118,24 +118,31 @@ class _BC:
 def _newton(ch, p, psi, c, bc, counters):
     prev = 0.0
     for it in range(sc.NEWTON_MAX_ITER):
-        f, _, _, jac = ch.fluxes(p, bc)
-        mval, dm = ch.mass(p)
+        with np.errstate(all="ignore"):  # a diverging iterate is caught below, not raised
+            f, _, _, jac = ch.fluxes(p, bc)
+            mval, dm = ch.mass(p)
         counters[sc.N_FLUXES] += 1
         ab = ch.newton_matrix(dm, c, jac)
-        dx = solve_banded((1, 1), ab, -(mval - psi - c * f))
+        try:
+            with np.errstate(all="ignore"):
+                dx = solve_banded((1, 1), ab, -(mval - psi - c * f))
+        except (np.linalg.LinAlgError, ValueError):  # singular or non-finite: a failed solve
+            return None
         counters[sc.N_NEWTON] += 1
         counters[sc.N_JACOBIANS] += 1
         p = p + dx
         if not np.all(np.isfinite(dx)) or not ch.valid(p):
             return None
-        norm = float(np.max(np.abs(dx) / np.abs(p + ch.pa)))
+        with np.errstate(all="ignore"):  # update size in pressure and in gas content (see the kernel)
+            norm = max(float(np.max(np.abs(dx) / np.abs(p + ch.pa))) / sc.NEWTON_TOL,
+                       float(np.sum(np.abs(dm * dx))) / (sc.NEWTON_MASS_TOL * float(np.sum(mval))))
         if it == 0:
-            done = norm <= sc.NEWTON_TOL
+            done = norm <= 1.0
         else:
             theta = norm / prev if prev > 0 else 0.0
             if theta >= 1.0 and it >= 2:
                 return None
-            done = norm <= sc.NEWTON_TOL or (theta < 1 and theta / (1 - theta) * norm <= sc.NEWTON_TOL)
+            done = norm <= 1.0 or (theta < 1 and theta / (1 - theta) * norm <= 1.0)
         prev = norm
         if done:
             f, f_in, f_out, _ = ch.fluxes(p, bc)
@@ -178,7 +185,7 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
         if jump > atol and state[3] > 0:
             h = min(h, state[3] * np.sqrt(atol / jump))
     first = True
-    h_min = 1e-13 * max(span, abs(t1))
+    h_min = 16.0 * np.finfo(float).eps * max(abs(t0), abs(t1))  # steps below this vanish in t
     inflow = state[1]
     m_n, _ = ch.mass(p)
     slope_p = np.zeros_like(p)  # dp/dt of the last accepted step, for the stage-1 predictor

@@ -40,6 +40,7 @@ ORDER_EXP = 1.0 / 2.0
 
 NEWTON_MAX_ITER = 10
 NEWTON_TOL = 1e-12          # converged when the predicted update error < this * (p + p_atm)
+NEWTON_MASS_TOL = 1e-14     # ... and its gas content < this * the channel's gas (conservation)
 NEWTON_FAIL_SHRINK = 0.25   # step factor after a failed Newton solve
 
 # Three-point Gauss-Legendre rule on [0, 1]: exact for the degree-5 polynomial

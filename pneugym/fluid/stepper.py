@@ -163,6 +163,8 @@ class FluidStepper:
         self._mass0 = self.mass()
         self._status = np.zeros(b, dtype=np.int64)
         self._rest_out = np.zeros(b, dtype=np.bool_)
+        self._p_saved = np.empty_like(self.p)
+        self._state_saved = np.empty_like(self._state)
         self._auto_atol = np.zeros(b)
         self._g_kernel = np.zeros(b)  # valve conductance (m^3) as the kernel reads it (0 = none)
 
@@ -180,9 +182,17 @@ class FluidStepper:
                 f"thin-shell collapse pressure -E w / r, ERRATA item 9), got {np.min(p[bad]):g}")
 
     def _channels(self, channels):
-        idx = np.arange(self.batch_size) if channels is None else np.atleast_1d(channels)
+        """Channel selection (None, indices or a boolean mask) as an index array."""
+        if channels is None:
+            return np.arange(self.batch_size)
+        idx = np.atleast_1d(np.asarray(channels))
         if idx.dtype == bool:
-            idx = np.flatnonzero(idx)
+            if idx.shape != (self.batch_size,):
+                raise ParameterError(f"channels mask must have shape ({self.batch_size},), got {idx.shape}")
+            return np.flatnonzero(idx)
+        if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer) or (
+                idx.size and (idx.min() < 0 or idx.max() >= self.batch_size)):
+            raise ParameterError(f"channels must be indices in [0, {self.batch_size - 1}], got {channels!r}")
         return idx
 
     def set_inlet(self, kind: str | Sequence[str] = "pressure", pressure=None, conductance=None,
@@ -193,12 +203,12 @@ class FluidStepper:
         valve's reservoir pressure; ``conductance`` (m^3) the valve's (default
         :data:`DEFAULT_VALVE_CONDUCTANCE`). A sealed inlet keeps its last pressure setting.
         """
-        if channels is None and conductance is None and kind == "pressure" and np.ndim(pressure) == 0:
+        if (channels is None and conductance is None and kind == "pressure" and pressure is not None
+                and np.ndim(pressure) == 0):
             # the hot path of a regulator-driven env: one pressure for every channel
             pr = float(pressure)
             if not (pr > self._floor_max and pr < np.inf):
-                self._check_inlet_pressure(np.full(self.batch_size, pr), np.arange(self.batch_size),
-                                           np.zeros(self.batch_size))
+                self._check_inlet_pressure(np.full(self.batch_size, pr), np.arange(self.batch_size))
             self.in_p.fill(pr)
             self._g_kernel.fill(0.0)
             self.in_kind.fill(sc.BC_PRESSURE)
@@ -218,11 +228,10 @@ class FluidStepper:
         if pressure is not None:
             pr = np.broadcast_to(np.asarray(pressure, dtype=float), (n,)) if np.ndim(pressure) == 0 \
                 else _per_channel("inlet pressure", pressure, n)
-            live = codes != sc.BC_SEALED
             ok = (pr > self.p_floor[idx]) & (pr < np.inf)  # False for NaN too
-            if not ok[live].all():
-                self._check_inlet_pressure(pr, np.arange(self.batch_size)[idx], codes)
-            self.in_p[idx] = np.where(live, pr, self.in_p[idx])
+            if not ok.all():  # a sealed inlet keeps the value for later: check it too
+                self._check_inlet_pressure(pr, np.arange(self.batch_size)[idx])
+            self.in_p[idx] = pr
         valve = codes == sc.BC_VALVE
         if conductance is not None or valve.any():
             g = DEFAULT_VALVE_CONDUCTANCE if conductance is None else conductance
@@ -234,15 +243,15 @@ class FluidStepper:
             self._g_kernel[idx] = 0.0
         self.in_kind[idx] = codes
 
-    def _check_inlet_pressure(self, pr, idx, codes):
+    def _check_inlet_pressure(self, pr, idx, name="inlet pressure"):
+        """Raise unless every boundary pressure ``pr`` (Pa gauge) is finite and above the floor."""
         if not np.all(np.isfinite(pr)):
-            raise ParameterError(f"inlet pressure must be finite, got {pr}")
-        live = codes != sc.BC_SEALED
-        bad = live & ~(pr > self.p_floor[idx])
+            raise ParameterError(f"{name} must be finite, got {pr}")
+        bad = ~(pr > self.p_floor[idx])
         if np.any(bad):
             k = np.flatnonzero(bad)[0]
             raise ParameterError(
-                f"inlet pressure must be > {self.p_floor[idx][k]:g} Pa gauge (absolute pressure "
+                f"{name} must be > {self.p_floor[idx][k]:g} Pa gauge (absolute pressure "
                 f"positive and above the thin-shell collapse pressure, ERRATA item 9), got {pr[k]:g}")
 
     def set_outlet(self, kind: str = "sealed", pressure=None, channels=None) -> None:
@@ -253,7 +262,7 @@ class FluidStepper:
             if pressure is None:
                 raise ParameterError("outlet 'pressure' needs a pressure (Pa gauge)")
             pr = _per_channel("outlet pressure", pressure, idx.size)
-            self._check_inlet_pressure(pr, idx, np.zeros(idx.size))
+            self._check_inlet_pressure(pr, idx, name="outlet pressure")
             self.out_p[idx] = pr
         self.out_kind[idx] = code
 
@@ -273,12 +282,16 @@ class FluidStepper:
             p_end = p_start
         else:
             p_end = _per_channel("inlet_pressure_end", inlet_pressure_end, b)
-            self._check_inlet_pressure(p_end, np.arange(b), self.in_kind)
+            if not ((p_end > self.p_floor) & (p_end < np.inf)).all():
+                self._check_inlet_pressure(p_end, np.arange(b), name="inlet pressure (inlet_pressure_end)")
         # atol <= 0 tells the kernel to use rtol times each channel's pressure scale
         atol = self._auto_atol if self.atol is None else self.atol
         self._state[:, 1] = self.inflow
         t0, t1 = self.t, self.t + float(dt)
         status = self._status
+        # keep the state to restore if any channel fails: a call advances all or none
+        np.copyto(self._p_saved, self.p)
+        np.copyto(self._state_saved, self._state)
         if self.backend == "numba":
             advance_batch(self.p, self._h, self._A, self._S, self._R, self._T, self._same,
                           self.p_atm, self.mu, self.in_kind, p_start, p_end, self._g_kernel,
@@ -297,10 +310,13 @@ class FluidStepper:
                     self.counters[k])
         if status.any():
             k = int(np.flatnonzero(status)[0])
+            np.copyto(self.p, self._p_saved)
+            np.copyto(self._state, self._state_saved)
             raise SolverError(
-                f"channel {k}: the step size fell below 1e-13 of the interval between t={t0:g} s "
+                f"channel {k}: the step size fell below the time resolution between t={t0:g} s "
                 f"and t={t1:g} s (Newton did not converge or the error test kept failing); "
-                f"the state is left at its last accepted step. Loosen rtol or check the inputs.")
+                f"every channel is left as it was before this call. Loosen rtol, shorten dt or "
+                f"check the inputs.")
         self.inflow = self._state[:, 1].copy()
         if p_end is not p_start:
             self.in_p = p_end.copy()
@@ -332,8 +348,11 @@ class FluidStepper:
         return self.mass() / np.array([g.rt for g in self.gases])
 
     def mass_balance_error(self) -> np.ndarray:
-        """(mass - initial mass - cumulative inflow) / initial mass: zero up to round-off."""
-        return (self.mass() - self._mass0 - self.inflow) / self._mass0
+        """(mass - initial mass - cumulative inflow) / max(initial mass, mass): zero up to
+        round-off. (Relative to the larger of the two: a soft tube filled from rest can hold
+        hundreds of times its initial gas, and round-off scales with what it holds.)"""
+        m = self.mass()
+        return (m - self._mass0 - self.inflow) / np.maximum(self._mass0, m)
 
     def probe_pressure(self) -> np.ndarray:
         """Gauge pressure at each grid's probe points (bladder centres), Pa, shape (B, N)."""

@@ -232,3 +232,41 @@ def test_suction_past_collapse_is_a_clear_error():
     hard = FluidStepper(BladderActuator(youngs=1e9).grid())  # stiff walls: -p_atm binds first
     with pytest.raises(ParameterError, match="absolute pressure"):
         hard.set_inlet("pressure", -1.2e5)
+
+
+def test_a_failed_call_leaves_every_channel_as_it_was(monkeypatch):
+    """advance() is atomic over the batch: if one channel fails (SolverError), all channels,
+    the clock and the inflow stay as before the call, so no mass balance breaks."""
+    import pneugym.fluid.stepper as stepper_mod
+    from pneugym.errors import SolverError
+
+    s = FluidStepper([ACT.grid("longwave")] * 2, rtol=1e-4)
+    s.set_inlet("pressure", 1e5)
+    s.advance(0.2)
+    before = (s.p.copy(), s.t, s.inflow.copy())
+    real = stepper_mod.advance_batch
+
+    def channel_1_fails(*args):
+        real(*args)
+        args[-1][1] = 1  # status of channel 1: step size underflow
+
+    monkeypatch.setattr(stepper_mod, "advance_batch", channel_1_fails)
+    with pytest.raises(SolverError, match="channel 1"):
+        s.advance(0.2)
+    np.testing.assert_array_equal(s.p, before[0])
+    assert s.t == before[1]
+    np.testing.assert_array_equal(s.inflow, before[2])
+    assert np.all(np.abs(s.mass_balance_error()) < 1e-10)
+    monkeypatch.setattr(stepper_mod, "advance_batch", real)
+    s.advance(0.2)  # and it carries on from there
+    assert np.all(np.abs(s.mass_balance_error()) < 1e-10)
+
+
+def test_channel_selection_is_checked():
+    s = FluidStepper([ACT.grid("longwave")] * 2)
+    with pytest.raises(ParameterError, match="channels"):
+        s.set_inlet("pressure", 1e5, channels=[2])
+    with pytest.raises(ParameterError, match="channels"):
+        s.set_inlet("pressure", 1e5, channels=[True])
+    s.set_inlet("pressure", 1e5, channels=np.array([False, True]))
+    assert list(s.inlet_pressure()) == [0.0, 1e5]
