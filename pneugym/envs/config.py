@@ -70,9 +70,11 @@ class PneuConfig:
         c of Eq. 19, rad per Pa of bladder gauge pressure (default 3 deg/bar, ERRATA 5).
     observation : "none" | "end" | "all"
         Pressure sensors in the observation: none, the far end only, or every bladder.
-    p_max_pa : float > 0
+    p_max_pa : float in (0, 1e6]
         Top of the inlet pressure range (Pa gauge): action +1 of BendReach, the supply of
-        ValveReach, and the normaliser of every pressure in the observation.
+        ValveReach, and the normaliser of every pressure in the observation. At most 10 bar:
+        beyond that the thin-shell law (Eq. 12) would have the default bladders swell more
+        than 200-fold, far outside where the model means anything.
     control_period_s : float > 0
         Time between actions (s): one ``step`` advances the fluid by this much.
     regulator_lag_s : float >= 0
@@ -129,7 +131,7 @@ class PneuConfig:
         set_(self, "compliance_rad_per_pa",
              check_positive("compliance_rad_per_pa", self.compliance_rad_per_pa, "rad/Pa"))
         check_choice("observation", self.observation, OBSERVATION_SETS)
-        set_(self, "p_max_pa", check_range("p_max_pa", self.p_max_pa, 0.0, 1e8, low_open=True,
+        set_(self, "p_max_pa", check_range("p_max_pa", self.p_max_pa, 0.0, 1e6, low_open=True,
                                            unit="Pa gauge"))
         set_(self, "control_period_s",
              check_range("control_period_s", self.control_period_s, 1e-4, 10.0, unit="s"))
