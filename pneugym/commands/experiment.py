@@ -6,11 +6,12 @@
 The code lives in :mod:`pneugym.experiments`; this module only parses arguments.
 """
 
+from pneugym.commands._options import ACTUATOR_DEFAULTS, add_actuator_options, add_grid_options
+
 NAME = "experiment"
 HELP = "valve-timing experiments (valve) and parallel, resumable parameter sweeps (sweep)"
 
-_DEFAULTS = dict(length=0.10, bladders=10, r_channel=50e-6, r_bladder=1e-3, wall=5e-6, youngs=10e6,
-                 viscosity=18.5e-6, p_atm=1e5, supply=1e5, compliance=3.0, dt_out=0.01, rtol=1e-4)
+_DEFAULTS = dict(ACTUATOR_DEFAULTS, supply=1e5, compliance=3.0, dt_out=0.01, rtol=1e-4)
 
 
 def _valve_arguments(p):
@@ -26,15 +27,7 @@ def _valve_arguments(p):
                    help="total run time, s, for an --events file without an 'end' event")
     g.add_argument("--repeat", type=int, default=1, help="run the schedule N times (default 1)")
     a = p.add_argument_group("actuator and valve")
-    a.add_argument("--model", default="resolved", help="resolved (Eq. 11/17) or longwave (Eq. 20); default resolved")
-    a.add_argument("--bladders", type=int, default=d["bladders"], help="number of bladders N (default 10)")
-    a.add_argument("--length", type=float, default=d["length"], help="actuator length L, m (default 0.1)")
-    a.add_argument("--r-channel", type=float, default=d["r_channel"], help="connecting-channel radius r_1, m (default 50e-6)")
-    a.add_argument("--r-bladder", type=float, default=d["r_bladder"], help="bladder radius r_2, m (default 1e-3)")
-    a.add_argument("--wall", type=float, default=d["wall"], help="wall thickness, m (default 5e-6)")
-    a.add_argument("--youngs", type=float, default=d["youngs"], help="Young's modulus E, Pa (default 10e6)")
-    a.add_argument("--viscosity", type=float, default=d["viscosity"], help="gas viscosity, Pa s (default 18.5e-6)")
-    a.add_argument("--p-atm", type=float, default=d["p_atm"], help="atmospheric pressure, Pa absolute (default 1e5)")
+    add_actuator_options(a, wall_help="wall thickness, m (default 5e-6)")
     a.add_argument("--supply", type=float, default=d["supply"], help="supply pressure, Pa gauge (default 1e5)")
     a.add_argument("--conductance", default=None,
                    help="valve conductance, m^3 (default: pneugym.fluid.DEFAULT_VALVE_CONDUCTANCE, "
@@ -44,10 +37,7 @@ def _valve_arguments(p):
     o = p.add_argument_group("solver and output")
     o.add_argument("--dt-out", type=float, default=d["dt_out"], help="output interval, s (default 0.01)")
     o.add_argument("--rtol", type=float, default=d["rtol"], help="solver relative tolerance (default 1e-4)")
-    o.add_argument("--cells-per-channel", type=int, default=4, help="resolved: cells per channel (default 4)")
-    o.add_argument("--cells-per-bladder", type=int, default=1, help="resolved: cells per bladder (default 1)")
-    o.add_argument("--longwave-cells", type=int, default=None, help="long-wave: cells (default max(40, 4N))")
-    o.add_argument("--backend", default="auto", help="auto, numba or reference (default auto)")
+    add_grid_options(o)
 
 
 def add_arguments(parser) -> None:

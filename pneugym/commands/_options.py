@@ -1,0 +1,31 @@
+"""Command-line options shared by several commands: the actuator geometry and the gas.
+
+The defaults are the paper's Fig. 4 values held by :class:`pneugym.fluid.BladderActuator`
+and :class:`pneugym.fluid.Gas`; they are written out here so that ``--help`` needs no
+import of the solver, and ``tests/test_cli.py`` checks that they agree.
+"""
+
+ACTUATOR_DEFAULTS = dict(length=0.10, bladders=10, r_channel=50e-6, r_bladder=1e-3, wall=5e-6,
+                         youngs=10e6, viscosity=18.5e-6, p_atm=1e5)
+
+
+def add_actuator_options(p, wall_help="wall thickness of channels and bladders, m (default 5e-6)"):
+    """--model, --bladders, --length, --r-channel, --r-bladder, --wall, --youngs, --viscosity, --p-atm."""
+    d = ACTUATOR_DEFAULTS
+    p.add_argument("--model", default="resolved", help="resolved (Eq. 11/17) or longwave (Eq. 20); default resolved")
+    p.add_argument("--bladders", type=int, default=d["bladders"], help="number of bladders N (default 10)")
+    p.add_argument("--length", type=float, default=d["length"], help="actuator length L, m (default 0.1)")
+    p.add_argument("--r-channel", type=float, default=d["r_channel"], help="connecting-channel radius r_1, m (default 50e-6)")
+    p.add_argument("--r-bladder", type=float, default=d["r_bladder"], help="bladder radius r_2, m (default 1e-3)")
+    p.add_argument("--wall", type=float, default=d["wall"], help=wall_help)
+    p.add_argument("--youngs", type=float, default=d["youngs"], help="Young's modulus E, Pa (default 10e6)")
+    p.add_argument("--viscosity", type=float, default=d["viscosity"], help="gas viscosity mu, Pa s (default 18.5e-6)")
+    p.add_argument("--p-atm", type=float, default=d["p_atm"], help="atmospheric pressure, Pa absolute (default 1e5)")
+
+
+def add_grid_options(p):
+    """--cells-per-channel, --cells-per-bladder, --longwave-cells, --backend."""
+    p.add_argument("--cells-per-channel", type=int, default=4, help="resolved model: cells per connecting channel (default 4)")
+    p.add_argument("--cells-per-bladder", type=int, default=1, help="resolved model: cells per bladder (default 1)")
+    p.add_argument("--longwave-cells", type=int, default=None, help="long-wave model: number of cells (default max(40, 4N))")
+    p.add_argument("--backend", default="auto", help="auto, numba or reference (default auto)")

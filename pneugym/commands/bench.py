@@ -1,0 +1,100 @@
+"""``pneugym bench fluid|env|stress``: benchmarks that write JSON and a plot and measure their
+peer (scipy's solve_ivp, Gymnasium's MuJoCo envs) in the same run on the same problem.
+
+The work lives in :mod:`pneugym.bench.fluid`, :mod:`pneugym.bench.env` and
+:mod:`pneugym.bench.stress` (each importable); this module only parses arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+
+NAME = "bench"
+HELP = "benchmarks: fluid stepper vs scipy, env steps/s vs Gymnasium MuJoCo envs, stress runs"
+
+
+def _common(p, what: str) -> None:
+    p.add_argument("--json", metavar="FILE", default=f"bench_{what}.json",
+                   help=f"write every measured point here (default bench_{what}.json)")
+    p.add_argument("--plot", metavar="FILE", default=f"bench_{what}.png",
+                   help=f"write the plot here, PNG (default bench_{what}.png; '' to skip)")
+    size = p.add_mutually_exclusive_group()
+    size.add_argument("--quick", dest="size", action="store_const", const="quick",
+                      help="a smaller sweep (minutes under load) for smoke runs")
+    size.add_argument("--size", dest="size", choices=("tiny", "quick", "full"),
+                      help="sweep size: tiny (seconds, used by the tests), quick, full (default)")
+    p.set_defaults(size="full")
+    p.add_argument("--no-progress", dest="progress", action="store_false",
+                   help="no tqdm progress bars")
+
+
+def add_arguments(parser) -> None:
+    sub = parser.add_subparsers(dest="bench", metavar="BENCH")
+    sub.required = True
+    fl = sub.add_parser("fluid", help="wall time vs error: stepper vs scipy BDF/Radau/LSODA, "
+                        "control loop, cost vs cells",
+                        description="Fluid stepper vs scipy solve_ivp on the same discretisation "
+                        "(Fig. 4 problems, a smooth ramp, a 200-step control loop, cost vs cells).")
+    _common(fl, "fluid")
+    fl.set_defaults(_bench=_run_fluid)
+    en = sub.add_parser("env", help="env steps/s (single and vector) vs Reacher-v5 and "
+                        "InvertedPendulum-v5, memory, cost vs bladders, profile",
+                        description="Steps/s of PneuGym/BendReach-v0 and ValveReach-v0 against "
+                        "Gymnasium's Reacher-v5 and InvertedPendulum-v5 in the same run.")
+    _common(en, "env")
+    en.set_defaults(_bench=_run_env)
+    # every option (and --help) goes to the stress module's own parser, built in run, so
+    # that pneugym.bench.stress (numba, the fluid layer) is imported only when it runs:
+    # no help action here, and "+" as the only prefix so "--x" arrives as a plain word
+    st = sub.add_parser("stress", add_help=False, prefix_chars="+", help="stress runs (pneugym.bench.stress; "
+                        "'pneugym bench stress --help' for its options)",
+                        description="Stress runs; options are those of pneugym.bench.stress.")
+    st.add_argument("stress_args", nargs="*", help=argparse.SUPPRESS)
+    st.set_defaults(_bench=_run_stress)
+
+
+def run(args) -> int:
+    return int(args._bench(args) or 0)
+
+
+def _run_stress(args) -> int:
+    """Delegate to pneugym.bench.stress (another module's options and behaviour)."""
+    try:
+        from pneugym.bench import stress
+    except ImportError as exc:
+        print("pneugym bench stress: the stress benchmark is not available: pneugym.bench.stress "
+              f"could not be imported ({exc}).", file=sys.stderr)
+        return 1
+    parser = argparse.ArgumentParser(prog="pneugym bench stress",
+                                     description=(stress.__doc__ or "").strip().split("\n")[0] or None)
+    stress.add_arguments(parser)
+    return int(stress.run(parser.parse_args(args.stress_args)) or 0)
+
+
+def _finish(results, summary_text, args, plot_fn) -> int:
+    from pneugym.bench._timing import write_json
+
+    if args.json:
+        write_json(args.json, results)
+    if args.plot:
+        plot_fn(results, args.plot)
+    print(summary_text)
+    wrote = [f for f in (args.json, args.plot) if f]
+    if wrote:
+        print("wrote " + ", ".join(wrote))
+    return 0
+
+
+def _run_fluid(args) -> int:
+    from pneugym.bench import fluid
+
+    res = fluid.measure(args.size, progress=args.progress)
+    return _finish(res, fluid.summary(res), args, fluid.plot)
+
+
+def _run_env(args) -> int:
+    from pneugym.bench import env
+
+    res = env.measure(args.size, progress=args.progress)
+    return _finish(res, env.summary(res), args, env.plot)
