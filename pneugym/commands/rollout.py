@@ -23,8 +23,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--env", default=DEFAULT_ENV, metavar="ID",
                         help=f"environment id (default {DEFAULT_ENV})")
     parser.add_argument("--policy", default=DEFAULT_POLICY, metavar="NAME|PATH",
-                        help="random, constant (static inverse), bangbang (fill, then hold; "
-                             "default) or the path of a saved stable-baselines3 model")
+                        help="random, static (= constant: the static-inverse pressure), bangbang "
+                             "(fill, then hold; default), pid (static pressure plus a PID on the "
+                             "bend) or the path of a saved stable-baselines3 model, e.g. "
+                             "train/models/bendreach_ppo.zip")
     parser.add_argument("--algo", default="auto", choices=("auto", "ppo", "sac"),
                         help="algorithm of a saved model (auto: try PPO, then SAC)")
     parser.add_argument("--seed", type=int, default=0, help="reset seed (default 0)")

@@ -1,0 +1,179 @@
+"""train/: the smoke config trains, saves and loads; evaluation writes JSON; baselines behave."""
+
+import json
+import math
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+import torch
+
+import pneugym.envs  # noqa: F401
+from pneugym.envs.policies import (PIDPolicy, SCRIPTED, load_model_policy, make_policy,
+                                   vecnormalize_path)
+
+TRAIN_DIR = Path(__file__).resolve().parents[2] / "train"
+if str(TRAIN_DIR) not in sys.path:  # train/ is scripts, not a package
+    sys.path.insert(0, str(TRAIN_DIR))
+
+BEND, VALVE = "PneuGym/BendReach-v0", "PneuGym/ValveReach-v0"
+SMOKE = TRAIN_DIR / "configs" / "smoke.json"
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    torch.set_num_threads(1)
+
+
+def _smoke_cfg(tmp_path, **changes):
+    from train import load_config
+
+    cfg = load_config(SMOKE)
+    cfg.update(log_dir=str(tmp_path / "run"), output=str(tmp_path / "model.zip"), **changes)
+    return cfg
+
+
+def test_every_config_loads():
+    from train import load_config
+
+    for path in sorted((TRAIN_DIR / "configs").glob("*.json")):
+        cfg = load_config(path)
+        assert cfg["algo"] in ("ppo", "sac") and cfg["output"].endswith(".zip"), path
+
+
+def test_smoke_training_saves_a_model_that_loads_and_acts(tmp_path):
+    from train import train
+
+    summary = train(_smoke_cfg(tmp_path))
+    assert summary["timesteps"] >= 512
+    assert (tmp_path / "model.zip").is_file() and (tmp_path / "model.env.json").is_file()
+    assert (tmp_path / "run" / "eval.csv").is_file() and (tmp_path / "run" / "monitor.csv").is_file()
+    assert list((tmp_path / "run" / "checkpoints").glob("*.zip"))
+    assert list((tmp_path / "run" / "tb").rglob("events.out.tfevents*"))
+    env = gym.make(BEND, fluid_model="longwave")
+    policy = make_policy(str(tmp_path / "model.zip"), env)
+    obs, info = env.reset(seed=0)
+    policy.reset(0)
+    action = policy(obs, info)
+    assert env.action_space.shape == np.shape(action) and np.isfinite(action).all()
+    env.close()
+
+
+def test_smoke_training_with_vecnormalize_saves_and_applies_the_statistics(tmp_path):
+    from train import train
+
+    train(_smoke_cfg(tmp_path, vecnormalize={"norm_obs": True, "norm_reward": True},
+                     total_timesteps=256, eval_freq=0, checkpoint_freq=0))
+    model = tmp_path / "model.zip"
+    assert vecnormalize_path(model).is_file()
+    policy = load_model_policy(model)
+    assert policy.obs_rms is not None
+    obs = np.zeros(16, np.float32)
+    assert not np.allclose(policy.normalize(obs), obs)
+
+
+def test_evaluate_writes_valid_json_for_scripted_and_saved_policies(tmp_path):
+    from evaluate import main
+    from train import train
+
+    train(_smoke_cfg(tmp_path, total_timesteps=256, eval_freq=0, checkpoint_freq=0))
+    out = tmp_path / "eval.json"
+    assert main(["--policy", "static", "--policy", "pid", "--policy", str(tmp_path / "model.zip"),
+                 "--episodes", "2", "--seed", "0", "--json", str(out), "--plot",
+                 str(tmp_path / "eval.png")]) == 0
+    data = json.loads(out.read_text())  # allow_nan=False on writing: strict JSON
+    assert set(data["policies"]) == {"static", "pid", "model"}
+    for summary in data["policies"].values():
+        assert summary["episodes"] == 2 and len(summary["per_episode"]) == 2
+        assert math.isfinite(summary["return_mean"]) and summary["return_mean"] < 0
+        assert 0.0 <= summary["unsettled_fraction"] <= 1.0
+    # the model's env settings (longwave, 16 steps) came from model.env.json
+    assert data["policies"]["model"]["settings"] == {"fluid_model": "longwave"}
+    assert (tmp_path / "eval.png").is_file()
+
+
+def test_settle_time_is_the_start_of_the_last_run_inside_the_band():
+    from evaluate import settle_time
+
+    t = np.arange(6) * 0.5
+    assert settle_time([0.1, 0.05, 0.01, 0.03, 0.01, 0.01], t) == pytest.approx(2.0)
+    assert settle_time([0.01] * 6, t) == 0.0
+    assert settle_time([0.1, 0.01, 0.01, 0.01, 0.01, 0.05], t) == math.inf
+
+
+def test_the_static_inverse_reaches_the_target_pressure_eventually():
+    env = gym.make(BEND, fluid_model="longwave", max_episode_steps=300)  # 15 s
+    policy = make_policy("static", env)
+    obs, info = env.reset(seed=4)
+    policy.reset(4)
+    target = info["target_pressure_pa"]
+    done = False
+    while not done:
+        obs, _, terminated, truncated, info = env.step(policy(obs, info))
+        assert info["inlet_pressure_pa"] == pytest.approx(target)
+        done = terminated or truncated
+    assert np.allclose(info["bladder_pressure_pa"], target, atol=0.01 * 1e5)
+    assert info["distance"] < 0.01
+    env.close()
+
+
+@pytest.mark.parametrize("gains", [None, (100.0, 50.0, 5.0), (0.0, 0.0, 0.0)])
+def test_pid_output_stays_in_the_action_space(gains):
+    env = gym.make(BEND, fluid_model="longwave", max_episode_steps=40)
+    policy = PIDPolicy(env, gains)
+    for seed in (0, 1):
+        obs, info = env.reset(seed=seed)
+        policy.reset(seed)
+        done = False
+        while not done:
+            action = policy(obs, info)
+            assert env.action_space.contains(action)
+            obs, _, terminated, truncated, info = env.step(action)
+            done = terminated or truncated
+    env.close()
+
+
+@pytest.mark.parametrize("env_id", [BEND, VALVE])
+@pytest.mark.parametrize("name", SCRIPTED)
+def test_every_baseline_runs(env_id, name):
+    env = gym.make(env_id, fluid_model="longwave", max_episode_steps=10)
+    policy = make_policy(name, env)
+    obs, info = env.reset(seed=0)
+    policy.reset(0)
+    for _ in range(10):
+        action = policy(obs, info)
+        assert env.action_space.contains(action if env_id == BEND else int(action))
+        obs, *_, info = env.step(action)
+    env.close()
+
+
+def test_bangbang_overdrives_then_holds_the_static_pressure():
+    env = gym.make(BEND, fluid_model="longwave")
+    policy = make_policy("bangbang", env)
+    obs, info = env.reset(seed=2)
+    policy.reset(2)
+    actions = []
+    for _ in range(60):
+        actions.append(float(policy(obs, info)[0]))
+        obs, *_, info = env.step(actions[-1])
+    static = 2 * info["target_pressure_pa"] / 1e5 - 1
+    assert actions[0] == 1.0 and actions[-1] == pytest.approx(static, abs=1e-6)
+    env.close()
+
+
+def test_the_shipped_default_agent_beats_the_static_inverse():
+    from evaluate import run_episodes, summarize
+
+    model = TRAIN_DIR / "models" / "bendreach_ppo.zip"
+    assert model.is_file() and model.stat().st_size < 5e6
+    env = gym.make(BEND)
+    results = {}
+    for name in ("static", str(model)):
+        results[name] = summarize(run_episodes(env, make_policy(name, env), 10, 0), 6.0)
+    env.close()
+    agent, static = results[str(model)], results["static"]
+    assert agent["unsettled_fraction"] == 0.0
+    assert agent["settle_time_median_s"] < 0.5 * static["settle_time_median_s"]
+    assert agent["return_mean"] > static["return_mean"]

@@ -1,0 +1,276 @@
+"""Train a stable-baselines3 agent on a PneuGym reach task from a config file.
+
+    python train/train.py --config train/configs/bendreach_ppo.json
+    python train/train.py --config train/configs/smoke.json --set total_timesteps=512
+
+The config (JSON, or TOML when ``tomllib`` is available: Python >= 3.11) holds:
+
+  algo               "ppo" or "sac"
+  env_id             e.g. "PneuGym/BendReach-v0"
+  env_kwargs         PneuConfig overrides passed to gym.make_vec (e.g. {"observation": "all"})
+  max_episode_steps  null = the registration's 120
+  num_envs           channels of the pneugym vector env (one batched fluid solve per step)
+  seed               seeds torch/SB3 and the training env (channel i: seed + i)
+  total_timesteps    environment steps (all channels together)
+  max_wall_s         stop early after this many seconds (null = no limit); the run's
+                     summary says whether it stopped early
+  policy             SB3 policy name, default "MlpPolicy"
+  algo_kwargs        keyword arguments of PPO / SAC (learning_rate, n_steps, ...)
+  policy_kwargs      e.g. {"net_arch": [64, 64]}
+  vecnormalize       null, or VecNormalize kwargs ({"norm_obs": true, "norm_reward": true});
+                     the statistics are saved beside the model (<model>.vecnormalize.pkl)
+  checkpoint_freq    environment steps between checkpoints (0 = none)
+  eval_freq          environment steps between evaluations (0 = none): the deterministic
+                     policy on eval_episodes fixed episodes (seeds eval_seed + i, disjoint
+                     from the training seeds) -> eval.csv and TensorBoard "eval/*"
+  eval_episodes, eval_seed
+  log_dir            TensorBoard logs, monitor.csv, eval.csv, checkpoints, summary.json
+  output             the model (.zip); <output>.env.json records env_id/env_kwargs
+  keep               "last" (the model at the end of training) or "best" (the evaluation
+                     with the highest mean return on the eval_seed episodes, which are
+                     disjoint from train/evaluate.py's seeds 0..99; needs eval_freq > 0)
+  algo_kwargs.learning_rate may be a number or "linear:<lr0>" (decays linearly to 0)
+
+Output: the model zip, <model>.env.json, <model>.vecnormalize.pkl (if used), and
+<log_dir>/summary.json (steps, wall time, final eval).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+HERE = Path(__file__).resolve().parent
+if str(HERE) not in sys.path:
+    sys.path.insert(0, str(HERE))
+
+DEFAULTS = {
+    "algo": "ppo", "env_id": "PneuGym/BendReach-v0", "env_kwargs": {}, "max_episode_steps": None,
+    "num_envs": 16, "seed": 0, "total_timesteps": 100_000, "max_wall_s": None,
+    "policy": "MlpPolicy", "algo_kwargs": {}, "policy_kwargs": {}, "vecnormalize": None,
+    "checkpoint_freq": 0, "eval_freq": 0, "eval_episodes": 16, "eval_seed": 100_000,
+    "log_dir": "train/runs/default", "output": "train/models/model.zip", "progress_bar": True,
+    "keep": "last",
+}
+BAND = 0.02
+
+
+def load_config(path, overrides=()) -> dict:
+    path = Path(path)
+    if path.suffix == ".toml":
+        try:
+            import tomllib
+        except ImportError:  # Python 3.10
+            raise SystemExit(f"{path}: TOML configs need Python >= 3.11 (tomllib); use the "
+                             f"JSON config instead") from None
+        data = tomllib.loads(path.read_text())
+    else:
+        data = json.loads(path.read_text())
+    unknown = sorted(set(data) - set(DEFAULTS))
+    if unknown:
+        raise SystemExit(f"{path}: unknown config key(s) {unknown}; valid: {sorted(DEFAULTS)}")
+    cfg = {**DEFAULTS, **data}
+    import ast
+
+    for item in overrides:
+        key, _, text = item.partition("=")
+        if key not in DEFAULTS:
+            raise SystemExit(f"--set {key}: unknown config key; valid: {sorted(DEFAULTS)}")
+        try:
+            cfg[key] = ast.literal_eval(text)
+        except (ValueError, SyntaxError):
+            cfg[key] = text
+    if cfg["keep"] not in ("last", "best"):
+        raise SystemExit(f"keep must be last or best, got {cfg['keep']!r}")
+    if cfg["algo"] not in ("ppo", "sac"):
+        raise SystemExit(f"algo must be ppo or sac, got {cfg['algo']!r}")
+    return cfg
+
+
+def fixed_eval(model, cfg, obs_normalizer=None) -> dict:
+    """Deterministic policy on eval_episodes fixed episodes, in one batched vector env."""
+    from sb3_vec import make_pneu_vec
+
+    n = int(cfg["eval_episodes"])
+    venv = make_pneu_vec(cfg["env_id"], n, cfg["env_kwargs"], cfg["max_episode_steps"])
+    obs, info = venv.reset(seed=int(cfg["eval_seed"]))
+    steps = venv.unwrapped.max_episode_steps
+    dists = [info["distance"].copy()]
+    ret = np.zeros(n)
+    for _ in range(steps):
+        o = obs if obs_normalizer is None else obs_normalizer(obs)
+        action, _ = model.predict(o, deterministic=True)
+        obs, r, _, _, info = venv.step(action)
+        ret += r
+        dists.append(info["distance"].copy())
+    venv.close()
+    d = np.array(dists)  # (steps+1, n)
+    dt = venv.unwrapped.config.control_period_s
+    settle = np.empty(n)
+    for i in range(n):
+        out = np.flatnonzero(d[:, i] > BAND)
+        settle[i] = 0.0 if out.size == 0 else (steps * dt if out[-1] == steps else (out[-1] + 1) * dt)
+    return {"return_mean": float(ret.mean()), "settle_time_median_capped_s": float(np.median(settle)),
+            "unsettled_fraction": float(np.mean(d[-1] > BAND)),
+            "final_distance_mean": float(d[-1].mean())}
+
+
+def make_callbacks(cfg, log_dir: Path, vec_norm):
+    from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+    num_envs = int(cfg["num_envs"])
+
+    class TqdmBar(BaseCallback):
+        def _on_training_start(self):
+            from tqdm.auto import tqdm
+
+            self.bar = tqdm(total=int(self.locals["total_timesteps"]), unit="step", smoothing=0.1,
+                            mininterval=2.0, dynamic_ncols=True)
+
+        def _on_step(self):
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self):
+            self.bar.close()
+
+    class WallClock(BaseCallback):
+        def __init__(self, limit_s):
+            super().__init__()
+            self.limit_s, self.t0, self.stopped = limit_s, None, False
+
+        def _on_training_start(self):
+            self.t0 = time.time()
+
+        def _on_step(self):
+            if self.limit_s is not None and time.time() - self.t0 > self.limit_s:
+                self.stopped = True
+                return False
+            return True
+
+    class FixedEval(BaseCallback):
+        def __init__(self, freq):
+            super().__init__()
+            self.freq, self.next_at, self.rows, self.best = freq, 0, [], -np.inf
+            self.t0 = time.time()
+
+        def _on_step(self):
+            if self.freq and self.num_timesteps >= self.next_at:
+                self.next_at = self.num_timesteps + self.freq
+                self.evaluate()
+            return True
+
+        def evaluate(self):
+            norm = None if vec_norm is None else vec_norm.normalize_obs
+            res = fixed_eval(self.model, cfg, norm)
+            res["timesteps"], res["wall_s"] = int(self.num_timesteps), time.time() - self.t0
+            self.rows.append(res)
+            for k in ("return_mean", "settle_time_median_capped_s", "unsettled_fraction",
+                      "final_distance_mean"):
+                self.logger.record(f"eval/{k}", res[k])
+            with open(log_dir / "eval.csv", "a") as fh:
+                if len(self.rows) == 1:
+                    fh.write(",".join(res) + "\n")
+                fh.write(",".join(f"{v:.6g}" for v in res.values()) + "\n")
+            if res["return_mean"] > self.best:
+                self.best = res["return_mean"]
+                self.model.save(log_dir / "best_model.zip")
+                if vec_norm is not None:
+                    vec_norm.save(str(log_dir / "best_model.vecnormalize.pkl"))
+
+    cbs = {"wall": WallClock(cfg["max_wall_s"]), "eval": FixedEval(int(cfg["eval_freq"]))}
+    if cfg["progress_bar"]:
+        cbs["bar"] = TqdmBar()
+    if cfg["checkpoint_freq"]:
+        cbs["ckpt"] = CheckpointCallback(max(1, int(cfg["checkpoint_freq"]) // num_envs),
+                                         str(log_dir / "checkpoints"), name_prefix="model",
+                                         save_vecnormalize=vec_norm is not None)
+    return cbs
+
+
+def train(cfg: dict) -> dict:
+    import torch
+
+    torch.set_num_threads(1)
+    from stable_baselines3 import PPO, SAC
+    from stable_baselines3.common.utils import set_random_seed
+    from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
+
+    from pneugym.envs.policies import vecnormalize_path
+    from sb3_vec import PneuSB3VecEnv, make_pneu_vec
+
+    log_dir = Path(cfg["log_dir"])
+    log_dir.mkdir(parents=True, exist_ok=True)
+    (log_dir / "eval.csv").unlink(missing_ok=True)
+    (log_dir / "config.json").write_text(json.dumps(cfg, indent=1))
+    seed = int(cfg["seed"])
+    set_random_seed(seed)
+    venv = make_pneu_vec(cfg["env_id"], int(cfg["num_envs"]), cfg["env_kwargs"], cfg["max_episode_steps"])
+    env = VecMonitor(PneuSB3VecEnv(venv, seed=seed), str(log_dir / "monitor.csv"))
+    vec_norm = None
+    if cfg["vecnormalize"]:
+        env = vec_norm = VecNormalize(env, **cfg["vecnormalize"])
+    cls = {"ppo": PPO, "sac": SAC}[cfg["algo"]]
+    algo_kwargs = dict(cfg["algo_kwargs"])
+    lr = algo_kwargs.get("learning_rate")
+    if isinstance(lr, str):
+        if not lr.startswith("linear:"):
+            raise SystemExit(f"learning_rate must be a number or 'linear:<lr0>', got {lr!r}")
+        lr0 = float(lr.split(":", 1)[1])
+        algo_kwargs["learning_rate"] = lambda progress_remaining: lr0 * progress_remaining
+    model = cls(cfg["policy"], env, seed=seed, device="cpu", verbose=0,
+                tensorboard_log=str(log_dir / "tb"), policy_kwargs=cfg["policy_kwargs"] or None,
+                **algo_kwargs)
+    cbs = make_callbacks(cfg, log_dir, vec_norm)
+    t0 = time.time()
+    model.learn(total_timesteps=int(cfg["total_timesteps"]), callback=list(cbs.values()),
+                tb_log_name=cfg["algo"])
+    wall = time.time() - t0
+    cbs["eval"].evaluate() if cfg["eval_freq"] else None
+    out = Path(cfg["output"])
+    out.parent.mkdir(parents=True, exist_ok=True)
+    kept = "last"
+    if cfg["keep"] == "best" and (log_dir / "best_model.zip").is_file():
+        import shutil
+
+        shutil.copyfile(log_dir / "best_model.zip", out)
+        if vec_norm is not None:
+            shutil.copyfile(log_dir / "best_model.vecnormalize.pkl", vecnormalize_path(out))
+        kept = "best"
+    else:
+        model.save(out)
+        if vec_norm is not None:
+            vec_norm.save(str(vecnormalize_path(out)))
+    env_meta = {"env_id": cfg["env_id"], "env_kwargs": cfg["env_kwargs"], "algo": cfg["algo"],
+                "max_episode_steps": cfg["max_episode_steps"]}
+    out.with_name(out.stem + ".env.json").write_text(json.dumps(env_meta, indent=1))
+    summary = {"timesteps": int(model.num_timesteps), "wall_s": wall,
+               "steps_per_s": model.num_timesteps / max(wall, 1e-9),
+               "stopped_by_wall_clock": cbs["wall"].stopped, "output": str(out), "kept": kept,
+               "best_eval_timesteps": None if not cbs["eval"].rows else max(
+                   cbs["eval"].rows, key=lambda r: r["return_mean"])["timesteps"],
+               "final_eval": cbs["eval"].rows[-1] if cbs["eval"].rows else None,
+               "best_eval_return": None if not cbs["eval"].rows else cbs["eval"].best}
+    (log_dir / "summary.json").write_text(json.dumps(summary, indent=1))
+    env.close()
+    return summary
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--config", required=True)
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a top-level config key (Python literal), repeatable")
+    args = parser.parse_args(argv)
+    summary = train(load_config(args.config, args.overrides))
+    print(json.dumps(summary, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

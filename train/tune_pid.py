@@ -1,0 +1,62 @@
+"""Grid search of the "pid" baseline's gains on tuning seeds disjoint from evaluation.
+
+    python train/tune_pid.py --env PneuGym/BendReach-v0 --episodes 30 --seed 5000 \
+        --json train/results/pid_tuning_bend.json
+
+Objective: the mean return (the task's own criterion) over the tuning episodes; the median
+settle time is reported beside it. Evaluation uses seeds 0..99, tuning 5000.. by default.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import json
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+GRID = {"kp": (1.0, 2.0, 4.0, 8.0, 16.0, 32.0), "ki": (0.0, 1.0, 4.0), "kd": (0.0, 0.05, 0.2)}
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--env", default="PneuGym/BendReach-v0")
+    parser.add_argument("--episodes", type=int, default=30)
+    parser.add_argument("--seed", type=int, default=5000)
+    parser.add_argument("--json", default=None)
+    for k in GRID:
+        parser.add_argument(f"--{k}", type=float, nargs="+", default=list(GRID[k]))
+    args = parser.parse_args(argv)
+    grid = {k: tuple(getattr(args, k)) for k in GRID}
+    import gymnasium as gym
+
+    import pneugym.envs  # noqa: F401
+    from evaluate import run_episodes, summarize
+    from pneugym.envs.policies import PIDPolicy
+
+    env = gym.make(args.env)
+    rows = []
+    for kp, ki, kd in itertools.product(grid["kp"], grid["ki"], grid["kd"]):
+        recs = run_episodes(env, PIDPolicy(env, (kp, ki, kd)), args.episodes, args.seed)
+        s = summarize(recs, 6.0)
+        rows.append({"kp": kp, "ki": ki, "kd": kd, "return_mean": s["return_mean"],
+                     "settle_time_median_s": s["settle_time_median_s"],
+                     "unsettled_fraction": s["unsettled_fraction"],
+                     "final_distance_mean": s["final_distance_mean"]})
+        print(json.dumps(rows[-1]), flush=True)
+    best = max(rows, key=lambda r: r["return_mean"])
+    print("best:", json.dumps(best))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"env": args.env, "episodes": args.episodes,
+                                               "seed": args.seed, "grid": grid, "best": best,
+                                               "rows": rows}, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
