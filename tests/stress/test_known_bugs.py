@@ -1,0 +1,154 @@
+"""Minimal reproducers of the stepper bugs the stress runs found (issue 8).
+
+Each test asserts the documented behaviour. Bugs 1-10 failed on the code as the stress
+work found it (fluid at fe06e09, envs at a0984e4; the comments give the numbers measured
+then) and pass since 9a626d1 / bd8caaa: they stay as regression tests. Bug 11 is open.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from pneugym.errors import ParameterError, SolverError
+from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
+
+
+def _advance_documented(st: FluidStepper, dt: float) -> str:
+    """Advance; return "ok" or "SolverError"; fail on any other exception."""
+    try:
+        st.advance(dt)
+    except SolverError:
+        return "SolverError"
+    except Exception as exc:  # noqa: BLE001
+        pytest.fail(f"advance raised {type(exc).__name__} ({exc}); only SolverError is "
+                    "documented. Newton diverged (iterates of 1e11..1e33 Pa from a "
+                    "near-vacuum soft tube) and the singular Jacobian was not treated as a "
+                    "failed Newton solve.")
+    return "ok"
+
+
+@pytest.mark.parametrize("backend", ["numba", "reference"])
+def test_bug1_step_into_evacuated_soft_tube_raises_undocumented_exception(backend):
+    # p_atm 2 kPa, tube half evacuated (-1 kPa gauge), Π_E = E w / (p_in r) = 0.04,
+    # inlet stepped to 75 kPa: numba -> ZeroDivisionError, reference -> LinAlgError.
+    g = SegmentedChannel.uniform(0.1, 50e-6, 5e-6, 3e4, 200).grid()
+    st = FluidStepper(g, Gas(p_atm=2000.0), rtol=1e-4, initial_pressure=-1000.0,
+                      backend=backend)
+    st.set_inlet("pressure", pressure=7.5e4)
+    with np.errstate(all="ignore"):  # the reference relies on inf/nan checks
+        _advance_documented(st, 0.05)
+    assert np.all(np.isfinite(st.p))
+
+
+def test_bug2_long_control_interval_turns_a_plain_step_into_solver_error():
+    # A 1 bar step into a rigid 1000-cell tube at rtol 1e-6: ten advance(1.0) calls work,
+    # one advance(10.0) raises SolverError -- the smallest step is 1e-13 of the
+    # *interval*, and the first step after the jump needs ~3e-13 s.
+    def run(n, dt):
+        g = SegmentedChannel.uniform(0.1, 50e-6, 5e-6, 1e13, 1000).grid()
+        st = FluidStepper(g, Gas(), rtol=1e-6, initial_pressure=1e6)
+        st.set_inlet("pressure", pressure=0.0)
+        return [_advance_documented(st, dt) for _ in range(n)]
+
+    assert run(1, 10.0) == ["ok"], ("advance(10.0) raised SolverError on a vent from 10 bar "
+                                    "to 0 that the stepper handles as advance(1.0) x 10")
+
+
+def test_bug3_solver_error_in_a_batch_leaves_every_channel_as_it_was():
+    # Channel 0 fills fine; channel 1 (a 1000 bar step, Π_E = 5e-4) raises SolverError.
+    # Found: channel 0's pressures moved on to t1 while st.t and st.inflow did not
+    # (mass_balance_error 1.42 for the healthy channel). Documented now: a call advances
+    # all channels or none.
+    g = BladderActuator().grid()
+    st = FluidStepper([g, g], Gas(), rtol=1e-3)
+    st.set_inlet("pressure", pressure=[1e5, 1e8])
+    with pytest.raises(SolverError, match="channel 1"):
+        st.advance(0.05)
+    assert st.t == 0.0
+    np.testing.assert_array_equal(st.p, 0.0)
+    np.testing.assert_array_equal(st.inflow, 0.0)
+    err = st.mass_balance_error()
+    assert np.all(np.abs(err) <= 1e-10), (
+        f"after a SolverError in channel 1, mass_balance_error = {err} (pressures moved on, "
+        f"st.t = {st.t} and st.inflow = {st.inflow} did not)")
+    st.set_inlet("pressure", pressure=[1e5, 1e5])   # the batch goes on after the error
+    st.advance(0.05)
+    assert np.all(np.abs(st.mass_balance_error()) <= 1e-10)
+
+
+def test_bug4_ramp_end_on_a_sealed_inlet_bypasses_the_floor_check():
+    # advance(inlet_pressure_end=...) checks the ramp end only for live inlets but stores
+    # it; set_inlet("pressure") without a pressure then holds -10 bar at the inlet and the
+    # next advance returns garbage (pressures rise to 0.77 bar from a -10 bar boundary).
+    st = FluidStepper(BladderActuator().grid())
+    with pytest.raises(ParameterError):
+        st.set_inlet("sealed")
+        st.advance(0.1, inlet_pressure_end=-1e6)
+        st.set_inlet(["pressure"])  # keep the last setting (a list: see bug 9)
+        st.advance(0.1)
+    assert st.p.max() <= 1.0, f"garbage state: p in [{st.p.min():.4g}, {st.p.max():.4g}] Pa"
+
+
+def test_bug5_outlet_pressure_error_names_the_inlet():
+    st = FluidStepper(BladderActuator().grid())
+    with pytest.raises(ParameterError, match="outlet"):
+        st.set_outlet("pressure", pressure=-2e5)
+
+
+def test_bug6_bad_channel_index_is_not_a_parameter_error():
+    st = FluidStepper(BladderActuator().grid())
+    with pytest.raises(ParameterError, match="channel"):
+        st.set_inlet("pressure", pressure=1e5, channels=[5])
+
+
+def test_bug7_nan_pressure_for_a_sealed_inlet_is_silently_accepted():
+    st = FluidStepper(BladderActuator().grid())
+    with pytest.raises(ParameterError, match="pressure"):
+        st.set_inlet("sealed", pressure=float("nan"))
+
+
+def test_bug8_valve_flux_cancellation_breaks_the_mass_balance():
+    # A valve from a 22.5 kPa supply into a soft 10-cell tube (p_atm 1.1 bar): 95 steps
+    # give |mass_balance_error| = 5.7e-10. The valve flux G ((p_r + p_atm)^2 - (p_0 +
+    # p_atm)^2) / (2 mu) cancels near equilibrium; written (p_r - p_0)(p_r + p_0 + 2 p_atm)
+    # the same run gives 6.8e-11 (checked on the reference backend).
+    g = SegmentedChannel.uniform(0.1, 50e-6, 5e-6, 3.2e4, 10).grid()
+    st = FluidStepper(g, Gas(p_atm=1.1e5), rtol=1e-3)
+    st.set_inlet("valve", pressure=2.25e4)
+    st.advance(5.5)
+    assert abs(st.mass_balance_error()[0]) <= 1e-10, st.mass_balance_error()
+
+
+def test_bug9_set_inlet_pressure_without_a_pressure_raises_type_error():
+    # The uniform-pressure fast path calls float(None): set_inlet("pressure") (keep the
+    # last setting, as set_inlet(["pressure"]) and set_inlet("sealed") do) raises TypeError.
+    st = FluidStepper(BladderActuator().grid())
+    st.set_inlet("pressure", pressure=1e4)
+    try:
+        st.set_inlet("pressure")
+    except TypeError as exc:
+        pytest.fail(f"set_inlet('pressure') raised TypeError: {exc}")
+    assert st.inlet_pressure()[0] == 1e4
+
+
+def test_bug11_filling_a_partly_collapsed_soft_tube_fails_later_in_time():
+    # A very soft tube (collapse at -1.3 kPa, Π_E ~ 0.01), 1.2 kPa above collapse, p_atm
+    # 1.8 kPa, inlet stepped to 1.2 bar. From t = 0, advance(0.01) succeeds after 117
+    # rejections (the first accepted step is ~1e-16 s: undamped Newton from the
+    # near-collapse state overshoots unless the step is tiny). The step floor is 16 eps |t|,
+    # so the same call from t = 1 s raises SolverError for any dt. Still open at 9a626d1:
+    # a damped Newton (updates limited to the max-principle range of the step) or a floor
+    # not tied to |t| would remove the dependence on the clock.
+    def fill(t_start):
+        g = SegmentedChannel.uniform(0.1, 50e-6, 5e-6, 1.3e4, 150).grid()
+        st = FluidStepper(g, Gas(p_atm=1800.0), rtol=1e-4, initial_pressure=-1200.0)
+        if t_start:
+            st.set_inlet("sealed")
+            st.advance(t_start)          # at rest: nothing moves
+        st.set_inlet("pressure", pressure=1.2e5)
+        return _advance_documented(st, 0.01)
+
+    assert fill(0.0) == "ok"
+    assert fill(1.0) == "ok", ("the fill that works from t = 0 raises SolverError from "
+                               "t = 1 s (step floor 16 eps t above the ~1e-16 s first step)")
