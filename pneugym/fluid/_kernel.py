@@ -173,8 +173,11 @@ def _valid(p, S, T, pa):
 
 @njit(cache=True, error_model="numpy")
 def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
-            f, dfa, dfb, mval, dm, lo, di, up, rhs, dx, cp, dq, counters):
-    """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out)."""
+            f, dfa, dfb, mval, dm, lo, di, up, rhs, dx, cp, dq, counters, p_lo, p_hi):
+    """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out).
+
+    Iterates are kept inside [p_lo, p_hi] (a margin around the step's maximum-principle
+    range): a damped Newton that cannot fly off from a near-collapse state."""
     m = p.shape[0]
     prev = 0.0
     for it in range(NEWTON_MAX_ITER):
@@ -209,7 +212,13 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
         mcorr = 0.0
         mtot = 0.0
         for i in range(m):
-            p[i] += dx[i]
+            q = p[i] + dx[i]
+            if q < p_lo:
+                q = p_lo
+            elif q > p_hi:
+                q = p_hi
+            dx[i] = q - p[i]
+            p[i] = q
             v = abs(dx[i]) / (abs(p[i] + pa) + 1e-300)
             if not v <= 1e300:  # NaN or inf
                 return False, 0.0, 0.0
@@ -318,7 +327,7 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
         state[4] = in_p1
         state[5] = in_kind
         return OK  # gas at rest and boundaries agree: nothing moves, skip the solve
-    t = t0
+    t = 0.0  # time since t0: the step floor then depends on the interval, not the clock
     hstep = h_fixed if h_fixed > 0.0 else state[0]
     if not hstep > 0.0:
         hstep = 1e-3 * span
@@ -332,17 +341,32 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
         if jump > atol and state[3] > 0.0:
             hstep = min(hstep, state[3] * math.sqrt(atol / jump))
     first = True
-    h_min = 16.0 * 2.220446049250313e-16 * max(abs(t0), abs(t1))  # steps below this vanish in t
+    h_min = 16.0 * 2.220446049250313e-16 * span  # steps below this vanish in t
     inflow = state[1]
     slope_in = (in_p1 - in_p0) / span
     _mass(p, h, A, S, pa, m_n, dm)
-    while t < t1:
+    while t < span:
         last = False
         h_unclipped = hstep
-        if t + hstep >= t1 - 1e-12 * span:
-            hstep = t1 - t
+        if t + hstep >= span - 1e-12 * span:
+            hstep = span - t
             last = True
         c = GAMMA * hstep
+        # Newton's box: the range of the state and of this step's boundary values, widened
+        lo_n = p[0]
+        hi_n = p[0]
+        for i in range(m):
+            lo_n = min(lo_n, p[i])
+            hi_n = max(hi_n, p[i])
+        if live:
+            lo_n = min(lo_n, min(in_p0 + slope_in * t, in_p0 + slope_in * (t + hstep)))
+            hi_n = max(hi_n, max(in_p0 + slope_in * t, in_p0 + slope_in * (t + hstep)))
+        if out_kind == BC_PRESSURE:
+            lo_n = min(lo_n, p_out)
+            hi_n = max(hi_n, p_out)
+        wide = 0.25 * (hi_n - lo_n) + atol
+        lo_n -= wide
+        hi_n += wide
         # stage 1 (backward-Euler-like, to t + GAMMA h)
         for i in range(m):
             psi[i] = m_n[i]
@@ -351,9 +375,9 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
             for i in range(m):
                 p_1[i] = p[i]
         ok, fin_1, fout_1 = _newton(p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
-                                    in_p0 + slope_in * (t + c - t0), g_in, out_kind, p_out,
+                                    in_p0 + slope_in * (t + c), g_in, out_kind, p_out,
                                     f_1, dfa, dfb, mval, dm, lo, di, up, rhs, dx, cp, dq,
-                                    counters)
+                                    counters, lo_n, hi_n)
         if ok:
             # stage 2 (to t + h), predictor extrapolated from p and p_1
             for i in range(m):
@@ -363,9 +387,9 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
                 for i in range(m):
                     p_2[i] = p_1[i]
             ok, fin_2, fout_2 = _newton(p_2, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
-                                        in_p0 + slope_in * (t + hstep - t0), g_in, out_kind,
+                                        in_p0 + slope_in * (t + hstep), g_in, out_kind,
                                         p_out, f_2, dfa, dfb, mval, dm, lo, di, up, rhs, dx,
-                                        cp, dq, counters)
+                                        cp, dq, counters, lo_n, hi_n)
         if not ok:
             counters[N_REJECTED] += 1
             hstep *= NEWTON_FAIL_SHRINK
@@ -398,8 +422,8 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
             lo_b = min(lo_b, p[i])
             hi_b = max(hi_b, p[i])
         if in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0):
-            pa_t = in_p0 + slope_in * (t - t0)
-            pb_t = in_p0 + slope_in * (t + hstep - t0)
+            pa_t = in_p0 + slope_in * t
+            pb_t = in_p0 + slope_in * (t + hstep)
             lo_b = min(lo_b, min(pa_t, pb_t))
             hi_b = max(hi_b, max(pa_t, pb_t))
         if out_kind == BC_PRESSURE:
@@ -426,7 +450,7 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
             slope[i] = (p_2[i] - p[i]) / hstep
             p[i] = p_2[i]
         _mass(p, h, A, S, pa, m_n, dm)
-        t = t1 if last else t + hstep
+        t = span if last else t + hstep
         if h_fixed <= 0.0:
             fac = FAC_MAX if err == 0.0 else min(FAC_MAX, max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)))
             if first and jump > atol and not last:

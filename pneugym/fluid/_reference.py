@@ -115,7 +115,8 @@ class _BC:
         self.in_kind, self.p_in, self.g_in, self.out_kind, self.p_out = in_kind, p_in, g_in, out_kind, p_out
 
 
-def _newton(ch, p, psi, c, bc, counters):
+def _newton(ch, p, psi, c, bc, counters, box=(-np.inf, np.inf)):
+    """Damped Newton for m(p) - c f(p) = psi, iterates kept inside ``box`` (see the kernel)."""
     prev = 0.0
     for it in range(sc.NEWTON_MAX_ITER):
         with np.errstate(all="ignore"):  # a diverging iterate is caught below, not raised
@@ -130,8 +131,12 @@ def _newton(ch, p, psi, c, bc, counters):
             return None
         counters[sc.N_NEWTON] += 1
         counters[sc.N_JACOBIANS] += 1
-        p = p + dx
-        if not np.all(np.isfinite(dx)) or not ch.valid(p):
+        if not np.all(np.isfinite(dx)):
+            return None
+        q = np.clip(p + dx, box[0], box[1])
+        dx = q - p
+        p = q
+        if not ch.valid(p):
             return None
         with np.errstate(all="ignore"):  # update size in pressure and in gas content (see the kernel)
             norm = max(float(np.max(np.abs(dx) / np.abs(p + ch.pa))) / sc.NEWTON_TOL,
@@ -175,8 +180,8 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
             state[4], state[5] = in_p1, in_kind
             return sc.OK
     slope = (in_p1 - in_p0) / span
-    bc_at = lambda tt: _BC(in_kind, in_p0 + slope * (tt - t0), g_in, out_kind, p_out)  # noqa: E731
-    t = t0
+    bc_at = lambda tt: _BC(in_kind, in_p0 + slope * tt, g_in, out_kind, p_out)  # noqa: E731
+    t = 0.0  # time since t0 (see the kernel)
     h = h_fixed if h_fixed > 0 else (state[0] if state[0] > 0 else 1e-3 * span)
     jump = 0.0  # boundary-pressure jump at the start of the call (see the kernel)
     live = in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0)
@@ -185,25 +190,32 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
         if jump > atol and state[3] > 0:
             h = min(h, state[3] * np.sqrt(atol / jump))
     first = True
-    h_min = 16.0 * np.finfo(float).eps * max(abs(t0), abs(t1))  # steps below this vanish in t
+    h_min = 16.0 * np.finfo(float).eps * span  # steps below this vanish in t
     inflow = state[1]
     m_n, _ = ch.mass(p)
     slope_p = np.zeros_like(p)  # dp/dt of the last accepted step, for the stage-1 predictor
-    while t < t1:
+    while t < span:
         last = False
         h_unclipped = h
-        if t + h >= t1 - 1e-12 * span:
-            h, last = t1 - t, True
+        if t + h >= span - 1e-12 * span:
+            h, last = span - t, True
         c = sc.GAMMA * h
+        bnd = [p.min(), p.max()]  # the step's maximum-principle range
+        if live:
+            bnd += [in_p0 + slope * t, in_p0 + slope * (t + h)]
+        if out_kind == sc.BC_PRESSURE:
+            bnd += [p_out]
+        wide = 0.25 * (max(bnd) - min(bnd)) + atol
+        box = (min(bnd) - wide, max(bnd) + wide)
         guess = p + c * slope_p
-        r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters)
+        r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters, box)
         r2 = None
         if r1 is not None:
             p_1, f_1, fin_1, fout_1, _ = r1
             guess = p + (p_1 - p) / sc.GAMMA
             if not ch.valid(guess):
                 guess = p_1.copy()
-            r2 = _newton(ch, guess, m_n + sc.B1 * h * f_1, c, bc_at(t + h), counters)
+            r2 = _newton(ch, guess, m_n + sc.B1 * h * f_1, c, bc_at(t + h), counters, box)
         if r2 is None:
             counters[sc.N_REJECTED] += 1
             h *= sc.NEWTON_FAIL_SHRINK
@@ -216,11 +228,6 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
             est = solve_banded((1, 1), ab, sc.ERR_CONST * h * (f_2 - f_1))
             _, cap = ch.mass(p_2)  # weigh cells by gas capacity (see the kernel)
             err = float(np.max(np.abs(est) * (cap / cap.max()) / (atol + rtol * np.abs(p_2))))
-        bnd = [p.min(), p.max()]
-        if in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0):
-            bnd += [in_p0 + slope * (t - t0), in_p0 + slope * (t + h - t0)]
-        if out_kind == sc.BC_PRESSURE:
-            bnd += [p_out]
         over = max(0.0, float(np.max(min(bnd) - p_2)), float(np.max(p_2 - max(bnd))))
         if h_fixed <= 0 and over > mp_slack * atol:
             err = max(err, 2.0)
@@ -236,7 +243,7 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
         slope_p = (p_2 - p) / h
         p[:] = p_2
         m_n, _ = ch.mass(p)
-        t = t1 if last else t + h
+        t = span if last else t + h
         if h_fixed <= 0:
             fac = sc.FAC_MAX if err == 0 else min(sc.FAC_MAX, max(sc.FAC_MIN, sc.SAFETY * err ** (-sc.ORDER_EXP)))
             if first and jump > atol and not last:

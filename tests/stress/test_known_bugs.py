@@ -137,9 +137,9 @@ def test_bug11_filling_a_partly_collapsed_soft_tube_fails_later_in_time():
     # 1.8 kPa, inlet stepped to 1.2 bar. From t = 0, advance(0.01) succeeds after 117
     # rejections (the first accepted step is ~1e-16 s: undamped Newton from the
     # near-collapse state overshoots unless the step is tiny). The step floor is 16 eps |t|,
-    # so the same call from t = 1 s raises SolverError for any dt. Still open at 9a626d1:
-    # a damped Newton (updates limited to the max-principle range of the step) or a floor
-    # not tied to |t| would remove the dependence on the clock.
+    # so the same call from t = 1 s raised SolverError for any dt. Fixed by a damped Newton
+    # (iterates kept in a box around the step's max-principle range) and a step floor tied
+    # to the interval, not the clock.
     def fill(t_start):
         g = SegmentedChannel.uniform(0.1, 50e-6, 5e-6, 1.3e4, 150).grid()
         st = FluidStepper(g, Gas(p_atm=1800.0), rtol=1e-4, initial_pressure=-1200.0)
