@@ -25,6 +25,8 @@ def _common(p, what: str) -> None:
     size.add_argument("--size", dest="size", choices=("tiny", "quick", "full"),
                       help="sweep size: tiny (seconds, used by the tests), quick, full (default)")
     p.set_defaults(size="full")
+    p.add_argument("--markdown", metavar="FILE", default="",
+                   help="also write the tables (as in docs/benchmarks.md) here")
     p.add_argument("--no-progress", dest="progress", action="store_false",
                    help="no tqdm progress bars")
 
@@ -72,15 +74,18 @@ def _run_stress(args) -> int:
     return int(stress.run(parser.parse_args(args.stress_args)) or 0)
 
 
-def _finish(results, summary_text, args, plot_fn) -> int:
+def _finish(results, summary_text, args, module) -> int:
     from pneugym.bench._timing import write_json
 
     if args.json:
         write_json(args.json, results)
     if args.plot:
-        plot_fn(results, args.plot)
+        module.plot(results, args.plot)
+    if args.markdown:
+        with open(args.markdown, "w") as fh:
+            fh.write(module.markdown(results) + "\n")
     print(summary_text)
-    wrote = [f for f in (args.json, args.plot) if f]
+    wrote = [f for f in (args.json, args.plot, args.markdown) if f]
     if wrote:
         print("wrote " + ", ".join(wrote))
     return 0
@@ -90,11 +95,11 @@ def _run_fluid(args) -> int:
     from pneugym.bench import fluid
 
     res = fluid.measure(args.size, progress=args.progress)
-    return _finish(res, fluid.summary(res), args, fluid.plot)
+    return _finish(res, fluid.summary(res), args, fluid)
 
 
 def _run_env(args) -> int:
     from pneugym.bench import env
 
     res = env.measure(args.size, progress=args.progress)
-    return _finish(res, env.summary(res), args, env.plot)
+    return _finish(res, env.summary(res), args, env)
