@@ -4,7 +4,7 @@ This is the fast path of :class:`pneugym.fluid.stepper.FluidStepper`. It impleme
 exactly the scheme of :mod:`pneugym.fluid.scheme` on the finite volumes of
 :mod:`pneugym.fluid.geometry`, one channel after another, each with its own adaptive step
 sequence, so a batched call gives bit-for-bit the results of one-by-one calls. The readable
-numpy twin is :mod:`pneugym.fluid._reference`; ``tests/fluid/test_kernel_vs_reference.py``
+numpy twin is :mod:`pneugym.fluid._reference`; ``tests/fluid/test_stepper.py::test_kernel_agrees_with_reference``
 checks that they agree.
 
 Conventions: gauge pressure p (Pa), flux F in (p + p_atm) * m^3/s, positive toward +x;

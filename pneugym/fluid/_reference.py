@@ -3,7 +3,7 @@
 Slower than :mod:`pneugym.fluid._kernel` (per-call numpy overhead) but written as
 vectorised physics, and it accepts any laws object with ``area(p)``, ``permeability(p)``
 and ``take(idx)`` -- so user-supplied laws a(x, p), q_1(x, p) (Eq. 11) run here.
-``tests/fluid/test_kernel_vs_reference.py`` checks that both paths agree.
+``tests/fluid/test_stepper.py::test_kernel_agrees_with_reference`` checks that both paths agree.
 """
 
 from __future__ import annotations

@@ -63,4 +63,4 @@ COUNTER_NAMES = ("steps", "rejected_steps", "newton_iterations", "jacobians", "f
 
 # NOTE for developers: numba caches the compiled kernel (pneugym/fluid/__pycache__) and
 # does not notice when a constant above changes. After editing this file, delete that
-# cache; tests/fluid/test_kernel_vs_reference.py catches a stale one.
+# cache; tests/fluid/test_stepper.py::test_kernel_agrees_with_reference catches a stale one.
