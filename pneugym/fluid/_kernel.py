@@ -211,12 +211,15 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
         norm = 0.0
         mcorr = 0.0
         mtot = 0.0
+        clipped = False
         for i in range(m):
             q = p[i] + dx[i]
             if q < p_lo:
                 q = p_lo
+                clipped = True
             elif q > p_hi:
                 q = p_hi
+                clipped = True
             dx[i] = q - p[i]
             p[i] = q
             v = abs(dx[i]) / (abs(p[i] + pa) + 1e-300)
@@ -236,6 +239,7 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
             if theta >= 1.0 and it >= 2:
                 return False, 0.0, 0.0
             done = norm <= 1.0 or (theta < 1.0 and theta / (1.0 - theta) * norm <= 1.0)
+        done = done and not clipped  # a clipped iterate is not a solution
         prev = norm
         if done:
             # fluxes at the converged state, for the mass update and the error estimate

@@ -134,6 +134,7 @@ def _newton(ch, p, psi, c, bc, counters, box=(-np.inf, np.inf)):
         if not np.all(np.isfinite(dx)):
             return None
         q = np.clip(p + dx, box[0], box[1])
+        clipped = bool(np.any(q != p + dx))
         dx = q - p
         p = q
         if not ch.valid(p):
@@ -148,6 +149,7 @@ def _newton(ch, p, psi, c, bc, counters, box=(-np.inf, np.inf)):
             if theta >= 1.0 and it >= 2:
                 return None
             done = norm <= 1.0 or (theta < 1 and theta / (1 - theta) * norm <= 1.0)
+        done = done and not clipped  # a clipped iterate is not a solution
         prev = norm
         if done:
             f, f_in, f_out, _ = ch.fluxes(p, bc)
