@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import njit, prange
 
 from pneugym.fluid.scheme import (
     B1, B2, BC_PRESSURE, BC_SEALED, BC_VALVE, ERR_CONST, FAC_MAX, FAC_MIN, FAILED_STEP_TOO_SMALL, GAMMA, GL_W, GL_X, N_FLUXES, N_JACOBIANS,
@@ -476,6 +476,19 @@ def advance_batch(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, o
                   status):
     """Advance every channel b of the batch from t0 to t1 (arrays indexed [b, ...])."""
     for b in range(p.shape[0]):
+        status[b] = _advance_one(p[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
+                                 in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
+                                 p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
+                                 rest_tol, state[b], counters[b])
+
+
+@njit(cache=True, error_model="numpy", parallel=True)
+def advance_batch_parallel(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in,
+                           out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol,
+                           state, counters, status):
+    """:func:`advance_batch` with the channels spread over the machine's cores (numba
+    prange). Channels are independent, so the results are the same bit for bit."""
+    for b in prange(p.shape[0]):
         status[b] = _advance_one(p[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
                                  in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
                                  p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,

@@ -25,6 +25,8 @@ discrete maximum principle then keeps every cell above both.
 
 from __future__ import annotations
 
+import os
+
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -32,13 +34,16 @@ import numpy as np
 
 from pneugym.errors import ParameterError, SolverError, check_choice, check_positive, check_range
 from pneugym.fluid import scheme as sc
-from pneugym.fluid._kernel import advance_batch, rest_mask
+from pneugym.fluid._kernel import advance_batch, advance_batch_parallel, rest_mask
 from pneugym.fluid.geometry import Grid
 from pneugym.fluid.laws import CellLaws
 
 INLET_KINDS = {"pressure": sc.BC_PRESSURE, "valve": sc.BC_VALVE, "sealed": sc.BC_SEALED}
 OUTLET_KINDS = {"pressure": sc.BC_PRESSURE, "sealed": sc.BC_SEALED}
 BACKENDS = ("auto", "numba", "reference")
+
+#: Batches at least this large run their channels on several cores by default.
+PARALLEL_MIN_BATCH = 4
 
 #: Default valve conductance, m^3: a short, wide restriction (about the conductance of a
 #: 1 mm long tube of 0.3 mm radius), so the valve is fast next to the actuator channels.
@@ -90,12 +95,16 @@ class FluidStepper:
     fixed_step : if given (s), take steps of this size with no error control (for
         convergence studies); the last step of each interval is shortened to land on it
     initial_pressure : gauge pressure at rest, Pa (scalar, (B,) or (B, cells))
+    parallel : spread the channels over the machine's cores (numba threads); default: when
+        the batch has at least :data:`PARALLEL_MIN_BATCH` channels and there are 2+ cores.
+        Channels are independent, so the results do not depend on it.
     """
 
     def __init__(self, grids: Grid | Sequence[Grid], gas: Gas | Sequence[Gas] = Gas(), *,
                  rtol: float = 1e-4, atol: float | None = None, backend: str = "auto",
                  fixed_step: float | None = None, initial_pressure=0.0,
-                 max_principle_slack: float = 1.0, rest_tolerance: float = 1e-3):
+                 max_principle_slack: float = 1.0, rest_tolerance: float = 1e-3,
+                 parallel: bool | None = None):
         grids = [grids] if isinstance(grids, Grid) else list(grids)
         if not grids:
             raise ParameterError("grids must hold at least one Grid")
@@ -121,6 +130,9 @@ class FluidStepper:
         if backend == "numba" and not all_cell:
             raise ParameterError("backend 'numba' needs thin-shell CellLaws; use backend='reference' for user laws")
         self.backend = backend
+        if parallel is None:
+            parallel = b >= PARALLEL_MIN_BATCH and (os.cpu_count() or 1) > 1
+        self.parallel = bool(parallel)
 
         self.p_atm = np.array([g.p_atm for g in gases])
         self.mu = np.array([g.viscosity for g in gases])
@@ -293,7 +305,8 @@ class FluidStepper:
         np.copyto(self._p_saved, self.p)
         np.copyto(self._state_saved, self._state)
         if self.backend == "numba":
-            advance_batch(self.p, self._h, self._A, self._S, self._R, self._T, self._same,
+            kernel = advance_batch_parallel if self.parallel else advance_batch
+            kernel(self.p, self._h, self._A, self._S, self._R, self._T, self._same,
                           self.p_atm, self.mu, self.in_kind, p_start, p_end, self._g_kernel,
                           self.out_kind, self.out_p, t0, t1, self.rtol, atol,
                           self.fixed_step, self.max_principle_slack, self.rest_tolerance,

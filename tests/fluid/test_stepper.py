@@ -270,3 +270,17 @@ def test_channel_selection_is_checked():
         s.set_inlet("pressure", 1e5, channels=[True])
     s.set_inlet("pressure", 1e5, channels=np.array([False, True]))
     assert list(s.inlet_pressure()) == [0.0, 1e5]
+
+
+def test_parallel_batch_equals_serial_batch():
+    """Channels spread over cores (numba prange) give the serial kernel's results exactly."""
+    grids = [BladderActuator(youngs=e).grid("resolved") for e in (5e6, 10e6, 20e6, 40e6, 10e6)]
+    runs = []
+    for parallel in (True, False):
+        s = FluidStepper(grids, rtol=1e-3, parallel=parallel)
+        _valve_schedule(s, n=15, seed=5)
+        runs.append(s)
+    assert runs[0].parallel and not runs[1].parallel
+    np.testing.assert_array_equal(runs[0].p, runs[1].p)
+    np.testing.assert_array_equal(runs[0].inflow, runs[1].inflow)
+    assert runs[0].work() == runs[1].work()
