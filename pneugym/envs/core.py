@@ -36,9 +36,7 @@ POSITION_OBS_BOUND = 1.1
 
 def uniform_mass(grid, gas, pressure_pa: float) -> float:
     """Gas in a channel at uniform gauge pressure (Pa m^3, the stepper's mass unit)."""
-    p = np.full(grid.n_cells, float(pressure_pa))
-    a, _ = grid.laws.area(p)
-    return float(np.sum((p + gas.p_atm) * a * grid.widths))
+    return grid.gas_content(np.full(grid.n_cells, float(pressure_pa)), gas.p_atm)
 
 
 class BendTask:

@@ -495,17 +495,6 @@ def advance_batch_parallel(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1
                                  rest_tol, state[b], counters[b])
 
 
-@njit(cache=True, error_model="numpy")
-def channel_mass(p, h, A, S, pa):
-    """Gas in each channel of the batch, (p + p_atm) * volume summed over cells (Pa m^3)."""
-    out = np.empty(p.shape[0])
-    tmp = np.empty(p.shape[1])
-    dtmp = np.empty(p.shape[1])
-    for b in range(p.shape[0]):
-        out[b] = _mass(p[b], h[b], A[b], S[b], pa[b], tmp, dtmp)
-    return out
-
-
 def warm_up() -> None:
     """Compile (or load from the cache) the kernel on a 2-cell channel, so that a timed run
     measures the solver and not numba."""

@@ -79,6 +79,12 @@ class Grid:
         f = self.faces
         return 0.5 * (f[1:] + f[:-1])
 
+    def gas_content(self, p: np.ndarray, p_atm: float) -> float:
+        """Gas in the channel at cell pressures ``p`` (Pa gauge): sum of (p + p_atm) a(p) h,
+        Pa m^3 (the stepper's mass unit; divide by R T for kg)."""
+        a, _ = self.laws.area(p)
+        return float(np.sum((p + p_atm) * a * self.widths))
+
     def probe(self, p: np.ndarray) -> np.ndarray:
         """Cell values (..., cells) interpolated to the probe points (..., probes)."""
         left = p[..., self.probe_left]
@@ -268,11 +274,3 @@ class BladderActuator:
 def default_longwave_cells(n_bladders: int) -> int:
     """Long-wave grid size: 4 cells per bladder, at least 40 (the profile is smooth)."""
     return max(40, 4 * n_bladders)
-
-
-def stack_grids(grids: Sequence[Grid]) -> Grid:
-    """Check that a batch of grids shares one cell count (what the batched kernel needs)."""
-    m = {g.n_cells for g in grids}
-    if len(m) != 1:
-        raise ParameterError(f"all channels of a batch need the same number of cells, got {sorted(m)}")
-    return grids[0]

@@ -82,6 +82,10 @@ class CellLaws:
         comps = comps[comps > 0]
         return float(-1.0 / comps.max()) if comps.size else -np.inf
 
+    def take(self, idx) -> "CellLaws":
+        """The laws of a subset of cells."""
+        return CellLaws(self.area_coef[idx], self.area_comp[idx], self.res_coef[idx], self.res_comp[idx])
+
     def area(self, p):
         """a(p) and da/dp for pressures p of shape (cells,) or (cells, k)."""
         p = np.asarray(p, float)
@@ -112,7 +116,7 @@ def validate_shell(name: str, radius, wall, youngs) -> None:
 
 __all__ = [
     "CellLaws",
-    "ParameterError",
+    "UserLaws",
     "collapse_pressure",
     "shell_area",
     "shell_compliance",
@@ -120,12 +124,6 @@ __all__ = [
     "validate_shell",
 ]
 
-
-def _take(self: CellLaws, idx) -> CellLaws:
-    return CellLaws(self.area_coef[idx], self.area_comp[idx], self.res_coef[idx], self.res_comp[idx])
-
-
-CellLaws.take = _take  # the laws of a subset of cells
 
 
 @dataclass(frozen=True)

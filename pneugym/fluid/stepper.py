@@ -181,17 +181,21 @@ class FluidStepper:
         self._g_kernel = np.zeros(b)  # valve conductance (m^3) as the kernel reads it (0 = none)
 
     # --- boundary conditions ---------------------------------------------------------
-    def _check_pressure(self, name, p):
+    def _check_pressure(self, name, p, idx=slice(None)):
+        """Raise unless the pressures ``p`` (Pa gauge; one per channel of ``idx``, or one per
+        cell of each) are finite and above each channel's floor: -p_atm (absolute pressure
+        positive) and the thin-shell collapse pressure -E w / r (ERRATA item 9)."""
         p = np.asarray(p, float)
         if not np.all(np.isfinite(p)):
             raise ParameterError(f"{name} must be finite, got {p}")
-        floor = self.p_floor.reshape((-1,) + (1,) * (p.ndim - 1)) if p.ndim else self.p_floor
+        floor = self.p_floor[idx]
+        floor = np.broadcast_to(floor.reshape(floor.shape + (1,) * (p.ndim - 1)), p.shape)
         bad = ~(p > floor)
         if np.any(bad):
-            lim = float(np.max(np.broadcast_to(floor, p.shape)[bad]))
             raise ParameterError(
-                f"{name} must be > {lim:g} Pa gauge (absolute pressure positive and above the "
-                f"thin-shell collapse pressure -E w / r, ERRATA item 9), got {np.min(p[bad]):g}")
+                f"{name} must be > {float(np.max(floor[bad])):g} Pa gauge (absolute pressure "
+                f"positive and above the thin-shell collapse pressure -E w / r, ERRATA item 9), "
+                f"got {float(np.min(p[bad])):g}")
 
     def _channels(self, channels):
         """Channel selection (None, indices or a boolean mask) as an index array."""
@@ -220,7 +224,7 @@ class FluidStepper:
             # the hot path of a regulator-driven env: one pressure for every channel
             pr = float(pressure)
             if not (pr > self._floor_max and pr < np.inf):
-                self._check_inlet_pressure(np.full(self.batch_size, pr), np.arange(self.batch_size))
+                self._check_pressure("inlet pressure", np.full(self.batch_size, pr))
             self.in_p.fill(pr)
             self._g_kernel.fill(0.0)
             self.in_kind.fill(sc.BC_PRESSURE)
@@ -242,7 +246,7 @@ class FluidStepper:
                 else _per_channel("inlet pressure", pressure, n)
             ok = (pr > self.p_floor[idx]) & (pr < np.inf)  # False for NaN too
             if not ok.all():  # a sealed inlet keeps the value for later: check it too
-                self._check_inlet_pressure(pr, np.arange(self.batch_size)[idx])
+                self._check_pressure("inlet pressure", pr, idx)
             self.in_p[idx] = pr
         valve = codes == sc.BC_VALVE
         if conductance is not None or valve.any():
@@ -255,17 +259,6 @@ class FluidStepper:
             self._g_kernel[idx] = 0.0
         self.in_kind[idx] = codes
 
-    def _check_inlet_pressure(self, pr, idx, name="inlet pressure"):
-        """Raise unless every boundary pressure ``pr`` (Pa gauge) is finite and above the floor."""
-        if not np.all(np.isfinite(pr)):
-            raise ParameterError(f"{name} must be finite, got {pr}")
-        bad = ~(pr > self.p_floor[idx])
-        if np.any(bad):
-            k = np.flatnonzero(bad)[0]
-            raise ParameterError(
-                f"{name} must be > {self.p_floor[idx][k]:g} Pa gauge (absolute pressure "
-                f"positive and above the thin-shell collapse pressure, ERRATA item 9), got {pr[k]:g}")
-
     def set_outlet(self, kind: str = "sealed", pressure=None, channels=None) -> None:
         """Set the far end: "sealed" or "pressure" (held at ``pressure`` Pa gauge)."""
         idx = self._channels(channels)
@@ -274,7 +267,7 @@ class FluidStepper:
             if pressure is None:
                 raise ParameterError("outlet 'pressure' needs a pressure (Pa gauge)")
             pr = _per_channel("outlet pressure", pressure, idx.size)
-            self._check_inlet_pressure(pr, idx, name="outlet pressure")
+            self._check_pressure("outlet pressure", pr, idx)
             self.out_p[idx] = pr
         self.out_kind[idx] = code
 
@@ -295,7 +288,7 @@ class FluidStepper:
         else:
             p_end = _per_channel("inlet_pressure_end", inlet_pressure_end, b)
             if not ((p_end > self.p_floor) & (p_end < np.inf)).all():
-                self._check_inlet_pressure(p_end, np.arange(b), name="inlet pressure (inlet_pressure_end)")
+                self._check_pressure("inlet pressure (inlet_pressure_end)", p_end)
         # atol <= 0 tells the kernel to use rtol times each channel's pressure scale
         atol = self._auto_atol if self.atol is None else self.atol
         self._state[:, 1] = self.inflow
@@ -350,11 +343,7 @@ class FluidStepper:
     # --- read-outs ---------------------------------------------------------------------
     def mass(self) -> np.ndarray:
         """Gas in each channel, (p + p_atm) * volume summed over cells, Pa m^3 (shape (B,))."""
-        out = np.empty(self.batch_size)
-        for k, g in enumerate(self.grids):
-            a, _ = g.laws.area(self.p[k])
-            out[k] = np.sum((self.p[k] + self.p_atm[k]) * a * g.widths)
-        return out
+        return np.array([g.gas_content(self.p[k], self.p_atm[k]) for k, g in enumerate(self.grids)])
 
     def mass_kg(self) -> np.ndarray:
         """Gas in each channel, kg (ideal gas at the Gas temperature)."""
