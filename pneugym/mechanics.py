@@ -33,7 +33,8 @@ from scipy.integrate import cumulative_simpson, simpson
 from pneugym.errors import ParameterError, check_finite, check_int, check_positive
 
 PA_PER_BAR = 1.0e5
-DEFAULT_COMPLIANCE_RAD_PER_PA = float(np.deg2rad(3e-5))  # 3 deg/bar per bladder (ERRATA 5)
+DEFAULT_COMPLIANCE_DEG_PER_BAR = 3.0  # the paper's c: 3 deg per bar per bladder (ERRATA 5)
+DEFAULT_COMPLIANCE_RAD_PER_PA = float(np.deg2rad(DEFAULT_COMPLIANCE_DEG_PER_BAR)) / PA_PER_BAR
 
 
 def compliance_from_deg_per_bar(deg_per_bar: float) -> float:

@@ -6,12 +6,14 @@
 The code lives in :mod:`pneugym.experiments`; this module only parses arguments.
 """
 
+from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR
 from pneugym.commands._options import ACTUATOR_DEFAULTS, add_actuator_options, add_grid_options
 
 NAME = "experiment"
 HELP = "valve-timing experiments (valve) and parallel, resumable parameter sweeps (sweep)"
 
-_DEFAULTS = dict(ACTUATOR_DEFAULTS, supply=1e5, compliance=3.0, dt_out=0.01, rtol=1e-4)
+_DEFAULTS = dict(ACTUATOR_DEFAULTS, supply=1e5, compliance=DEFAULT_COMPLIANCE_DEG_PER_BAR, dt_out=0.01,
+                 rtol=1e-4)
 
 
 def _valve_arguments(p):

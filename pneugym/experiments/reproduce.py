@@ -34,7 +34,7 @@ from pneugym.errors import ParameterError, check_choice
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
 from pneugym.fluid import analytic as an
 from pneugym.fluid import dimensionless as dl
-from pneugym.mechanics import Mechanics, compliance_from_deg_per_bar, d_tip
+from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR, Mechanics, compliance_from_deg_per_bar, d_tip
 
 FIGURES = ("fig4", "fig5", "fig7", "fig8", "fig10", "fig11")
 
@@ -197,11 +197,11 @@ def fig5(quick: bool = False) -> dict:
            "t": list(times),
            "units": {"t": "s", "x_bladder": "m", "p_bladder": "Pa gauge", "chain_x": "m",
                      "chain_y": "m", "tip.heading": "rad", "actuation_delay_s": "s"},
-           "settings": {"compliance_deg_per_bar": 3.0, "link_length_m": "L / N, L = 0.1 m",
+           "settings": {"compliance_deg_per_bar": DEFAULT_COMPLIANCE_DEG_PER_BAR, "link_length_m": "L / N, L = 0.1 m",
                         "sign": "positive pressure bends toward +y (the paper's Θ = -P mirrors it)"}}
     tips = {}
     for (n, m), r in runs.items():
-        mech = Mechanics(n, 0.1 / n, compliance_from_deg_per_bar(3.0))
+        mech = Mechanics(n, 0.1 / n, compliance_from_deg_per_bar(DEFAULT_COMPLIANCE_DEG_PER_BAR))
         pts = mech.chain_points(r["p_bladder"])
         x, y, h = mech.tip_pose(r["p_bladder"])
         tips[(n, m)] = (np.asarray(x), np.asarray(y), np.asarray(h))
@@ -219,7 +219,7 @@ def fig5(quick: bool = False) -> dict:
                          "max_tip_distance_over_L": float(dist.max() / 0.1),
                          "max_heading_diff_deg": float(np.degrees(np.max(np.abs(hl - hr)))),
                          "max_heading_diff_over_steady": float(np.max(np.abs(hl - hr))
-                                                               / (n * compliance_from_deg_per_bar(3.0)
+                                                               / (n * compliance_from_deg_per_bar(DEFAULT_COMPLIANCE_DEG_PER_BAR)
                                                                   * FIG4_P_IN))}
     out["comparison"] = comp
     out["actuation_delay_s"], out["far_bladder_rise_s"] = _actuation_delays(quick)

@@ -39,7 +39,7 @@ from pneugym.errors import (ParameterError, check_choice, check_int, check_posit
 from pneugym.experiments.schedule import Schedule
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, FluidStepper, Gas
 from pneugym.fluid.geometry import MODELS, LONGWAVE_FORMS
-from pneugym.mechanics import Mechanics, compliance_from_deg_per_bar
+from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR, Mechanics, compliance_from_deg_per_bar
 
 #: The valve states' colours in the plots (open, hold, vent).
 STATE_COLORS = {"open": "#2ca02c", "hold": "#9e9e9e", "vent": "#d62728"}
@@ -72,7 +72,7 @@ class ValveConfig:
     model: str = "resolved"
     supply_pa: float = 1e5
     conductance_m3: float = DEFAULT_VALVE_CONDUCTANCE
-    compliance_deg_per_bar: float = 3.0
+    compliance_deg_per_bar: float = DEFAULT_COMPLIANCE_DEG_PER_BAR
     dt_out: float = 0.01
     rtol: float = 1e-4
     cells_per_channel: int = 4
