@@ -36,13 +36,16 @@ Invariants (checked after every control step; a violation is recorded with its s
   could in principle pile up over many steps, so they are measured against the *global*
   range, not the per-step one the stepper enforces;
 * ``mass_balance``: |mass_balance_error()| <= 1e-10, i.e. |mass - initial - inflow| over
-  the *initial* mass;
+  the larger of the initial and the current mass. The stepper carries each cell's gas as
+  its state and updates it with the same stage fluxes that enter the inflow, so this is
+  round-off of the additions (about 1e-12 at worst, measured);
 * ``mass_balance_handled``: the same imbalance over the gas handled so far (the largest gas
-  content plus the gross net inflow) <= 1e-10 -- it separates a real conservation error
-  from one that only looks large because the content grew 1000-fold (soft walls,
-  Π_E << 1). With a held far end gas flows *through* the channel, which the net inflow does
-  not see; the imbalance is then round-off of the stiff face fluxes (about cells * eps
-  per step, relative to the gas that passed), so the limit there is 1e-7;
+  content plus the gross net inflow) <= 1e-10: a soft tube that fills and vents handles
+  far more gas than it holds at the end;
+* ``gas_consistency``: the pressures hold the gas the stepper carries:
+  ``gas_consistency_error()`` (the largest |m(p) - m| / (dm/dp) over the cells, Pa) <=
+  0.1 * rtol * max(|lo|, |hi|, 1 Pa), a tenth of the tolerance. (Tightening Newton does not
+  lower it: it is round-off of the stiff face fluxes, c F >> m in the small channel cells.)
 * ``newton``: per control step, Newton iterations / (accepted + rejected step attempts)
   <= 2 * NEWTON_MAX_ITER (two stages), jacobians == Newton iterations, and the counters
   never decrease;
@@ -82,10 +85,8 @@ BACKENDS = ("numba", "reference")
 #: "pressure" and for the valve reservoir; "supply" and "vent" are valves to p_in and 0.
 INLET_ACTIONS = ("pressure", "supply", "vent", "sealed", "suction")
 MASS_BALANCE_LIMIT = 1e-10
-#: Limit of ``mass_balance_handled`` with a held far end: gas flows through, unmeasured by
-#: the net inflow, and the round-off of the stiff face fluxes (~ cells * eps per step of
-#: throughput) is not in the normaliser.
-THROUGH_FLOW_LIMIT = 1e-7
+#: ``gas_consistency`` limit, as a fraction of the tolerance rtol * pressure scale.
+GAS_CONSISTENCY_LIMIT = 0.1
 NEWTON_PER_ATTEMPT_LIMIT = 2 * sc.NEWTON_MAX_ITER
 #: Round-off allowance of the max-principle check, as a fraction of max|p| + p_atm.
 ROUNDOFF = 1e-9
@@ -199,6 +200,7 @@ class CaseResult:
     newton_per_accepted: float = 0.0   # worst over control steps: iterations / accepted
     excursion_pa: float = 0.0          # worst excursion beyond the global range, Pa
     excursion_rel: float = 0.0         # the same, as a multiple of the tolerance
+    gas_gap_rel: float = 0.0           # gas_consistency_error() over rtol * pressure scale
     stepper_overshoot_pa: float = 0.0  # the stepper's own max_principle_overshoot
     rejected: int = 0
     steps: int = 0
@@ -352,17 +354,23 @@ def _check_state(st, res: CaseResult, n, pa, collapse, lo, hi, rtol, slack) -> N
     mb = abs(float(st.mass_balance_error()[0]))
     res.mass_balance = max(res.mass_balance, mb)
     if not mb <= MASS_BALANCE_LIMIT:
-        res.violate(n, "mass_balance", f"|mass balance error| = {mb:.3g} (of the initial mass)")
+        res.violate(n, "mass_balance", f"|mass balance error| = {mb:.3g} (of the larger of the "
+                                       f"initial and current mass)")
     # the same imbalance per gas handled: largest content so far plus the gross inflow
     res._mass_max = max(res._mass_max, mass)
     res._gross += abs(inflow - res._inflow_prev)
     res._inflow_prev = inflow
     mh = abs(mass - res._m0 - inflow) / (res._mass_max + res._gross)
     res.mass_balance_handled = max(res.mass_balance_handled, mh)
-    limit = MASS_BALANCE_LIMIT if st.out_kind[0] == sc.BC_SEALED else THROUGH_FLOW_LIMIT
-    if not mh <= limit:
+    if not mh <= MASS_BALANCE_LIMIT:
         res.violate(n, "mass_balance_handled", f"|mass - initial - inflow| = {mh:.3g} of the gas "
-                                               f"handled (largest content + gross inflow; limit {limit:g})")
+                                               f"handled (largest content + gross inflow)")
+    scale = rtol * max(abs(lo), abs(hi), 1.0)
+    gap = float(st.gas_consistency_error()[0]) / scale
+    res.gas_gap_rel = max(res.gas_gap_rel, gap)
+    if not gap <= GAS_CONSISTENCY_LIMIT:
+        res.violate(n, "gas_consistency", f"a cell's pressure is {gap * scale:.3g} Pa from the one "
+                                          f"that holds its gas ({gap:.3g} x tol)")
 
 
 # --- random cases (the command; the tests build cases with hypothesis) --------------------
@@ -606,9 +614,9 @@ def _check_obs(res, k, obs, space):
 # --- the summary table ------------------------------------------------------------------
 
 INVARIANT_NAMES = ("finite", "floor", "max_principle", "mass_balance", "mass_balance_handled",
-                   "newton", "exception", "solver_error", "valid_case")
+                   "gas_consistency", "newton", "exception", "solver_error", "valid_case")
 COLUMNS = ("group", "cases", "control steps", "cases violating", "worst |mass balance|",
-           "worst imbalance / gas handled", "worst Newton it. / attempt",
+           "worst imbalance / gas handled", "worst gas gap (x tol)", "worst Newton it. / attempt",
            "worst excursion (x tol)", "worst excursion (Pa)", "rejected / accepted steps",
            "SolverErrors", "other exceptions", "stopped by --max-work")
 
@@ -628,6 +636,7 @@ def summarize(results: Sequence[CaseResult], env_results: Sequence[EnvResult] = 
             "cases_violating": sum(bool(r.violations) for r in rs),
             "worst_mass_balance": max(r.mass_balance for r in rs),
             "worst_mass_balance_handled": max(r.mass_balance_handled for r in rs),
+            "worst_gas_gap_rel": max(r.gas_gap_rel for r in rs),
             "worst_newton_per_attempt": max(r.newton_per_step for r in rs),
             "worst_newton_per_accepted": max(r.newton_per_accepted for r in rs),
             "worst_excursion_rel": max(r.excursion_rel for r in rs),
@@ -654,6 +663,7 @@ def summarize(results: Sequence[CaseResult], env_results: Sequence[EnvResult] = 
 def _fmt_row(r: dict) -> list[str]:
     return [r["group"], str(r["cases"]), str(r["control_steps"]), str(r["cases_violating"]),
             f"{r['worst_mass_balance']:.1e}", f"{r['worst_mass_balance_handled']:.1e}",
+            f"{r['worst_gas_gap_rel']:.1e}",
             f"{r['worst_newton_per_attempt']:.2f}", f"{r['worst_excursion_rel']:.1e}",
             f"{r['worst_excursion_pa']:.1e}", f"{r['rejected']} / {r['accepted']}",
             str(r["solver_errors"]), str(r["exceptions"]), str(r["truncated"])]
@@ -822,9 +832,11 @@ def markdown_report(summary: dict) -> str:
         "Groups are model/backend for the random cases (`uniform` is a straight tube, "
         "`SegmentedChannel.uniform`); *long runs* are 1e5-step cases. *cases violating*: "
         "cases with at least one failed invariant check; *worst |mass balance|*: largest "
-        "|mass_balance_error()| = |mass - initial - inflow| / initial mass after any control "
+        "|mass_balance_error()| = |mass - initial - inflow| / max(initial, current mass) after any control "
         f"step (limit {MASS_BALANCE_LIMIT:g}); *imbalance / gas handled*: the same imbalance "
-        "over the largest gas content so far plus the gross net inflow; *Newton it. / "
+        "over the largest gas content so far plus the gross net inflow; *gas gap*: "
+        "largest gas_consistency_error() over rtol x the pressure scale (limit "
+        f"{GAS_CONSISTENCY_LIMIT:g}); *Newton it. / "
         "attempt*: largest Newton iterations per internal step attempt within one control "
         f"step (two stages; limit {NEWTON_PER_ATTEMPT_LIMIT}); *excursion*: largest distance "
         "of any cell beyond the range of the initial state and every boundary value so far, "
@@ -848,14 +860,14 @@ def markdown_report(summary: dict) -> str:
         parts += ["## SolverErrors\n", "\n".join(f"- {e['case']}: {e['message']}"
                                                  for e in summary["solver_errors"][:40]) + "\n"]
     parts += ["## Reading the mass balance\n",
-              "`|mass balance|` is the issue's criterion, the imbalance over the *initial* gas. "
-              "It exceeds 1e-10 where the gas content grows 1000-fold (Π_E << 1: the tube "
-              "radius grows by 1 + 1/Π_E) or where a held far end lets gas flow through the "
-              "channel (the imbalance is then round-off of the stiff face fluxes, about "
-              "cells x eps per step of throughput). `imbalance / gas handled` normalises by "
-              "the largest content plus the gross net inflow; it is the invariant the test "
-              "suite asserts (<= 1e-10 with a sealed far end, <= 1e-7 with through-flow). "
-              "Minimal reproducers of the bugs these runs found, fixed and open, are in "
-              "`tests/stress/test_known_bugs.py`.\n",
+              "The stepper carries each cell's gas, not its pressure, as the conserved state "
+              "and updates it with the same stage fluxes that enter the cumulative inflow, so "
+              "`|mass balance|` is round-off of those additions. (Up to commit 3e777cb the gas "
+              "was recomputed from the pressures after every step, and the Newton residual "
+              "left in the stiff channel cells added up to 1.1e-7 in soft tubes and with "
+              "through-flow.) *gas gap* is what the pressures owe the carried gas, "
+              "`gas_consistency_error()` as a multiple of the tolerance: round-off of the stiff "
+              "face fluxes, which does not add up over steps. Minimal reproducers of the bugs "
+              "these runs found are in `tests/stress/test_known_bugs.py`.\n",
               "## Parameter mapping and invariants\n", "Parameter mapping" + doc]
     return "\n".join(parts)

@@ -295,9 +295,15 @@ def _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, tol):
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
+def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
                  p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters):
     """Advance one channel from t0 to t1 in place.
+
+    ``cm`` holds the gas of each cell, (p + p_atm) a h in Pa m^3: the conserved state. It is
+    updated with the stages' fluxes, the same numbers that enter the inflow, so the channel's
+    gas minus its inflow stays constant to round-off; ``p`` solves m(p) = cm to the Newton
+    tolerance, an error that does not add up over steps (it would if cm were recomputed
+    from p after each step).
 
     state = [h_last, inflow, worst max-principle excursion, jump step constant,
              last inlet pressure, last inlet kind] (kept between calls).
@@ -307,7 +313,7 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
     f_2 = np.empty(m)
     dfa = np.empty(max(m - 1, 1))
     dfb = np.empty(max(m - 1, 1))
-    m_n = np.empty(m)
+    m_n = cm  # the gas at the start of the step (updated in place when a step is accepted)
     mval = np.empty(m)
     dm = np.empty(m)
     psi = np.empty(m)
@@ -348,7 +354,6 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
     h_min = 16.0 * 2.220446049250313e-16 * span  # steps below this vanish in t
     inflow = state[1]
     slope_in = (in_p1 - in_p0) / span
-    _mass(p, h, A, S, pa, m_n, dm)
     while t < span:
         last = False
         h_unclipped = hstep
@@ -453,7 +458,7 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
         for i in range(m):
             slope[i] = (p_2[i] - p[i]) / hstep
             p[i] = p_2[i]
-        _mass(p, h, A, S, pa, m_n, dm)
+            m_n[i] += hstep * (B1 * f_1[i] + B2 * f_2[i])
         t = span if last else t + hstep
         if h_fixed <= 0.0:
             fac = FAC_MAX if err == 0.0 else min(FAC_MAX, max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)))
@@ -471,25 +476,25 @@ def _advance_one(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, ou
 
 
 @njit(cache=True, error_model="numpy")
-def advance_batch(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
+def advance_batch(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
                   p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters,
                   status):
     """Advance every channel b of the batch from t0 to t1 (arrays indexed [b, ...])."""
     for b in range(p.shape[0]):
-        status[b] = _advance_one(p[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
+        status[b] = _advance_one(p[b], cm[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
                                  in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
                                  p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
                                  rest_tol, state[b], counters[b])
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def advance_batch_parallel(p, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in,
+def advance_batch_parallel(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in,
                            out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol,
                            state, counters, status):
     """:func:`advance_batch` with the channels spread over the machine's cores (numba
     prange). Channels are independent, so the results are the same bit for bit."""
     for b in prange(p.shape[0]):
-        status[b] = _advance_one(p[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
+        status[b] = _advance_one(p[b], cm[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
                                  in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
                                  p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
                                  rest_tol, state[b], counters[b])
@@ -500,7 +505,7 @@ def warm_up() -> None:
     measures the solver and not numba."""
     b, m = 1, 2
     one = np.ones((b, m, 1))
-    advance_batch(np.zeros((b, m)), np.ones((b, m)), one, one * 1e-7, one, one * 1e-7,
+    advance_batch(np.zeros((b, m)), np.full((b, m), 1e5), np.ones((b, m)), one, one * 1e-7, one, one * 1e-7,
                   np.ones((b, 1), dtype=np.bool_), np.ones(b) * 1e5, np.ones(b) * 1e-5,
                   np.zeros(b, dtype=np.int64), np.ones(b), np.ones(b), np.zeros(b),
                   np.full(b, 2, dtype=np.int64), np.zeros(b), 0.0, 1e-3, np.full(b, 1e-3),

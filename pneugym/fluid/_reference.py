@@ -158,9 +158,11 @@ def _newton(ch, p, psi, c, bc, counters, box=(-np.inf, np.inf)):
     return None
 
 
-def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_in, out_kind,
-                p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters):
-    """Advance one channel from t0 to t1 in place; same contract as the kernel's."""
+def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_in,
+                out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state,
+                counters):
+    """Advance one channel from t0 to t1 in place; same contract as the kernel's
+    (``cell_gas``, the conserved gas of each cell, is updated with the stage fluxes)."""
     ch = _Channel(widths, laws, same_law, p_atm, mu)
     span = t1 - t0
     if span <= 0:
@@ -194,7 +196,7 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
     first = True
     h_min = 16.0 * np.finfo(float).eps * span  # steps below this vanish in t
     inflow = state[1]
-    m_n, _ = ch.mass(p)
+    m_n = cell_gas
     slope_p = np.zeros_like(p)  # dp/dt of the last accepted step, for the stage-1 predictor
     while t < span:
         last = False
@@ -244,7 +246,7 @@ def advance_one(p, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_i
         inflow += h * (sc.B1 * (fin_1 - fout_1) + sc.B2 * (fin_2 - fout_2))
         slope_p = (p_2 - p) / h
         p[:] = p_2
-        m_n, _ = ch.mass(p)
+        m_n += h * (sc.B1 * f_1 + sc.B2 * f_2)
         t = span if last else t + h
         if h_fixed <= 0:
             fac = sc.FAC_MAX if err == 0 else min(sc.FAC_MAX, max(sc.FAC_MIN, sc.SAFETY * err ** (-sc.ORDER_EXP)))

@@ -79,11 +79,21 @@ class Grid:
         f = self.faces
         return 0.5 * (f[1:] + f[:-1])
 
-    def gas_content(self, p: np.ndarray, p_atm: float) -> float:
-        """Gas in the channel at cell pressures ``p`` (Pa gauge): sum of (p + p_atm) a(p) h,
-        Pa m^3 (the stepper's mass unit; divide by R T for kg)."""
+    def cell_gas(self, p: np.ndarray, p_atm: float) -> np.ndarray:
+        """Gas in each cell at cell pressures ``p`` (Pa gauge): (p + p_atm) a(p) h, Pa m^3
+        (the stepper's mass unit; divide by R T for kg)."""
         a, _ = self.laws.area(p)
-        return float(np.sum((p + p_atm) * a * self.widths))
+        return (p + p_atm) * a * self.widths
+
+    def cell_capacity(self, p: np.ndarray, p_atm: float) -> np.ndarray:
+        """d(cell_gas)/dp per cell, m^3: (a + (p + p_atm) da/dp) h."""
+        a, da = self.laws.area(p)
+        return (a + (p + p_atm) * da) * self.widths
+
+    def gas_content(self, p: np.ndarray, p_atm: float) -> float:
+        """Gas in the channel at cell pressures ``p`` (Pa gauge), Pa m^3: the sum of
+        :meth:`cell_gas`."""
+        return float(np.sum(self.cell_gas(p, p_atm)))
 
     def probe(self, p: np.ndarray) -> np.ndarray:
         """Cell values (..., cells) interpolated to the probe points (..., probes)."""

@@ -1,8 +1,9 @@
 """The public fluid stepper: B independent channels advanced together.
 
-:class:`FluidStepper` holds the state of a batch of channels (gauge pressure in every
-cell, the cumulative inflow, work counters) and advances it over requested intervals
-with the adaptive, L-stable, conservative TR-BDF2 scheme of :mod:`pneugym.fluid.scheme`.
+:class:`FluidStepper` holds the state of a batch of channels (the gas in every cell and
+the gauge pressure that holds it, the cumulative inflow, work counters) and advances it
+over requested intervals with the adaptive, L-stable, conservative SDIRK2 scheme of
+:mod:`pneugym.fluid.scheme`.
 Each channel may have its own geometry, gas, boundary conditions and tolerance; all
 channels of one stepper share the cell count and the time. The compiled kernel
 (``backend="numba"``) and the numpy reference (``backend="reference"``) run the same
@@ -160,7 +161,9 @@ class FluidStepper:
             raise ParameterError(f"initial_pressure must be a scalar, shape ({b},) or ({b}, {self.n_cells}), got {p0.shape}")
         p0 = np.broadcast_to(p0, (b, self.n_cells))
         self._check_pressure("initial_pressure", p0)
-        self.p = np.array(p0, dtype=float)
+        self._p = np.array(p0, dtype=float)
+        # the conserved state: gas per cell, Pa m^3 (p solves m(p) = _cell_gas, see _kernel)
+        self._cell_gas = np.stack([g.cell_gas(self._p[k], self.p_atm[k]) for k, g in enumerate(grids)])
         self.t = 0.0
         self.inflow = np.zeros(b)
         # per-channel integrator memory, see _kernel._advance_one: h_last, inflow,
@@ -175,10 +178,19 @@ class FluidStepper:
         self._mass0 = self.mass()
         self._status = np.zeros(b, dtype=np.int64)
         self._rest_out = np.zeros(b, dtype=np.bool_)
-        self._p_saved = np.empty_like(self.p)
+        self._p_saved = np.empty_like(self._p)
+        self._gas_saved = np.empty_like(self._cell_gas)
         self._state_saved = np.empty_like(self._state)
         self._auto_atol = np.zeros(b)
         self._g_kernel = np.zeros(b)  # valve conductance (m^3) as the kernel reads it (0 = none)
+
+    @property
+    def p(self) -> np.ndarray:
+        """Gauge pressure of every cell, Pa, shape (B, cells) (a read-only view: the state
+        advances only through :meth:`advance`)."""
+        view = self._p.view()
+        view.flags.writeable = False
+        return view
 
     # --- boundary conditions ---------------------------------------------------------
     def _check_pressure(self, name, p, idx=slice(None)):
@@ -295,11 +307,12 @@ class FluidStepper:
         t0, t1 = self.t, self.t + float(dt)
         status = self._status
         # keep the state to restore if any channel fails: a call advances all or none
-        np.copyto(self._p_saved, self.p)
+        np.copyto(self._p_saved, self._p)
+        np.copyto(self._gas_saved, self._cell_gas)
         np.copyto(self._state_saved, self._state)
         if self.backend == "numba":
             kernel = advance_batch_parallel if self.parallel else advance_batch
-            kernel(self.p, self._h, self._A, self._S, self._R, self._T, self._same,
+            kernel(self._p, self._cell_gas, self._h, self._A, self._S, self._R, self._T, self._same,
                           self.p_atm, self.mu, self.in_kind, p_start, p_end, self._g_kernel,
                           self.out_kind, self.out_p, t0, t1, self.rtol, atol,
                           self.fixed_step, self.max_principle_slack, self.rest_tolerance,
@@ -309,14 +322,15 @@ class FluidStepper:
 
             for k, g in enumerate(self.grids):
                 status[k] = advance_one(
-                    self.p[k], g.widths, g.laws, g.same_law, self.p_atm[k], self.mu[k],
+                    self._p[k], self._cell_gas[k], g.widths, g.laws, g.same_law, self.p_atm[k], self.mu[k],
                     self.in_kind[k], p_start[k], p_end[k], self._g_kernel[k], self.out_kind[k],
                     self.out_p[k], t0, t1, self.rtol[k], atol[k], self.fixed_step,
                     self.max_principle_slack, self.rest_tolerance, self._state[k],
                     self.counters[k])
         if status.any():
             k = int(np.flatnonzero(status)[0])
-            np.copyto(self.p, self._p_saved)
+            np.copyto(self._p, self._p_saved)
+            np.copyto(self._cell_gas, self._gas_saved)
             np.copyto(self._state, self._state_saved)
             raise SolverError(
                 f"channel {k}: the step size fell below the time resolution between t={t0:g} s "
@@ -337,13 +351,24 @@ class FluidStepper:
         p_end = self.in_p if inlet_pressure_end is None else _per_channel(
             "inlet_pressure_end", inlet_pressure_end, self.batch_size)
         atol = self._auto_atol if self.atol is None else self.atol
-        return rest_mask(self.p, self.in_kind, self.in_p, p_end, self._g_kernel, self.out_kind,
+        return rest_mask(self._p, self.in_kind, self.in_p, p_end, self._g_kernel, self.out_kind,
                          self.out_p, self.rtol, atol, self.rest_tolerance, self._rest_out).copy()
 
     # --- read-outs ---------------------------------------------------------------------
     def mass(self) -> np.ndarray:
-        """Gas in each channel, (p + p_atm) * volume summed over cells, Pa m^3 (shape (B,))."""
-        return np.array([g.gas_content(self.p[k], self.p_atm[k]) for k, g in enumerate(self.grids)])
+        """Gas in each channel, (p + p_atm) * volume summed over cells, Pa m^3 (shape (B,)):
+        the conserved state, which the stepper updates with the same fluxes as the inflow."""
+        return self._cell_gas.sum(axis=1)
+
+    def gas_consistency_error(self) -> np.ndarray:
+        """(B,) largest difference over the cells, Pa, between a cell's pressure and the
+        pressure that would hold the gas the stepper carries for it, |m(p) - m| / (dm/dp).
+        Round-off of the stiff face fluxes; it does not grow with the number of steps."""
+        out = np.empty(self.batch_size)
+        for k, g in enumerate(self.grids):
+            gap = np.abs(g.cell_gas(self._p[k], self.p_atm[k]) - self._cell_gas[k])
+            out[k] = float(np.max(gap / g.cell_capacity(self._p[k], self.p_atm[k])))
+        return out
 
     def mass_kg(self) -> np.ndarray:
         """Gas in each channel, kg (ideal gas at the Gas temperature)."""
@@ -358,11 +383,11 @@ class FluidStepper:
 
     def probe_pressure(self) -> np.ndarray:
         """Gauge pressure at each grid's probe points (bladder centres), Pa, shape (B, N)."""
-        return np.stack([g.probe(self.p[k]) for k, g in enumerate(self.grids)])
+        return np.stack([g.probe(self._p[k]) for k, g in enumerate(self.grids)])
 
     def end_pressure(self) -> np.ndarray:
         """Gauge pressure at the far end x = L, Pa, shape (B,)."""
-        return np.where(self.out_kind == sc.BC_PRESSURE, self.out_p, self.p[:, -1])
+        return np.where(self.out_kind == sc.BC_PRESSURE, self.out_p, self._p[:, -1])
 
     def inlet_pressure(self) -> np.ndarray:
         """The current inlet (or valve reservoir) pressure setting, Pa gauge, shape (B,)."""

@@ -38,6 +38,25 @@ def test_mass_minus_inflow_is_constant(model):
     assert s.work()["steps"] > 40
 
 
+@pytest.mark.parametrize("model", ["resolved", "longwave"])
+def test_pressures_hold_the_carried_gas(model):
+    """The gas per cell is the state (Eq. 11 in mass form); the pressures solve m(p) = gas
+    to round-off, which stays far below the tolerance and does not grow with the steps."""
+    s = FluidStepper(ACT.grid(model), rtol=1e-4)
+    s.set_outlet("pressure", 2e4)
+    _valve_schedule(s)
+    g = s.grids[0]
+    assert s.mass()[0] == pytest.approx(g.gas_content(s.p[0], s.p_atm[0]), rel=1e-12)
+    assert s.gas_consistency_error()[0] < 1e-6 * 1e-4 * 2e5
+
+
+def test_pressure_state_is_read_only():
+    """p is derived from the carried gas; writing it would desynchronise the two."""
+    s = FluidStepper(ACT.grid("resolved"))
+    with pytest.raises(ValueError, match="read-only"):
+        s.p[0, 0] = 1.0
+
+
 def test_sealed_channel_keeps_its_gas():
     """A sealed channel redistributes its gas but holds the amount (no inflow)."""
     s = FluidStepper(ACT.grid("resolved"), rtol=1e-4)

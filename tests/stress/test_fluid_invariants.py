@@ -7,12 +7,12 @@ Each example is one :class:`StressCase`; :func:`run_case` checks after every con
 * ``max_principle``: every cell within the range of the initial state and of all boundary
   values applied so far, up to ``max_principle_slack * rtol * scale + 1e-9 (|p| + p_atm)``
   (the stepper's own per-step acceptance test, plus round-off; see pneugym.bench.stress);
-* ``mass_balance_handled``: |mass - initial - inflow| over the gas handled (largest content
-  so far plus gross net inflow) <= 1e-10, or 1e-7 with a held far end (through-flow, see
-  pneugym.bench.stress). The issue's ``|mass_balance_error()| <= 1e-10`` (over the *initial*
-  mass) is asserted in the nominal regime (test_fig4_valve_cycles_conserve_mass) and
-  counted over the whole space by ``pneugym bench stress`` (docs/stress.md): it fails
-  where the gas content grows 1000-fold or gas flows through, by round-off, not by a leak;
+* ``mass_balance``: |mass_balance_error()| = |mass - initial - inflow| over the larger of
+  the initial and current mass <= 1e-10 (the stepper carries each cell's gas as its state);
+* ``mass_balance_handled``: the same imbalance over the gas handled (largest content so far
+  plus gross net inflow) <= 1e-10;
+* ``gas_consistency``: each cell's pressure within 0.1 tolerance of the one that holds the
+  gas the stepper carries (pneugym.bench.stress);
 * ``newton``: Newton iterations per step attempt <= 2 * NEWTON_MAX_ITER, counters consistent;
 * ``exception``: ``advance`` raises nothing but SolverError; ``solver_error``: a SolverError
   names channel and time and leaves a finite state above the floor;
@@ -37,8 +37,8 @@ from _stress_strategies import VALVE_ACTIONS, stress_cases, stress_settings
 from pneugym.bench.stress import StressCase, run_case
 from pneugym.fluid import scheme as sc
 
-INVARIANTS = ("finite", "floor", "max_principle", "mass_balance_handled", "newton",
-              "exception", "solver_error", "valid_case")
+INVARIANTS = ("finite", "floor", "max_principle", "mass_balance", "mass_balance_handled",
+              "gas_consistency", "newton", "exception", "solver_error", "valid_case")
 #: Internal step attempts after which a case stops early (keeps the folder < 90 s).
 WORK_CAP = 3000
 by_invariant = pytest.mark.parametrize("invariant", INVARIANTS)
@@ -49,12 +49,8 @@ def _run(case: StressCase, max_work: int = WORK_CAP, slack: float = 1.0):
     return run_case(case, max_work=max_work, max_principle_slack=slack)
 
 
-MASS = ("mass_balance", "mass_balance_handled")
-
-
-def assert_clean(case: StressCase, res, invariant: str | None = None, exclude=()) -> None:
-    bad = [v for v in res.violations if (invariant is None or v["invariant"] == invariant)
-           and v["invariant"] not in exclude]
+def assert_clean(case: StressCase, res, invariant: str | None = None) -> None:
+    bad = [v for v in res.violations if invariant is None or v["invariant"] == invariant]
     problems = [f"step {v['step']}: {v['invariant']}: {v['detail']}" for v in bad]
     assert not problems, (
         f"{len(problems)} '{invariant or 'any'}' violation(s) in {case.label()}\n  "
@@ -108,7 +104,7 @@ def test_alternating_extremes_many_steps():
     case = StressCase(model="longwave", n_bladders=10, cells=40, pi_E=0.5, pi_P=1.0, p_in=1e5,
                       dt=0.05, schedule=(("pressure", 1.0), ("suction", 1e-6)) * 200)
     res = run_case(case)
-    assert_clean(case, res, exclude=MASS)   # mass balance: test_random_cases[mass_balance]
+    assert_clean(case, res)
     assert res.steps_run == 400 and res.solver_error is None
 
 
@@ -117,7 +113,7 @@ def test_ten_bar_step_into_soft_actuator(model):
     case = StressCase(model=model, n_bladders=30, cells=150, pi_E=0.05, pi_P=0.1, p_in=1e6,
                       dt=1.0, schedule=(("pressure", 1.0),) * 5 + (("vent", 0.0),) * 5)
     res = run_case(case)
-    assert_clean(case, res, exclude=MASS)
+    assert_clean(case, res)
     assert res.solver_error is None
 
 

@@ -2,7 +2,8 @@
 
 Each test asserts the documented behaviour. Bugs 1-10 failed on the code as the stress
 work found it (fluid at fe06e09, envs at a0984e4; the comments give the numbers measured
-then) and pass since 9a626d1 / bd8caaa: they stay as regression tests. Bug 11 is open.
+then) and pass since 9a626d1 / bd8caaa: they stay as regression tests. Bugs 11 and 12
+were found later and are fixed too (bug 12: gas carried as the state, after 3e777cb).
 """
 
 from __future__ import annotations
@@ -152,3 +153,36 @@ def test_bug11_filling_a_partly_collapsed_soft_tube_fails_later_in_time():
     assert fill(0.0) == "ok"
     assert fill(1.0) == "ok", ("the fill that works from t = 0 raises SolverError from "
                                "t = 1 s (step floor 16 eps t above the ~1e-16 s first step)")
+
+
+@pytest.mark.parametrize("backend", ["numba", "reference"])
+def test_bug12_newton_residual_adds_up_in_the_mass_balance(backend):
+    # A soft tube (Π_E = 0.05) at near-vacuum ambient (p_atm 1.5 kPa), filled to 5 kPa and
+    # vented, five times: the gas content swings 400-fold. The cell gas was recomputed from
+    # the pressures after every step, so each step's Newton residual (round-off of the
+    # stiff face fluxes, c F >> m) stayed in the books: |mass_balance_error| = 8.3e-8
+    # after 30 control steps (6180 internal steps). The gas is now the carried state,
+    # updated with the fluxes that enter the inflow: 1.5e-12.
+    g = SegmentedChannel.uniform(0.1, 50e-6, 5e-6, 0.05 * 5e3 * 50e-6 / 5e-6, 200).grid()
+    st = FluidStepper(g, Gas(p_atm=1.5e3), rtol=1e-4, backend=backend)
+    worst = 0.0
+    for k in range(10 if backend == "numba" else 2):
+        st.set_inlet("pressure", pressure=5e3 if k % 2 == 0 else 0.0)
+        for _ in range(3):
+            st.advance(0.9)
+            worst = max(worst, abs(st.mass_balance_error()[0]))
+    assert worst <= 1e-10, worst
+    # the pressures still hold the carried gas (round-off, a tiny fraction of the tolerance)
+    assert st.gas_consistency_error()[0] <= 1e-3 * 1e-4 * 5e3
+
+
+def test_bug12_through_flow_with_a_held_far_end_keeps_the_balance():
+    # Gas flows through the Fig. 4 actuator from 1 bar to a far end held at 0.2 bar, rtol
+    # 1e-6: the same residual gave |mass_balance_error| = 9.6e-11 after 20 s, growing
+    # linearly (1.1e-7 in the stress run's worst such case). Now 5e-16.
+    st = FluidStepper(BladderActuator().grid(), rtol=1e-6)
+    st.set_outlet("pressure", pressure=2e4)
+    st.set_inlet("pressure", pressure=1e5)
+    for _ in range(20):
+        st.advance(1.0)
+    assert abs(st.mass_balance_error()[0]) <= 1e-13, st.mass_balance_error()
