@@ -66,6 +66,7 @@ class ScipyPeer:
             self._f = np.empty(n)
             self._dfa = np.empty(max(n - 1, 1))
             self._dfb = np.empty(max(n - 1, 1))
+            self._gross = np.empty(n)
             self._m = np.empty(n)
             self._dm = np.empty(n)
         self.p_in = lambda t: 0.0
@@ -89,12 +90,12 @@ class ScipyPeer:
             f_in, df_in, _, _ = K._fluxes(p, self.h, self.A, self.S, self.R, self.T, self.same,
                                           self.pa, self.mu, sc.BC_PRESSURE, p_in, 0.0,
                                           sc.BC_SEALED, 0.0, self._f, self._dfa, self._dfb,
-                                          want_jac)
+                                          self._gross, want_jac)
             K._mass(p, self.h, self.A, self.S, self.pa, self._m, self._dm)
             jac = (self._dfa[: self.n - 1], self._dfb[: self.n - 1], df_in) if want_jac else None
             return self._f, self._dm, jac
         bc = ref._BC(sc.BC_PRESSURE, p_in, 0.0, sc.BC_SEALED, 0.0)
-        f, _, _, (da, db, df_in, _) = self.ch.fluxes(p, bc)
+        f, _, _, (da, db, df_in, _), _ = self.ch.fluxes(p, bc)
         _, dm = self.ch.mass(p)
         return f, dm, (da, db, df_in)
 

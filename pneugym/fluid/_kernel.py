@@ -20,8 +20,8 @@ from numba import njit, prange
 
 from pneugym.fluid.scheme import (
     B1, B2, BC_PRESSURE, BC_SEALED, BC_VALVE, ERR_CONST, FAC_MAX, FAC_MIN, FAILED_STEP_TOO_SMALL, GAMMA, GL_W, GL_X, N_FLUXES, N_JACOBIANS,
-    N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_MASS_TOL, NEWTON_MAX_ITER, NEWTON_TOL, OK,
-    ORDER_EXP, SAFETY,
+    N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_KAPPA, NEWTON_MAX_ITER, NEWTON_TOL, OK,
+    ORDER_EXP, ROUNDOFF_FLOOR, SAFETY,
 )
 
 _X0, _X1, _X2 = GL_X
@@ -92,11 +92,13 @@ def _interface(R, T, k, hl, hr, pl, pr, pa, mu):
 
 @njit(cache=True, error_model="numpy")
 def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
-            f, dfa, dfb, want_jac):
+            f, dfa, dfb, gross, want_jac):
     """Face fluxes and their derivatives; returns (F_in, dF_in/dp0, F_out, dF_out/dp_last).
 
     f[i] receives the net inflow rate of cell i; dfa[k], dfb[k] the derivatives of the flux
-    through interior face k (between cells k, k+1) with respect to p[k] and p[k+1].
+    through interior face k (between cells k, k+1) with respect to p[k] and p[k+1];
+    gross[i] the sum of |flux| through the two faces of cell i (for the round-off floor of
+    the Newton residual).
     """
     m = p.shape[0]
     for i in range(m):
@@ -111,6 +113,12 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
         if want_jac:
             dfa[k] = da
             dfb[k] = db
+        a = abs(fl)
+        if k == 0:
+            gross[0] = a
+        else:
+            gross[k] += a
+        gross[k + 1] = a
     # inlet face at x = 0 (flux positive into the channel)
     f_in = 0.0
     df_in = 0.0
@@ -131,6 +139,10 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
         df_out = da
     f[0] += f_in
     f[m - 1] -= f_out
+    if m == 1:
+        gross[0] = 0.0
+    gross[0] += abs(f_in)
+    gross[m - 1] += abs(f_out)
     return f_in, df_in, f_out, df_out
 
 
@@ -173,20 +185,34 @@ def _valid(p, S, T, pa):
 
 @njit(cache=True, error_model="numpy")
 def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
-            f, dfa, dfb, mval, dm, lo, di, up, rhs, dx, cp, dq, counters, p_lo, p_hi):
+            f, dfa, dfb, gross, mval, dm, lo, di, up, rhs, dx, cp, dq, counters, p_lo, p_hi,
+            tol_abs, tol_rel):
     """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out).
 
+    Converged when every cell's residual, in pressure units |r_i| / (dm_i/dp), is below
+    ``tol_abs + tol_rel |p_i|`` (plus its round-off floor): the gas the step hands on,
+    psi + c f(p), then differs from m(p) by no more than that, cell by cell. On return,
+    f holds the fluxes and (lo, di, up) the Newton matrix at the solution.
     Iterates are kept inside [p_lo, p_hi] (a margin around the step's maximum-principle
     range): a damped Newton that cannot fly off from a near-collapse state."""
     m = p.shape[0]
     prev = 0.0
-    for it in range(NEWTON_MAX_ITER):
+    for it in range(NEWTON_MAX_ITER + 1):
         f_in, df_in, f_out, df_out = _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in,
-                                             g_in, out_kind, p_out, f, dfa, dfb, True)
+                                             g_in, out_kind, p_out, f, dfa, dfb, gross, True)
         _mass(p, h, A, S, pa, mval, dm)
         counters[N_FLUXES] += 1
+        norm = 0.0
         for i in range(m):
-            rhs[i] = -(mval[i] - psi[i] - c * f[i])
+            r = mval[i] - psi[i] - c * f[i]
+            rhs[i] = -r
+            # round-off of the residual: its terms are as large as m, psi and c |F|
+            floor = ROUNDOFF_FLOOR * (mval[i] + abs(psi[i]) + c * gross[i])
+            v = abs(r) / (dm[i] * (tol_abs + tol_rel * abs(p[i])) + floor)
+            if not v <= 1e300:  # NaN or inf
+                return False, 0.0, 0.0
+            if v > norm:
+                norm = v
             # d f_i / d p_i = dF_{i-1/2}/dp_i - dF_{i+1/2}/dp_i
             dd = 0.0
             if i > 0:
@@ -202,52 +228,27 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
             di[i] = dm[i] - c * dd
         di[0] -= c * df_in
         di[m - 1] += c * df_out
+        # at least one correction: a predictor inside the tolerance is not a solution (the
+        # relaxation below the tolerance would stall, and a settled channel never reach rest)
+        if norm <= 1.0 and it > 0:
+            return True, f_in, f_out
+        if it == NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
+            return False, 0.0, 0.0  # out of iterations, or the residual stopped shrinking
+        prev = norm
         _thomas(lo, di, up, rhs, dx, cp, dq)
         counters[N_NEWTON] += 1
         counters[N_JACOBIANS] += 1
-        # size of the update, relative to the tolerances: in absolute pressure per cell,
-        # and in gas content summed over the channel (what conservation needs; it matters
-        # near collapse, where a small pressure change is a large change of a(p))
-        norm = 0.0
-        mcorr = 0.0
-        mtot = 0.0
-        clipped = False
         for i in range(m):
             q = p[i] + dx[i]
             if q < p_lo:
                 q = p_lo
-                clipped = True
             elif q > p_hi:
                 q = p_hi
-                clipped = True
-            dx[i] = q - p[i]
-            p[i] = q
-            v = abs(dx[i]) / (abs(p[i] + pa) + 1e-300)
-            if not v <= 1e300:  # NaN or inf
+            if not abs(q) <= 1e300:
                 return False, 0.0, 0.0
-            if v > norm:
-                norm = v
-            mcorr += abs(dm[i] * dx[i])
-            mtot += mval[i]
+            p[i] = q
         if not _valid(p, S, T, pa):
             return False, 0.0, 0.0
-        norm = max(norm / NEWTON_TOL, mcorr / (NEWTON_MASS_TOL * mtot))
-        if it == 0:
-            done = norm <= 1.0
-        else:
-            theta = norm / prev if prev > 0.0 else 0.0
-            if theta >= 1.0 and it >= 2:
-                return False, 0.0, 0.0
-            done = norm <= 1.0 or (theta < 1.0 and theta / (1.0 - theta) * norm <= 1.0)
-        done = done and not clipped  # a clipped iterate is not a solution
-        prev = norm
-        if done:
-            # fluxes at the converged state, for the mass update and the error estimate
-            f_in, df_in, f_out, df_out = _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind,
-                                                 p_in, g_in, out_kind, p_out, f, dfa, dfb,
-                                                 False)
-            counters[N_FLUXES] += 1
-            return True, f_in, f_out
     return False, 0.0, 0.0
 
 
@@ -313,6 +314,7 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
     f_2 = np.empty(m)
     dfa = np.empty(max(m - 1, 1))
     dfb = np.empty(max(m - 1, 1))
+    gross = np.empty(m)
     m_n = cm  # the gas at the start of the step (updated in place when a step is accepted)
     mval = np.empty(m)
     dm = np.empty(m)
@@ -350,6 +352,14 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
         jump = abs(in_p0 - state[4]) if state[5] == in_kind else abs(in_p0 - p[0])
         if jump > atol and state[3] > 0.0:
             hstep = min(hstep, state[3] * math.sqrt(atol / jump))
+    # Newton's tolerance: a fraction of the step's error tolerance, or (fixed steps, for
+    # convergence studies) near round-off
+    if h_fixed > 0.0:
+        tol_abs = NEWTON_TOL * pa
+        tol_rel = NEWTON_TOL
+    else:
+        tol_abs = NEWTON_KAPPA * atol
+        tol_rel = NEWTON_KAPPA * rtol
     first = True
     h_min = 16.0 * 2.220446049250313e-16 * span  # steps below this vanish in t
     inflow = state[1]
@@ -385,8 +395,8 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
                 p_1[i] = p[i]
         ok, fin_1, fout_1 = _newton(p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
                                     in_p0 + slope_in * (t + c), g_in, out_kind, p_out,
-                                    f_1, dfa, dfb, mval, dm, lo, di, up, rhs, dx, cp, dq,
-                                    counters, lo_n, hi_n)
+                                    f_1, dfa, dfb, gross, mval, dm, lo, di, up, rhs, dx, cp,
+                                    dq, counters, lo_n, hi_n, tol_abs, tol_rel)
         if ok:
             # stage 2 (to t + h), predictor extrapolated from p and p_1
             for i in range(m):
@@ -397,8 +407,8 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
                     p_2[i] = p_1[i]
             ok, fin_2, fout_2 = _newton(p_2, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
                                         in_p0 + slope_in * (t + hstep), g_in, out_kind,
-                                        p_out, f_2, dfa, dfb, mval, dm, lo, di, up, rhs, dx,
-                                        cp, dq, counters, lo_n, hi_n)
+                                        p_out, f_2, dfa, dfb, gross, mval, dm, lo, di, up, rhs,
+                                        dx, cp, dq, counters, lo_n, hi_n, tol_abs, tol_rel)
         if not ok:
             counters[N_REJECTED] += 1
             hstep *= NEWTON_FAIL_SHRINK

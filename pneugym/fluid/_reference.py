@@ -63,7 +63,8 @@ class _Channel:
                 (-g * (pr + self.pa) + 0.5 * dg * dphi) / self.mu)
 
     def fluxes(self, p, bc):
-        """Net inflow rate of each cell, boundary fluxes, and Jacobian pieces."""
+        """Net inflow rate of each cell, boundary fluxes, Jacobian pieces, and per cell the
+        sum of |flux| through its two faces (the round-off scale of the residual)."""
         pl, pr = p[:-1], p[1:]
         fk, dak, dbk = self._kirchhoff(self.left, pl, pr, self.dist)
         fi, dai, dbi = self._interface(pl, pr) if (~self.same).any() else (fk, dak, dbk)
@@ -88,7 +89,12 @@ class _Channel:
         f[1:] += face
         f[0] += f_in
         f[-1] -= f_out
-        return f, f_in, f_out, (da, db, df_in, df_out)
+        gross = np.zeros_like(p)
+        gross[:-1] += np.abs(face)
+        gross[1:] += np.abs(face)
+        gross[0] += abs(f_in)
+        gross[-1] += abs(f_out)
+        return f, f_in, f_out, (da, db, df_in, df_out), gross
 
     def newton_matrix(self, dm, c, jac):
         """Banded (1, 1) form of dm/dp - c df/dp."""
@@ -115,46 +121,38 @@ class _BC:
         self.in_kind, self.p_in, self.g_in, self.out_kind, self.p_out = in_kind, p_in, g_in, out_kind, p_out
 
 
-def _newton(ch, p, psi, c, bc, counters, box=(-np.inf, np.inf)):
-    """Damped Newton for m(p) - c f(p) = psi, iterates kept inside ``box`` (see the kernel)."""
+def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel):
+    """Damped Newton for m(p) - c f(p) = psi, iterates kept inside ``box``; converged when
+    every cell's residual in pressure units is below tol_abs + tol_rel |p| (see the kernel)."""
     prev = 0.0
-    for it in range(sc.NEWTON_MAX_ITER):
+    for it in range(sc.NEWTON_MAX_ITER + 1):
         with np.errstate(all="ignore"):  # a diverging iterate is caught below, not raised
-            f, _, _, jac = ch.fluxes(p, bc)
+            f, f_in, f_out, jac, gross = ch.fluxes(p, bc)
             mval, dm = ch.mass(p)
-        counters[sc.N_FLUXES] += 1
+            counters[sc.N_FLUXES] += 1
+            r = mval - psi - c * f
+            floor = sc.ROUNDOFF_FLOOR * (mval + np.abs(psi) + c * gross)
+            norm = float(np.max(np.abs(r) / (dm * (tol_abs + tol_rel * np.abs(p)) + floor)))
+        if not norm <= 1e300:  # NaN or inf
+            return None
         ab = ch.newton_matrix(dm, c, jac)
+        if norm <= 1.0 and it > 0:  # at least one correction (see the kernel)
+            return p, f, f_in, f_out, ab
+        if it == sc.NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
+            return None
+        prev = norm
         try:
             with np.errstate(all="ignore"):
-                dx = solve_banded((1, 1), ab, -(mval - psi - c * f))
+                dx = solve_banded((1, 1), ab, -r)
         except (np.linalg.LinAlgError, ValueError):  # singular or non-finite: a failed solve
             return None
         counters[sc.N_NEWTON] += 1
         counters[sc.N_JACOBIANS] += 1
         if not np.all(np.isfinite(dx)):
             return None
-        q = np.clip(p + dx, box[0], box[1])
-        clipped = bool(np.any(q != p + dx))
-        dx = q - p
-        p = q
+        p = np.clip(p + dx, box[0], box[1])
         if not ch.valid(p):
             return None
-        with np.errstate(all="ignore"):  # update size in pressure and in gas content (see the kernel)
-            norm = max(float(np.max(np.abs(dx) / np.abs(p + ch.pa))) / sc.NEWTON_TOL,
-                       float(np.sum(np.abs(dm * dx))) / (sc.NEWTON_MASS_TOL * float(np.sum(mval))))
-        if it == 0:
-            done = norm <= 1.0
-        else:
-            theta = norm / prev if prev > 0 else 0.0
-            if theta >= 1.0 and it >= 2:
-                return None
-            done = norm <= 1.0 or (theta < 1 and theta / (1 - theta) * norm <= 1.0)
-        done = done and not clipped  # a clipped iterate is not a solution
-        prev = norm
-        if done:
-            f, f_in, f_out, _ = ch.fluxes(p, bc)
-            counters[sc.N_FLUXES] += 1
-            return p, f, f_in, f_out, ab
     return None
 
 
@@ -193,6 +191,8 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
         jump = abs(in_p0 - state[4]) if state[5] == in_kind else abs(in_p0 - p[0])
         if jump > atol and state[3] > 0:
             h = min(h, state[3] * np.sqrt(atol / jump))
+    # Newton's tolerance (see the kernel)
+    tol = (sc.NEWTON_TOL * ch.pa, sc.NEWTON_TOL) if h_fixed > 0 else (sc.NEWTON_KAPPA * atol, sc.NEWTON_KAPPA * rtol)
     first = True
     h_min = 16.0 * np.finfo(float).eps * span  # steps below this vanish in t
     inflow = state[1]
@@ -212,14 +212,14 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
         wide = 0.25 * (max(bnd) - min(bnd)) + atol
         box = (min(bnd) - wide, max(bnd) + wide)
         guess = p + c * slope_p
-        r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters, box)
+        r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters, box, *tol)
         r2 = None
         if r1 is not None:
             p_1, f_1, fin_1, fout_1, _ = r1
             guess = p + (p_1 - p) / sc.GAMMA
             if not ch.valid(guess):
                 guess = p_1.copy()
-            r2 = _newton(ch, guess, m_n + sc.B1 * h * f_1, c, bc_at(t + h), counters, box)
+            r2 = _newton(ch, guess, m_n + sc.B1 * h * f_1, c, bc_at(t + h), counters, box, *tol)
         if r2 is None:
             counters[sc.N_REJECTED] += 1
             h *= sc.NEWTON_FAIL_SHRINK

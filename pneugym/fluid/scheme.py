@@ -7,10 +7,11 @@ form dm/dt = f(p) of the finite-volume equations, m = (p + p_atm) a(p) h:
     stage 2:  m(p_2) - G h f(p_2) = m_n + (1 - G) h f(p_1)       (at t + h)
 
 with G = 1 - 1/sqrt(2); p_{n+1} = p_2 (stiffly accurate). Both stages share the Newton
-coefficient G h. Every stage updates the cell masses with fluxes that telescope between
-cells, so the channel mass changes by exactly the boundary fluxes: the cumulative inflow is
-integrated with the same weights, and mass minus inflow is constant to round-off (Newton is
-converged to NEWTON_TOL).
+coefficient G h. The cell gas m is the carried state: an accepted step sets
+m_{n+1} = m_n + h ((1 - G) f(p_1) + G f(p_2)) with fluxes that telescope between cells, and
+the cumulative inflow is integrated with the same weights and boundary fluxes, so mass
+minus inflow is constant to round-off whatever Newton's tolerance. Newton solves each stage
+to a fraction NEWTON_KAPPA of the error tolerance (below), so p_{n+1} holds m_{n+1} to that.
 
 Why this method and not TR-BDF2: an RL agent changes the inlet pressure every control
 step, which makes the initial data of each step inconsistent (a pressure jump at the inlet
@@ -39,8 +40,14 @@ FAC_MAX = 5.0
 ORDER_EXP = 1.0 / 2.0
 
 NEWTON_MAX_ITER = 10
-NEWTON_TOL = 1e-12          # converged when the predicted update error < this * (p + p_atm)
-NEWTON_MASS_TOL = 1e-14     # ... and its gas content < this * the channel's gas (conservation)
+# Newton stops when every cell's residual, in pressure units |r_i| / (dm_i/dp), is below
+# NEWTON_KAPPA times the step's error tolerance (atol + rtol |p_i|) -- with fixed steps
+# (convergence studies, no error tolerance) below NEWTON_TOL (|p_i| + p_atm) -- plus the
+# residual's round-off floor ROUNDOFF_FLOOR (m_i + |psi_i| + c |F|) / (dm_i/dp). The gas
+# is the conserved state, so the tolerance costs accuracy, never mass.
+NEWTON_KAPPA = 0.05
+NEWTON_TOL = 1e-12
+ROUNDOFF_FLOOR = 16 * 2.220446049250313e-16
 NEWTON_FAIL_SHRINK = 0.25   # step factor after a failed Newton solve
 
 # Three-point Gauss-Legendre rule on [0, 1]: exact for the degree-5 polynomial

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 
 from pneugym.errors import ParameterError
+from pneugym.fluid import scheme as sc
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
 from pneugym.fluid.laws import CellLaws, UserLaws, shell_area, shell_permeability
 from pneugym.fluid.geometry import Grid
@@ -41,13 +42,14 @@ def test_mass_minus_inflow_is_constant(model):
 @pytest.mark.parametrize("model", ["resolved", "longwave"])
 def test_pressures_hold_the_carried_gas(model):
     """The gas per cell is the state (Eq. 11 in mass form); the pressures solve m(p) = gas
-    to round-off, which stays far below the tolerance and does not grow with the steps."""
+    to Newton's tolerance, a fraction NEWTON_KAPPA of the step tolerance, which does not
+    grow with the steps."""
     s = FluidStepper(ACT.grid(model), rtol=1e-4)
     s.set_outlet("pressure", 2e4)
     _valve_schedule(s)
     g = s.grids[0]
-    assert s.mass()[0] == pytest.approx(g.gas_content(s.p[0], s.p_atm[0]), rel=1e-12)
-    assert s.gas_consistency_error()[0] < 1e-6 * 1e-4 * 2e5
+    assert s.mass()[0] == pytest.approx(g.gas_content(s.p[0], s.p_atm[0]), rel=1e-6)
+    assert s.gas_consistency_error()[0] <= 2 * sc.NEWTON_KAPPA * 1e-4 * 2e5
 
 
 def test_pressure_state_is_read_only():

@@ -172,8 +172,8 @@ def test_bug12_newton_residual_adds_up_in_the_mass_balance(backend):
             st.advance(0.9)
             worst = max(worst, abs(st.mass_balance_error()[0]))
     assert worst <= 1e-10, worst
-    # the pressures still hold the carried gas (round-off, a tiny fraction of the tolerance)
-    assert st.gas_consistency_error()[0] <= 1e-3 * 1e-4 * 5e3
+    # the pressures still hold the carried gas (to Newton's tolerance, under a tenth of rtol)
+    assert st.gas_consistency_error()[0] <= 0.1 * 1e-4 * 5e3
 
 
 def test_bug12_through_flow_with_a_held_far_end_keeps_the_balance():
