@@ -24,10 +24,12 @@ appear only in the two conversion helpers.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Callable
 
 import numpy as np
+from numba import njit
 from scipy.integrate import cumulative_simpson, simpson
 
 from pneugym.errors import ParameterError, check_finite, check_int, check_positive
@@ -72,6 +74,24 @@ def _polynomial_angle(p: np.ndarray, coeffs: tuple[float, ...]) -> np.ndarray:
         raise ParameterError("p is too large for the pressure->angle polynomial "
                              "(the angles overflow); pass gauge pressures in Pa")
     return acc
+
+
+@njit(cache=True)
+def _chain_tip(rel, link_length, out):
+    """Relative joint angles rel (M, N), rad -> out (M, 3): tip x, y (m) and heading (rad),
+    x = l sum_k cos(phi_k), y = l sum_k sin(phi_k), phi_k = sum_{n<=k} rel_n (one pass)."""
+    for b in range(rel.shape[0]):
+        phi = 0.0
+        x = 0.0
+        y = 0.0
+        for k in range(rel.shape[1]):
+            phi += rel[b, k]
+            x += math.cos(phi)
+            y += math.sin(phi)
+        out[b, 0] = link_length * x
+        out[b, 1] = link_length * y
+        out[b, 2] = phi
+    return out
 
 
 @dataclass(frozen=True)
@@ -166,13 +186,22 @@ class Mechanics:
 
         x = sum_k l cos(phi_k), y = sum_k l sin(phi_k), heading = phi_N (not wrapped).
         """
-        phi = self.absolute_angles(p)
-        x = self.link_length_m * np.cos(phi).sum(axis=-1)
-        y = self.link_length_m * np.sin(phi).sum(axis=-1)
-        heading = phi[..., -1]
-        if phi.ndim == 1:
-            return float(x), float(y), float(heading)
-        return x, y, heading
+        rel = self.joint_angles(p)
+        pose = self.tip_poses(rel.reshape(-1, self.n_links), angles=True)
+        if rel.ndim == 1:
+            return float(pose[0, 0]), float(pose[0, 1]), float(pose[0, 2])
+        lead = rel.shape[:-1]
+        return pose[:, 0].reshape(lead), pose[:, 1].reshape(lead), pose[:, 2].reshape(lead)
+
+    def tip_poses(self, p, *, angles: bool = False, out: np.ndarray | None = None) -> np.ndarray:
+        """(M, 3) tip x (m), y (m), heading (rad) for M pressure rows p (M, N), Pa (or, with
+        ``angles=True``, rows of relative joint angles, rad): the batched :meth:`tip_pose`."""
+        rel = np.ascontiguousarray(p if angles else self.joint_angles(p), dtype=float)
+        if rel.ndim != 2 or rel.shape[1] != self.n_links:
+            raise ParameterError(f"p must have shape (M, {self.n_links}), got shape {rel.shape}")
+        if out is None:
+            out = np.empty((rel.shape[0], 3))
+        return _chain_tip(rel, self.link_length_m, out)
 
     def steady_tip(self, p_uniform):
         """Tip pose when every bladder holds the same gauge pressure ``p_uniform`` (Pa).

@@ -44,8 +44,9 @@ Invariants (checked after every control step; a violation is recorded with its s
   far more gas than it holds at the end;
 * ``gas_consistency``: the pressures hold the gas the stepper carries:
   ``gas_consistency_error()`` (the largest |m(p) - m| / (dm/dp) over the cells, Pa) <=
-  0.1 * rtol * max(|lo|, |hi|, 1 Pa), a tenth of the tolerance. (Tightening Newton does not
-  lower it: it is round-off of the stiff face fluxes, c F >> m in the small channel cells.)
+  0.2 * rtol * max(|lo|, |hi|, 1 Pa). Newton stops at NEWTON_KAPPA (atol + rtol |p|) <=
+  0.1 of that scale; the rest is round-off of the stiff face fluxes (c F >> m in the small
+  channel cells), measured up to 0.03 of it with Newton converged to 1e-12;
 * ``newton``: per control step, Newton iterations / (accepted + rejected step attempts)
   <= 2 * NEWTON_MAX_ITER (two stages), jacobians == Newton iterations, and the counters
   never decrease;
@@ -86,7 +87,7 @@ BACKENDS = ("numba", "reference")
 INLET_ACTIONS = ("pressure", "supply", "vent", "sealed", "suction")
 MASS_BALANCE_LIMIT = 1e-10
 #: ``gas_consistency`` limit, as a fraction of the tolerance rtol * pressure scale.
-GAS_CONSISTENCY_LIMIT = 0.1
+GAS_CONSISTENCY_LIMIT = 0.2
 NEWTON_PER_ATTEMPT_LIMIT = 2 * sc.NEWTON_MAX_ITER
 #: Round-off allowance of the max-principle check, as a fraction of max|p| + p_atm.
 ROUNDOFF = 1e-9

@@ -63,13 +63,15 @@ class BendTask:
     def commands(self, actions) -> np.ndarray:
         """(B, 1) actions -> (B,) pressure commands (Pa); clipped to [-1, 1] first."""
         a = np.asarray(actions, dtype=float)
-        return (np.clip(a[:, 0], -1.0, 1.0) + 1.0) * (0.5 * self.config.p_max_pa)
+        return (np.minimum(np.maximum(a[:, 0], -1.0), 1.0) + 1.0) * (0.5 * self.config.p_max_pa)
 
     def apply(self, core: "ReachCore", p_cmd: np.ndarray, active: np.ndarray) -> None:
         st, dt, tau = core.stepper, self.config.control_period_s, self.config.regulator_lag_s
-        p_cmd = np.where(active, p_cmd, st.in_p)  # resetting channels keep their inlet
+        every = bool(active.all())
+        if not every:
+            p_cmd = np.where(active, p_cmd, st.in_p)  # resetting channels keep their inlet
         if tau == 0.0:
-            if active.all():
+            if every:
                 st.set_inlet("pressure", pressure=p_cmd)
             else:
                 st.set_inlet("pressure", pressure=p_cmd[active], channels=np.flatnonzero(active))
@@ -110,9 +112,15 @@ class ValveTask:
     def apply(self, core: "ReachCore", actions: np.ndarray, active: np.ndarray) -> None:
         st, cfg = core.stepper, self.config
         act = np.where(active, actions, self.HOLD)
-        kinds = np.where(act == self.HOLD, "sealed", "valve").tolist()
-        pressure = np.where(act == self.SUPPLY, cfg.p_max_pa, 0.0)
-        st.set_inlet(kinds, pressure=pressure, conductance=cfg.valve_conductance_m3)
+        first = int(act[0])
+        if (act == first).all():  # one setting for the batch (always, for a single env)
+            kind = "sealed" if first == self.HOLD else "valve"
+            pressure = cfg.p_max_pa if first == self.SUPPLY else 0.0
+            st.set_inlet(kind, pressure=pressure, conductance=cfg.valve_conductance_m3)
+        else:
+            kinds = np.where(act == self.HOLD, "sealed", "valve").tolist()
+            pressure = np.where(act == self.SUPPLY, cfg.p_max_pa, 0.0)
+            st.set_inlet(kinds, pressure=pressure, conductance=cfg.valve_conductance_m3)
         core.advance(cfg.control_period_s)
 
 
@@ -146,6 +154,8 @@ class ReachCore:
         self.bladder_p = np.zeros((b, n))
         self.skipped_solves = 0            # advance calls skipped because all was at rest
         self._step_inflow = np.zeros(b)
+        self._all_active = np.ones(b, bool)
+        self._distance = np.zeros(b)       # tip-to-target distance after the last pose update
         self.stepper: FluidStepper | None = None
         self.scenes = None                 # dynamic mode: one MuJoCo chain per channel
         self._view = None                  # kinematic mode: one scene for frames, lazily
@@ -158,6 +168,7 @@ class ReachCore:
         c_hi = config.compliance_rad_per_pa * config.randomize_compliance[1]
         self.heading_bound = max(math.pi, 1.5 * n * c_hi * config.p_max_pa * PRESSURE_OBS_BOUNDS[1])
         self._bounds = self._make_bounds()
+        self._obs = np.empty((b, self.observation_size()))
 
     # -- per-episode draws ------------------------------------------------------------------
     def _grid(self, youngs_factor: float):
@@ -258,14 +269,20 @@ class ReachCore:
         vector environment) keep their resting inlet, so the solver leaves them alone.
         """
         cfg = self.config
-        active = np.ones(self.batch_size, bool) if active is None else active
-        self._step_inflow = np.zeros(self.batch_size)
+        every = active is None or bool(active.all())
+        if active is None:
+            active = self._all_active
+        self._step_inflow.fill(0.0)
         self.task.apply(self, commands, active)
-        self.last_inflow = np.where(active, self._step_inflow, 0.0)
+        if every:
+            np.copyto(self.last_inflow, self._step_inflow)
+            self.elapsed += cfg.control_period_s
+        else:
+            self.last_inflow = np.where(active, self._step_inflow, 0.0)
+            self.elapsed = np.where(active, self.elapsed + cfg.control_period_s, self.elapsed)
         self.inflow += self.last_inflow
-        self.elapsed = np.where(active, self.elapsed + cfg.control_period_s, self.elapsed)
-        self._update_pose(active)
-        distance = self.distance()
+        self._update_pose(active, every=every)
+        distance = self._distance
         r_dist = -cfg.distance_weight * distance
         r_gas = -cfg.gas_weight * np.maximum(self.last_inflow, 0.0) / (self.mass_full - self.mass_rest)
         return r_dist, r_gas
@@ -276,8 +293,14 @@ class ReachCore:
         # single envs to the last bit.
         return np.ascontiguousarray(self._base_grid.probe(self.stepper.p))
 
-    def _update_pose(self, active: np.ndarray, advance_chain: bool = True) -> None:
-        every = bool(active.all())
+    def _update_pose(self, active: np.ndarray, advance_chain: bool = True,
+                     every: bool | None = None) -> None:
+        """Bladder pressures, tip poses and distances of the ``active`` channels."""
+        every = bool(active.all()) if every is None else every
+        self._pose_from_pressures(active, advance_chain, every)
+        self._distance = self.distance()
+
+    def _pose_from_pressures(self, active, advance_chain, every) -> None:
         probe = self._probe()
         self.bladder_p = probe if every else np.where(active[:, None], probe, self.bladder_p)
         if self.scenes is not None:
@@ -288,8 +311,8 @@ class ReachCore:
                     scene.advance(self.config.control_period_s)
                 self.tip[k] = scene.tip_pose()
             return
-        if not self.config.randomized:  # one compliance: the whole batch in one expression
-            pose = np.column_stack(self._base_mech.tip_pose(self.bladder_p))
+        if not self.config.randomized:  # one compliance: the whole batch in one call
+            pose = self._base_mech.tip_poses(self.bladder_p)
         else:
             pose = np.array([m.tip_pose(p) for m, p in zip(self.mechs, self.bladder_p)])
         self.tip = pose if every else np.where(active[:, None], pose, self.tip)
@@ -325,14 +348,16 @@ class ReachCore:
         """(B, size) float32 observations (layout in the environments' docstrings)."""
         cfg = self.config
         length, p_max = cfg.length_m, cfg.p_max_pa
-        parts = [self.tip[:, :2] / length, self.tip[:, 2:3], self.target / length,
-                 (self.inlet_pressure() / p_max)[:, None]]
+        obs = self._obs  # (B, size) float64 scratch, filled in place
+        np.divide(self.tip[:, :2], length, out=obs[:, 0:2])
+        obs[:, 2] = self.tip[:, 2]
+        np.divide(self.target, length, out=obs[:, 3:5])
+        np.divide(self.inlet_pressure(), p_max, out=obs[:, 5])
         if cfg.observation == "end":
-            parts.append((self.end_pressure() / p_max)[:, None])
+            np.divide(self.end_pressure(), p_max, out=obs[:, 6])
         elif cfg.observation == "all":
-            parts.append(self.bladder_p / p_max)
-        obs = np.concatenate(parts, axis=1)
-        if not np.all(np.isfinite(obs)):
+            np.divide(self.bladder_p, p_max, out=obs[:, 6:])
+        if not np.isfinite(obs).all():
             raise FloatingPointError(f"non-finite observation {obs} (the fluid state is corrupt)")
         return np.clip(obs, *self._bounds).astype(np.float32)
 
@@ -344,7 +369,7 @@ class ReachCore:
             "tip_heading_rad": float(self.tip[k, 2]),
             "target_m": self.target[k].copy(),
             "target_pressure_pa": float(self.target_pressure[k]),
-            "distance": float(self.distance()[k]),
+            "distance": float(self._distance[k]),
             "inlet_pressure_pa": float(self.inlet_pressure()[k]),
             "end_pressure_pa": float(self.end_pressure()[k]),
             "bladder_pressure_pa": self.bladder_p[k].copy(),
@@ -356,7 +381,7 @@ class ReachCore:
 
     def infos(self) -> dict:
         """The batched ``info``: every key of :meth:`info` as an array over channels."""
-        dist = self.distance()
+        dist = self._distance.copy()
         return {
             "time_s": self.elapsed.copy(),
             "tip_m": self.tip[:, :2].copy(),

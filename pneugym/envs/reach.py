@@ -7,6 +7,7 @@ channels. ``step`` reads as: check the action, advance the core, observe, reward
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import gymnasium as gym
@@ -32,6 +33,9 @@ def check_box_actions(actions, batch: int | None) -> np.ndarray:
     ``batch=None`` checks one action (shape (1,) or a scalar). Values outside [-1, 1] are
     allowed here and clipped by the task.
     """
+    if (batch is None and type(actions) is np.ndarray and actions.shape == (1,)
+            and actions.dtype.kind == "f" and math.isfinite(actions[0])):
+        return actions.astype(float).reshape(1, 1)  # the common case, e.g. Box.sample()
     want = (1,) if batch is None else (batch, 1)
     try:
         a = np.asarray(actions, dtype=float)
@@ -46,8 +50,13 @@ def check_box_actions(actions, batch: int | None) -> np.ndarray:
     return a.reshape(-1, 1)
 
 
+_INTEGER_TYPES = (int, np.int64, np.int32)
+
+
 def check_discrete_actions(actions, batch: int | None, n: int = 3) -> np.ndarray:
     """ValveReach actions -> int (B,); ValueError naming the action unless each is 0..n-1."""
+    if batch is None and type(actions) in _INTEGER_TYPES and 0 <= actions < n:
+        return np.array([actions], dtype=np.int64)  # the common case, e.g. Discrete.sample()
     want = () if batch is None else (batch,)
     a = np.asarray(actions)
     if batch is None and a.shape == (1,):

@@ -231,15 +231,27 @@ class FluidStepper:
         valve's reservoir pressure; ``conductance`` (m^3) the valve's (default
         :data:`DEFAULT_VALVE_CONDUCTANCE`). A sealed inlet keeps its last pressure setting.
         """
-        if (channels is None and conductance is None and kind == "pressure" and pressure is not None
-                and np.ndim(pressure) == 0):
-            # the hot path of a regulator-driven env: one pressure for every channel
-            pr = float(pressure)
-            if not (pr > self._floor_max and pr < np.inf):
-                self._check_pressure("inlet pressure", np.full(self.batch_size, pr))
-            self.in_p.fill(pr)
-            self._g_kernel.fill(0.0)
-            self.in_kind.fill(sc.BC_PRESSURE)
+        code = INLET_KINDS.get(kind) if isinstance(kind, str) else None
+        if channels is None and code is not None and np.ndim(conductance) == 0:
+            # the hot paths of the envs: one setting for every channel (np.ndim(None) == 0)
+            if pressure is not None and np.ndim(pressure) == 0:
+                pr = float(pressure)
+                if not (pr > self._floor_max and pr < np.inf):
+                    self._check_pressure("inlet pressure", np.full(self.batch_size, pr))
+                self.in_p.fill(pr)
+            elif pressure is not None:
+                pr = _per_channel("inlet pressure", pressure, self.batch_size)
+                if not ((pr > self.p_floor) & (pr < np.inf)).all():
+                    self._check_pressure("inlet pressure", pr)
+                np.copyto(self.in_p, pr)
+            try:
+                g = DEFAULT_VALVE_CONDUCTANCE if conductance is None else float(conductance)
+            except (TypeError, ValueError):
+                g = float("nan")
+            if not 0.0 <= g < np.inf:
+                raise ParameterError(f"valve conductance must be finite and >= 0 m^3, got {conductance}")
+            self._g_kernel.fill(g if code == sc.BC_VALVE else 0.0)
+            self.in_kind.fill(code)
             return
         idx = slice(None) if channels is None else self._channels(channels)
         n = self.batch_size if channels is None else idx.size
