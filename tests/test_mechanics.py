@@ -109,6 +109,22 @@ def test_tip_within_reach_and_heading_is_sum_of_angles(n, values):
     assert heading == pytest.approx(mech.joint_angles(p).sum(), abs=1e-12)
 
 
+def test_batched_tip_poses_equal_the_numpy_chain_sum():
+    """Mechanics.tip_poses (the compiled chain sum the envs call): Eq. 19 headings
+    phi_k = sum c p_n, tip = l sum (cos phi_k, sin phi_k), against numpy's cumsum form."""
+    mech = Mechanics(10, 0.01, higher_order=(1e-12,))
+    p = rng.uniform(-4e4, 3e5, (7, 10))
+    phi = np.cumsum(mech.joint_angles(p), axis=-1)
+    want = np.column_stack([0.01 * np.cos(phi).sum(-1), 0.01 * np.sin(phi).sum(-1), phi[:, -1]])
+    np.testing.assert_allclose(mech.tip_poses(p), want, rtol=1e-13, atol=1e-16)
+    x, y, h = mech.tip_pose(p.reshape(7, 1, 10))
+    assert x.shape == (7, 1) and y[3, 0] == pytest.approx(want[3, 1], rel=1e-14)
+    with pytest.raises(ParameterError, match=r"shape \(\.\.\., 10\)"):
+        mech.tip_poses(p[:, :4])
+    with pytest.raises(ParameterError, match="finite"):
+        mech.tip_poses(np.full((1, 10), np.nan))
+
+
 # -- Eq. 34 --------------------------------------------------------------------------------
 def test_eq34_uniform_pressure_exact():
     """P = P0: Theta = k P0 X, so D_tip = (1 - cos k P0) / (k P0)."""

@@ -169,6 +169,7 @@ class ReachCore:
         self.heading_bound = max(math.pi, 1.5 * n * c_hi * config.p_max_pa * PRESSURE_OBS_BOUNDS[1])
         self._bounds = self._make_bounds()
         self._obs = np.empty((b, self.observation_size()))
+        self._randomized = config.randomized  # (the config is frozen)
 
     # -- per-episode draws ------------------------------------------------------------------
     def _grid(self, youngs_factor: float):
@@ -311,7 +312,7 @@ class ReachCore:
                     scene.advance(self.config.control_period_s)
                 self.tip[k] = scene.tip_pose()
             return
-        if not self.config.randomized:  # one compliance: the whole batch in one call
+        if not self._randomized:  # one compliance: the whole batch in one call
             pose = self._base_mech.tip_poses(self.bladder_p)
         else:
             pose = np.array([m.tip_pose(p) for m, p in zip(self.mechs, self.bladder_p)])
