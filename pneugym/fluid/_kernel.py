@@ -20,7 +20,7 @@ from numba import njit, prange
 
 from pneugym.fluid.scheme import (
     B1, B2, BC_PRESSURE, BC_SEALED, BC_VALVE, ERR_CONST, FAC_MAX, FAC_MIN, FAILED_STEP_TOO_SMALL, GAMMA, GL_W, GL_X, N_FLUXES, N_JACOBIANS,
-    N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_KAPPA, NEWTON_MAX_ITER, NEWTON_TOL, OK,
+    N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_KAPPA, NEWTON_LINEAR_ACCEPT, NEWTON_MAX_ITER, NEWTON_TOL, OK,
     ORDER_EXP, ROUNDOFF_FLOOR, SAFETY,
 )
 
@@ -234,21 +234,42 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
             return True, f_in, f_out
         if it == NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
             return False, 0.0, 0.0  # out of iterations, or the residual stopped shrinking
+        theta = norm / prev if it > 0 else 1.0  # observed contraction of the residual
         prev = norm
         _thomas(lo, di, up, rhs, dx, cp, dq)
         counters[N_NEWTON] += 1
         counters[N_JACOBIANS] += 1
+        clipped = False
         for i in range(m):
             q = p[i] + dx[i]
             if q < p_lo:
                 q = p_lo
+                clipped = True
             elif q > p_hi:
                 q = p_hi
+                clipped = True
             if not abs(q) <= 1e300:
                 return False, 0.0, 0.0
             p[i] = q
         if not _valid(p, S, T, pa):
             return False, 0.0, 0.0
+        if it > 0 and not clipped and theta * norm <= NEWTON_LINEAR_ACCEPT:
+            # the residual left after this update, at the observed contraction, is inside
+            # the tolerance: accept without evaluating, with the fluxes linearised about the
+            # last evaluation (face by face, so they still telescope; the carried gas
+            # psi + c f then equals m(p) to second order in the update)
+            for k in range(m - 1):
+                d = dfa[k] * dx[k] + dfb[k] * dx[k + 1]
+                f[k] -= d
+                f[k + 1] += d
+            d = df_in * dx[0]
+            f[0] += d
+            f_in += d
+            d = df_out * dx[m - 1]
+            f[m - 1] -= d
+            f_out += d
+            _mass(p, h, A, S, pa, mval, dm)
+            return True, f_in, f_out
     return False, 0.0, 0.0
 
 

@@ -140,6 +140,7 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel):
             return p, f, f_in, f_out, ab
         if it == sc.NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
             return None
+        theta = norm / prev if it > 0 else 1.0  # observed contraction of the residual
         prev = norm
         try:
             with np.errstate(all="ignore"):
@@ -150,9 +151,21 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel):
         counters[sc.N_JACOBIANS] += 1
         if not np.all(np.isfinite(dx)):
             return None
-        p = np.clip(p + dx, box[0], box[1])
+        q = np.clip(p + dx, box[0], box[1])
+        clipped = bool(np.any(q != p + dx))
+        p = q
         if not ch.valid(p):
             return None
+        if it > 0 and not clipped and theta * norm <= sc.NEWTON_LINEAR_ACCEPT:
+            # accept with the fluxes linearised face by face about the last evaluation
+            da, db, df_in, df_out = jac
+            d = da * dx[:-1] + db * dx[1:]
+            f = f.copy()
+            f[:-1] -= d
+            f[1:] += d
+            f[0] += df_in * dx[0]
+            f[-1] -= df_out * dx[-1]
+            return p, f, f_in + df_in * dx[0], f_out + df_out * dx[-1], ab
     return None
 
 
