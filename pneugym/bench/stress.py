@@ -38,7 +38,7 @@ Invariants (checked after every control step; a violation is recorded with its s
 * ``mass_balance``: |mass_balance_error()| <= 1e-10, i.e. |mass - initial - inflow| over
   the larger of the initial and the current mass. The stepper carries each cell's gas as
   its state and updates it with the same stage fluxes that enter the inflow, so this is
-  round-off of the additions (about 1e-12 at worst, measured);
+  round-off of the additions (about 1e-11 at worst, measured);
 * ``mass_balance_handled``: the same imbalance over the gas handled so far (the largest gas
   content plus the gross net inflow) <= 1e-10: a soft tube that fills and vents handles
   far more gas than it holds at the end;
