@@ -41,6 +41,11 @@ def _area(A, S, i, p):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _perm(R, T, i, p):
+    if R.shape[1] == 1:  # one tube (every cell of the built-in grids): K = u^4 / R, u = 1 + T p
+        u = 1.0 + T[i, 0] * p
+        u3 = u * u * u
+        inv = 1.0 / R[i, 0]
+        return u3 * u * inv, 4.0 * T[i, 0] * u3 * inv
     res = 0.0
     dsum = 0.0
     for j in range(R.shape[1]):

@@ -97,6 +97,22 @@ def test_batch_equals_one_by_one():
     assert np.allclose(batch.inflow, [s.inflow[0] for s in singles], rtol=1e-12, atol=0)
 
 
+def test_kernel_single_tube_permeability_equals_the_mixture_formula():
+    """Eq. 16, K = (pi/8) r(p)^4 = (1 + T p)^4 / R: the kernel's one-tube shortcut against
+    its general harmonic mixture 1 / sum_j R_j (1 + T_j p)^-4 (padded with an empty tube)."""
+    from pneugym.fluid._kernel import _perm
+
+    laws = ACT.grid("resolved").laws
+    R1, T1 = laws.res_coef[:1], laws.res_comp[:1]
+    R2, T2 = np.pad(R1, ((0, 0), (0, 1))), np.pad(T1, ((0, 0), (0, 1)))
+    for p in (-4e4, 0.0, 1e5, 1e6):
+        k1, dk1 = _perm(R1, T1, 0, p)
+        k2, dk2 = _perm(R2, T2, 0, p)
+        assert k1 == pytest.approx(k2, rel=1e-14) and dk1 == pytest.approx(dk2, rel=1e-14)
+        k_law, _ = laws.take(np.array([0])).permeability(np.array([p]))
+        assert k1 == pytest.approx(k_law[0], rel=1e-12)  # the numpy law the reference uses
+
+
 @pytest.mark.parametrize("model", ["resolved", "longwave"])
 def test_kernel_agrees_with_reference(model):
     """The compiled kernel and the numpy reference run the same scheme: same step sequence
