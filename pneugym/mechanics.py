@@ -193,15 +193,13 @@ class Mechanics:
         lead = rel.shape[:-1]
         return pose[:, 0].reshape(lead), pose[:, 1].reshape(lead), pose[:, 2].reshape(lead)
 
-    def tip_poses(self, p, *, angles: bool = False, out: np.ndarray | None = None) -> np.ndarray:
+    def tip_poses(self, p, *, angles: bool = False) -> np.ndarray:
         """(M, 3) tip x (m), y (m), heading (rad) for M pressure rows p (M, N), Pa (or, with
         ``angles=True``, rows of relative joint angles, rad): the batched :meth:`tip_pose`."""
         rel = np.ascontiguousarray(p if angles else self.joint_angles(p), dtype=float)
         if rel.ndim != 2 or rel.shape[1] != self.n_links:
             raise ParameterError(f"p must have shape (M, {self.n_links}), got shape {rel.shape}")
-        if out is None:
-            out = np.empty((rel.shape[0], 3))
-        return _chain_tip(rel, self.link_length_m, out)
+        return _chain_tip(rel, self.link_length_m, np.empty((rel.shape[0], 3)))
 
     def steady_tip(self, p_uniform):
         """Tip pose when every bladder holds the same gauge pressure ``p_uniform`` (Pa).

@@ -374,8 +374,9 @@ class FluidStepper:
 
     def gas_consistency_error(self) -> np.ndarray:
         """(B,) largest difference over the cells, Pa, between a cell's pressure and the
-        pressure that would hold the gas the stepper carries for it, |m(p) - m| / (dm/dp).
-        Round-off of the stiff face fluxes; it does not grow with the number of steps."""
+        pressure that would hold the gas the stepper carries for it, |m(p) - m| / (dm/dp):
+        Newton's tolerance (NEWTON_KAPPA of the step tolerance) plus round-off of the stiff
+        face fluxes. It does not grow with the number of steps."""
         out = np.empty(self.batch_size)
         for k, g in enumerate(self.grids):
             gap = np.abs(g.cell_gas(self._p[k], self.p_atm[k]) - self._cell_gas[k])
