@@ -298,10 +298,6 @@ class ReachCore:
                      every: bool | None = None) -> None:
         """Bladder pressures, tip poses and distances of the ``active`` channels."""
         every = bool(active.all()) if every is None else every
-        self._pose_from_pressures(active, advance_chain, every)
-        self._distance = self.distance()
-
-    def _pose_from_pressures(self, active, advance_chain, every) -> None:
         probe = self._probe()
         self.bladder_p = probe if every else np.where(active[:, None], probe, self.bladder_p)
         if self.scenes is not None:
@@ -311,12 +307,13 @@ class ReachCore:
                     scene.set_targets(self.mechs[k].joint_angles(self.bladder_p[k]))
                     scene.advance(self.config.control_period_s)
                 self.tip[k] = scene.tip_pose()
-            return
-        if not self._randomized:  # one compliance: the whole batch in one call
-            pose = self._base_mech.tip_poses(self.bladder_p)
         else:
-            pose = np.array([m.tip_pose(p) for m, p in zip(self.mechs, self.bladder_p)])
-        self.tip = pose if every else np.where(active[:, None], pose, self.tip)
+            if not self._randomized:  # one compliance: the whole batch in one call
+                pose = self._base_mech.tip_poses(self.bladder_p)
+            else:
+                pose = np.array([m.tip_pose(p) for m, p in zip(self.mechs, self.bladder_p)])
+            self.tip = pose if every else np.where(active[:, None], pose, self.tip)
+        self._distance = self.distance()
 
     # -- read-outs --------------------------------------------------------------------------
     def distance(self) -> np.ndarray:

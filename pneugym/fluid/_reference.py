@@ -160,8 +160,7 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel):
             # accept with the fluxes linearised face by face about the last evaluation
             da, db, df_in, df_out = jac
             d = da * dx[:-1] + db * dx[1:]
-            f = f.copy()
-            f[:-1] -= d
+            f[:-1] -= d  # (f is this iteration's own array)
             f[1:] += d
             f[0] += df_in * dx[0]
             f[-1] -= df_out * dx[-1]
