@@ -74,12 +74,23 @@ class Gas:
 
 
 def _per_channel(name, value, batch, dtype=float):
-    arr = np.asarray(value, dtype=dtype)
+    try:
+        arr = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError):
+        raise ParameterError(f"{name} must be a number or {batch} of them, got {value!r}") from None
     if arr.ndim == 0:
         arr = np.full(batch, arr, dtype=dtype)
     if arr.shape != (batch,):
         raise ParameterError(f"{name} must be a scalar or have shape ({batch},), got shape {arr.shape}")
     return arr
+
+
+def _check_conductance(value, n) -> np.ndarray:
+    """Valve conductance(s), m^3, as (n,) floats; ParameterError unless finite and >= 0."""
+    g = _per_channel("valve conductance", value, n)
+    if not ((g >= 0) & (g < np.inf)).all():  # False for NaN too
+        raise ParameterError(f"valve conductance must be finite and >= 0 m^3, got {value}")
+    return g
 
 
 class FluidStepper:
@@ -233,9 +244,14 @@ class FluidStepper:
         """
         code = INLET_KINDS.get(kind) if isinstance(kind, str) else None
         if channels is None and code is not None and np.ndim(conductance) == 0:
-            # the hot paths of the envs: one setting for every channel (np.ndim(None) == 0)
+            # the hot paths of the envs: one setting for every channel (np.ndim(None) == 0);
+            # everything is checked before anything is set
+            g = _check_conductance(DEFAULT_VALVE_CONDUCTANCE if conductance is None else conductance, 1)
             if pressure is not None and np.ndim(pressure) == 0:
-                pr = float(pressure)
+                try:
+                    pr = float(pressure)
+                except (TypeError, ValueError):
+                    raise ParameterError(f"inlet pressure must be a number (Pa gauge), got {pressure!r}") from None
                 if not (pr > self._floor_max and pr < np.inf):
                     self._check_pressure("inlet pressure", np.full(self.batch_size, pr))
                 self.in_p.fill(pr)
@@ -244,13 +260,7 @@ class FluidStepper:
                 if not ((pr > self.p_floor) & (pr < np.inf)).all():
                     self._check_pressure("inlet pressure", pr)
                 np.copyto(self.in_p, pr)
-            try:
-                g = DEFAULT_VALVE_CONDUCTANCE if conductance is None else float(conductance)
-            except (TypeError, ValueError):
-                g = float("nan")
-            if not 0.0 <= g < np.inf:
-                raise ParameterError(f"valve conductance must be finite and >= 0 m^3, got {conductance}")
-            self._g_kernel.fill(g if code == sc.BC_VALVE else 0.0)
+            self._g_kernel.fill(g[0] if code == sc.BC_VALVE else 0.0)
             self.in_kind.fill(code)
             return
         idx = slice(None) if channels is None else self._channels(channels)
@@ -266,18 +276,14 @@ class FluidStepper:
             codes = np.array([INLET_KINDS[check_choice("inlet kind", k, tuple(INLET_KINDS))]
                               for k in kinds], dtype=np.int64)
         if pressure is not None:
-            pr = np.broadcast_to(np.asarray(pressure, dtype=float), (n,)) if np.ndim(pressure) == 0 \
-                else _per_channel("inlet pressure", pressure, n)
+            pr = _per_channel("inlet pressure", pressure, n)
             ok = (pr > self.p_floor[idx]) & (pr < np.inf)  # False for NaN too
             if not ok.all():  # a sealed inlet keeps the value for later: check it too
                 self._check_pressure("inlet pressure", pr, idx)
             self.in_p[idx] = pr
         valve = codes == sc.BC_VALVE
         if conductance is not None or valve.any():
-            g = DEFAULT_VALVE_CONDUCTANCE if conductance is None else conductance
-            g = _per_channel("valve conductance", g, n)
-            if not (np.all(g >= 0) and np.all(np.isfinite(g))):
-                raise ParameterError(f"valve conductance must be finite and >= 0 m^3, got {g}")
+            g = _check_conductance(DEFAULT_VALVE_CONDUCTANCE if conductance is None else conductance, n)
             self._g_kernel[idx] = np.where(valve, g, 0.0)
         else:
             self._g_kernel[idx] = 0.0

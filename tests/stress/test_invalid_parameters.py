@@ -144,6 +144,18 @@ def test_negative_valve_conductance_is_rejected():
         st.set_inlet("valve", pressure=1e5, conductance=-1e-12)
 
 
+@pytest.mark.parametrize("channels", [None, [0]])
+def test_non_numeric_inlet_settings_name_the_parameter_and_change_nothing(channels):
+    st = FluidStepper(BladderActuator().grid())
+    st.set_inlet("pressure", pressure=1e4)
+    with pytest.raises(ParameterError, match="conductance"):
+        st.set_inlet("valve", pressure=2e4, conductance="wide", channels=channels)
+    with pytest.raises(ParameterError, match="inlet pressure"):
+        st.set_inlet("pressure", pressure="high", channels=channels)
+    if channels is None:  # the one-setting path checks everything before it sets anything
+        assert st.inlet_pressure()[0] == 1e4
+
+
 @stress_settings(max_examples=60)
 @given(pi_E=st.floats(1e-2, 1e4), pi_P=st.floats(1e-2, 1e3), p_in=st.floats(1e3, 1e6),
        frac=st.floats(1e-6, 10.0))
