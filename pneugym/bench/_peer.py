@@ -69,6 +69,7 @@ class ScipyPeer:
             self._gross = np.empty(n)
             self._m = np.empty(n)
             self._dm = np.empty(n)
+            self._gc = np.empty(n)
         self.p_in = lambda t: 0.0
         self.nfev = 0
         self._deadline = np.inf
@@ -90,7 +91,7 @@ class ScipyPeer:
             f_in, df_in, _, _ = K._fluxes(p, self.h, self.A, self.S, self.R, self.T, self.same,
                                           self.pa, self.mu, sc.BC_PRESSURE, p_in, 0.0,
                                           sc.BC_SEALED, 0.0, self._f, self._dfa, self._dfb,
-                                          self._gross, want_jac)
+                                          self._gross, self._gc, want_jac)
             K._mass(p, self.h, self.A, self.S, self.pa, self._m, self._dm)
             jac = (self._dfa[: self.n - 1], self._dfb[: self.n - 1], df_in) if want_jac else None
             return self._f, self._dm, jac

@@ -81,6 +81,29 @@ def _kirchhoff(R, T, i, pl, pr, pa, mu, dist):
     return dp * s * c, (s + dp * sx) * c, (-s + dp * s1x) * c
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _tube_flux(R, T, i, pl, pr, pa, mu, dist):
+    """Flux left -> right over ``dist`` in the one-tube law of cell i, and w = 1/(R mu dist).
+
+    K(q)(q + p_atm) = (1 + T q)^4 (q + p_atm) / R is a degree-5 polynomial, so the 3-point
+    rule is exact, and the derivatives are the integrand at the two ends: w (1 + T p)^4
+    (p + p_atm) at p_l and minus that at p_r (see :func:`_fluxes`)."""
+    dp = pl - pr
+    t = T[i, 0]
+    q0 = pr + _X0 * dp
+    q1 = pr + _X1 * dp
+    q2 = pr + _X2 * dp
+    u0 = 1.0 + t * q0
+    u1 = 1.0 + t * q1
+    u2 = 1.0 + t * q2
+    u0 *= u0
+    u1 *= u1
+    u2 *= u2
+    s = _W0 * u0 * u0 * (q0 + pa) + _W1 * u1 * u1 * (q1 + pa) + _W2 * u2 * u2 * (q2 + pa)
+    w = 1.0 / (R[i, 0] * mu * dist)
+    return dp * s * w, w
+
+
 @njit(cache=True, error_model="numpy")
 def _interface(R, T, k, hl, hr, pl, pr, pa, mu):
     """Flux across the law jump between cells k, k+1: harmonic half-cell conductances
@@ -95,24 +118,58 @@ def _interface(R, T, k, hl, hr, pl, pr, pa, mu):
     return g * dphi / mu, (g * (pl + pa) + 0.5 * dg * dphi) / mu, (-g * (pr + pa) + 0.5 * dg * dphi) / mu
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _tube_interface(R, T, k, hl, hr, pl, pr, pa, mu):
+    """:func:`_interface` for one-tube laws, 1/K = R (1 + T p)^-4: the same formula with
+    three divisions instead of ten."""
+    pm = 0.5 * (pl + pr)
+    vl = 1.0 / (1.0 + T[k, 0] * pm)
+    vr = 1.0 / (1.0 + T[k + 1, 0] * pm)
+    vl2 = vl * vl
+    vr2 = vr * vr
+    xl = 0.5 * hl * R[k, 0] * vl2 * vl2      # half-cell resistances h / (2 K)
+    xr = 0.5 * hr * R[k + 1, 0] * vr2 * vr2
+    g = 1.0 / (xl + xr)
+    dg = g * g * 4.0 * (xl * T[k, 0] * vl + xr * T[k + 1, 0] * vr)  # -g^2 d(xl + xr)/dpm
+    dphi = 0.5 * (pl - pr) * (pl + pr + 2.0 * pa)
+    imu = 1.0 / mu
+    return (g * dphi * imu, (g * (pl + pa) + 0.5 * dg * dphi) * imu,
+            (-g * (pr + pa) + 0.5 * dg * dphi) * imu)
+
+
 @njit(cache=True, error_model="numpy")
 def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
-            f, dfa, dfb, gross, want_jac):
+            f, dfa, dfb, gross, gc, want_jac):
     """Face fluxes and their derivatives; returns (F_in, dF_in/dp0, F_out, dF_out/dp_last).
 
     f[i] receives the net inflow rate of cell i; dfa[k], dfb[k] the derivatives of the flux
     through interior face k (between cells k, k+1) with respect to p[k] and p[k+1];
     gross[i] the sum of |flux| through the two faces of cell i (for the round-off floor of
-    the Newton residual).
+    the Newton residual); gc is scratch (one-tube laws: R K(p_i)(p_i + p_atm) per cell).
     """
     m = p.shape[0]
+    one_tube = R.shape[1] == 1
     for i in range(m):
         f[i] = 0.0
+        if one_tube and want_jac:  # R times the Kirchhoff integrand at the cell's pressure
+            u = 1.0 + T[i, 0] * p[i]
+            u *= u
+            gc[i] = u * u * (p[i] + pa)
     for k in range(m - 1):
-        if same[k]:
-            fl, da, db = _kirchhoff(R, T, k, p[k], p[k + 1], pa, mu, 0.5 * (h[k] + h[k + 1]))
+        if not same[k]:
+            if one_tube:
+                fl, da, db = _tube_interface(R, T, k, h[k], h[k + 1], p[k], p[k + 1], pa, mu)
+            else:
+                fl, da, db = _interface(R, T, k, h[k], h[k + 1], p[k], p[k + 1], pa, mu)
+        elif one_tube:
+            # exact quadrature: dF/dp_l = g(p_l) / (mu dist), dF/dp_r = -g(p_r) / (mu dist)
+            # (a same-law face joins cells of identical laws, so g(p_r) is gc[k + 1] w)
+            fl, w = _tube_flux(R, T, k, p[k], p[k + 1], pa, mu, 0.5 * (h[k] + h[k + 1]))
+            if want_jac:
+                da = gc[k] * w
+                db = -gc[k + 1] * w
         else:
-            fl, da, db = _interface(R, T, k, h[k], h[k + 1], p[k], p[k + 1], pa, mu)
+            fl, da, db = _kirchhoff(R, T, k, p[k], p[k + 1], pa, mu, 0.5 * (h[k] + h[k + 1]))
         f[k] -= fl
         f[k + 1] += fl
         if want_jac:
@@ -128,8 +185,13 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     f_in = 0.0
     df_in = 0.0
     if in_kind == BC_PRESSURE:
-        f_in, da, db = _kirchhoff(R, T, 0, p_in, p[0], pa, mu, 0.5 * h[0])
-        df_in = db
+        if one_tube:
+            f_in, w = _tube_flux(R, T, 0, p_in, p[0], pa, mu, 0.5 * h[0])
+            if want_jac:
+                df_in = -gc[0] * w
+        else:
+            f_in, da, db = _kirchhoff(R, T, 0, p_in, p[0], pa, mu, 0.5 * h[0])
+            df_in = db
     elif in_kind == BC_VALVE and g_in > 0.0:
         k0, dk0 = _perm(R, T, 0, p[0])
         rt = 1.0 / g_in + 0.5 * h[0] / k0
@@ -140,8 +202,13 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     f_out = 0.0
     df_out = 0.0
     if out_kind == BC_PRESSURE:
-        f_out, da, db = _kirchhoff(R, T, m - 1, p[m - 1], p_out, pa, mu, 0.5 * h[m - 1])
-        df_out = da
+        if one_tube:
+            f_out, w = _tube_flux(R, T, m - 1, p[m - 1], p_out, pa, mu, 0.5 * h[m - 1])
+            if want_jac:
+                df_out = gc[m - 1] * w
+        else:
+            f_out, da, db = _kirchhoff(R, T, m - 1, p[m - 1], p_out, pa, mu, 0.5 * h[m - 1])
+            df_out = da
     f[0] += f_in
     f[m - 1] -= f_out
     if m == 1:
@@ -177,20 +244,28 @@ def _thomas(lo, di, up, rhs, x, cp, dp):
         x[i] = dp[i] - cp[i] * x[i + 1]
 
 
+@njit(cache=True, inline="always", error_model="numpy")
+def _valid_at(S, T, i, q, pa):
+    """Cell i's laws hold at pressure q: finite, absolute pressure and every radius > 0."""
+    if not math.isfinite(q) or q + pa <= 0.0:
+        return False
+    for j in range(S.shape[1]):
+        if 1.0 + S[i, j] * q <= 0.0 or 1.0 + T[i, j] * q <= 0.0:
+            return False
+    return True
+
+
 @njit(cache=True, error_model="numpy")
 def _valid(p, S, T, pa):
     for i in range(p.shape[0]):
-        if not math.isfinite(p[i]) or p[i] + pa <= 0.0:
+        if not _valid_at(S, T, i, p[i], pa):
             return False
-        for j in range(S.shape[1]):
-            if 1.0 + S[i, j] * p[i] <= 0.0 or 1.0 + T[i, j] * p[i] <= 0.0:
-                return False
     return True
 
 
 @njit(cache=True, error_model="numpy")
 def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
-            f, dfa, dfb, gross, mval, dm, lo, di, up, rhs, dx, cp, dq, counters, p_lo, p_hi,
+            f, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx, cp, dq, counters, p_lo, p_hi,
             tol_abs, tol_rel):
     """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out).
 
@@ -204,7 +279,7 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
     prev = 0.0
     for it in range(NEWTON_MAX_ITER + 1):
         f_in, df_in, f_out, df_out = _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in,
-                                             g_in, out_kind, p_out, f, dfa, dfb, gross, True)
+                                             g_in, out_kind, p_out, f, dfa, dfb, gross, gc, True)
         _mass(p, h, A, S, pa, mval, dm)
         counters[N_FLUXES] += 1
         norm = 0.0
@@ -253,11 +328,9 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
             elif q > p_hi:
                 q = p_hi
                 clipped = True
-            if not abs(q) <= 1e300:
+            if not _valid_at(S, T, i, q, pa):
                 return False, 0.0, 0.0
             p[i] = q
-        if not _valid(p, S, T, pa):
-            return False, 0.0, 0.0
         if it > 0 and not clipped and theta * norm <= NEWTON_LINEAR_ACCEPT:
             # the residual left after this update, at the observed contraction, is inside
             # the tolerance: accept without evaluating, with the fluxes linearised about the
@@ -304,6 +377,18 @@ def rest_mask(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol, rest_
 
 
 @njit(cache=True, error_model="numpy")
+def all_at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol, rest_tol):
+    """True when advance_batch would skip every channel (:func:`rest_mask` all True)."""
+    for b in range(p.shape[0]):
+        tol = rest_tol * _interval_atol(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b],
+                                        out_kind[b], p_out[b], rtol[b], atol[b])
+        if not (tol > 0.0 and _at_rest(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b],
+                                       out_kind[b], p_out[b], tol)):
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
 def _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, tol):
     """True when the pressure is uniform and no boundary would drive a flow (within tol Pa)."""
     lo = p[0]
@@ -341,6 +426,7 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
     dfa = np.empty(max(m - 1, 1))
     dfb = np.empty(max(m - 1, 1))
     gross = np.empty(m)
+    gc = np.empty(m)
     m_n = cm  # the gas at the start of the step (updated in place when a step is accepted)
     mval = np.empty(m)
     dm = np.empty(m)
@@ -421,7 +507,7 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
                 p_1[i] = p[i]
         ok, fin_1, fout_1 = _newton(p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
                                     in_p0 + slope_in * (t + c), g_in, out_kind, p_out,
-                                    f_1, dfa, dfb, gross, mval, dm, lo, di, up, rhs, dx, cp,
+                                    f_1, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx, cp,
                                     dq, counters, lo_n, hi_n, tol_abs, tol_rel)
         if ok:
             # stage 2 (to t + h), predictor extrapolated from p and p_1
@@ -433,7 +519,7 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
                     p_2[i] = p_1[i]
             ok, fin_2, fout_2 = _newton(p_2, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
                                         in_p0 + slope_in * (t + hstep), g_in, out_kind,
-                                        p_out, f_2, dfa, dfb, gross, mval, dm, lo, di, up, rhs,
+                                        p_out, f_2, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs,
                                         dx, cp, dq, counters, lo_n, hi_n, tol_abs, tol_rel)
         if not ok:
             counters[N_REJECTED] += 1

@@ -113,6 +113,29 @@ def test_kernel_single_tube_permeability_equals_the_mixture_formula():
         assert k1 == pytest.approx(k_law[0], rel=1e-12)  # the numpy law the reference uses
 
 
+
+def test_kernel_one_tube_fluxes_equal_the_quadrature_fluxes():
+    """Eq. 17 Kirchhoff flux of one thin-shell tube: the integrand K(q)(q + p_atm) is a
+    degree-5 polynomial, so the kernel's value-only 3-point rule with the end-point
+    derivatives g(p_l), -g(p_r) (fundamental theorem) equals the general quadrature and its
+    differentiated weights, on the Fig. 4 grid, inlet held and far end held."""
+    from pneugym.fluid import _kernel as K
+
+    grid = ACT.grid("resolved")
+    st = FluidStepper(grid, rtol=1e-4, backend="numba")
+    h, A, S, R, T, same = st._h[0], st._A[0], st._S[0], st._R[0], st._T[0], st._same[0]
+    Rp, Tp = np.pad(R, ((0, 0), (0, 1))), np.pad(T, ((0, 0), (0, 1)))  # the general path
+    m = grid.n_cells
+    p = np.random.default_rng(0).uniform(-2e4, 9e4, m)
+    runs = []
+    for r_, t_ in ((R, T), (Rp, Tp)):
+        f, dfa, dfb, gross, gc = (np.zeros(m) for _ in range(5))
+        ends = K._fluxes(p, h, A, S, r_, t_, same, 1e5, 18.5e-6, sc.BC_PRESSURE, 1e5, 0.0,
+                         sc.BC_PRESSURE, 3e4, f, dfa, dfb, gross, gc, True)
+        runs.append((np.array(ends), f, dfa[: m - 1], dfb[: m - 1]))
+    for one, general in zip(*runs):
+        assert np.allclose(one, general, rtol=1e-12, atol=0)
+
 @pytest.mark.parametrize("model", ["resolved", "longwave"])
 def test_kernel_agrees_with_reference(model):
     """The compiled kernel and the numpy reference run the same scheme: same step sequence
