@@ -77,21 +77,36 @@ def _polynomial_angle(p: np.ndarray, coeffs: tuple[float, ...]) -> np.ndarray:
 
 
 @njit(cache=True)
-def _chain_tip(rel, link_length, out):
-    """Relative joint angles rel (M, N), rad -> out (M, 3): tip x, y (m) and heading (rad),
-    x = l sum_k cos(phi_k), y = l sum_k sin(phi_k), phi_k = sum_{n<=k} rel_n (one pass)."""
-    for b in range(rel.shape[0]):
+def _chain_tip(rows, scale, link_length, out):
+    """Rows (M, N) times scale (M,) = relative joint angles, rad -> out (M, 3): tip x, y (m)
+    and heading (rad), x = l sum_k cos(phi_k), y = l sum_k sin(phi_k),
+    phi_k = sum_{n<=k} rel_n (one pass). With rows of pressures (Pa) and scale the
+    compliance c (rad/Pa) this is Eq. 19's linear law; with angles, scale 1."""
+    for b in range(rows.shape[0]):
+        c = scale[b]
         phi = 0.0
         x = 0.0
         y = 0.0
-        for k in range(rel.shape[1]):
-            phi += rel[b, k]
+        for k in range(rows.shape[1]):
+            phi += c * rows[b, k]
             x += math.cos(phi)
             y += math.sin(phi)
         out[b, 0] = link_length * x
         out[b, 1] = link_length * y
         out[b, 2] = phi
     return out
+
+
+def linear_tip_poses(p, compliance_rad_per_pa, link_length_m: float, out=None) -> np.ndarray:
+    """(M, 3) tip poses of M chains under Eq. 19's linear law, theta_n - theta_{n-1} = c_m p_n.
+
+    ``p`` (M, N) bladder gauge pressures (Pa, C-contiguous float), ``compliance_rad_per_pa``
+    (M,) one c per chain (rad/Pa). Unchecked: the batched fast path of the environments
+    (:meth:`Mechanics.tip_poses` is the checked one); ``out`` (M, 3) is filled if given.
+    """
+    if out is None:
+        out = np.empty((p.shape[0], 3))
+    return _chain_tip(p, compliance_rad_per_pa, link_length_m, out)
 
 
 @dataclass(frozen=True)
@@ -196,10 +211,13 @@ class Mechanics:
     def tip_poses(self, p, *, angles: bool = False) -> np.ndarray:
         """(M, 3) tip x (m), y (m), heading (rad) for M pressure rows p (M, N), Pa (or, with
         ``angles=True``, rows of relative joint angles, rad): the batched :meth:`tip_pose`."""
-        rel = np.ascontiguousarray(p if angles else self.joint_angles(p), dtype=float)
-        if rel.ndim != 2 or rel.shape[1] != self.n_links:
-            raise ParameterError(f"p must have shape (M, {self.n_links}), got shape {rel.shape}")
-        return _chain_tip(rel, self.link_length_m, np.empty((rel.shape[0], 3)))
+        linear = not angles and not self.higher_order  # c p is formed in the chain sum
+        rows = np.ascontiguousarray(self._pressures(p) if linear else p if angles else
+                                    self.joint_angles(p), dtype=float)
+        if rows.ndim != 2 or rows.shape[1] != self.n_links:
+            raise ParameterError(f"p must have shape (M, {self.n_links}), got shape {rows.shape}")
+        scale = np.full(rows.shape[0], self.compliance_rad_per_pa if linear else 1.0)
+        return _chain_tip(rows, scale, self.link_length_m, np.empty((rows.shape[0], 3)))
 
     def steady_tip(self, p_uniform):
         """Tip pose when every bladder holds the same gauge pressure ``p_uniform`` (Pa).

@@ -109,10 +109,12 @@ def test_tip_within_reach_and_heading_is_sum_of_angles(n, values):
     assert heading == pytest.approx(mech.joint_angles(p).sum(), abs=1e-12)
 
 
-def test_batched_tip_poses_equal_the_numpy_chain_sum():
+@pytest.mark.parametrize("higher_order", [(), (1e-12,)])
+def test_batched_tip_poses_equal_the_numpy_chain_sum(higher_order):
     """Mechanics.tip_poses (the compiled chain sum the envs call): Eq. 19 headings
-    phi_k = sum c p_n, tip = l sum (cos phi_k, sin phi_k), against numpy's cumsum form."""
-    mech = Mechanics(10, 0.01, higher_order=(1e-12,))
+    phi_k = sum c p_n, tip = l sum (cos phi_k, sin phi_k), against numpy's cumsum form
+    (the linear law forms c p inside the chain sum, the polynomial one before it)."""
+    mech = Mechanics(10, 0.01, higher_order=higher_order)
     p = rng.uniform(-4e4, 3e5, (7, 10))
     phi = np.cumsum(mech.joint_angles(p), axis=-1)
     want = np.column_stack([0.01 * np.cos(phi).sum(-1), 0.01 * np.sin(phi).sum(-1), phi[:, -1]])
@@ -123,6 +125,18 @@ def test_batched_tip_poses_equal_the_numpy_chain_sum():
         mech.tip_poses(p[:, :4])
     with pytest.raises(ParameterError, match="finite"):
         mech.tip_poses(np.full((1, 10), np.nan))
+
+
+def test_linear_tip_poses_with_one_compliance_per_chain():
+    """The envs' batched fast path: row m under Eq. 19 with its own c_m equals
+    Mechanics(c_m).tip_poses of that row, to the last bit."""
+    from pneugym.mechanics import linear_tip_poses
+
+    p = rng.uniform(0, 2e5, (5, 10))
+    c = rng.uniform(1e-7, 1e-6, 5)
+    got = linear_tip_poses(p, c, 0.01)
+    for m in range(5):
+        assert np.array_equal(got[m], Mechanics(10, 0.01, c[m]).tip_poses(p[m:m + 1])[0])
 
 
 # -- Eq. 34 --------------------------------------------------------------------------------

@@ -14,8 +14,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneugym.errors import (ParameterError, check_choice, check_nonnegative, check_positive,
-                            check_range)
+from pneugym.errors import (ParameterError, check_choice, check_int, check_nonnegative,
+                            check_positive, check_range)
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, Gas
 from pneugym.mechanics import DEFAULT_COMPLIANCE_RAD_PER_PA
 
@@ -56,12 +56,19 @@ class PneuConfig:
     gas : Gas
         Viscosity (Pa s) and atmospheric pressure (Pa absolute); default air, 1 bar.
     fluid_model : "resolved" | "longwave"
-        "resolved" = Eq. 11/17 with every radius jump on a face (50 cells by default);
+        "resolved" = Eq. 11/17 with every radius jump on a face (one cell per bladder,
+        ``cells_per_channel`` per connecting channel: 30 cells by default);
         "longwave" = the averaged Eq. 20-23 on a uniform grid (40 cells).
+    cells_per_channel : int in [1, 64]
+        Resolved model: cells per connecting channel; default 2. Its spatial error in the
+        bladder pressures is 3e-5 p_max with the inlet jumping every control step (measured
+        against 32 cells per channel), a fifth of what rtol 1e-3 allows in time; 4 cells give
+        4e-6 at 1.4x the solver cost (what ``rtol`` <= 1e-4 needs), 1 cell 2e-4.
     rtol : float in [1e-8, 1e-1]
         Relative local-error tolerance of the fluid stepper; default 1e-3, which keeps the
         bladder pressures within about 2e-4 p_max of a converged solution even when the
-        inlet jumps every control step (measured; 1e-4 gives ~2e-5 at 2.5x the cost).
+        inlet jumps every control step (measured; 1e-4 gives ~3e-5 at 2x the cost, ~2e-5
+        with ``cells_per_channel=4``).
     mechanics : "kinematic" | "dynamic"
         kinematic: the chain takes the Eq. 19 pose of the current bladder pressures (pure
         numpy; MuJoCo only for frames); dynamic: a MuJoCo chain with position actuators
@@ -99,6 +106,7 @@ class PneuConfig:
     actuator: BladderActuator = BladderActuator()
     gas: Gas = Gas()
     fluid_model: str = "resolved"
+    cells_per_channel: int = 2
     rtol: float = 1e-3
     mechanics: str = "kinematic"
     compliance_rad_per_pa: float = DEFAULT_COMPLIANCE_RAD_PER_PA
@@ -126,6 +134,7 @@ class PneuConfig:
         if not isinstance(self.gas, Gas):
             raise ParameterError(f"gas must be a pneugym.fluid.Gas, got {type(self.gas).__name__}")
         check_choice("fluid_model", self.fluid_model, FLUID_MODELS)
+        set_(self, "cells_per_channel", check_int("cells_per_channel", self.cells_per_channel, 1, 64))
         set_(self, "rtol", check_range("rtol", self.rtol, 1e-8, 1e-1))
         check_choice("mechanics", self.mechanics, MECHANICS_MODES)
         set_(self, "compliance_rad_per_pa",

@@ -18,12 +18,13 @@ import dataclasses
 import math
 
 import numpy as np
+from numba import njit
 
 from pneugym.envs.config import DOMAIN_FACTORS, PneuConfig, sample_domain
 from pneugym.errors import ParameterError
 from pneugym.fluid import FluidStepper
 from pneugym.fluid import scheme as _sc
-from pneugym.mechanics import Mechanics
+from pneugym.mechanics import Mechanics, linear_tip_poses
 
 WORK_NAMES = _sc.COUNTER_NAMES
 #: Most ramps per control period used to follow the regulator lag (see BendTask).
@@ -133,7 +134,7 @@ class ReachCore:
         self.batch_size = b = int(batch_size)
         n, length = config.n_bladders, config.length_m
         self.n_bladders = n
-        self._grid_kwargs = {"model": config.fluid_model}
+        self._grid_kwargs = {"model": config.fluid_model, "cells_per_channel": config.cells_per_channel}
         self._base_grid = config.actuator.grid(**self._grid_kwargs)
         self._grid_cache = {1.0: self._base_grid}
         self._base_mech = Mechanics(n, length / n, config.compliance_rad_per_pa)
@@ -168,8 +169,16 @@ class ReachCore:
         c_hi = config.compliance_rad_per_pa * config.randomize_compliance[1]
         self.heading_bound = max(math.pi, 1.5 * n * c_hi * config.p_max_pa * PRESSURE_OBS_BOUNDS[1])
         self._bounds = self._make_bounds()
-        self._obs = np.empty((b, self.observation_size()))
-        self._randomized = config.randomized  # (the config is frozen)
+        self._bounds_64 = tuple(b_.astype(float) for b_ in self._bounds)
+        self._obs_shape = (b, self.observation_size())
+        self._obs_code = {"none": 0, "end": 1, "all": 2}[config.observation]
+        self._compliance = np.full(b, config.compliance_rad_per_pa)  # c of each channel, rad/Pa
+        self._inlet = np.zeros(b)          # inlet sensor and far-end pressure after the last
+        self._end = np.zeros(b)            # pose update, Pa gauge
+        # scratch of the per-step read-out
+        self._probe_out = np.zeros((b, n))
+        self._pose_out = np.zeros((b, 3))
+        self._work_before = np.zeros_like(self.work)
 
     # -- per-episode draws ------------------------------------------------------------------
     def _grid(self, youngs_factor: float):
@@ -206,6 +215,7 @@ class ReachCore:
                                                     viscosity=cfg.gas.viscosity * f[2])
                 self.mechs[k] = Mechanics(self.n_bladders, self._base_mech.link_length_m,
                                           cfg.compliance_rad_per_pa * f[3])
+                self._compliance[k] = self.mechs[k].compliance_rad_per_pa
             self.target_pressure[k] = u * cfg.p_max_pa
             tx, ty, _ = self.mechs[k].steady_tip(self.target_pressure[k])
             self.target[k] = (tx, ty)
@@ -253,15 +263,17 @@ class ReachCore:
     def advance(self, dt: float, inlet_pressure_end=None) -> None:
         """One batched solver call over ``dt`` (skipped when every channel is at rest)."""
         st = self.stepper
-        unchanged = inlet_pressure_end is None or np.array_equal(inlet_pressure_end, st.in_p)
-        if unchanged and st.at_rest().all():
+        held = inlet_pressure_end is None or np.array_equal(inlet_pressure_end, st.in_p)
+        if held and st.all_at_rest():
             st.t = st.t + dt  # the clock runs on, as the skipped call would have moved it
             self.skipped_solves += 1
             return
-        c0, i0 = st.counters.copy(), st.inflow.copy()
+        before = self._work_before
+        np.copyto(before, st.counters)
+        inflow_before = st.inflow.copy()
         st.advance(dt, inlet_pressure_end=inlet_pressure_end)
-        self.work += st.counters - c0
-        self._step_inflow += st.inflow - i0
+        self.work += np.subtract(st.counters, before, out=before)
+        self._step_inflow += st.inflow - inflow_before
 
     def step(self, commands: np.ndarray, active: np.ndarray | None = None):
         """Advance every active channel by one control period; returns the reward terms.
@@ -288,18 +300,15 @@ class ReachCore:
         r_gas = -cfg.gas_weight * np.maximum(self.last_inflow, 0.0) / (self.mass_full - self.mass_rest)
         return r_dist, r_gas
 
-    def _probe(self) -> np.ndarray:
-        # Every channel shares the bladder layout. C order matters: numpy sums a strided
-        # row in another order than a contiguous one, and the vector env must equal B
-        # single envs to the last bit.
-        return np.ascontiguousarray(self._base_grid.probe(self.stepper.p))
-
     def _update_pose(self, active: np.ndarray, advance_chain: bool = True,
                      every: bool | None = None) -> None:
-        """Bladder pressures, tip poses and distances of the ``active`` channels."""
+        """Bladder pressures, tip poses, distances and sensors of the ``active`` channels."""
         every = bool(active.all()) if every is None else every
-        probe = self._probe()
-        self.bladder_p = probe if every else np.where(active[:, None], probe, self.bladder_p)
+        probe = self._base_grid.probe_into(self.stepper.p, self._probe_out)  # one layout for all
+        if every:
+            np.copyto(self.bladder_p, probe)
+        else:
+            self.bladder_p = np.where(active[:, None], probe, self.bladder_p)
         if self.scenes is not None:
             for k in np.flatnonzero(active):
                 scene = self.scenes[k]
@@ -307,19 +316,21 @@ class ReachCore:
                     scene.set_targets(self.mechs[k].joint_angles(self.bladder_p[k]))
                     scene.advance(self.config.control_period_s)
                 self.tip[k] = scene.tip_pose()
-        else:
-            if not self._randomized:  # one compliance: the whole batch in one call
-                pose = self._base_mech.tip_poses(self.bladder_p)
+        else:  # Eq. 19's linear law with each channel's compliance, the batch in one call
+            pose = linear_tip_poses(self.bladder_p, self._compliance, self._base_mech.link_length_m,
+                                    self._pose_out)
+            if every:
+                np.copyto(self.tip, pose)
             else:
-                pose = np.array([m.tip_pose(p) for m, p in zip(self.mechs, self.bladder_p)])
-            self.tip = pose if every else np.where(active[:, None], pose, self.tip)
-        self._distance = self.distance()
+                self.tip = np.where(active[:, None], pose, self.tip)
+        _distances(self.tip, self.target, self.config.length_m, self._distance)
+        self._inlet = self.task.inlet_pressure(self.stepper)
+        self._end = self.stepper.end_pressure()
 
     # -- read-outs --------------------------------------------------------------------------
     def distance(self) -> np.ndarray:
         """Tip-to-target distance in actuator lengths, (B,)."""
-        d = np.hypot(self.tip[:, 0] - self.target[:, 0], self.tip[:, 1] - self.target[:, 1])
-        return d / self.config.length_m
+        return self._distance.copy()
 
     def inlet_pressure(self) -> np.ndarray:
         return self.task.inlet_pressure(self.stepper)
@@ -345,19 +356,13 @@ class ReachCore:
     def observations(self) -> np.ndarray:
         """(B, size) float32 observations (layout in the environments' docstrings)."""
         cfg = self.config
-        length, p_max = cfg.length_m, cfg.p_max_pa
-        obs = self._obs  # (B, size) float64 scratch, filled in place
-        np.divide(self.tip[:, :2], length, out=obs[:, 0:2])
-        obs[:, 2] = self.tip[:, 2]
-        np.divide(self.target, length, out=obs[:, 3:5])
-        np.divide(self.inlet_pressure(), p_max, out=obs[:, 5])
-        if cfg.observation == "end":
-            np.divide(self.end_pressure(), p_max, out=obs[:, 6])
-        elif cfg.observation == "all":
-            np.divide(self.bladder_p, p_max, out=obs[:, 6:])
-        if not np.isfinite(obs).all():
-            raise FloatingPointError(f"non-finite observation {obs} (the fluid state is corrupt)")
-        return np.clip(obs, *self._bounds).astype(np.float32)
+        out = np.empty(self._obs_shape, np.float32)
+        if not _fill_observations(self.tip, self.target, self._inlet, self._end, self.bladder_p,
+                                  cfg.length_m, cfg.p_max_pa, self._obs_code, self._bounds_64[0],
+                                  self._bounds_64[1], out):
+            raise FloatingPointError(f"non-finite observation (tip {self.tip}, bladder pressures "
+                                     f"{self.bladder_p}): the fluid state is corrupt")
+        return out
 
     def info(self, k: int) -> dict:
         """The per-channel ``info`` (reset and step; the step adds the reward terms)."""
@@ -368,13 +373,13 @@ class ReachCore:
             "target_m": self.target[k].copy(),
             "target_pressure_pa": float(self.target_pressure[k]),
             "distance": float(self._distance[k]),
-            "inlet_pressure_pa": float(self.inlet_pressure()[k]),
-            "end_pressure_pa": float(self.end_pressure()[k]),
+            "inlet_pressure_pa": float(self._inlet[k]),
+            "end_pressure_pa": float(self._end[k]),
             "bladder_pressure_pa": self.bladder_p[k].copy(),
             "gas_mass_pa_m3": float(self.mass_rest[k] + self.inflow[k]),
             "target_gas_mass_pa_m3": float(self.mass_target[k]),
             "domain_factors": self.factors[k].copy(),
-            "fluid_work": {name: int(self.work[k, j]) for j, name in enumerate(WORK_NAMES)},
+            "fluid_work": dict(zip(WORK_NAMES, self.work[k].tolist())),
         }
 
     def infos(self) -> dict:
@@ -387,8 +392,8 @@ class ReachCore:
             "target_m": self.target.copy(),
             "target_pressure_pa": self.target_pressure.copy(),
             "distance": dist,
-            "inlet_pressure_pa": self.inlet_pressure(),
-            "end_pressure_pa": self.end_pressure(),
+            "inlet_pressure_pa": self._inlet.copy(),
+            "end_pressure_pa": self._end.copy(),
             "bladder_pressure_pa": self.bladder_p.copy(),
             "gas_mass_pa_m3": self.mass_rest + self.inflow,
             "target_gas_mass_pa_m3": self.mass_target.copy(),
@@ -465,3 +470,38 @@ def draw_target(frame: np.ndarray, target_m, length_m: float, camera: str) -> np
     out = frame.copy()
     out[ring] = (220, 30, 30)
     return out
+
+
+@njit(cache=True)
+def _distances(tip, target, length, out):
+    """out[b] = |tip_b - target_b| / length (tip and target in m, out in lengths)."""
+    for b in range(tip.shape[0]):
+        out[b] = math.hypot(tip[b, 0] - target[b, 0], tip[b, 1] - target[b, 1]) / length
+    return out
+
+
+@njit(cache=True)
+def _fill_observations(tip, target, inlet, end, bladder, length, p_max, sensors, low, high, out):
+    """Fill the float32 observations ``out`` (B, size), clipped to [low, high]; False if any
+    entry is not finite. Layout: tip x, y / L, heading (rad), target x, y / L, inlet / p_max,
+    then (sensors 1) the far end / p_max or (sensors 2) every bladder / p_max."""
+    for b in range(out.shape[0]):
+        row = out[b]
+        vals = np.empty(out.shape[1])
+        vals[0] = tip[b, 0] / length
+        vals[1] = tip[b, 1] / length
+        vals[2] = tip[b, 2]
+        vals[3] = target[b, 0] / length
+        vals[4] = target[b, 1] / length
+        vals[5] = inlet[b] / p_max
+        if sensors == 1:
+            vals[6] = end[b] / p_max
+        elif sensors == 2:
+            for j in range(bladder.shape[1]):
+                vals[6 + j] = bladder[b, j] / p_max
+        for j in range(out.shape[1]):
+            v = vals[j]
+            if not math.isfinite(v):
+                return False
+            row[j] = min(max(v, low[j]), high[j])
+    return True

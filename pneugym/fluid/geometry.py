@@ -20,12 +20,23 @@ from dataclasses import dataclass, field
 from typing import Callable, Sequence
 
 import numpy as np
+from numba import njit
 
 from pneugym.errors import ParameterError, check_choice, check_int, check_positive, check_range
 from pneugym.fluid.laws import CellLaws, shell_compliance, validate_shell
 
 MODELS = ("resolved", "longwave")
 LONGWAVE_FORMS = ("full", "dominant")
+
+
+@njit(cache=True)
+def _interpolate_rows(p, left, right, weight, out):
+    """out[b, j] = p[b, left_j] + weight_j (p[b, right_j] - p[b, left_j])."""
+    for b in range(p.shape[0]):
+        for j in range(left.shape[0]):
+            lo = p[b, left[j]]
+            out[b, j] = lo + weight[j] * (p[b, right[j]] - lo)
+    return out
 
 
 @dataclass(frozen=True)
@@ -100,6 +111,12 @@ class Grid:
         left = p[..., self.probe_left]
         right = p[..., self._probe_right]
         return left + self.probe_weight * (right - left)
+
+    def probe_into(self, p: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """:meth:`probe` of (B, cells) rows into ``out`` (B, probes), compiled and unchecked
+        (both C-contiguous float arrays): the per-step read-out of the environments; the
+        same arithmetic, so the same bits."""
+        return _interpolate_rows(p, self.probe_left, self._probe_right, self.probe_weight, out)
 
     @property
     def _probe_right(self) -> np.ndarray:

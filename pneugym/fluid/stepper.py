@@ -35,7 +35,7 @@ import numpy as np
 
 from pneugym.errors import ParameterError, SolverError, check_choice, check_positive, check_range
 from pneugym.fluid import scheme as sc
-from pneugym.fluid._kernel import advance_batch, advance_batch_parallel, rest_mask
+from pneugym.fluid._kernel import advance_batch, advance_batch_parallel, all_at_rest, rest_mask
 from pneugym.fluid.geometry import Grid
 from pneugym.fluid.laws import CellLaws
 
@@ -246,7 +246,10 @@ class FluidStepper:
         if channels is None and code is not None and np.ndim(conductance) == 0:
             # the hot paths of the envs: one setting for every channel (np.ndim(None) == 0);
             # everything is checked before anything is set
-            g = _check_conductance(DEFAULT_VALVE_CONDUCTANCE if conductance is None else conductance, 1)
+            if conductance is not None:
+                g = float(_check_conductance(conductance, 1)[0])
+            else:
+                g = DEFAULT_VALVE_CONDUCTANCE
             if pressure is not None and np.ndim(pressure) == 0:
                 try:
                     pr = float(pressure)
@@ -257,10 +260,12 @@ class FluidStepper:
                 self.in_p.fill(pr)
             elif pressure is not None:
                 pr = _per_channel("inlet pressure", pressure, self.batch_size)
-                if not ((pr > self.p_floor) & (pr < np.inf)).all():
+                # above the highest floor and finite: fine for every channel (NaN fails both)
+                if not (pr.min() > self._floor_max and pr.max() < np.inf) and \
+                        not ((pr > self.p_floor) & (pr < np.inf)).all():
                     self._check_pressure("inlet pressure", pr)
                 np.copyto(self.in_p, pr)
-            self._g_kernel.fill(g[0] if code == sc.BC_VALVE else 0.0)
+            self._g_kernel.fill(g if code == sc.BC_VALVE else 0.0)
             self.in_kind.fill(code)
             return
         idx = slice(None) if channels is None else self._channels(channels)
@@ -372,6 +377,13 @@ class FluidStepper:
         return rest_mask(self._p, self.in_kind, self.in_p, p_end, self._g_kernel, self.out_kind,
                          self.out_p, self.rtol, atol, self.rest_tolerance, self._rest_out).copy()
 
+    def all_at_rest(self) -> bool:
+        """``at_rest().all()`` for the inlet as set (no ramp), as one compiled test that
+        stops at the first channel in motion."""
+        atol = self._auto_atol if self.atol is None else self.atol
+        return all_at_rest(self._p, self.in_kind, self.in_p, self.in_p, self._g_kernel,
+                           self.out_kind, self.out_p, self.rtol, atol, self.rest_tolerance)
+
     # --- read-outs ---------------------------------------------------------------------
     def mass(self) -> np.ndarray:
         """Gas in each channel, (p + p_atm) * volume summed over cells, Pa m^3 (shape (B,)):
@@ -406,7 +418,11 @@ class FluidStepper:
 
     def end_pressure(self) -> np.ndarray:
         """Gauge pressure at the far end x = L, Pa, shape (B,)."""
-        return np.where(self.out_kind == sc.BC_PRESSURE, self.out_p, self._p[:, -1])
+        end = self._p[:, -1].copy()
+        held = self.out_kind == sc.BC_PRESSURE
+        if held.any():
+            end[held] = self.out_p[held]
+        return end
 
     def inlet_pressure(self) -> np.ndarray:
         """The current inlet (or valve reservoir) pressure setting, Pa gauge, shape (B,)."""

@@ -37,7 +37,8 @@ def test_constant_inlet_converges_to_steady_pose_on_the_solver_clock(model):
     assert headings[-1] == pytest.approx(h_ss, rel=1e-4)
 
     # the fluid solver run directly, same grid, same clock
-    stepper = FluidStepper([BladderActuator().grid(model)], Gas(), rtol=env.config.rtol)
+    grid = BladderActuator().grid(model, cells_per_channel=env.config.cells_per_channel)
+    stepper = FluidStepper([grid], Gas(), rtol=env.config.rtol)
     stepper.set_inlet("pressure", pressure=p_in)
     direct = []
     for _ in range(500):

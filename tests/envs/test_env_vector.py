@@ -95,7 +95,7 @@ def test_skipping_at_rest_changes_no_number(monkeypatch):
     runs = []
     for skip in (True, False):
         if not skip:
-            monkeypatch.setattr(FluidStepper, "at_rest", lambda self, *a: np.zeros(self.batch_size, bool))
+            monkeypatch.setattr(FluidStepper, "all_at_rest", lambda self: False)
         env = gym.make(VALVE, fluid_model="longwave", max_episode_steps=400).unwrapped
         obs = [env.reset(seed=1)[0]]
         obs += [env.step(a)[0] for a in actions]
@@ -136,8 +136,8 @@ def test_partial_reset_keeps_the_other_channels():
 
 
 def test_stepper_rest_test_matches_what_advance_skips():
-    """FluidStepper.at_rest() is the kernel's own test: where it says True, advance() does
-    no work; where it says False, it does."""
+    """FluidStepper.at_rest() (and all_at_rest(), the env's test) is the kernel's own test:
+    where it says True, advance() does no work; where it says False, it does."""
     from pneugym.fluid import BladderActuator
 
     grid = BladderActuator().grid("longwave")
@@ -150,5 +150,6 @@ def test_stepper_rest_test_matches_what_advance_skips():
                     st = FluidStepper([grid], initial_pressure=p0)
                     st.set_inlet(kind, pressure=level + inlet_offset)
                     rest = bool(st.at_rest()[0])
+                    assert st.all_at_rest() == rest
                     st.advance(0.05)
                     assert rest == (st.work()["steps"] == 0), (level, spread, inlet_offset, kind)
