@@ -266,7 +266,7 @@ def _valid(p, S, T, pa):
 @njit(cache=True, error_model="numpy")
 def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
             f, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx, cp, dq, counters, p_lo, p_hi,
-            tol_abs, tol_rel):
+            tol_abs, tol_rel, memo):
     """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out).
 
     Converged when every cell's residual, in pressure units |r_i| / (dm_i/dp), is below
@@ -310,11 +310,14 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
         di[m - 1] += c * df_out
         # at least one correction: a predictor inside the tolerance is not a solution (the
         # relaxation below the tolerance would stall, and a settled channel never reach rest)
+        if it > 0:
+            memo[0] = norm / prev  # observed contraction of the residual, for the next solve
         if norm <= 1.0 and it > 0:
             return True, f_in, f_out
         if it == NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
             return False, 0.0, 0.0  # out of iterations, or the residual stopped shrinking
-        theta = norm / prev if it > 0 else 1.0  # observed contraction of the residual
+        # the contraction seen so far, or (first correction) the last solve's
+        theta = norm / prev if it > 0 else memo[0]
         prev = norm
         _thomas(lo, di, up, rhs, dx, cp, dq)
         counters[N_NEWTON] += 1
@@ -331,7 +334,7 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
             if not _valid_at(S, T, i, q, pa):
                 return False, 0.0, 0.0
             p[i] = q
-        if it > 0 and not clipped and theta * norm <= NEWTON_LINEAR_ACCEPT:
+        if theta > 0.0 and not clipped and theta * norm <= NEWTON_LINEAR_ACCEPT:
             # the residual left after this update, at the observed contraction, is inside
             # the tolerance: accept without evaluating, with the fluxes linearised about the
             # last evaluation (face by face, so they still telescope; the carried gas
@@ -442,6 +445,7 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
     dq = np.empty(m)
     est = np.empty(m)
     slope = np.zeros(m)  # dp/dt of the last accepted step, for the stage-1 predictor
+    memo = np.zeros(1)  # the last Newton contraction observed in this call (0: none yet)
 
     span = t1 - t0
     if span <= 0.0:
@@ -508,7 +512,7 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
         ok, fin_1, fout_1 = _newton(p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
                                     in_p0 + slope_in * (t + c), g_in, out_kind, p_out,
                                     f_1, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx, cp,
-                                    dq, counters, lo_n, hi_n, tol_abs, tol_rel)
+                                    dq, counters, lo_n, hi_n, tol_abs, tol_rel, memo)
         if ok:
             # stage 2 (to t + h), predictor extrapolated from p and p_1
             for i in range(m):
@@ -520,7 +524,7 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
             ok, fin_2, fout_2 = _newton(p_2, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
                                         in_p0 + slope_in * (t + hstep), g_in, out_kind,
                                         p_out, f_2, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs,
-                                        dx, cp, dq, counters, lo_n, hi_n, tol_abs, tol_rel)
+                                        dx, cp, dq, counters, lo_n, hi_n, tol_abs, tol_rel, memo)
         if not ok:
             counters[N_REJECTED] += 1
             hstep *= NEWTON_FAIL_SHRINK

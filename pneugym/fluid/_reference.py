@@ -121,9 +121,10 @@ class _BC:
         self.in_kind, self.p_in, self.g_in, self.out_kind, self.p_out = in_kind, p_in, g_in, out_kind, p_out
 
 
-def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel):
+def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
     """Damped Newton for m(p) - c f(p) = psi, iterates kept inside ``box``; converged when
-    every cell's residual in pressure units is below tol_abs + tol_rel |p| (see the kernel)."""
+    every cell's residual in pressure units is below tol_abs + tol_rel |p| (see the kernel).
+    ``memo[0]``: the last contraction observed in this call (0 before any), updated."""
     prev = 0.0
     for it in range(sc.NEWTON_MAX_ITER + 1):
         with np.errstate(all="ignore"):  # a diverging iterate is caught below, not raised
@@ -136,11 +137,13 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel):
         if not norm <= 1e300:  # NaN or inf
             return None
         ab = ch.newton_matrix(dm, c, jac)
+        if it > 0:
+            memo[0] = norm / prev  # observed contraction of the residual
         if norm <= 1.0 and it > 0:  # at least one correction (see the kernel)
             return p, f, f_in, f_out, ab
         if it == sc.NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
             return None
-        theta = norm / prev if it > 0 else 1.0  # observed contraction of the residual
+        theta = norm / prev if it > 0 else memo[0]  # (first correction: the last solve's)
         prev = norm
         try:
             with np.errstate(all="ignore"):
@@ -156,7 +159,7 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel):
         p = q
         if not ch.valid(p):
             return None
-        if it > 0 and not clipped and theta * norm <= sc.NEWTON_LINEAR_ACCEPT:
+        if theta > 0 and not clipped and theta * norm <= sc.NEWTON_LINEAR_ACCEPT:
             # accept with the fluxes linearised face by face about the last evaluation
             da, db, df_in, df_out = jac
             d = da * dx[:-1] + db * dx[1:]
@@ -210,6 +213,7 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
     inflow = state[1]
     m_n = cell_gas
     slope_p = np.zeros_like(p)  # dp/dt of the last accepted step, for the stage-1 predictor
+    memo = [0.0]  # the last Newton contraction observed in this call (see the kernel)
     while t < span:
         last = False
         h_unclipped = h
@@ -224,14 +228,14 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
         wide = 0.25 * (max(bnd) - min(bnd)) + atol
         box = (min(bnd) - wide, max(bnd) + wide)
         guess = p + c * slope_p
-        r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters, box, *tol)
+        r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters, box, *tol, memo)
         r2 = None
         if r1 is not None:
             p_1, f_1, fin_1, fout_1, _ = r1
             guess = p + (p_1 - p) / sc.GAMMA
             if not ch.valid(guess):
                 guess = p_1.copy()
-            r2 = _newton(ch, guess, m_n + sc.B1 * h * f_1, c, bc_at(t + h), counters, box, *tol)
+            r2 = _newton(ch, guess, m_n + sc.B1 * h * f_1, c, bc_at(t + h), counters, box, *tol, memo)
         if r2 is None:
             counters[sc.N_REJECTED] += 1
             h *= sc.NEWTON_FAIL_SHRINK

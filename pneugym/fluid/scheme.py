@@ -46,9 +46,11 @@ NEWTON_MAX_ITER = 10
 # residual's round-off floor ROUNDOFF_FLOOR (m_i + |psi_i| + c |F|) / (dm_i/dp). The gas
 # is the conserved state, so the tolerance costs accuracy, never mass.
 NEWTON_KAPPA = 0.05
-# After two or more corrections, Newton also stops when the residual it would leave, at the
-# contraction observed so far (theta * norm, in units of the tolerance above), is below
-# this; the update is then taken with the fluxes linearised about the last evaluation.
+# After a correction, Newton also stops when the residual it would leave, at the contraction
+# observed so far in this solve (or, after its first correction, in the last solve of the
+# same call: consecutive stages have nearly the same Newton matrix), theta * norm in units
+# of the tolerance above, is below this; the update is then taken with the fluxes
+# linearised about the last evaluation, so the gas stays conserved either way.
 NEWTON_LINEAR_ACCEPT = 1.0
 NEWTON_TOL = 1e-12
 ROUNDOFF_FLOOR = 16 * 2.220446049250313e-16
