@@ -77,7 +77,7 @@ def _polynomial_angle(p: np.ndarray, coeffs: tuple[float, ...]) -> np.ndarray:
 
 
 @njit(cache=True)
-def _chain_tip(rows, scale, link_length, out):
+def chain_tip(rows, scale, link_length, out):
     """Rows (M, N) times scale (M,) = relative joint angles, rad -> out (M, 3): tip x, y (m)
     and heading (rad), x = l sum_k cos(phi_k), y = l sum_k sin(phi_k),
     phi_k = sum_{n<=k} rel_n (one pass). With rows of pressures (Pa) and scale the
@@ -106,7 +106,7 @@ def linear_tip_poses(p, compliance_rad_per_pa, link_length_m: float, out=None) -
     """
     if out is None:
         out = np.empty((p.shape[0], 3))
-    return _chain_tip(p, compliance_rad_per_pa, link_length_m, out)
+    return chain_tip(p, compliance_rad_per_pa, link_length_m, out)
 
 
 @dataclass(frozen=True)
@@ -217,7 +217,7 @@ class Mechanics:
         if rows.ndim != 2 or rows.shape[1] != self.n_links:
             raise ParameterError(f"p must have shape (M, {self.n_links}), got shape {rows.shape}")
         scale = np.full(rows.shape[0], self.compliance_rad_per_pa if linear else 1.0)
-        return _chain_tip(rows, scale, self.link_length_m, np.empty((rows.shape[0], 3)))
+        return chain_tip(rows, scale, self.link_length_m, np.empty((rows.shape[0], 3)))
 
     def steady_tip(self, p_uniform):
         """Tip pose when every bladder holds the same gauge pressure ``p_uniform`` (Pa).

@@ -20,11 +20,12 @@ import math
 import numpy as np
 from numba import njit
 
-from pneugym.envs.config import DOMAIN_FACTORS, PneuConfig, sample_domain
+from pneugym.envs.config import DOMAIN_FACTORS, OBSERVATION_SETS, PneuConfig, sample_domain
 from pneugym.errors import ParameterError
 from pneugym.fluid import FluidStepper
 from pneugym.fluid import scheme as _sc
-from pneugym.mechanics import Mechanics, linear_tip_poses
+from pneugym.fluid.geometry import interpolate_rows
+from pneugym.mechanics import Mechanics, chain_tip, linear_tip_poses
 
 WORK_NAMES = _sc.COUNTER_NAMES
 #: Most ramps per control period used to follow the regulator lag (see BendTask).
@@ -66,9 +67,10 @@ class BendTask:
         a = np.asarray(actions, dtype=float)
         return (np.minimum(np.maximum(a[:, 0], -1.0), 1.0) + 1.0) * (0.5 * self.config.p_max_pa)
 
-    def apply(self, core: "ReachCore", p_cmd: np.ndarray, active: np.ndarray) -> None:
+    def apply(self, core: "ReachCore", p_cmd: np.ndarray, active: np.ndarray | None) -> None:
+        """Set the inlet from the commands and advance (``active`` None: every channel)."""
         st, dt, tau = core.stepper, self.config.control_period_s, self.config.regulator_lag_s
-        every = bool(active.all())
+        every = active is None
         if not every:
             p_cmd = np.where(active, p_cmd, st.in_p)  # resetting channels keep their inlet
         if tau == 0.0:
@@ -110,9 +112,10 @@ class ValveTask:
     def commands(self, actions) -> np.ndarray:
         return np.asarray(actions, dtype=np.int64)
 
-    def apply(self, core: "ReachCore", actions: np.ndarray, active: np.ndarray) -> None:
+    def apply(self, core: "ReachCore", actions: np.ndarray, active: np.ndarray | None) -> None:
+        """Set the valves from the actions and advance (``active`` None: every channel)."""
         st, cfg = core.stepper, self.config
-        act = np.where(active, actions, self.HOLD)
+        act = actions if active is None else np.where(active, actions, self.HOLD)
         first = int(act[0])
         if (act == first).all():  # one setting for the batch (always, for a single env)
             kind = "sealed" if first == self.HOLD else "valve"
@@ -171,7 +174,7 @@ class ReachCore:
         self._bounds = self._make_bounds()
         self._bounds_64 = tuple(b_.astype(float) for b_ in self._bounds)
         self._obs_shape = (b, self.observation_size())
-        self._obs_code = {"none": 0, "end": 1, "all": 2}[config.observation]
+        self._obs_code = OBSERVATION_SETS.index(config.observation)  # 0 none, 1 end, 2 all
         self._compliance = np.full(b, config.compliance_rad_per_pa)  # c of each channel, rad/Pa
         self._inlet = np.zeros(b)          # inlet sensor and far-end pressure after the last
         self._end = np.zeros(b)            # pose update, Pa gauge
@@ -223,6 +226,7 @@ class ReachCore:
             self.mass_rest[k] = uniform_mass(g, gas, 0.0)
             self.mass_full[k] = uniform_mass(g, gas, cfg.p_max_pa)
             self.mass_target[k] = uniform_mass(g, gas, self.target_pressure[k])
+        self._mass_span = self.mass_full - self.mass_rest  # the reward_gas normaliser, Pa m^3
         self._rebuild_stepper(idx)
         self.inflow[idx] = 0.0
         self.last_inflow[idx] = 0.0
@@ -283,10 +287,10 @@ class ReachCore:
         """
         cfg = self.config
         every = active is None or bool(active.all())
-        if active is None:
+        if every:
             active = self._all_active
         self._step_inflow.fill(0.0)
-        self.task.apply(self, commands, active)
+        self.task.apply(self, commands, None if every else active)
         if every:
             np.copyto(self.last_inflow, self._step_inflow)
             self.elapsed += cfg.control_period_s
@@ -297,13 +301,21 @@ class ReachCore:
         self._update_pose(active, every=every)
         distance = self._distance
         r_dist = -cfg.distance_weight * distance
-        r_gas = -cfg.gas_weight * np.maximum(self.last_inflow, 0.0) / (self.mass_full - self.mass_rest)
+        r_gas = -cfg.gas_weight * np.maximum(self.last_inflow, 0.0) / self._mass_span
         return r_dist, r_gas
 
     def _update_pose(self, active: np.ndarray, advance_chain: bool = True,
                      every: bool | None = None) -> None:
         """Bladder pressures, tip poses, distances and sensors of the ``active`` channels."""
         every = bool(active.all()) if every is None else every
+        if every and self.scenes is None:  # the hot path: one compiled read-out for the batch
+            g = self._base_grid
+            _kinematic_readout(self.stepper.p, g.probe_left, g.probe_right, g.probe_weight,
+                               self._compliance, self._base_mech.link_length_m, self.target,
+                               self.config.length_m, self.bladder_p, self.tip, self._distance)
+            self._inlet = self.task.inlet_pressure(self.stepper)
+            self._end = self.stepper.end_pressure()
+            return
         probe = self._base_grid.probe_into(self.stepper.p, self._probe_out)  # one layout for all
         if every:
             np.copyto(self.bladder_p, probe)
@@ -470,6 +482,16 @@ def draw_target(frame: np.ndarray, target_m, length_m: float, camera: str) -> np
     out = frame.copy()
     out[ring] = (220, 30, 30)
     return out
+
+
+@njit(cache=True)
+def _kinematic_readout(p, left, right, weight, compliance, link_length, target, length,
+                       bladder_out, tip_out, distance_out):
+    """Cell pressures (B, cells) -> bladder pressures (probe interpolation), Eq. 19 tip poses
+    (each channel's compliance) and tip-to-target distances, in one compiled call."""
+    interpolate_rows(p, left, right, weight, bladder_out)
+    chain_tip(bladder_out, compliance, link_length, tip_out)
+    _distances(tip_out, target, length, distance_out)
 
 
 @njit(cache=True)

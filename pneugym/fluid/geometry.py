@@ -30,7 +30,7 @@ LONGWAVE_FORMS = ("full", "dominant")
 
 
 @njit(cache=True)
-def _interpolate_rows(p, left, right, weight, out):
+def interpolate_rows(p, left, right, weight, out):
     """out[b, j] = p[b, left_j] + weight_j (p[b, right_j] - p[b, left_j])."""
     for b in range(p.shape[0]):
         for j in range(left.shape[0]):
@@ -109,17 +109,18 @@ class Grid:
     def probe(self, p: np.ndarray) -> np.ndarray:
         """Cell values (..., cells) interpolated to the probe points (..., probes)."""
         left = p[..., self.probe_left]
-        right = p[..., self._probe_right]
+        right = p[..., self.probe_right]
         return left + self.probe_weight * (right - left)
 
     def probe_into(self, p: np.ndarray, out: np.ndarray) -> np.ndarray:
         """:meth:`probe` of (B, cells) rows into ``out`` (B, probes), compiled and unchecked
         (both C-contiguous float arrays): the per-step read-out of the environments; the
         same arithmetic, so the same bits."""
-        return _interpolate_rows(p, self.probe_left, self._probe_right, self.probe_weight, out)
+        return interpolate_rows(p, self.probe_left, self.probe_right, self.probe_weight, out)
 
     @property
-    def _probe_right(self) -> np.ndarray:
+    def probe_right(self) -> np.ndarray:
+        """Index of the right cell of each probe's interpolation (cached)."""
         right = self.__dict__.get("_right")
         if right is None:  # cached on the frozen instance: probe() runs every control step
             right = np.minimum(self.probe_left + 1, self.n_cells - 1)

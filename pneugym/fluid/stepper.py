@@ -243,7 +243,7 @@ class FluidStepper:
         :data:`DEFAULT_VALVE_CONDUCTANCE`). A sealed inlet keeps its last pressure setting.
         """
         code = INLET_KINDS.get(kind) if isinstance(kind, str) else None
-        if channels is None and code is not None and np.ndim(conductance) == 0:
+        if channels is None and code is not None and (conductance is None or np.ndim(conductance) == 0):
             # the hot paths of the envs: one setting for every channel (np.ndim(None) == 0);
             # everything is checked before anything is set
             if conductance is not None:
@@ -259,7 +259,9 @@ class FluidStepper:
                     self._check_pressure("inlet pressure", np.full(self.batch_size, pr))
                 self.in_p.fill(pr)
             elif pressure is not None:
-                pr = _per_channel("inlet pressure", pressure, self.batch_size)
+                pr = pressure if type(pressure) is np.ndarray and pressure.dtype == np.float64 \
+                    and pressure.shape == self.in_p.shape else \
+                    _per_channel("inlet pressure", pressure, self.batch_size)
                 # above the highest floor and finite: fine for every channel (NaN fails both)
                 if not (pr.min() > self._floor_max and pr.max() < np.inf) and \
                         not ((pr > self.p_floor) & (pr < np.inf)).all():
