@@ -310,14 +310,16 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
         di[m - 1] += c * df_out
         # at least one correction: a predictor inside the tolerance is not a solution (the
         # relaxation below the tolerance would stall, and a settled channel never reach rest)
-        if it > 0:
-            memo[0] = norm / prev  # observed contraction of the residual, for the next solve
+        if it > 0:  # observed contraction of the residual, and from where, for the next solve
+            memo[0] = norm / prev
+            memo[1] = prev
         if norm <= 1.0 and it > 0:
             return True, f_in, f_out
         if it == NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
             return False, 0.0, 0.0  # out of iterations, or the residual stopped shrinking
-        # the contraction seen so far, or (first correction) the last solve's
-        theta = norm / prev if it > 0 else memo[0]
+        # the contraction seen so far, or (first correction) the last solve's, scaled up as
+        # Newton's quadratic error model says when this residual is the larger
+        theta = norm / prev if it > 0 else memo[0] * max(1.0, norm / memo[1])
         prev = norm
         _thomas(lo, di, up, rhs, dx, cp, dq)
         counters[N_NEWTON] += 1
@@ -445,7 +447,8 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
     dq = np.empty(m)
     est = np.empty(m)
     slope = np.zeros(m)  # dp/dt of the last accepted step, for the stage-1 predictor
-    memo = np.zeros(1)  # the last Newton contraction observed in this call (0: none yet)
+    memo = np.ones(2)  # the last Newton contraction seen in this call and the residual it
+    memo[0] = 0.0      # was seen from (contraction 0: none yet)
 
     span = t1 - t0
     if span <= 0.0:

@@ -124,7 +124,8 @@ class _BC:
 def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
     """Damped Newton for m(p) - c f(p) = psi, iterates kept inside ``box``; converged when
     every cell's residual in pressure units is below tol_abs + tol_rel |p| (see the kernel).
-    ``memo[0]``: the last contraction observed in this call (0 before any), updated."""
+    ``memo``: the last contraction observed in this call (0 before any) and the residual it
+    was observed from, updated."""
     prev = 0.0
     for it in range(sc.NEWTON_MAX_ITER + 1):
         with np.errstate(all="ignore"):  # a diverging iterate is caught below, not raised
@@ -137,13 +138,14 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
         if not norm <= 1e300:  # NaN or inf
             return None
         ab = ch.newton_matrix(dm, c, jac)
-        if it > 0:
-            memo[0] = norm / prev  # observed contraction of the residual
+        if it > 0:  # observed contraction of the residual, and from where
+            memo[0], memo[1] = norm / prev, prev
         if norm <= 1.0 and it > 0:  # at least one correction (see the kernel)
             return p, f, f_in, f_out, ab
         if it == sc.NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
             return None
-        theta = norm / prev if it > 0 else memo[0]  # (first correction: the last solve's)
+        # (first correction: the last solve's, scaled by the quadratic model; see the kernel)
+        theta = norm / prev if it > 0 else memo[0] * max(1.0, norm / memo[1])
         prev = norm
         try:
             with np.errstate(all="ignore"):
@@ -213,7 +215,7 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
     inflow = state[1]
     m_n = cell_gas
     slope_p = np.zeros_like(p)  # dp/dt of the last accepted step, for the stage-1 predictor
-    memo = [0.0]  # the last Newton contraction observed in this call (see the kernel)
+    memo = [0.0, 1.0]  # the last Newton contraction seen in this call, and from where
     while t < span:
         last = False
         h_unclipped = h

@@ -48,8 +48,9 @@ NEWTON_MAX_ITER = 10
 NEWTON_KAPPA = 0.05
 # After a correction, Newton also stops when the residual it would leave, at the contraction
 # observed so far in this solve (or, after its first correction, in the last solve of the
-# same call: consecutive stages have nearly the same Newton matrix), theta * norm in units
-# of the tolerance above, is below this; the update is then taken with the fluxes
+# same call -- consecutive stages have nearly the same Newton matrix -- times
+# max(1, norm / the residual it was observed from), as Newton's quadratic convergence
+# says), theta * norm in units of the tolerance above, is below this; the update is then taken with the fluxes
 # linearised about the last evaluation, so the gas stays conserved either way.
 NEWTON_LINEAR_ACCEPT = 1.0
 NEWTON_TOL = 1e-12

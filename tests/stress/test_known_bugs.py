@@ -3,7 +3,8 @@
 Each test asserts the documented behaviour. Bugs 1-10 failed on the code as the stress
 work found it (fluid at fe06e09, envs at a0984e4; the comments give the numbers measured
 then) and pass since 9a626d1 / bd8caaa: they stay as regression tests. Bugs 11 and 12
-were found later and are fixed too (bug 12: gas carried as the state, after 3e777cb).
+were found later and are fixed too (bug 12: gas carried as the state, after 3e777cb);
+bug 13 is a stress finding on b1e1d0c, fixed in the commit after it.
 """
 
 from __future__ import annotations
@@ -186,3 +187,29 @@ def test_bug12_through_flow_with_a_held_far_end_keeps_the_balance():
     for _ in range(20):
         st.advance(1.0)
     assert abs(st.mass_balance_error()[0]) <= 1e-13, st.mass_balance_error()
+
+
+@pytest.mark.parametrize("backend", ["numba", "reference"])
+def test_bug13_newton_hint_from_the_last_solve_leaves_the_gas_gap_open(backend):
+    # Accepting a stage after its first Newton correction on the contraction the previous
+    # solve observed (b1e1d0c, before the quadratic scaling) left pressures
+    # 0.815 of the tolerance from the ones that hold the carried gas (limit 0.2) in this
+    # stress case: 20 control steps of 2e-5 s with jumps between valve, pressure and
+    # suction actions, where a stage began far from its solution. The hint is now scaled
+    # by max(1, residual / the residual it was seen from): 0.071.
+    from pneugym.bench.stress import StressCase, run_case
+
+    schedule = (("supply", 0.0), ("sealed", 0.0), ("pressure", 0.1506312452155365),
+                ("pressure", 0.37329888023476876), ("supply", 0.0), ("sealed", 0.0),
+                ("pressure", 0.0), ("suction", 1.608052975181022e-07), ("sealed", 0.0),
+                ("pressure", 0.6260097898081132), ("vent", 0.0), ("pressure", 1.0),
+                ("pressure", 0.39635525239483294), ("suction", 4.24277626856782e-05),
+                ("supply", 0.0), ("pressure", 0.0), ("sealed", 0.0), ("supply", 0.0),
+                ("vent", 0.0), ("sealed", 0.0))
+    case = StressCase(model="resolved", n_bladders=11, cells=72, pi_E=0.6280578683186557,
+                      pi_P=2.178012069758308, p_in=1838.0935611887012,
+                      dt=2.0546031748987614e-05, schedule=schedule,
+                      outlet=("pressure", 0.001264038548358215), backend=backend, rtol=1e-3,
+                      conductance=9.474333391203303e-13, ramp=True)
+    result = run_case(case)
+    assert result.violations == [] and result.gas_gap_rel <= 0.2, result.violations
