@@ -39,16 +39,17 @@ class _Channel:
         return (p + self.pa) * a * self.h, (a + (p + self.pa) * da) * self.h
 
     def _kirchhoff(self, laws, pl, pr, dist):
-        """int_pr^pl K(q)(q + p_atm) dq / (mu dist), by 3-point Gauss-Legendre."""
+        """int_pr^pl K(q)(q + p_atm) dq / (mu dist), by 3-point Gauss-Legendre, and its
+        derivatives g(p_l) / (mu dist), -g(p_r) / (mu dist), g = K(q)(q + p_atm), those of
+        the exact integral (see the kernel's _fluxes)."""
         dp = pl - pr
         q = pr[:, None] + dp[:, None] * self.gl_x[None, :]
-        k, dk = laws.permeability(q)
-        g = k * (q + self.pa)
-        dg = dk * (q + self.pa) + k
-        s = g @ self.gl_w
+        k, _ = laws.permeability(q)
+        s = (k * (q + self.pa)) @ self.gl_w
         c = 1.0 / (self.mu * dist)
-        return (dp * s * c, (s + dp * ((dg * self.gl_x) @ self.gl_w)) * c,
-                (-s + dp * ((dg * (1 - self.gl_x)) @ self.gl_w)) * c)
+        k_l, _ = laws.permeability(pl)
+        k_r, _ = laws.permeability(pr)
+        return dp * s * c, k_l * (pl + self.pa) * c, -k_r * (pr + self.pa) * c
 
     def _interface(self, pl, pr):
         """Harmonic half-cell conductances at the mean pressure, for faces across law jumps."""

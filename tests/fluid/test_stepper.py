@@ -114,27 +114,58 @@ def test_kernel_single_tube_permeability_equals_the_mixture_formula():
 
 
 
-def test_kernel_one_tube_fluxes_equal_the_quadrature_fluxes():
-    """Eq. 17 Kirchhoff flux of one thin-shell tube: the integrand K(q)(q + p_atm) is a
-    degree-5 polynomial, so the kernel's value-only 3-point rule with the end-point
-    derivatives g(p_l), -g(p_r) (fundamental theorem) equals the general quadrature and its
-    differentiated weights, on the Fig. 4 grid, inlet held and far end held."""
+def _quadrature_face_fluxes(laws, h, p, p_in, p_out, pa, mu):
+    """Eq. 17 Kirchhoff fluxes of the interior faces and both ends by the 3-point rule, and
+    their derivatives by differentiating the rule (numpy, independent of the kernel)."""
+    x, w = np.asarray(sc.GL_X), np.asarray(sc.GL_W)
+    pl = np.r_[p_in, p[:-1], p[-1]]
+    pr = np.r_[p[0], p[1:], p_out]
+    dist = np.r_[0.5 * h[0], 0.5 * (h[:-1] + h[1:]), 0.5 * h[-1]]
+    cell = np.r_[0, np.arange(len(p) - 1), len(p) - 1]  # the law of each face
+    face_laws = laws.take(cell)
+    q = pr[:, None] + (pl - pr)[:, None] * x[None, :]
+    k, dk = face_laws.permeability(q)
+    g, dg = k * (q + pa), dk * (q + pa) + k
+    c = 1.0 / (mu * dist)
+    dp = pl - pr
+    return (dp * (g @ w) * c, ((g @ w) + dp * ((dg * x) @ w)) * c,
+            (-(g @ w) + dp * ((dg * (1 - x)) @ w)) * c)
+
+
+@pytest.mark.parametrize("model", ["resolved", "longwave"])
+def test_kernel_fluxes_equal_the_quadrature_fluxes(model):
+    """Eq. 17 Kirchhoff fluxes: the kernel's value-only 3-point rule and its end-point
+    derivatives g(p_l), -g(p_r) (those of the exact integral) against the rule and its
+    differentiated weights. One tube: the integrand is a degree-5 polynomial, so the rule
+    is exact and the derivatives agree to round-off; the long-wave mixtures (rational K)
+    agree in value to round-off and in derivative to the rule's error (Fig. 4 grid, a
+    filling profile, the inlet held at 1 bar and the far end at 0.3 bar)."""
     from pneugym.fluid import _kernel as K
 
-    grid = ACT.grid("resolved")
+    grid = ACT.grid(model)
     st = FluidStepper(grid, rtol=1e-4, backend="numba")
     h, A, S, R, T, same = st._h[0], st._A[0], st._S[0], st._R[0], st._T[0], st._same[0]
-    Rp, Tp = np.pad(R, ((0, 0), (0, 1))), np.pad(T, ((0, 0), (0, 1)))  # the general path
     m = grid.n_cells
-    p = np.random.default_rng(0).uniform(-2e4, 9e4, m)
-    runs = []
-    for r_, t_ in ((R, T), (Rp, Tp)):
-        f, dfa, dfb, gross, gc = (np.zeros(m) for _ in range(5))
-        ends = K._fluxes(p, h, A, S, r_, t_, same, 1e5, 18.5e-6, sc.BC_PRESSURE, 1e5, 0.0,
-                         sc.BC_PRESSURE, 3e4, f, dfa, dfb, gross, gc, True)
-        runs.append((np.array(ends), f, dfa[: m - 1], dfb[: m - 1]))
-    for one, general in zip(*runs):
-        assert np.allclose(one, general, rtol=1e-12, atol=0)
+    # a filling profile: 1 bar at the inlet face, decaying along the channel, with noise
+    x = np.linspace(0.0, 1.0, m)
+    p = 9e4 * np.exp(-3.0 * x) + 2e3 * np.random.default_rng(0).standard_normal(m)
+    f, dfa, dfb, gross, gc = (np.zeros(m) for _ in range(5))
+    f_in, df_in, f_out, df_out = K._fluxes(p, h, A, S, R, T, same, 1e5, 18.5e-6, sc.BC_PRESSURE,
+                                           1e5, 0.0, sc.BC_PRESSURE, 3e4, f, dfa, dfb, gross, gc, True)
+    flux, d_left, d_right = _quadrature_face_fluxes(grid.laws, grid.widths, p, 1e5, 3e4, 1e5, 18.5e-6)
+    kirchhoff = np.flatnonzero(np.r_[True, same[: m - 1], True])  # faces 0..m (0: inlet)
+    faces = f_in - np.r_[0.0, np.cumsum(f)]  # F_{k+1/2} from the cells' net inflows
+    assert faces[-1] == pytest.approx(f_out, rel=1e-9)
+    assert np.allclose(faces[kirchhoff], flux[kirchhoff], rtol=1e-9, atol=0)
+    d_left_got = np.r_[np.nan, dfa[: m - 1], df_out]   # dF / d(left cell), face by face
+    d_right_got = np.r_[df_in, dfb[: m - 1], np.nan]  # dF / d(right cell)
+    rtol = 1e-12 if model == "resolved" else 1e-10  # measured: 4e-14 on this profile
+    for i in kirchhoff:
+        if i > 0:
+            assert d_left_got[i] == pytest.approx(d_left[i], rel=rtol), i
+        if i < m:
+            assert d_right_got[i] == pytest.approx(d_right[i], rel=rtol), i
+
 
 @pytest.mark.parametrize("model", ["resolved", "longwave"])
 def test_kernel_agrees_with_reference(model):
