@@ -43,13 +43,12 @@ class _Channel:
         derivatives g(p_l) / (mu dist), -g(p_r) / (mu dist), g = K(q)(q + p_atm), those of
         the exact integral (see the kernel's _fluxes)."""
         dp = pl - pr
-        q = pr[:, None] + dp[:, None] * self.gl_x[None, :]
+        # the three quadrature points and the two ends, in one evaluation of the law
+        q = np.column_stack([pr[:, None] + dp[:, None] * self.gl_x[None, :], pl, pr])
         k, _ = laws.permeability(q)
-        s = (k * (q + self.pa)) @ self.gl_w
+        g = k * (q + self.pa)
         c = 1.0 / (self.mu * dist)
-        k_l, _ = laws.permeability(pl)
-        k_r, _ = laws.permeability(pr)
-        return dp * s * c, k_l * (pl + self.pa) * c, -k_r * (pr + self.pa) * c
+        return dp * (g[:, :3] @ self.gl_w) * c, g[:, 3] * c, -g[:, 4] * c
 
     def _interface(self, pl, pr):
         """Harmonic half-cell conductances at the mean pressure, for faces across law jumps."""
