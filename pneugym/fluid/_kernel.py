@@ -46,6 +46,18 @@ def _perm(R, T, i, p):
         u3 = u * u * u
         inv = 1.0 / R[i, 0]
         return u3 * u * inv, 4.0 * T[i, 0] * u3 * inv
+    if R.shape[1] == 2:  # the long-wave laws: K = a b / (R0 b + R1 a), a = u0^4, b = u1^4
+        u0 = 1.0 + T[i, 0] * p
+        u1 = 1.0 + T[i, 1] * p
+        s0 = u0 * u0
+        s1 = u1 * u1
+        a = s0 * s0
+        b = s1 * s1
+        inv = 1.0 / (R[i, 0] * b + R[i, 1] * a)  # one division for K and dK/dp
+        k = a * b * inv
+        da = 4.0 * T[i, 0] * s0 * u0
+        db = 4.0 * T[i, 1] * s1 * u1
+        return k, inv * (da * b + a * db - k * (R[i, 0] * db + R[i, 1] * da))
     res = 0.0
     dsum = 0.0
     for j in range(R.shape[1]):
@@ -58,42 +70,28 @@ def _perm(R, T, i, p):
 
 
 @njit(cache=True, inline="always", error_model="numpy")
-def _perm_value(R, T, i, p):
-    """K(p) of cell i without its derivative: for two tubes (the long-wave laws) as
-    u0^4 u1^4 / (R0 u1^4 + R1 u0^4), one division instead of three."""
-    if R.shape[1] == 1:
-        u = 1.0 + T[i, 0] * p
-        u *= u
-        return u * u / R[i, 0]
-    if R.shape[1] == 2:
-        a = 1.0 + T[i, 0] * p
-        b = 1.0 + T[i, 1] * p
-        a *= a
-        b *= b
-        a *= a
-        b *= b
-        return a * b / (R[i, 0] * b + R[i, 1] * a)
-    res = 0.0
-    for j in range(R.shape[1]):
-        v = 1.0 / (1.0 + T[i, j] * p)
-        v *= v
-        res += R[i, j] * v * v
-    return 1.0 / res
+def _g(R, T, i, q, pa):
+    """Kirchhoff integrand g(q) = K(q)(q + p_atm) and its derivative (law of cell i)."""
+    k, dk = _perm(R, T, i, q)
+    return k * (q + pa), dk * (q + pa) + k
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _mixture_flux(R, T, i, pl, pr, pa, mu, dist):
-    """Flux left -> right over ``dist`` in the law of cell i, int_pr^pl K(q)(q+pa) dq /
-    (mu dist) by the 3-point rule, and w = 1 / (mu dist); the derivatives are the integrand
-    at the ends times w (see :func:`_fluxes`)."""
+@njit(cache=True, error_model="numpy")
+def _kirchhoff(R, T, i, pl, pr, pa, mu, dist):
+    """Flux left -> right over ``dist`` in one law, int_pr^pl K(q)(q+pa) dq / (mu dist) by
+    the 3-point rule, and the rule's derivatives with respect to pl and pr (mixtures)."""
     dp = pl - pr
     q0 = pr + _X0 * dp
     q1 = pr + _X1 * dp
     q2 = pr + _X2 * dp
-    s = (_W0 * _perm_value(R, T, i, q0) * (q0 + pa) + _W1 * _perm_value(R, T, i, q1) * (q1 + pa)
-         + _W2 * _perm_value(R, T, i, q2) * (q2 + pa))
-    w = 1.0 / (mu * dist)
-    return dp * s * w, w
+    g0, dg0 = _g(R, T, i, q0, pa)
+    g1, dg1 = _g(R, T, i, q1, pa)
+    g2, dg2 = _g(R, T, i, q2, pa)
+    s = _W0 * g0 + _W1 * g1 + _W2 * g2
+    sx = _W0 * dg0 * _X0 + _W1 * dg1 * _X1 + _W2 * dg2 * _X2
+    s1x = _W0 * dg0 * (1.0 - _X0) + _W1 * dg1 * (1.0 - _X1) + _W2 * dg2 * (1.0 - _X2)
+    c = 1.0 / (mu * dist)
+    return dp * s * c, (s + dp * sx) * c, (-s + dp * s1x) * c
 
 
 @njit(cache=True, inline="always", error_model="numpy")
@@ -160,23 +158,19 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     f[i] receives the net inflow rate of cell i; dfa[k], dfb[k] the derivatives of the flux
     through interior face k (between cells k, k+1) with respect to p[k] and p[k+1];
     gross[i] the sum of |flux| through the two faces of cell i (for the round-off floor of
-    the Newton residual); gc is scratch (K(p_i)(p_i + p_atm) per cell, times R for one
-    tube). The Kirchhoff faces' derivatives are the integrand at the two ends over
-    mu dist: those of the exact integral, and of the 3-point rule too where that is exact
-    (one tube); for the long-wave mixtures they differ from the rule's by its error, far
-    below Newton's tolerance.
+    the Newton residual); gc is scratch (one tube: R K(p_i)(p_i + p_atm) per cell). The
+    derivatives are those of the discrete fluxes: for one tube the 3-point rule is exact, so
+    they are the integrand at the two ends over mu dist; for the long-wave mixtures
+    (rational K, where the rule is not exact, e.g. near collapse) the rule's own.
     """
     m = p.shape[0]
     one_tube = R.shape[1] == 1
     for i in range(m):
         f[i] = 0.0
-        if want_jac:  # the Kirchhoff integrand at the cell's pressure (one tube: times R)
-            if one_tube:
-                u = 1.0 + T[i, 0] * p[i]
-                u *= u
-                gc[i] = u * u * (p[i] + pa)
-            else:
-                gc[i] = _perm_value(R, T, i, p[i]) * (p[i] + pa)
+        if one_tube and want_jac:  # R times the Kirchhoff integrand at the cell's pressure
+            u = 1.0 + T[i, 0] * p[i]
+            u *= u
+            gc[i] = u * u * (p[i] + pa)
     for k in range(m - 1):
         if not same[k]:
             if one_tube:
@@ -191,11 +185,8 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
             if want_jac:
                 da = gc[k] * w
                 db = -gc[k + 1] * w
-        else:
-            fl, w = _mixture_flux(R, T, k, p[k], p[k + 1], pa, mu, 0.5 * (h[k] + h[k + 1]))
-            if want_jac:
-                da = gc[k] * w
-                db = -gc[k + 1] * w
+        else:  # mixtures: the rule is not exact, so its own derivatives
+            fl, da, db = _kirchhoff(R, T, k, p[k], p[k + 1], pa, mu, 0.5 * (h[k] + h[k + 1]))
         f[k] -= fl
         f[k + 1] += fl
         if want_jac:
@@ -213,10 +204,9 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     if in_kind == BC_PRESSURE:
         if one_tube:
             f_in, w = _tube_flux(R, T, 0, p_in, p[0], pa, mu, 0.5 * h[0])
+            df_in = -gc[0] * w if want_jac else 0.0
         else:
-            f_in, w = _mixture_flux(R, T, 0, p_in, p[0], pa, mu, 0.5 * h[0])
-        if want_jac:
-            df_in = -gc[0] * w
+            f_in, da, df_in = _kirchhoff(R, T, 0, p_in, p[0], pa, mu, 0.5 * h[0])
     elif in_kind == BC_VALVE and g_in > 0.0:
         k0, dk0 = _perm(R, T, 0, p[0])
         rt = 1.0 / g_in + 0.5 * h[0] / k0
@@ -229,10 +219,9 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     if out_kind == BC_PRESSURE:
         if one_tube:
             f_out, w = _tube_flux(R, T, m - 1, p[m - 1], p_out, pa, mu, 0.5 * h[m - 1])
+            df_out = gc[m - 1] * w if want_jac else 0.0
         else:
-            f_out, w = _mixture_flux(R, T, m - 1, p[m - 1], p_out, pa, mu, 0.5 * h[m - 1])
-        if want_jac:
-            df_out = gc[m - 1] * w
+            f_out, df_out, db = _kirchhoff(R, T, m - 1, p[m - 1], p_out, pa, mu, 0.5 * h[m - 1])
     f[0] += f_in
     f[m - 1] -= f_out
     if m == 1:

@@ -39,16 +39,16 @@ class _Channel:
         return (p + self.pa) * a * self.h, (a + (p + self.pa) * da) * self.h
 
     def _kirchhoff(self, laws, pl, pr, dist):
-        """int_pr^pl K(q)(q + p_atm) dq / (mu dist), by 3-point Gauss-Legendre, and its
-        derivatives g(p_l) / (mu dist), -g(p_r) / (mu dist), g = K(q)(q + p_atm), those of
-        the exact integral (see the kernel's _fluxes)."""
+        """int_pr^pl K(q)(q + p_atm) dq / (mu dist), by 3-point Gauss-Legendre."""
         dp = pl - pr
-        # the three quadrature points and the two ends, in one evaluation of the law
-        q = np.column_stack([pr[:, None] + dp[:, None] * self.gl_x[None, :], pl, pr])
-        k, _ = laws.permeability(q)
+        q = pr[:, None] + dp[:, None] * self.gl_x[None, :]
+        k, dk = laws.permeability(q)
         g = k * (q + self.pa)
+        dg = dk * (q + self.pa) + k
+        s = g @ self.gl_w
         c = 1.0 / (self.mu * dist)
-        return dp * (g[:, :3] @ self.gl_w) * c, g[:, 3] * c, -g[:, 4] * c
+        return (dp * s * c, (s + dp * ((dg * self.gl_x) @ self.gl_w)) * c,
+                (-s + dp * ((dg * (1 - self.gl_x)) @ self.gl_w)) * c)
 
     def _interface(self, pl, pr):
         """Harmonic half-cell conductances at the mean pressure, for faces across law jumps."""

@@ -98,8 +98,9 @@ def test_batch_equals_one_by_one():
 
 
 def test_kernel_single_tube_permeability_equals_the_mixture_formula():
-    """Eq. 16, K = (pi/8) r(p)^4 = (1 + T p)^4 / R: the kernel's one-tube shortcut against
-    its general harmonic mixture 1 / sum_j R_j (1 + T_j p)^-4 (padded with an empty tube)."""
+    """Eq. 16, K = (pi/8) r(p)^4 = (1 + T p)^4 / R: the kernel's one-tube and two-tube
+    shortcuts against its general harmonic mixture 1 / sum_j R_j (1 + T_j p)^-4 (padded
+    with an empty tube)."""
     from pneugym.fluid._kernel import _perm
 
     laws = ACT.grid("resolved").laws
@@ -111,6 +112,14 @@ def test_kernel_single_tube_permeability_equals_the_mixture_formula():
         assert k1 == pytest.approx(k2, rel=1e-14) and dk1 == pytest.approx(dk2, rel=1e-14)
         k_law, _ = laws.take(np.array([0])).permeability(np.array([p]))
         assert k1 == pytest.approx(k_law[0], rel=1e-12)  # the numpy law the reference uses
+    # the long-wave laws: two tubes, K = u0^4 u1^4 / (R0 u1^4 + R1 u0^4) and its derivative
+    lw = ACT.grid("longwave").laws
+    R2, T2 = lw.res_coef[:1], lw.res_comp[:1]
+    R3, T3 = np.pad(R2, ((0, 0), (0, 1))), np.pad(T2, ((0, 0), (0, 1)))  # the general loop
+    for p in (-4e4, 0.0, 1e5, 1e6):
+        k2, dk2 = _perm(R2, T2, 0, p)
+        k3, dk3 = _perm(R3, T3, 0, p)
+        assert k2 == pytest.approx(k3, rel=1e-13) and dk2 == pytest.approx(dk3, rel=1e-12)
 
 
 
@@ -134,12 +143,12 @@ def _quadrature_face_fluxes(laws, h, p, p_in, p_out, pa, mu):
 
 @pytest.mark.parametrize("model", ["resolved", "longwave"])
 def test_kernel_fluxes_equal_the_quadrature_fluxes(model):
-    """Eq. 17 Kirchhoff fluxes: the kernel's value-only 3-point rule and its end-point
-    derivatives g(p_l), -g(p_r) (those of the exact integral) against the rule and its
-    differentiated weights. One tube: the integrand is a degree-5 polynomial, so the rule
-    is exact and the derivatives agree to round-off; the long-wave mixtures (rational K)
-    agree in value to round-off and in derivative to the rule's error (Fig. 4 grid, a
-    filling profile, the inlet held at 1 bar and the far end at 0.3 bar)."""
+    """Eq. 17 Kirchhoff fluxes against the 3-point rule and its differentiated weights
+    (numpy). One tube: the kernel's value-only rule with the end-point derivatives g(p_l),
+    -g(p_r) -- the integrand is a degree-5 polynomial, so the rule is exact and they are
+    its derivatives; the long-wave mixtures (rational K, one-division closed form for two
+    tubes) use the rule's own derivatives (Fig. 4 grid, a filling profile, the inlet held
+    at 1 bar and the far end at 0.3 bar)."""
     from pneugym.fluid import _kernel as K
 
     grid = ACT.grid(model)
@@ -159,7 +168,7 @@ def test_kernel_fluxes_equal_the_quadrature_fluxes(model):
     assert np.allclose(faces[kirchhoff], flux[kirchhoff], rtol=1e-9, atol=0)
     d_left_got = np.r_[np.nan, dfa[: m - 1], df_out]   # dF / d(left cell), face by face
     d_right_got = np.r_[df_in, dfb[: m - 1], np.nan]  # dF / d(right cell)
-    rtol = 1e-12 if model == "resolved" else 1e-10  # measured: 4e-14 on this profile
+    rtol = 1e-12
     for i in kirchhoff:
         if i > 0:
             assert d_left_got[i] == pytest.approx(d_left[i], rel=rtol), i

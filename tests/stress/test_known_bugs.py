@@ -4,7 +4,7 @@ Each test asserts the documented behaviour. Bugs 1-10 failed on the code as the 
 work found it (fluid at fe06e09, envs at a0984e4; the comments give the numbers measured
 then) and pass since 9a626d1 / bd8caaa: they stay as regression tests. Bugs 11 and 12
 were found later and are fixed too (bug 12: gas carried as the state, after 3e777cb);
-bug 13 is a stress finding on b1e1d0c, fixed in the commit after it.
+bugs 13 and 14 are stress findings on b1e1d0c and 48db452, fixed in the commits after them.
 """
 
 from __future__ import annotations
@@ -211,5 +211,32 @@ def test_bug13_newton_hint_from_the_last_solve_leaves_the_gas_gap_open(backend):
                       dt=2.0546031748987614e-05, schedule=schedule,
                       outlet=("pressure", 0.001264038548358215), backend=backend, rtol=1e-3,
                       conductance=9.474333391203303e-13, ramp=True)
+    result = run_case(case)
+    assert result.violations == [] and result.gas_gap_rel <= 0.2, result.violations
+
+
+def test_bug14_end_point_derivatives_of_a_long_wave_face_near_collapse():
+    # 48db452 took the long-wave (rational K) face derivatives from the integrand at the two
+    # ends, the exact integral's, instead of the 3-point rule's. Near collapse (suction a
+    # few 1e-9 of the range above the floor) K changes by orders of magnitude across a
+    # face, the rule is far from exact, and the linearised Newton acceptance then left
+    # pressures 0.267 of the tolerance from the ones that hold the carried gas (limit
+    # 0.2). The rule's own derivatives again (one-division two-tube K): 0.005.
+    from pneugym.bench.stress import StressCase, run_case
+
+    schedule = (("pressure", 0.35653444512554), ("pressure", 0.5016447952209653),
+                ("suction", 0.07528901995672134), ("suction", 0.003147619520118656),
+                ("suction", 1.5965572353601167e-09), ("suction", 8.21127303952226e-05),
+                ("pressure", 0.9558064047948812), ("suction", 5.2980886343156406e-08),
+                ("suction", 4.082910335062093e-05), ("suction", 0.06637353331656945),
+                ("pressure", 0.45266317465708894), ("suction", 1.8598402842489092e-09),
+                ("suction", 0.01003569530331551), ("suction", 0.011958306192886457),
+                ("suction", 0.13739403713957674), ("suction", 7.851024692621946e-07),
+                ("suction", 0.9524426924471195), ("suction", 0.004960000084767539),
+                ("suction", 1.3534631729362114e-05), ("suction", 3.9642507809863574e-05))
+    case = StressCase(model="longwave", n_bladders=14, cells=1794, pi_E=1.506327793593328,
+                      pi_P=700.5391814776227, p_in=1476.6476433022822,
+                      dt=0.00020167799835641356, schedule=schedule, backend="numba",
+                      rtol=1e-3, conductance=3.0095034706138066e-12, ramp=True)
     result = run_case(case)
     assert result.violations == [] and result.gas_gap_rel <= 0.2, result.violations
