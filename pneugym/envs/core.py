@@ -313,9 +313,13 @@ class ReachCore:
             _kinematic_readout(self.stepper.p, g.probe_left, g.probe_right, g.probe_weight,
                                self._compliance, self._base_mech.link_length_m, self.target,
                                self.config.length_m, self.bladder_p, self.tip, self._distance)
-            self._inlet = self.task.inlet_pressure(self.stepper)
-            self._end = self.stepper.end_pressure()
-            return
+        else:
+            self._partial_or_dynamic_pose(active, advance_chain, every)
+        self._inlet = self.task.inlet_pressure(self.stepper)
+        self._end = self.stepper.end_pressure()
+
+    def _partial_or_dynamic_pose(self, active, advance_chain: bool, every: bool) -> None:
+        """:meth:`_update_pose` for some channels, or with MuJoCo chains (dynamic mode)."""
         probe = self._base_grid.probe_into(self.stepper.p, self._probe_out)  # one layout for all
         if every:
             np.copyto(self.bladder_p, probe)
@@ -336,8 +340,6 @@ class ReachCore:
             else:
                 self.tip = np.where(active[:, None], pose, self.tip)
         _distances(self.tip, self.target, self.config.length_m, self._distance)
-        self._inlet = self.task.inlet_pressure(self.stepper)
-        self._end = self.stepper.end_pressure()
 
     # -- read-outs --------------------------------------------------------------------------
     def distance(self) -> np.ndarray:
