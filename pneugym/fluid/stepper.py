@@ -209,6 +209,8 @@ class FluidStepper:
         cell of each) are finite and above each channel's floor: -p_atm (absolute pressure
         positive) and the thin-shell collapse pressure -E w / r (ERRATA item 9)."""
         p = np.asarray(p, float)
+        if p.size == 0 or (p.min() > self._floor_max and p.max() < np.inf):
+            return  # above every channel's floor and finite (NaN fails both): the hot paths
         if not np.all(np.isfinite(p)):
             raise ParameterError(f"{name} must be finite, got {p}")
         floor = self.p_floor[idx]
@@ -262,10 +264,7 @@ class FluidStepper:
                 pr = pressure if type(pressure) is np.ndarray and pressure.dtype == np.float64 \
                     and pressure.shape == self.in_p.shape else \
                     _per_channel("inlet pressure", pressure, self.batch_size)
-                # above the highest floor and finite: fine for every channel (NaN fails both)
-                if not (pr.min() > self._floor_max and pr.max() < np.inf) and \
-                        not ((pr > self.p_floor) & (pr < np.inf)).all():
-                    self._check_pressure("inlet pressure", pr)
+                self._check_pressure("inlet pressure", pr)
                 np.copyto(self.in_p, pr)
             self._g_kernel.fill(g if code == sc.BC_VALVE else 0.0)
             self.in_kind.fill(code)
@@ -284,9 +283,7 @@ class FluidStepper:
                               for k in kinds], dtype=np.int64)
         if pressure is not None:
             pr = _per_channel("inlet pressure", pressure, n)
-            ok = (pr > self.p_floor[idx]) & (pr < np.inf)  # False for NaN too
-            if not ok.all():  # a sealed inlet keeps the value for later: check it too
-                self._check_pressure("inlet pressure", pr, idx)
+            self._check_pressure("inlet pressure", pr, idx)  # a sealed inlet keeps it for later
             self.in_p[idx] = pr
         valve = codes == sc.BC_VALVE
         if conductance is not None or valve.any():
@@ -324,8 +321,7 @@ class FluidStepper:
             p_end = p_start
         else:
             p_end = _per_channel("inlet_pressure_end", inlet_pressure_end, b)
-            if not ((p_end > self.p_floor) & (p_end < np.inf)).all():
-                self._check_pressure("inlet pressure (inlet_pressure_end)", p_end)
+            self._check_pressure("inlet pressure (inlet_pressure_end)", p_end)
         # atol <= 0 tells the kernel to use rtol times each channel's pressure scale
         atol = self._auto_atol if self.atol is None else self.atol
         self._state[:, 1] = self.inflow
