@@ -226,7 +226,6 @@ class ReachCore:
             self.mass_rest[k] = uniform_mass(g, gas, 0.0)
             self.mass_full[k] = uniform_mass(g, gas, cfg.p_max_pa)
             self.mass_target[k] = uniform_mass(g, gas, self.target_pressure[k])
-        self._mass_span = self.mass_full - self.mass_rest  # the reward_gas normaliser, Pa m^3
         self._rebuild_stepper(idx)
         self.inflow[idx] = 0.0
         self.last_inflow[idx] = 0.0
@@ -301,7 +300,7 @@ class ReachCore:
         self._update_pose(active, every=every)
         distance = self._distance
         r_dist = -cfg.distance_weight * distance
-        r_gas = -cfg.gas_weight * np.maximum(self.last_inflow, 0.0) / self._mass_span
+        r_gas = -cfg.gas_weight * np.maximum(self.last_inflow, 0.0) / (self.mass_full - self.mass_rest)
         return r_dist, r_gas
 
     def _update_pose(self, active: np.ndarray, advance_chain: bool = True,
