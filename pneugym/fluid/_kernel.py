@@ -21,7 +21,7 @@ from numba import njit, prange
 from pneugym.fluid.scheme import (
     B1, B2, BC_PRESSURE, BC_SEALED, BC_VALVE, ERR_CONST, FAC_MAX, FAC_MIN, FAILED_STEP_TOO_SMALL, GAMMA, GL_W, GL_X, N_FLUXES, N_JACOBIANS,
     N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_KAPPA, NEWTON_LINEAR_ACCEPT, NEWTON_MAX_ITER, NEWTON_TOL, OK,
-    ORDER_EXP, ROUNDOFF_FLOOR, SAFETY,
+    ORDER_EXP, ROUNDOFF_FLOOR, SAFETY, predictor_weights,
 )
 
 _X0, _X1, _X2 = GL_X
@@ -133,17 +133,22 @@ def _interface(R, T, k, hl, hr, pl, pr, pa, mu):
 
 @njit(cache=True, inline="always", error_model="numpy")
 def _tube_interface(R, T, k, hl, hr, pl, pr, pa, mu):
-    """:func:`_interface` for one-tube laws, 1/K = R (1 + T p)^-4: the same formula with
-    three divisions instead of ten."""
+    """:func:`_interface` for one-tube laws, 1/K = R (1 + T p)^-4, with one division instead
+    of ten: with u = 1 + T p_mean and half-cell resistances x = c / u^4 (c = h R / 2), the
+    conductance is g = 1 / (x_l + x_r) = u_l^4 u_r^4 / D, D = c_l u_r^4 + c_r u_l^4."""
     pm = 0.5 * (pl + pr)
-    vl = 1.0 / (1.0 + T[k, 0] * pm)
-    vr = 1.0 / (1.0 + T[k + 1, 0] * pm)
-    vl2 = vl * vl
-    vr2 = vr * vr
-    xl = 0.5 * hl * R[k, 0] * vl2 * vl2      # half-cell resistances h / (2 K)
-    xr = 0.5 * hr * R[k + 1, 0] * vr2 * vr2
-    g = 1.0 / (xl + xr)
-    dg = g * g * 4.0 * (xl * T[k, 0] * vl + xr * T[k + 1, 0] * vr)  # -g^2 d(xl + xr)/dpm
+    ul = 1.0 + T[k, 0] * pm
+    ur = 1.0 + T[k + 1, 0] * pm
+    ul2 = ul * ul
+    ur2 = ur * ur
+    ul4 = ul2 * ul2
+    ur4 = ur2 * ur2
+    cl = 0.5 * hl * R[k, 0]
+    cr = 0.5 * hr * R[k + 1, 0]
+    inv = 1.0 / (cl * ur4 + cr * ul4)
+    g = ul4 * ur4 * inv
+    # dg/dp_mean = 4 g^2 (c_l T_l / u_l^5 + c_r T_r / u_r^5) = 4 u_l^3 u_r^3 (c_l T_l u_r^5 + c_r T_r u_l^5) / D^2
+    dg = 4.0 * ul2 * ul * ur2 * ur * inv * inv * (cl * T[k, 0] * ur4 * ur + cr * T[k + 1, 0] * ul4 * ul)
     dphi = 0.5 * (pl - pr) * (pl + pr + 2.0 * pa)
     imu = 1.0 / mu
     return (g * dphi * imu, (g * (pl + pa) + 0.5 * dg * dphi) * imu,
@@ -296,29 +301,31 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
         _mass(p, h, A, S, pa, mval, dm)
         counters[N_FLUXES] += 1
         norm = 0.0
-        for i in range(m):
+        finite = True
+        for i in range(m):  # residual and its norm (no branches: the loop vectorises)
             r = mval[i] - psi[i] - c * f[i]
             rhs[i] = -r
             # round-off of the residual: its terms are as large as m, psi and c |F|
             floor = ROUNDOFF_FLOOR * (mval[i] + abs(psi[i]) + c * gross[i])
             v = abs(r) / (dm[i] * (tol_abs + tol_rel * abs(p[i])) + floor)
-            if not v <= 1e300:  # NaN or inf
-                return False, 0.0, 0.0
-            if v > norm:
-                norm = v
-            # d f_i / d p_i = dF_{i-1/2}/dp_i - dF_{i+1/2}/dp_i
-            dd = 0.0
-            if i > 0:
-                dd += dfb[i - 1]
+            finite = finite and v <= 1e300  # False for NaN or inf
+            norm = max(norm, v)
+        if not finite:
+            return False, 0.0, 0.0
+        # Newton matrix dm/dp - c df/dp; d f_i / d p_i = dF_{i-1/2}/dp_i - dF_{i+1/2}/dp_i
+        lo[0] = 0.0
+        up[m - 1] = 0.0
+        if m == 1:
+            di[0] = dm[0]
+        else:
+            up[0] = c * dfb[0]
+            di[0] = dm[0] - c * (0.0 - dfa[0])
+            for i in range(1, m - 1):
                 lo[i] = -c * dfa[i - 1]
-            else:
-                lo[i] = 0.0
-            if i < m - 1:
-                dd -= dfa[i]
                 up[i] = c * dfb[i]
-            else:
-                up[i] = 0.0
-            di[i] = dm[i] - c * dd
+                di[i] = dm[i] - c * (dfb[i - 1] - dfa[i])
+            lo[m - 1] = -c * dfa[m - 2]
+            di[m - 1] = dm[m - 1] - c * dfb[m - 2]
         di[0] -= c * df_in
         di[m - 1] += c * df_out
         # at least one correction: a predictor inside the tolerance is not a solution (the
@@ -459,7 +466,10 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
     cp = np.empty(m)
     dq = np.empty(m)
     est = np.empty(m)
-    slope = np.zeros(m)  # dp/dt of the last accepted step, for the stage-1 predictor
+    p_old = np.empty(m)  # start and stage-1 pressures of the last accepted step (in this
+    p1_old = np.empty(m)  # call), for the stage-1 predictor
+    h_old = 0.0
+    n_acc = 0  # steps accepted in this call
     memo = np.ones(2)  # the last Newton contraction seen in this call and the residual it
     memo[0] = 0.0      # was seen from (contraction 0: none yet)
 
@@ -518,10 +528,17 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
         wide = 0.25 * (hi_n - lo_n) + atol
         lo_n -= wide
         hi_n += wide
-        # stage 1 (backward-Euler-like, to t + GAMMA h)
+        # stage 1 (backward-Euler-like, to t + GAMMA h), predictor from the last accepted
+        # step: see scheme.predictor_weights
+        mode, l0, l1, l2 = predictor_weights(n_acc, jump > atol, h_old, c)
         for i in range(m):
             psi[i] = m_n[i]
-            p_1[i] = p[i] + c * slope[i]
+            if mode == 0:
+                p_1[i] = p[i]
+            elif mode == 1:
+                p_1[i] = p[i] + l2 * (p[i] - p_old[i])
+            else:
+                p_1[i] = l0 * p_old[i] + l1 * p1_old[i] + l2 * p[i]
         if not _valid(p_1, S, T, pa):
             for i in range(m):
                 p_1[i] = p[i]
@@ -598,9 +615,12 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
             state[2] = over
         inflow += hstep * (B1 * (fin_1 - fout_1) + B2 * (fin_2 - fout_2))
         for i in range(m):
-            slope[i] = (p_2[i] - p[i]) / hstep
+            p_old[i] = p[i]
+            p1_old[i] = p_1[i]
             p[i] = p_2[i]
             m_n[i] += hstep * (B1 * f_1[i] + B2 * f_2[i])
+        h_old = hstep
+        n_acc += 1
         t = span if last else t + hstep
         if h_fixed <= 0.0:
             fac = FAC_MAX if err == 0.0 else min(FAC_MAX, max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)))

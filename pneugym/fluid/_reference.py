@@ -214,7 +214,8 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
     h_min = 16.0 * np.finfo(float).eps * span  # steps below this vanish in t
     inflow = state[1]
     m_n = cell_gas
-    slope_p = np.zeros_like(p)  # dp/dt of the last accepted step, for the stage-1 predictor
+    p_old = p1_old = None  # start and stage-1 pressures of the last accepted step (this call)
+    h_old, n_acc = 0.0, 0
     memo = [0.0, 1.0]  # the last Newton contraction seen in this call, and from where
     while t < span:
         last = False
@@ -229,7 +230,8 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
             bnd += [p_out]
         wide = 0.25 * (max(bnd) - min(bnd)) + atol
         box = (min(bnd) - wide, max(bnd) + wide)
-        guess = p + c * slope_p
+        mode, l0, l1, l2 = sc.predictor_weights(n_acc, jump > atol, h_old, c)  # see the kernel
+        guess = p.copy() if mode == 0 else p + l2 * (p - p_old) if mode == 1 else l0 * p_old + l1 * p1_old + l2 * p
         r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters, box, *tol, memo)
         r2 = None
         if r1 is not None:
@@ -262,7 +264,7 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
         counters[sc.N_STEPS] += 1
         state[2] = max(state[2], over)
         inflow += h * (sc.B1 * (fin_1 - fout_1) + sc.B2 * (fin_2 - fout_2))
-        slope_p = (p_2 - p) / h
+        p_old, p1_old, h_old, n_acc = p.copy(), p_1, h, n_acc + 1
         p[:] = p_2
         m_n += h * (sc.B1 * f_1 + sc.B2 * f_2)
         t = span if last else t + h

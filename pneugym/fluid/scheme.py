@@ -29,6 +29,8 @@ more accurate than the tolerance (local extrapolation).
 
 import math
 
+from numba import njit
+
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 B1 = 1.0 - GAMMA            # weight of f(p_1) in the second stage and the final update
 B2 = GAMMA                  # weight of f(p_2)
@@ -56,6 +58,30 @@ NEWTON_LINEAR_ACCEPT = 1.0
 NEWTON_TOL = 1e-12
 ROUNDOFF_FLOOR = 16 * 2.220446049250313e-16
 NEWTON_FAIL_SHRINK = 0.25   # step factor after a failed Newton solve
+
+@njit(cache=True)
+def predictor_weights(n_accepted, after_jump, h_last, c):
+    """The stage-1 Newton predictor, from the last accepted step (length ``h_last``, s) of
+    the same call, at ``c`` = GAMMA h past its end: (mode, l0, l1, l2).
+
+    mode 0 (no step yet): the current pressure p. Mode 1 (one step, the first after a
+    boundary jump, which is no smooth history): the line through that step's start p_old
+    and end p, p + l2 (p - p_old). Mode 2: the quadratic through its start, its stage-1
+    value p1_old (at G h_last) and its end, l0 p_old + l1 p1_old + l2 p, which makes the
+    predictor error O(h^3) instead of O(h^2) and saves a Newton iteration in about one
+    stage in five on the envs' control loop. (Shared by the kernel and the reference.)
+    """
+    if n_accepted == 0:
+        return 0, 0.0, 0.0, 0.0
+    if n_accepted == 1 and after_jump:
+        return 1, 0.0, 0.0, c / h_last
+    x0 = -h_last            # node of p_old, relative to the end of the last step
+    x1 = -B1 * h_last       # node of p1_old (= x0 + GAMMA h_last)
+    l0 = (c - x1) * c / ((x0 - x1) * x0)
+    l1 = (c - x0) * c / ((x1 - x0) * x1)
+    l2 = (c - x0) * (c - x1) / (x0 * x1)
+    return 2, l0, l1, l2
+
 
 # Three-point Gauss-Legendre rule on [0, 1]: exact for the degree-5 polynomial
 # K(q)(q + p_atm) of one thin-shell tube, so the Kirchhoff flux is exact there.
