@@ -63,9 +63,8 @@ class BendTask:
         return stepper.in_p.copy()  # the regulator output at the inlet face
 
     def commands(self, actions) -> np.ndarray:
-        """(B, 1) actions -> (B,) pressure commands (Pa); clipped to [-1, 1] first."""
-        a = np.asarray(actions, dtype=float)
-        return (np.minimum(np.maximum(a[:, 0], -1.0), 1.0) + 1.0) * (0.5 * self.config.p_max_pa)
+        """(B, 1) float actions -> (B,) pressure commands (Pa); clipped to [-1, 1] first."""
+        return _regulator_commands(np.asarray(actions, dtype=float), 0.5 * self.config.p_max_pa)
 
     def apply(self, core: "ReachCore", p_cmd: np.ndarray, active: np.ndarray | None) -> None:
         """Set the inlet from the commands and advance (``active`` None: every channel)."""
@@ -74,8 +73,8 @@ class BendTask:
         if not every:
             p_cmd = np.where(active, p_cmd, st.in_p)  # resetting channels keep their inlet
         if tau == 0.0:
-            if every:
-                st.set_inlet("pressure", pressure=p_cmd)
+            if every:  # (one channel: a float, the stepper's cheapest setting)
+                st.set_inlet("pressure", pressure=float(p_cmd[0]) if p_cmd.shape[0] == 1 else p_cmd)
             else:
                 st.set_inlet("pressure", pressure=p_cmd[active], channels=np.flatnonzero(active))
             core.advance(dt)
@@ -117,7 +116,7 @@ class ValveTask:
         st, cfg = core.stepper, self.config
         act = actions if active is None else np.where(active, actions, self.HOLD)
         first = int(act[0])
-        if (act == first).all():  # one setting for the batch (always, for a single env)
+        if act.shape[0] == 1 or (act == first).all():  # one setting for the batch (always, for a single env)
             kind = "sealed" if first == self.HOLD else "valve"
             pressure = cfg.p_max_pa if first == self.SUPPLY else 0.0
             st.set_inlet(kind, pressure=pressure, conductance=cfg.valve_conductance_m3)
@@ -157,7 +156,10 @@ class ReachCore:
         self.tip = np.zeros((b, 3))        # x (m), y (m), heading (rad)
         self.bladder_p = np.zeros((b, n))
         self.skipped_solves = 0            # advance calls skipped because all was at rest
-        self._step_inflow = np.zeros(b)
+        self._seen_work = np.zeros_like(self.work)  # the stepper's counters and inflow at
+        self._seen_inflow = np.zeros(b)             # the end of the last step (or its making)
+        self._r_dist = np.zeros(b)
+        self._r_gas = np.zeros(b)
         self._all_active = np.ones(b, bool)
         self._distance = np.zeros(b)       # tip-to-target distance after the last pose update
         self.stepper: FluidStepper | None = None
@@ -181,7 +183,6 @@ class ReachCore:
         # scratch of the per-step read-out
         self._probe_out = np.zeros((b, n))
         self._pose_out = np.zeros((b, 3))
-        self._work_before = np.zeros_like(self.work)
 
     # -- per-episode draws ------------------------------------------------------------------
     def _grid(self, youngs_factor: float):
@@ -260,6 +261,8 @@ class ReachCore:
                 st.set_inlet(kind, pressure=old.in_p[k], conductance=g, channels=[k])
                 st.in_p[k] = old.in_p[k]  # a sealed inlet keeps its last setting too
         self.stepper = st
+        self._seen_work.fill(0)  # a new stepper counts from zero
+        self._seen_inflow.fill(0.0)
         self.task.initial_inlet(st, idx)
 
     # -- stepping ---------------------------------------------------------------------------
@@ -271,12 +274,7 @@ class ReachCore:
             st.t = st.t + dt  # the clock runs on, as the skipped call would have moved it
             self.skipped_solves += 1
             return
-        before = self._work_before
-        np.copyto(before, st.counters)
-        inflow_before = st.inflow.copy()
         st.advance(dt, inlet_pressure_end=inlet_pressure_end)
-        self.work += np.subtract(st.counters, before, out=before)
-        self._step_inflow += st.inflow - inflow_before
 
     def step(self, commands: np.ndarray, active: np.ndarray | None = None):
         """Advance every active channel by one control period; returns the reward terms.
@@ -288,20 +286,16 @@ class ReachCore:
         every = active is None or bool(active.all())
         if every:
             active = self._all_active
-        self._step_inflow.fill(0.0)
         self.task.apply(self, commands, None if every else active)
-        if every:
-            np.copyto(self.last_inflow, self._step_inflow)
-            self.elapsed += cfg.control_period_s
-        else:
-            self.last_inflow = np.where(active, self._step_inflow, 0.0)
-            self.elapsed = np.where(active, self.elapsed + cfg.control_period_s, self.elapsed)
-        self.inflow += self.last_inflow
+        st = self.stepper
+        _account_step(st.counters, st.inflow, active, cfg.control_period_s, self._seen_work,
+                      self._seen_inflow, self.work, self.last_inflow, self.inflow, self.elapsed)
         self._update_pose(active, every=every)
-        distance = self._distance
-        r_dist = -cfg.distance_weight * distance
-        r_gas = -cfg.gas_weight * np.maximum(self.last_inflow, 0.0) / (self.mass_full - self.mass_rest)
-        return r_dist, r_gas
+        r_dist = self._r_dist
+        r_gas = self._r_gas
+        _rewards(self._distance, self.last_inflow, self.mass_rest, self.mass_full,
+                 cfg.distance_weight, cfg.gas_weight, r_dist, r_gas)
+        return r_dist.copy(), r_gas.copy()
 
     def _update_pose(self, active: np.ndarray, advance_chain: bool = True,
                      every: bool | None = None) -> None:
@@ -493,6 +487,43 @@ def _kinematic_readout(p, left, right, weight, compliance, link_length, target, 
     interpolate_rows(p, left, right, weight, bladder_out)
     chain_tip(bladder_out, compliance, link_length, tip_out)
     _distances(tip_out, target, length, distance_out)
+
+
+@njit(cache=True)
+def _regulator_commands(actions, half_p_max):
+    """(B, 1) actions in [-1, 1] (clipped) -> (B,) regulator commands (a + 1) p_max / 2, Pa."""
+    out = np.empty(actions.shape[0])
+    for b in range(actions.shape[0]):
+        out[b] = (min(max(actions[b, 0], -1.0), 1.0) + 1.0) * half_p_max
+    return out
+
+
+@njit(cache=True)
+def _account_step(counters, inflow, active, dt, seen_work, seen_inflow, work, last_inflow,
+                  total_inflow, elapsed):
+    """After a control step: the solver work and net inflow (Pa m^3) of each channel since
+    the last step (the stepper's totals minus those seen then), added to the episode's;
+    channels not ``active`` (just reset) take no inflow and no time."""
+    for b in range(counters.shape[0]):
+        for j in range(counters.shape[1]):
+            work[b, j] += counters[b, j] - seen_work[b, j]
+            seen_work[b, j] = counters[b, j]
+        step = inflow[b] - seen_inflow[b]
+        seen_inflow[b] = inflow[b]
+        last_inflow[b] = step if active[b] else 0.0
+        total_inflow[b] += last_inflow[b]
+        if active[b]:
+            elapsed[b] += dt
+
+
+@njit(cache=True)
+def _rewards(distance, last_inflow, mass_rest, mass_full, distance_weight, gas_weight,
+             r_dist, r_gas):
+    """The reward terms: -w_d * distance (in lengths) and -w_g * max(0, step inflow) over
+    the gas that fills the actuator from 0 to p_max (mass_full - mass_rest, Pa m^3)."""
+    for b in range(distance.shape[0]):
+        r_dist[b] = -distance_weight * distance[b]
+        r_gas[b] = -gas_weight * max(last_inflow[b], 0.0) / (mass_full[b] - mass_rest[b])
 
 
 @njit(cache=True)

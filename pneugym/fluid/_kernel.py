@@ -638,15 +638,33 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
 
 
 @njit(cache=True, error_model="numpy")
+def _first_failure(status, p, cm, state, p_saved, cm_saved, state_saved):
+    """-1 if every channel succeeded; else the first failed channel, with every channel's
+    pressures, gas and integrator memory put back as they were (a call advances all or none)."""
+    for b in range(status.shape[0]):
+        if status[b] != OK:
+            p[:] = p_saved
+            cm[:] = cm_saved
+            state[:] = state_saved
+            return b
+    return -1
+
+
+@njit(cache=True, error_model="numpy")
 def advance_batch(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
                   p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters,
                   status):
-    """Advance every channel b of the batch from t0 to t1 (arrays indexed [b, ...])."""
+    """Advance every channel b of the batch from t0 to t1 (arrays indexed [b, ...]).
+
+    Returns -1, or the first channel that failed (status[b] != OK); then no channel has
+    moved (the work counters keep the attempt)."""
+    p_saved, cm_saved, state_saved = p.copy(), cm.copy(), state.copy()
     for b in range(p.shape[0]):
         status[b] = _advance_one(p[b], cm[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
                                  in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
                                  p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
                                  rest_tol, state[b], counters[b])
+    return _first_failure(status, p, cm, state, p_saved, cm_saved, state_saved)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
@@ -655,11 +673,13 @@ def advance_batch_parallel(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, i
                            state, counters, status):
     """:func:`advance_batch` with the channels spread over the machine's cores (numba
     prange). Channels are independent, so the results are the same bit for bit."""
+    p_saved, cm_saved, state_saved = p.copy(), cm.copy(), state.copy()
     for b in prange(p.shape[0]):
         status[b] = _advance_one(p[b], cm[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
                                  in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
                                  p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
                                  rest_tol, state[b], counters[b])
+    return _first_failure(status, p, cm, state, p_saved, cm_saved, state_saved)
 
 
 def warm_up() -> None:

@@ -176,7 +176,6 @@ class FluidStepper:
         # the conserved state: gas per cell, Pa m^3 (p solves m(p) = _cell_gas, see _kernel)
         self._cell_gas = np.stack([g.cell_gas(self._p[k], self.p_atm[k]) for k, g in enumerate(grids)])
         self.t = 0.0
-        self.inflow = np.zeros(b)
         # per-channel integrator memory, see _kernel._advance_one: h_last, inflow,
         # worst max-principle excursion, jump step constant, last inlet pressure and kind
         self._state = np.zeros((b, 6))
@@ -186,14 +185,20 @@ class FluidStepper:
         self.in_p = np.zeros(b)
         self.out_kind = np.full(b, sc.BC_SEALED, dtype=np.int64)
         self.out_p = np.zeros(b)
+        self._outlet_held = False  # any far end held at a pressure (see end_pressure)
         self._mass0 = self.mass()
         self._status = np.zeros(b, dtype=np.int64)
         self._rest_out = np.zeros(b, dtype=np.bool_)
-        self._p_saved = np.empty_like(self._p)
-        self._gas_saved = np.empty_like(self._cell_gas)
-        self._state_saved = np.empty_like(self._state)
         self._auto_atol = np.zeros(b)
         self._g_kernel = np.zeros(b)  # valve conductance (m^3) as the kernel reads it (0 = none)
+
+    @property
+    def inflow(self) -> np.ndarray:
+        """Cumulative net inflow of gas through the boundaries of each channel since it was
+        made, Pa m^3 (shape (B,); a read-only view of the integrator's record)."""
+        view = self._state[:, 1]
+        view.flags.writeable = False
+        return view
 
     @property
     def p(self) -> np.ndarray:
@@ -248,7 +253,9 @@ class FluidStepper:
         if channels is None and code is not None and (conductance is None or np.ndim(conductance) == 0):
             # the hot paths of the envs: one setting for every channel (np.ndim(None) == 0);
             # everything is checked before anything is set
-            if conductance is not None:
+            if type(conductance) is float and 0.0 <= conductance < np.inf:
+                g = conductance  # the envs' valve: a valid float (NaN fails the test)
+            elif conductance is not None:
                 g = float(_check_conductance(conductance, 1)[0])
             else:
                 g = DEFAULT_VALVE_CONDUCTANCE
@@ -304,6 +311,7 @@ class FluidStepper:
             self._check_pressure("outlet pressure", pr, idx)
             self.out_p[idx] = pr
         self.out_kind[idx] = code
+        self._outlet_held = bool((self.out_kind == sc.BC_PRESSURE).any())
 
     # --- stepping ----------------------------------------------------------------------
     def advance(self, dt: float, *, inlet_pressure_end=None) -> "FluidStepper":
@@ -324,45 +332,47 @@ class FluidStepper:
             self._check_pressure("inlet pressure (inlet_pressure_end)", p_end)
         # atol <= 0 tells the kernel to use rtol times each channel's pressure scale
         atol = self._auto_atol if self.atol is None else self.atol
-        self._state[:, 1] = self.inflow
         t0, t1 = self.t, self.t + float(dt)
         status = self._status
-        # keep the state to restore if any channel fails: a call advances all or none
-        np.copyto(self._p_saved, self._p)
-        np.copyto(self._gas_saved, self._cell_gas)
-        np.copyto(self._state_saved, self._state)
-        if self.backend == "numba":
+        if self.backend == "numba":  # the kernel puts every channel back if one fails
             kernel = advance_batch_parallel if self.parallel else advance_batch
-            kernel(self._p, self._cell_gas, self._h, self._A, self._S, self._R, self._T, self._same,
-                          self.p_atm, self.mu, self.in_kind, p_start, p_end, self._g_kernel,
-                          self.out_kind, self.out_p, t0, t1, self.rtol, atol,
-                          self.fixed_step, self.max_principle_slack, self.rest_tolerance,
-                          self._state, self.counters, status)
+            failed = kernel(self._p, self._cell_gas, self._h, self._A, self._S, self._R, self._T,
+                            self._same, self.p_atm, self.mu, self.in_kind, p_start, p_end,
+                            self._g_kernel, self.out_kind, self.out_p, t0, t1, self.rtol, atol,
+                            self.fixed_step, self.max_principle_slack, self.rest_tolerance,
+                            self._state, self.counters, status)
         else:
-            from pneugym.fluid._reference import advance_one
-
-            for k, g in enumerate(self.grids):
-                status[k] = advance_one(
-                    self._p[k], self._cell_gas[k], g.widths, g.laws, g.same_law, self.p_atm[k], self.mu[k],
-                    self.in_kind[k], p_start[k], p_end[k], self._g_kernel[k], self.out_kind[k],
-                    self.out_p[k], t0, t1, self.rtol[k], atol[k], self.fixed_step,
-                    self.max_principle_slack, self.rest_tolerance, self._state[k],
-                    self.counters[k])
-        if status.any():
-            k = int(np.flatnonzero(status)[0])
-            np.copyto(self._p, self._p_saved)
-            np.copyto(self._cell_gas, self._gas_saved)
-            np.copyto(self._state, self._state_saved)
+            failed = self._advance_reference(p_start, p_end, t0, t1, atol)
+        if failed >= 0:
             raise SolverError(
-                f"channel {k}: the step size fell below the time resolution between t={t0:g} s "
+                f"channel {failed}: the step size fell below the time resolution between t={t0:g} s "
                 f"and t={t1:g} s (Newton did not converge or the error test kept failing); "
                 f"every channel is left as it was before this call. Loosen rtol, shorten dt or "
                 f"check the inputs.")
-        self.inflow = self._state[:, 1].copy()
         if p_end is not p_start:
             self.in_p = p_end.copy()
         self.t = t1
         return self
+
+    def _advance_reference(self, p_start, p_end, t0, t1, atol) -> int:
+        """The numpy twin of the kernel call: -1, or the first failed channel (then every
+        channel is put back as it was)."""
+        from pneugym.fluid._reference import advance_one
+
+        saved = self._p.copy(), self._cell_gas.copy(), self._state.copy()
+        status = self._status
+        for k, g in enumerate(self.grids):
+            status[k] = advance_one(
+                self._p[k], self._cell_gas[k], g.widths, g.laws, g.same_law, self.p_atm[k], self.mu[k],
+                self.in_kind[k], p_start[k], p_end[k], self._g_kernel[k], self.out_kind[k],
+                self.out_p[k], t0, t1, self.rtol[k], atol[k], self.fixed_step,
+                self.max_principle_slack, self.rest_tolerance, self._state[k],
+                self.counters[k])
+        if not status.any():
+            return -1
+        for now, before in zip((self._p, self._cell_gas, self._state), saved):
+            np.copyto(now, before)
+        return int(np.flatnonzero(status)[0])
 
     def at_rest(self, inlet_pressure_end=None) -> np.ndarray:
         """(B,) True where :meth:`advance` would leave the channel untouched: its gas is
@@ -417,8 +427,8 @@ class FluidStepper:
     def end_pressure(self) -> np.ndarray:
         """Gauge pressure at the far end x = L, Pa, shape (B,)."""
         end = self._p[:, -1].copy()
-        held = self.out_kind == sc.BC_PRESSURE
-        if held.any():
+        if self._outlet_held:
+            held = self.out_kind == sc.BC_PRESSURE
             end[held] = self.out_p[held]
         return end
 

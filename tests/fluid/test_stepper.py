@@ -334,32 +334,31 @@ def test_suction_past_collapse_is_a_clear_error():
         hard.set_inlet("pressure", -1.2e5)
 
 
-def test_a_failed_call_leaves_every_channel_as_it_was(monkeypatch):
+@pytest.mark.parametrize("backend, parallel", [("numba", False), ("numba", True), ("reference", False)])
+def test_a_failed_call_leaves_every_channel_as_it_was(backend, parallel):
     """advance() is atomic over the batch: if one channel fails (SolverError), all channels,
-    the clock and the inflow stay as before the call, so no mass balance breaks."""
-    import pneugym.fluid.stepper as stepper_mod
+    the clock, the inflow and the integrator memory stay as before the call, so no mass
+    balance breaks and the next call is the one that would have followed. (A real failure:
+    a 1000 bar step into one of the Fig. 4 actuators, Pi_E = 5e-4.)"""
     from pneugym.errors import SolverError
 
-    s = FluidStepper([ACT.grid("longwave")] * 2, rtol=1e-4)
+    s = FluidStepper([ACT.grid("resolved")] * 2, rtol=1e-3, backend=backend, parallel=parallel)
     s.set_inlet("pressure", 1e5)
     s.advance(0.2)
-    before = (s.p.copy(), s.t, s.inflow.copy())
-    real = stepper_mod.advance_batch
-
-    def channel_1_fails(*args):
-        real(*args)
-        args[-1][1] = 1  # status of channel 1: step size underflow
-
-    monkeypatch.setattr(stepper_mod, "advance_batch", channel_1_fails)
+    before = (s.p.copy(), s.t, s.inflow.copy(), s._state.copy(), s._cell_gas.copy())
+    s.set_inlet("pressure", [5e4, 1e8])
     with pytest.raises(SolverError, match="channel 1"):
-        s.advance(0.2)
+        s.advance(0.05)
     np.testing.assert_array_equal(s.p, before[0])
     assert s.t == before[1]
     np.testing.assert_array_equal(s.inflow, before[2])
+    np.testing.assert_array_equal(s._state, before[3])
+    np.testing.assert_array_equal(s._cell_gas, before[4])
     assert np.all(np.abs(s.mass_balance_error()) < 1e-10)
-    monkeypatch.setattr(stepper_mod, "advance_batch", real)
+    s.set_inlet("pressure", 5e4)
     s.advance(0.2)  # and it carries on from there
     assert np.all(np.abs(s.mass_balance_error()) < 1e-10)
+    assert s.t == pytest.approx(0.4)
 
 
 def test_channel_selection_is_checked():
