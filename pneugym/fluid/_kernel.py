@@ -25,10 +25,16 @@ from pneugym.fluid.scheme import (
 )
 
 _X0, _X1, _X2 = GL_X
+
+#: Floating-point freedom of the flux and gas-content functions: fused multiply-adds only
+#: (no reassociation, no NaN/inf assumptions), ~16 % off a long-wave flux evaluation. The
+#: Newton, error and step logic keep strict IEEE arithmetic; the numpy reference agrees to
+#: round-off (tests/fluid/test_stepper.py::test_kernel_agrees_with_reference).
+FLUX_MATH = {"contract"}
 _W0, _W1, _W2 = GL_W
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FLUX_MATH)
 def _area(A, S, i, p):
     a = 0.0
     da = 0.0
@@ -39,7 +45,7 @@ def _area(A, S, i, p):
     return a, da
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FLUX_MATH)
 def _perm(R, T, i, p):
     if R.shape[1] == 1:  # one tube (every cell of the built-in grids): K = u^4 / R, u = 1 + T p
         u = 1.0 + T[i, 0] * p
@@ -69,14 +75,14 @@ def _perm(R, T, i, p):
     return k, k * k * dsum
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FLUX_MATH)
 def _g(R, T, i, q, pa):
     """Kirchhoff integrand g(q) = K(q)(q + p_atm) and its derivative (law of cell i)."""
     k, dk = _perm(R, T, i, q)
     return k * (q + pa), dk * (q + pa) + k
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
 def _kirchhoff(R, T, i, pl, pr, pa, mu, dist):
     """Flux left -> right over ``dist`` in one law, int_pr^pl K(q)(q+pa) dq / (mu dist) by
     the 3-point rule, and the rule's derivatives with respect to pl and pr (mixtures)."""
@@ -94,7 +100,7 @@ def _kirchhoff(R, T, i, pl, pr, pa, mu, dist):
     return dp * s * c, (s + dp * sx) * c, (-s + dp * s1x) * c
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FLUX_MATH)
 def _tube_flux(R, T, i, pl, pr, pa, mu, dist):
     """Flux left -> right over ``dist`` in the one-tube law of cell i, and w = 1/(R mu dist).
 
@@ -117,7 +123,7 @@ def _tube_flux(R, T, i, pl, pr, pa, mu, dist):
     return dp * s * w, w
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
 def _interface(R, T, k, hl, hr, pl, pr, pa, mu):
     """Flux across the law jump between cells k, k+1: harmonic half-cell conductances
     evaluated at the mean pressure."""
@@ -131,7 +137,7 @@ def _interface(R, T, k, hl, hr, pl, pr, pa, mu):
     return g * dphi / mu, (g * (pl + pa) + 0.5 * dg * dphi) / mu, (-g * (pr + pa) + 0.5 * dg * dphi) / mu
 
 
-@njit(cache=True, inline="always", error_model="numpy")
+@njit(cache=True, inline="always", error_model="numpy", fastmath=FLUX_MATH)
 def _tube_interface(R, T, k, hl, hr, pl, pr, pa, mu):
     """:func:`_interface` for one-tube laws, 1/K = R (1 + T p)^-4, with one division instead
     of ten: with u = 1 + T p_mean and half-cell resistances x = c / u^4 (c = h R / 2), the
@@ -155,7 +161,7 @@ def _tube_interface(R, T, k, hl, hr, pl, pr, pa, mu):
             (-g * (pr + pa) + 0.5 * dg * dphi) * imu)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
 def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
             f, dfa, dfb, gross, gc, want_jac):
     """Face fluxes and their derivatives; returns (F_in, dF_in/dp0, F_out, dF_out/dp_last).
@@ -236,7 +242,7 @@ def _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out
     return f_in, df_in, f_out, df_out
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
 def _mass(p, h, A, S, pa, out, dout):
     total = 0.0
     for i in range(p.shape[0]):
