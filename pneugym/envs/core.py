@@ -373,18 +373,19 @@ class ReachCore:
 
     def info(self, k: int) -> dict:
         """The per-channel ``info`` (reset and step; the step adds the reward terms)."""
-        return {
-            "time_s": float(self.elapsed[k]),
-            "tip_m": self.tip[k, :2].copy(),
-            "tip_heading_rad": float(self.tip[k, 2]),
+        tip = self.tip[k]
+        return {  # (ndarray.item: a Python float without an intermediate numpy scalar)
+            "time_s": self.elapsed.item(k),
+            "tip_m": tip[:2].copy(),
+            "tip_heading_rad": tip.item(2),
             "target_m": self.target[k].copy(),
-            "target_pressure_pa": float(self.target_pressure[k]),
-            "distance": float(self._distance[k]),
-            "inlet_pressure_pa": float(self._inlet[k]),
-            "end_pressure_pa": float(self._end[k]),
+            "target_pressure_pa": self.target_pressure.item(k),
+            "distance": self._distance.item(k),
+            "inlet_pressure_pa": self._inlet.item(k),
+            "end_pressure_pa": self._end.item(k),
             "bladder_pressure_pa": self.bladder_p[k].copy(),
-            "gas_mass_pa_m3": float(self.mass_rest[k] + self.inflow[k]),
-            "target_gas_mass_pa_m3": float(self.mass_target[k]),
+            "gas_mass_pa_m3": self.mass_rest.item(k) + self.inflow.item(k),
+            "target_gas_mass_pa_m3": self.mass_target.item(k),
             "domain_factors": self.factors[k].copy(),
             "fluid_work": dict(zip(WORK_NAMES, self.work[k].tolist())),
         }

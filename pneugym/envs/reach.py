@@ -115,8 +115,8 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
         r_dist, r_gas = self._core.step(commands)
         obs = self._core.observations()[0]
         info = self._core.info(0)
-        info["reward_distance"] = float(r_dist[0])
-        info["reward_gas"] = float(r_gas[0])
+        info["reward_distance"] = r_dist.item(0)
+        info["reward_gas"] = r_gas.item(0)
         reward = info["reward_distance"] + info["reward_gas"]
         if self.render_mode == "human":
             self.render()

@@ -250,7 +250,8 @@ class FluidStepper:
         :data:`DEFAULT_VALVE_CONDUCTANCE`). A sealed inlet keeps its last pressure setting.
         """
         code = INLET_KINDS.get(kind) if isinstance(kind, str) else None
-        if channels is None and code is not None and (conductance is None or np.ndim(conductance) == 0):
+        if channels is None and code is not None and (conductance is None or type(conductance) is float
+                                                      or np.ndim(conductance) == 0):
             # the hot paths of the envs: one setting for every channel (np.ndim(None) == 0);
             # everything is checked before anything is set
             if type(conductance) is float and 0.0 <= conductance < np.inf:
@@ -259,7 +260,7 @@ class FluidStepper:
                 g = float(_check_conductance(conductance, 1)[0])
             else:
                 g = DEFAULT_VALVE_CONDUCTANCE
-            if pressure is not None and np.ndim(pressure) == 0:
+            if pressure is not None and (type(pressure) is float or np.ndim(pressure) == 0):
                 try:
                     pr = float(pressure)
                 except (TypeError, ValueError):
