@@ -320,7 +320,8 @@ class FluidStepper:
 
         With ``inlet_pressure_end`` (Pa gauge; scalar or (B,)), the inlet or reservoir
         pressure ramps linearly from its current value to this one over the interval and
-        keeps it afterwards.
+        keeps it afterwards. A call advances all channels or none: if one fails, SolverError
+        names it and every channel, the clock and the inflow stay as they were.
         """
         if not (isinstance(dt, (int, float, np.floating)) and 0.0 < dt < np.inf):
             dt = check_positive("dt", dt, "s")

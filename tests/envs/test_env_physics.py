@@ -108,3 +108,20 @@ def test_dynamic_chain_follows_the_kinematic_pose():
     # by <= 0.2 % of a link
     np.testing.assert_allclose(i_dyn["tip_m"], i_kin["tip_m"], atol=5e-5)
     assert dyn.core.scenes is not None and kin.core.scenes is None
+
+
+def test_info_fluid_work_is_the_solver_work_of_this_episode():
+    """info["fluid_work"] adds up the stepper's counters step by step (once per step, from
+    its totals) and starts from zero at every reset; the episode gas equals the stepper's."""
+    from pneugym.fluid.scheme import COUNTER_NAMES
+
+    env = BendReachEnv(regulator_lag_s=0.01)  # several solver calls per control step
+    for seed in (0, 1):
+        _, info = env.reset(seed=seed)
+        assert all(v == 0 for v in info["fluid_work"].values())
+        for a in (1.0, -0.2, -0.2, 0.6):
+            _, _, _, _, info = env.step(np.array([a], np.float32))
+        st = env.core.stepper
+        assert info["fluid_work"] == dict(zip(COUNTER_NAMES, st.counters[0].tolist()))
+        assert info["fluid_work"]["steps"] > 4 and info["fluid_work"]["newton_iterations"] > 0
+        assert info["gas_mass_pa_m3"] == pytest.approx(st.mass()[0], rel=1e-12)

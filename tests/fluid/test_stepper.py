@@ -383,3 +383,20 @@ def test_parallel_batch_equals_serial_batch():
     np.testing.assert_array_equal(runs[0].p, runs[1].p)
     np.testing.assert_array_equal(runs[0].inflow, runs[1].inflow)
     assert runs[0].work() == runs[1].work()
+
+
+def test_stage_one_predictor_is_exact_for_quadratics():
+    """scheme.predictor_weights: mode 2 reproduces any quadratic in time through the last
+    step's start (-h), stage-1 point (-(1 - G) h) and end (0) at t = c; mode 1 (the first
+    step after a boundary jump) is the line through start and end; mode 0 (no step yet)."""
+    h, c = 3e-3, sc.GAMMA * 5e-3
+    q = lambda t: 2.0 - 7.0 * t + 40.0 * t * t  # noqa: E731
+    mode, l0, l1, l2 = sc.predictor_weights(3, True, h, c)
+    assert mode == 2
+    assert l0 * q(-h) + l1 * q(-sc.B1 * h) + l2 * q(0.0) == pytest.approx(q(c), rel=1e-12)
+    assert l0 + l1 + l2 == pytest.approx(1.0, rel=1e-12)
+    mode, _, _, l2 = sc.predictor_weights(1, True, h, c)
+    line = lambda t: 2.0 - 7.0 * t  # noqa: E731
+    assert mode == 1 and line(0.0) + l2 * (line(0.0) - line(-h)) == pytest.approx(line(c), rel=1e-12)
+    assert sc.predictor_weights(1, False, h, c)[0] == 2
+    assert sc.predictor_weights(0, False, h, c)[0] == 0
