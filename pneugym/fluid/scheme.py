@@ -102,5 +102,6 @@ N_STEPS, N_REJECTED, N_NEWTON, N_JACOBIANS, N_FLUXES = range(5)
 COUNTER_NAMES = ("steps", "rejected_steps", "newton_iterations", "jacobians", "flux_evaluations")
 
 # NOTE for developers: numba caches the compiled kernel (pneugym/fluid/__pycache__) and
-# does not notice when a constant above changes. After editing this file, delete that
+# does not notice when a constant or function above (predictor_weights is compiled into it)
+# changes. After editing this file, delete that
 # cache; tests/fluid/test_stepper.py::test_kernel_agrees_with_reference catches a stale one.
