@@ -158,8 +158,6 @@ class ReachCore:
         self.skipped_solves = 0            # advance calls skipped because all was at rest
         self._seen_work = np.zeros_like(self.work)  # the stepper's counters and inflow at
         self._seen_inflow = np.zeros(b)             # the end of the last step (or its making)
-        self._r_dist = np.zeros(b)
-        self._r_gas = np.zeros(b)
         self._all_active = np.ones(b, bool)
         self._distance = np.zeros(b)       # tip-to-target distance after the last pose update
         self.stepper: FluidStepper | None = None
@@ -291,11 +289,8 @@ class ReachCore:
         _account_step(st.counters, st.inflow, active, cfg.control_period_s, self._seen_work,
                       self._seen_inflow, self.work, self.last_inflow, self.inflow, self.elapsed)
         self._update_pose(active, every=every)
-        r_dist = self._r_dist
-        r_gas = self._r_gas
-        _rewards(self._distance, self.last_inflow, self.mass_rest, self.mass_full,
-                 cfg.distance_weight, cfg.gas_weight, r_dist, r_gas)
-        return r_dist.copy(), r_gas.copy()
+        return _rewards(self._distance, self.last_inflow, self.mass_rest, self.mass_full,
+                        cfg.distance_weight, cfg.gas_weight)
 
     def _update_pose(self, active: np.ndarray, advance_chain: bool = True,
                      every: bool | None = None) -> None:
@@ -518,13 +513,15 @@ def _account_step(counters, inflow, active, dt, seen_work, seen_inflow, work, la
 
 
 @njit(cache=True)
-def _rewards(distance, last_inflow, mass_rest, mass_full, distance_weight, gas_weight,
-             r_dist, r_gas):
-    """The reward terms: -w_d * distance (in lengths) and -w_g * max(0, step inflow) over
-    the gas that fills the actuator from 0 to p_max (mass_full - mass_rest, Pa m^3)."""
+def _rewards(distance, last_inflow, mass_rest, mass_full, distance_weight, gas_weight):
+    """The reward terms (B,), (B,): -w_d * distance (in lengths) and -w_g * max(0, step
+    inflow) over the gas that fills the actuator from 0 to p_max (mass_full - mass_rest, Pa m^3)."""
+    r_dist = np.empty(distance.shape[0])
+    r_gas = np.empty(distance.shape[0])
     for b in range(distance.shape[0]):
         r_dist[b] = -distance_weight * distance[b]
         r_gas[b] = -gas_weight * max(last_inflow[b], 0.0) / (mass_full[b] - mass_rest[b])
+    return r_dist, r_gas
 
 
 @njit(cache=True)

@@ -644,7 +644,17 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
 
 
 @njit(cache=True, error_model="numpy")
-def _first_failure(status, p, cm, state, p_saved, cm_saved, state_saved):
+def end_pressures(p, out_kind, out_p):
+    """(B,) gauge pressure at the far end of each channel, Pa: the last cell's, or the held
+    outlet pressure where the far end is held."""
+    out = np.empty(p.shape[0])
+    for b in range(p.shape[0]):
+        out[b] = out_p[b] if out_kind[b] == BC_PRESSURE else p[b, p.shape[1] - 1]
+    return out
+
+
+@njit(cache=True, error_model="numpy")
+def first_failure(status, p, cm, state, p_saved, cm_saved, state_saved):
     """-1 if every channel succeeded; else the first failed channel, with every channel's
     pressures, gas and integrator memory put back as they were (a call advances all or none)."""
     for b in range(status.shape[0]):
@@ -670,7 +680,7 @@ def advance_batch(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_i
                                  in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
                                  p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
                                  rest_tol, state[b], counters[b])
-    return _first_failure(status, p, cm, state, p_saved, cm_saved, state_saved)
+    return first_failure(status, p, cm, state, p_saved, cm_saved, state_saved)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
@@ -685,7 +695,7 @@ def advance_batch_parallel(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, i
                                  in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
                                  p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
                                  rest_tol, state[b], counters[b])
-    return _first_failure(status, p, cm, state, p_saved, cm_saved, state_saved)
+    return first_failure(status, p, cm, state, p_saved, cm_saved, state_saved)
 
 
 def warm_up() -> None:

@@ -35,7 +35,8 @@ import numpy as np
 
 from pneugym.errors import ParameterError, SolverError, check_choice, check_positive, check_range
 from pneugym.fluid import scheme as sc
-from pneugym.fluid._kernel import advance_batch, advance_batch_parallel, all_at_rest, rest_mask
+from pneugym.fluid._kernel import (advance_batch, advance_batch_parallel, all_at_rest, end_pressures,
+                                   first_failure, rest_mask)
 from pneugym.fluid.geometry import Grid
 from pneugym.fluid.laws import CellLaws
 
@@ -185,7 +186,6 @@ class FluidStepper:
         self.in_p = np.zeros(b)
         self.out_kind = np.full(b, sc.BC_SEALED, dtype=np.int64)
         self.out_p = np.zeros(b)
-        self._outlet_held = False  # any far end held at a pressure (see end_pressure)
         self._mass0 = self.mass()
         self._status = np.zeros(b, dtype=np.int64)
         self._rest_out = np.zeros(b, dtype=np.bool_)
@@ -312,7 +312,6 @@ class FluidStepper:
             self._check_pressure("outlet pressure", pr, idx)
             self.out_p[idx] = pr
         self.out_kind[idx] = code
-        self._outlet_held = bool((self.out_kind == sc.BC_PRESSURE).any())
 
     # --- stepping ----------------------------------------------------------------------
     def advance(self, dt: float, *, inlet_pressure_end=None) -> "FluidStepper":
@@ -370,11 +369,7 @@ class FluidStepper:
                 self.out_p[k], t0, t1, self.rtol[k], atol[k], self.fixed_step,
                 self.max_principle_slack, self.rest_tolerance, self._state[k],
                 self.counters[k])
-        if not status.any():
-            return -1
-        for now, before in zip((self._p, self._cell_gas, self._state), saved):
-            np.copyto(now, before)
-        return int(np.flatnonzero(status)[0])
+        return int(first_failure(status, self._p, self._cell_gas, self._state, *saved))
 
     def at_rest(self, inlet_pressure_end=None) -> np.ndarray:
         """(B,) True where :meth:`advance` would leave the channel untouched: its gas is
@@ -428,11 +423,7 @@ class FluidStepper:
 
     def end_pressure(self) -> np.ndarray:
         """Gauge pressure at the far end x = L, Pa, shape (B,)."""
-        end = self._p[:, -1].copy()
-        if self._outlet_held:
-            held = self.out_kind == sc.BC_PRESSURE
-            end[held] = self.out_p[held]
-        return end
+        return end_pressures(self._p, self.out_kind, self.out_p)
 
     def inlet_pressure(self) -> np.ndarray:
         """The current inlet (or valve reservoir) pressure setting, Pa gauge, shape (B,)."""

@@ -400,3 +400,15 @@ def test_stage_one_predictor_is_exact_for_quadratics():
     assert mode == 1 and line(0.0) + l2 * (line(0.0) - line(-h)) == pytest.approx(line(c), rel=1e-12)
     assert sc.predictor_weights(1, False, h, c)[0] == 2
     assert sc.predictor_weights(0, False, h, c)[0] == 0
+
+
+def test_end_pressure_is_the_last_cell_or_the_held_outlet():
+    """end_pressure(): the far-end cell's pressure where the end is sealed, the held outlet
+    pressure where it is held (per channel)."""
+    s = FluidStepper([ACT.grid("longwave")] * 2, rtol=1e-4)
+    s.set_inlet("pressure", 5e4)
+    s.advance(0.3)
+    np.testing.assert_array_equal(s.end_pressure(), s.p[:, -1])
+    s.set_outlet("pressure", 2e4, channels=[1])
+    end = s.end_pressure()
+    assert end[0] == s.p[0, -1] and end[1] == 2e4
