@@ -73,8 +73,8 @@ class BendTask:
         if not every:
             p_cmd = np.where(active, p_cmd, st.in_p)  # resetting channels keep their inlet
         if tau == 0.0:
-            if every:  # (one channel: a float, the stepper's cheapest setting)
-                st.set_inlet("pressure", pressure=float(p_cmd[0]) if p_cmd.shape[0] == 1 else p_cmd)
+            if every:
+                st.set_inlet("pressure", pressure=p_cmd)
             else:
                 st.set_inlet("pressure", pressure=p_cmd[active], channels=np.flatnonzero(active))
             core.advance(dt)

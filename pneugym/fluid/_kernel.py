@@ -644,6 +644,15 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
 
 
 @njit(cache=True, error_model="numpy")
+def all_finite_above(values, floor):
+    """True when every value (1-D) is finite and above ``floor`` (False for NaN)."""
+    for v in values:
+        if not (v > floor and v < np.inf):
+            return False
+    return True
+
+
+@njit(cache=True, error_model="numpy")
 def end_pressures(p, out_kind, out_p):
     """(B,) gauge pressure at the far end of each channel, Pa: the last cell's, or the held
     outlet pressure where the far end is held."""

@@ -35,8 +35,8 @@ import numpy as np
 
 from pneugym.errors import ParameterError, SolverError, check_choice, check_positive, check_range
 from pneugym.fluid import scheme as sc
-from pneugym.fluid._kernel import (advance_batch, advance_batch_parallel, all_at_rest, end_pressures,
-                                   first_failure, rest_mask)
+from pneugym.fluid._kernel import (advance_batch, advance_batch_parallel, all_at_rest,
+                                   all_finite_above, end_pressures, first_failure, rest_mask)
 from pneugym.fluid.geometry import Grid
 from pneugym.fluid.laws import CellLaws
 
@@ -214,8 +214,8 @@ class FluidStepper:
         cell of each) are finite and above each channel's floor: -p_atm (absolute pressure
         positive) and the thin-shell collapse pressure -E w / r (ERRATA item 9)."""
         p = np.asarray(p, float)
-        if p.size == 0 or (p.min() > self._floor_max and p.max() < np.inf):
-            return  # above every channel's floor and finite (NaN fails both): the hot paths
+        if all_finite_above(p.ravel(), self._floor_max):
+            return  # above every channel's floor and finite (compiled: the hot paths)
         if not np.all(np.isfinite(p)):
             raise ParameterError(f"{name} must be finite, got {p}")
         floor = self.p_floor[idx]
