@@ -412,3 +412,13 @@ def test_end_pressure_is_the_last_cell_or_the_held_outlet():
     s.set_outlet("pressure", 2e4, channels=[1])
     end = s.end_pressure()
     assert end[0] == s.p[0, -1] and end[1] == 2e4
+
+
+@pytest.mark.parametrize("model", ["resolved", "longwave"])
+def test_compiled_probe_equals_numpy_probe(model):
+    """Grid.probe_into (the envs' compiled read-out) and Grid.probe (numpy) interpolate the
+    bladder-centre pressures with the same arithmetic: equal to the last bit."""
+    g = ACT.grid(model)
+    p = np.random.default_rng(0).uniform(0.0, 1e5, size=(3, g.n_cells))
+    out = np.empty((3, g.probe_left.size))
+    np.testing.assert_array_equal(g.probe_into(p, out), g.probe(p))
