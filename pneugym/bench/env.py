@@ -15,7 +15,11 @@ action space, ``reset`` when an episode ends, resets inside the timing):
 * **cost per step against bladders** N = 5, 10, 30, 100 for the resolved and long-wave
   models (the cell count follows: 5N resolved, max(40, 4N) long-wave), with the fluid work
   per step;
-* a **cProfile** of BendReach steps: the top entries by own time and by cumulative time.
+* a **cProfile** of BendReach steps: the top entries by own time and by cumulative time;
+* the **fluid accuracy** of the env settings against their cost (error of the bladder
+  pressures against a converged solution under random-action inlet streams, both models,
+  a few tolerances and grids, and the gap between the two models): see
+  :mod:`pneugym.bench.env_accuracy`.
 
 Every timing is the best of ``repeats`` runs (environment construction and the first reset
 outside the timer; the fluid kernel is compiled before).
@@ -37,6 +41,7 @@ from dataclasses import asdict, dataclass
 import numpy as np
 
 from pneugym.bench import _timing as tm
+from pneugym.bench.env_accuracy import accuracy_markdown, measure_accuracy
 
 PNEU_IDS = ("PneuGym/BendReach-v0", "PneuGym/ValveReach-v0")
 PEER_IDS = ("Reacher-v5", "InvertedPendulum-v5")
@@ -306,6 +311,7 @@ def measure(size: str = "quick", *, progress: bool = True) -> dict:
                                                            [p["us_per_step"] for p in pts])}
 
     res["profile"] = _profile(gym, cfg.profile_steps)
+    res["accuracy"] = measure_accuracy(size, progress=progress)
     res["headline"] = _headline(res)
     res["elapsed_s"] = time.perf_counter() - started
     res["machine"]["load_average_at_end"] = tm.load_average()
@@ -325,13 +331,19 @@ def _headline(res) -> dict:
     out["vector_env_steps_per_s"] = vec
     best = {k: max(v.values()) for k, v in vec.items()}
     out["vector_best_env_steps_per_s"] = best
+    acc = res.get("accuracy")
+    if acc:
+        out["default_fluid_error"] = {p["model"]: p["total_error"] for p in acc["points"] if p["default"]}
+        out["longwave_vs_resolved_gap"] = acc["model_gap"]["max"]
     return out
 
 
 def plot(res: dict, path) -> None:
-    """Single-env steps/s, vector env-steps/s against B, cost against bladders, memory."""
+    """Single-env steps/s, vector env-steps/s against B, cost against bladders, memory and
+    (when measured) the env fluid's error against its cost."""
     plt = tm.pyplot()
-    fig, ax = plt.subplots(1, 4, figsize=(16, 3.6))
+    acc = res.get("accuracy")
+    fig, ax = plt.subplots(1, 5 if acc else 4, figsize=(20 if acc else 16, 3.6))
     colors = {"PneuGym/BendReach-v0": "tab:red", "PneuGym/ValveReach-v0": "tab:purple",
               "Reacher-v5": "tab:blue", "InvertedPendulum-v5": "tab:green"}
     names = [r["env_id"] for r in res["single"]]
@@ -384,6 +396,8 @@ def plot(res: dict, path) -> None:
     ax[3].set_ylabel("MiB", fontsize=8)
     ax[3].legend(fontsize=6)
     ax[3].set_title("memory per single env", fontsize=9)
+    if acc:
+        _plot_accuracy(ax[4], acc)
     from matplotlib.ticker import NullFormatter
 
     for a in ax:
@@ -398,6 +412,29 @@ def plot(res: dict, path) -> None:
     plt.close(fig)
 
 
+def _plot_accuracy(ax, acc: dict) -> None:
+    """Total error of the bladder pressures against solve time per control step."""
+    for model, color in (("resolved", "tab:red"), ("longwave", "tab:orange")):
+        pts = [p for p in acc["points"] if p["model"] == model]
+        for value in sorted({p["value"] for p in pts}):
+            row = sorted((p for p in pts if p["value"] == value), key=lambda p: p["rtol"])
+            ax.loglog([p["us_per_control_step"] for p in row], [p["total_error"] for p in row],
+                      "-o", ms=3, color=color, alpha=0.4 + 0.6 * (value == max(q["value"] for q in pts)),
+                      label=f"{model}, {row[0]['cells']} cells")
+            for p in row:
+                ax.annotate(f"{p['rtol']:g}", (p["us_per_control_step"], p["total_error"]), fontsize=5)
+        for p in pts:
+            if p["default"]:
+                ax.plot(p["us_per_control_step"], p["total_error"], "*", ms=11, color=color,
+                        label=f"{model} default")
+    ax.axhline(acc["model_gap"]["max"], color="0.4", ls=":", lw=1,
+               label="long-wave vs resolved model gap")
+    ax.set_xlabel("us of solve per control step", fontsize=8)
+    ax.set_ylabel("max bladder-pressure error / p_max", fontsize=8)
+    ax.legend(fontsize=5)
+    ax.set_title("env fluid: error vs cost (points: rtol)", fontsize=9)
+
+
 def summary(res: dict) -> str:
     lines = [f"env benchmark ({res['size']}), load average {res['machine'].get('load_average_1_5_15min')}"]
     for r in res["single"]:
@@ -409,6 +446,10 @@ def summary(res: dict) -> str:
     for r in res["bladders"]:
         lines.append(f"  BendReach N={r['n_bladders']:3d} {r['model']:8s} ({r['cells']} cells): "
                      f"{r['us_per_step']:.0f} us/step")
+    for p in res.get("accuracy", {}).get("points", []):
+        if p["default"]:
+            lines.append(f"  default {p['model']} fluid ({p['cells']} cells, rtol {p['rtol']:g}): error "
+                         f"{p['total_error']:.1e} p_max, {p['us_per_control_step']:.0f} us per control step")
     top = res["profile"]["top_by_tottime"][:3]
     lines.append("  profile (own time): " + "; ".join(
         f"{t['function']} {t['tottime_us_per_step']:.0f} us/step" for t in top))
@@ -456,4 +497,6 @@ def markdown(res: dict) -> str:
     for t in p["top_by_tottime"][:10]:
         out.append(f"| `{t['function']}` | {t['ncalls']} | {t['tottime_us_per_step']:.1f} | "
                    f"{t['cumtime_us_per_step']:.1f} |")
+    if res.get("accuracy"):
+        out += accuracy_markdown(res["accuracy"])
     return "\n".join(out)

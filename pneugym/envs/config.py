@@ -58,7 +58,11 @@ class PneuConfig:
     fluid_model : "resolved" | "longwave"
         "resolved" = Eq. 11/17 with every radius jump on a face (one cell per bladder,
         ``cells_per_channel`` per connecting channel: 30 cells by default);
-        "longwave" = the averaged Eq. 20-23 on a uniform grid (40 cells).
+        "longwave" = the averaged Eq. 20-23 on a uniform grid (40 cells), within ~1e-3 p_max
+        of its converged solution when the inlet jumps every control step; the long-wave
+        model itself is then up to 8e-2 p_max (mean 1.4e-2, largest at the inlet) from the
+        resolved one, so a finer grid buys little. Measured by ``pneugym bench env``
+        (accuracy table) and checked in ``tests/envs/test_env_accuracy.py``.
     cells_per_channel : int in [1, 64]
         Resolved model: cells per connecting channel; default 2. Its spatial error in the
         bladder pressures is 3e-5 p_max with the inlet jumping every control step (measured

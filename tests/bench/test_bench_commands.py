@@ -92,6 +92,16 @@ def test_bench_env_tiny(tmp_path, capsys):
     prof = d["profile"]
     assert prof["top_by_tottime"] and prof["top_by_cumtime"]
     assert all({"function", "ncalls", "tottime_s", "cumtime_s"} <= set(t) for t in prof["top_by_tottime"])
+    acc = d["accuracy"]
+    assert {p["model"] for p in acc["points"] if p["default"]} == {"resolved", "longwave"}
+    for p in acc["points"]:
+        for key in ("total_error", "temporal_error", "spatial_error"):
+            assert 0 < p[key] < 1e-2, (p["model"], key)
+        assert p["us_per_control_step"] > 0 and p["work_per_control_step"]["steps"] > 0
+    assert all(r["reference_check"] < 1e-3 for r in acc["references"].values())
+    assert acc["model_gap"]["max"] > acc["model_gap"]["mean"] > 0
+    assert set(d["headline"]["default_fluid_error"]) == {"resolved", "longwave"}
+    assert "Fluid accuracy of the reach tasks" in md.read_text()
 
 
 def test_bench_stress_delegates(monkeypatch, capsys):

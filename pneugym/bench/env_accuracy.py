@@ -1,0 +1,164 @@
+"""The reach tasks' fluid accuracy against its cost (part of ``pneugym bench env``).
+
+A BendReach-v0 agent acting at random sets a new inlet pressure, uniform in [0, p_max], every
+control period. This module drives one :class:`~pneugym.fluid.FluidStepper` per setting with
+such a seeded stream (from rest, as after ``reset``) and records the bladder (probe)
+pressures after every control step. Errors are max |p - p_ref| / p_max over the steps and
+bladders:
+
+* **total**: against the converged solution of the same model, the finest grid at rtol 1e-7;
+  ``reference_check`` is that solution against the next coarser grid at the same rtol (an
+  upper bound on the reference's own spatial error);
+* **temporal**: against the same grid at rtol 1e-7; **spatial**: the same grid at rtol 1e-7
+  against the converged solution;
+* **model gap**: the converged long-wave solution (Eq. 20-23) against the converged resolved
+  one (Eq. 11/17) -- how far apart the two models are, whatever the grid.
+
+Cost: microseconds of solve per control step (``FluidStepper.advance`` alone, best of
+``repeats``), and the stepper's work counters per control step. The env's defaults come from
+:class:`~pneugym.envs.config.PneuConfig` and ``default_longwave_cells``; the row with both is
+marked ``default``.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from pneugym.bench import _timing as tm
+
+REFERENCE_RTOL = 1e-7
+
+
+@dataclass(frozen=True)
+class AccuracySize:
+    episodes: int
+    steps: int                          # control steps per episode
+    rtols: tuple[float, ...]
+    cells_per_channel: tuple[int, ...]  # resolved settings; the last two of
+    resolved_refs: tuple[int, int]      # ... (check, reference) cells per channel
+    longwave_cells: tuple[int, ...]
+    longwave_refs: tuple[int, int]
+    repeats: int
+
+
+ACCURACY_SIZES = {
+    "full": AccuracySize(2, 120, (1e-2, 1e-3, 1e-4), (1, 2, 4), (8, 16), (20, 40, 80), (160, 320), 3),
+    "quick": AccuracySize(1, 120, (1e-2, 1e-3, 1e-4), (1, 2, 4), (8, 16), (20, 40, 80), (160, 320), 3),
+    "tiny": AccuracySize(1, 8, (1e-3,), (2,), (4, 8), (40,), (80, 160), 1),
+}
+
+
+def inlet_stream(p_max_pa: float, episodes: int, steps: int, seed: int = 0) -> np.ndarray:
+    """(episodes, steps) inlet pressures (Pa): what random BendReach actions command."""
+    return np.random.default_rng(seed).uniform(0.0, p_max_pa, size=(episodes, steps))
+
+
+def run_stream(grid, gas, rtol: float, inlet: np.ndarray, period_s: float):
+    """Drive one channel with ``inlet`` (episodes x steps, Pa), from rest at each episode.
+
+    Returns (bladder pressures (episodes, steps, bladders) in Pa, seconds of solve per
+    control step, work counters per control step as a dict)."""
+    from pneugym.fluid import FluidStepper
+    from pneugym.fluid.scheme import COUNTER_NAMES
+
+    out = np.empty(inlet.shape + (grid.probe_x.size,))
+    wall = 0.0
+    work = np.zeros(len(COUNTER_NAMES))
+    for e, stream in enumerate(inlet):
+        st = FluidStepper(grid, gas, rtol=rtol)
+        for k, p_in in enumerate(stream):
+            st.set_inlet("pressure", pressure=float(p_in))
+            t0 = time.perf_counter()
+            st.advance(period_s)
+            wall += time.perf_counter() - t0
+            out[e, k] = st.probe_pressure()[0]
+        work += st.counters[0]
+    n = inlet.size
+    return out, wall / n, {name: float(w) / n for name, w in zip(COUNTER_NAMES, work)}
+
+
+def _best_cost(grid, gas, rtol, inlet, period_s, repeats):
+    best = None
+    for _ in range(max(1, repeats)):
+        p, cost, work = run_stream(grid, gas, rtol, inlet, period_s)
+        if best is None or cost < best[1]:
+            best = (p, cost, work)
+    return best
+
+
+def measure_accuracy(size: str = "quick", *, config=None, progress: bool = True) -> dict:
+    """Error against cost of the reach tasks' fluid settings; see the module docstring."""
+    from pneugym.envs.config import PneuConfig
+    from pneugym.fluid.geometry import default_longwave_cells
+
+    cfg = config if config is not None else PneuConfig()
+    sz = ACCURACY_SIZES[tm.check_size(size)]
+    act, gas, p_max, period = cfg.actuator, cfg.gas, cfg.p_max_pa, cfg.control_period_s
+    inlet = inlet_stream(p_max, sz.episodes, sz.steps)
+    models = {
+        "resolved": ("cells_per_channel", sz.cells_per_channel, sz.resolved_refs,
+                     cfg.cells_per_channel, lambda n: act.grid("resolved", cells_per_channel=n)),
+        "longwave": ("longwave_cells", sz.longwave_cells, sz.longwave_refs,
+                     default_longwave_cells(act.n_bladders),
+                     lambda n: act.grid("longwave", longwave_cells=n)),
+    }
+    res = {"settings": {"episodes": sz.episodes, "steps_per_episode": sz.steps,
+                        "control_period_s": period, "p_max_pa": p_max,
+                        "reference_rtol": REFERENCE_RTOL, "inlet": "uniform in [0, p_max] each "
+                        "control step (seeded 0), from rest each episode"},
+           "references": {}, "points": []}
+    converged = {}
+    tasks = [(m, None) for m in models] + [(m, (n, rtol)) for m, spec in models.items()
+                                           for n in spec[1] for rtol in sz.rtols]
+    for model, setting in tm.progress(tasks, desc="env accuracy", enabled=progress):
+        knob, _, (n_check, n_ref), default_n, make = models[model]
+        if setting is None:  # the converged solution, and its check one grid coarser
+            ref, _, _ = run_stream(make(n_ref), gas, REFERENCE_RTOL, inlet, period)
+            check, _, _ = run_stream(make(n_check), gas, REFERENCE_RTOL, inlet, period)
+            converged[model] = ref
+            res["references"][model] = {"setting": knob, "value": n_ref, "check_value": n_check,
+                                        "cells": make(n_ref).n_cells,
+                                        "reference_check": float(np.abs(check - ref).max() / p_max)}
+            continue
+        n, rtol = setting
+        grid = make(n)
+        p, cost, work = _best_cost(grid, gas, rtol, inlet, period, sz.repeats)
+        tight, _, _ = run_stream(grid, gas, REFERENCE_RTOL, inlet, period)
+        ref = converged[model]
+        res["points"].append({
+            "model": model, "setting": knob, "value": n, "cells": grid.n_cells, "rtol": rtol,
+            "default": n == default_n and rtol == cfg.rtol,
+            "total_error": float(np.abs(p - ref).max() / p_max),
+            "temporal_error": float(np.abs(p - tight).max() / p_max),
+            "spatial_error": float(np.abs(tight - ref).max() / p_max),
+            "us_per_control_step": 1e6 * cost, "work_per_control_step": work})
+    gap = np.abs(converged["longwave"] - converged["resolved"]) / p_max
+    res["model_gap"] = {"max": float(gap.max()), "mean": float(gap.mean()),
+                        "max_per_bladder": gap.max(axis=(0, 1)).tolist()}
+    return res
+
+
+def accuracy_markdown(acc: dict) -> list[str]:
+    """Lines of the accuracy table of docs/benchmarks.md."""
+    s = acc["settings"]
+    out = ["", f"Fluid accuracy of the reach tasks (bladder pressures, max over {s['episodes']} x "
+           f"{s['steps_per_episode']} random-inlet control steps and every bladder, in p_max; "
+           f"references at rtol {s['reference_rtol']:g}):", ""]
+    for model, r in acc["references"].items():
+        out.append(f"* {model} reference: {r['setting']} = {r['value']} ({r['cells']} cells); "
+                   f"against {r['setting']} = {r['check_value']}: {r['reference_check']:.1e}")
+    g = acc["model_gap"]
+    out += [f"* model gap, converged long-wave against converged resolved: max {g['max']:.1e}, "
+            f"mean {g['mean']:.1e}", "",
+            "| model | cells | rtol | total error | temporal | spatial | us per control step | steps | Newton |",
+            "|---|---|---|---|---|---|---|---|---|"]
+    for p in acc["points"]:
+        mark = " (default)" if p["default"] else ""
+        w = p["work_per_control_step"]
+        out.append(f"| {p['model']}{mark} | {p['cells']} | {p['rtol']:g} | {p['total_error']:.1e} | "
+                   f"{p['temporal_error']:.1e} | {p['spatial_error']:.1e} | "
+                   f"{p['us_per_control_step']:.0f} | {w['steps']:.1f} | {w['newton_iterations']:.1f} |")
+    return out
