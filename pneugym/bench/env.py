@@ -343,7 +343,7 @@ def plot(res: dict, path) -> None:
     (when measured) the env fluid's error against its cost."""
     plt = tm.pyplot()
     acc = res.get("accuracy")
-    fig, ax = plt.subplots(1, 5 if acc else 4, figsize=(20 if acc else 16, 3.6))
+    fig, ax = plt.subplots(1, 5 if acc else 4, figsize=(21 if acc else 16, 3.8))
     colors = {"PneuGym/BendReach-v0": "tab:red", "PneuGym/ValveReach-v0": "tab:purple",
               "Reacher-v5": "tab:blue", "InvertedPendulum-v5": "tab:green"}
     names = [r["env_id"] for r in res["single"]]
@@ -431,7 +431,7 @@ def _plot_accuracy(ax, acc: dict) -> None:
                label="long-wave vs resolved model gap")
     ax.set_xlabel("us of solve per control step", fontsize=8)
     ax.set_ylabel("max bladder-pressure error / p_max", fontsize=8)
-    ax.legend(fontsize=5)
+    ax.legend(fontsize=5, loc="upper left", bbox_to_anchor=(1.01, 1.0))
     ax.set_title("env fluid: error vs cost (points: rtol)", fontsize=9)
 
 

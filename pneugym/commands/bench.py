@@ -41,9 +41,10 @@ def add_arguments(parser) -> None:
     _common(fl, "fluid")
     fl.set_defaults(_bench=_run_fluid)
     en = sub.add_parser("env", help="env steps/s (single and vector) vs Reacher-v5 and "
-                        "InvertedPendulum-v5, memory, cost vs bladders, profile",
+                        "InvertedPendulum-v5, memory, cost vs bladders, profile, fluid error vs cost",
                         description="Steps/s of PneuGym/BendReach-v0 and ValveReach-v0 against "
-                        "Gymnasium's Reacher-v5 and InvertedPendulum-v5 in the same run.")
+                        "Gymnasium's Reacher-v5 and InvertedPendulum-v5 in the same run, and the "
+                        "envs' fluid error against its cost (both models, tolerances, grids).")
     _common(en, "env")
     en.set_defaults(_bench=_run_env)
     # every option (and --help) goes to the stress module's own parser, built in run, so
