@@ -15,9 +15,9 @@ bladders:
   one (Eq. 11/17) -- how far apart the two models are, whatever the grid.
 
 Cost: microseconds of solve per control step (``FluidStepper.advance`` alone, best of
-``repeats``), and the stepper's work counters per control step. The env's defaults come from
-:class:`~pneugym.envs.config.PneuConfig` and ``default_longwave_cells``; the row with both is
-marked ``default``.
+``repeats``), and the stepper's work counters per control step. The env's settings come from
+a :class:`~pneugym.envs.config.PneuConfig` (its defaults unless given) and
+``default_longwave_cells``; the sweep always includes them, in the row marked ``default``.
 """
 
 from __future__ import annotations
@@ -111,8 +111,11 @@ def measure_accuracy(size: str = "quick", *, config=None, progress: bool = True)
                         "control step (seeded 0), from rest each episode"},
            "references": {}, "points": []}
     converged = {}
+    # the sweep always holds the configuration's own setting (its "default" row)
+    rtols = sorted(set(sz.rtols) | {cfg.rtol}, reverse=True)
     tasks = [(m, None) for m in models] + [(m, (n, rtol)) for m, spec in models.items()
-                                           for n in spec[1] for rtol in sz.rtols]
+                                           for n in sorted(set(spec[1]) | {spec[3]})
+                                           for rtol in rtols]
     for model, setting in tm.progress(tasks, desc="env accuracy", enabled=progress):
         knob, _, (n_check, n_ref), default_n, make = models[model]
         if setting is None:  # the converged solution, and its check one grid coarser
