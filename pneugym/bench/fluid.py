@@ -635,6 +635,30 @@ def _cost_vs_cells(cfg: Size, gas, progress: bool) -> dict:
                     s["largest_4"] = tm.loglog_slope(x[-4:], y[-4:])
                 slopes[f"{model}/{name}"] = s
     out["loglog_slope"] = slopes
+    out["stepper_work_split"] = stepper_work_split(out["points"])
+    return out
+
+
+def stepper_work_split(points) -> dict:
+    """Per model, from the cost-against-cells points: the stepper's internal steps and flux
+    evaluations at each size, the log-log slope of its wall time per flux evaluation (largest
+    4 sizes, or all), and the internal steps added per doubling of the cells (a least-squares
+    line in log2 cells). It splits the cost's growth into work per evaluation, linear in the
+    cells when the slope is 1, and the step count."""
+    out = {}
+    for model in ("resolved", "longwave"):
+        pts = sorted((p for p in points if p["model"] == model and p["method"] == "pneugym"
+                      and p.get("wall_s") and p.get("work")), key=lambda p: p["cells"])
+        if len(pts) < 2:
+            continue
+        cells = [p["cells"] for p in pts]
+        steps = [p["work"]["steps"] for p in pts]
+        evals = [p["work"]["flux_evaluations"] for p in pts]
+        per_eval = [p["wall_s"] / e for p, e in zip(pts, evals)]
+        k = min(4, len(pts))
+        out[model] = {"cells": cells, "steps": steps, "flux_evaluations": evals,
+                      "slope_per_flux_evaluation": tm.loglog_slope(cells[-k:], per_eval[-k:]),
+                      "steps_per_doubling": float(np.polyfit(np.log2(cells), steps, 1)[0])}
     return out
 
 
@@ -998,4 +1022,9 @@ def markdown(results: dict) -> str:
                    for (model, cells), v in by.items()])
     out += ["", "Log-log slopes (largest 4 sizes): " + ", ".join(
         f"{k} {v.get('largest_4', v['all']):.2f}" for k, v in cv["loglog_slope"].items())]
+    for model, w in stepper_work_split(cv["points"]).items():
+        out += ["", f"pneugym {model}: internal steps " + ", ".join(map(str, w["steps"]))
+                + f" at {w['cells'][0]}-{w['cells'][-1]} cells ({w['steps_per_doubling']:+.1f} per "
+                f"doubling); wall time per flux evaluation, log-log slope "
+                f"{w['slope_per_flux_evaluation']:.2f}"]
     return "\n".join(out)

@@ -8,6 +8,7 @@ the scipy peer solves the same discretisation as the stepper.
 from __future__ import annotations
 
 import json
+import math
 import sys
 import types
 
@@ -58,6 +59,9 @@ def test_bench_fluid_tiny(tmp_path, capsys):
         assert _finite_nonneg(prob["total_reference"]["estimated_error"])
     loop = d["control_loop"]
     assert loop["steps"] == 6 and loop["radau_check"]["max_difference"] < 1e-5
+    for w in d["cost_vs_cells"]["stepper_work_split"].values():
+        assert len(w["cells"]) == len(w["steps"]) >= 2 and all(s > 0 for s in w["steps"])
+        assert math.isfinite(w["slope_per_flux_evaluation"])
     assert all(_finite_nonneg(p["error"]) for p in loop["points"] if p["status"] == "ok")
     cells = d["cost_vs_cells"]
     assert {p["model"] for p in cells["points"]} == {"resolved", "longwave"}

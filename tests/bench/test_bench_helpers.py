@@ -29,6 +29,26 @@ def test_loglog_slope_and_json():
         {"a": None, "b": [0, 1], "c": [3, True]}
 
 
+def test_stepper_work_split_separates_step_count_from_cost_per_evaluation():
+    from pneugym.bench.fluid import stepper_work_split
+
+    cells = [40, 80, 160, 320, 640]
+    # long-wave-like: 10 more steps per doubling, two evaluations a step, each costing
+    # 1e-8 s per cell (linear); resolved-like: the same steps at every size
+    pts = [{"model": "longwave", "method": "pneugym", "cells": n,
+            "work": {"steps": 100 + 10 * k, "flux_evaluations": 2 * (100 + 10 * k)},
+            "wall_s": 1e-8 * n * 2 * (100 + 10 * k)} for k, n in enumerate(cells)]
+    pts += [{"model": "resolved", "method": "pneugym", "cells": n,
+             "work": {"steps": 121, "flux_evaluations": 290}, "wall_s": 1e-8 * n * 290}
+            for n in cells]
+    pts += [{"model": "resolved", "method": "scipy-BDF", "cells": 40, "work": {}, "wall_s": 1.0}]
+    split = stepper_work_split(pts)
+    assert split["longwave"]["steps_per_doubling"] == pytest.approx(10.0)
+    assert split["longwave"]["slope_per_flux_evaluation"] == pytest.approx(1.0)
+    assert split["resolved"]["steps_per_doubling"] == pytest.approx(0.0, abs=1e-9)
+    assert split["resolved"]["steps"] == [121] * 5
+
+
 def test_best_of_times_only_the_run_and_stops_repeating_slow_runs():
     made = []
     wall, result, runs = tm.best_of(lambda s: s * 2, 3, setup=lambda: made.append(1) or len(made))
