@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import time
 from dataclasses import dataclass
+from typing import Callable, NamedTuple
 
 import numpy as np
 
@@ -37,11 +38,21 @@ class AccuracySize:
     episodes: int
     steps: int                          # control steps per episode
     rtols: tuple[float, ...]
-    cells_per_channel: tuple[int, ...]  # resolved settings; the last two of
-    resolved_refs: tuple[int, int]      # ... (check, reference) cells per channel
-    longwave_cells: tuple[int, ...]
-    longwave_refs: tuple[int, int]
+    cells_per_channel: tuple[int, ...]  # resolved grids swept
+    resolved_refs: tuple[int, int]      # (check, reference) cells per channel
+    longwave_cells: tuple[int, ...]     # long-wave grids swept
+    longwave_refs: tuple[int, int]      # (check, reference) cells
     repeats: int
+
+
+class _Sweep(NamedTuple):
+    """One model's grids: the setting's name, the values swept, (check, reference) values,
+    the configuration's own value, and value -> Grid."""
+    setting: str
+    values: tuple[int, ...]
+    refs: tuple[int, int]
+    default: int
+    make: Callable
 
 
 ACCURACY_SIZES = {
@@ -80,15 +91,6 @@ def run_stream(grid, gas, rtol: float, inlet: np.ndarray, period_s: float):
     return out, wall / n, {name: float(w) / n for name, w in zip(COUNTER_NAMES, work)}
 
 
-def _best_cost(grid, gas, rtol, inlet, period_s, repeats):
-    best = None
-    for _ in range(max(1, repeats)):
-        p, cost, work = run_stream(grid, gas, rtol, inlet, period_s)
-        if best is None or cost < best[1]:
-            best = (p, cost, work)
-    return best
-
-
 def measure_accuracy(size: str = "quick", *, config=None, progress: bool = True) -> dict:
     """Error against cost of the reach tasks' fluid settings; see the module docstring."""
     from pneugym.envs.config import PneuConfig
@@ -98,45 +100,49 @@ def measure_accuracy(size: str = "quick", *, config=None, progress: bool = True)
     sz = ACCURACY_SIZES[tm.check_size(size)]
     act, gas, p_max, period = cfg.actuator, cfg.gas, cfg.p_max_pa, cfg.control_period_s
     inlet = inlet_stream(p_max, sz.episodes, sz.steps)
-    models = {
-        "resolved": ("cells_per_channel", sz.cells_per_channel, sz.resolved_refs,
-                     cfg.cells_per_channel, lambda n: act.grid("resolved", cells_per_channel=n)),
-        "longwave": ("longwave_cells", sz.longwave_cells, sz.longwave_refs,
-                     default_longwave_cells(act.n_bladders),
-                     lambda n: act.grid("longwave", longwave_cells=n)),
+    sweeps = {
+        "resolved": _Sweep("cells_per_channel", sz.cells_per_channel, sz.resolved_refs,
+                           cfg.cells_per_channel,
+                           lambda n: act.grid("resolved", cells_per_channel=n)),
+        "longwave": _Sweep("longwave_cells", sz.longwave_cells, sz.longwave_refs,
+                           default_longwave_cells(act.n_bladders),
+                           lambda n: act.grid("longwave", longwave_cells=n)),
     }
     res = {"settings": {"episodes": sz.episodes, "steps_per_episode": sz.steps,
                         "control_period_s": period, "p_max_pa": p_max,
                         "reference_rtol": REFERENCE_RTOL, "inlet": "uniform in [0, p_max] each "
                         "control step (seeded 0), from rest each episode"},
            "references": {}, "points": []}
-    converged = {}
+    converged, tight = {}, {}
     # the sweep always holds the configuration's own setting (its "default" row)
     rtols = sorted(set(sz.rtols) | {cfg.rtol}, reverse=True)
-    tasks = [(m, None) for m in models] + [(m, (n, rtol)) for m, spec in models.items()
-                                           for n in sorted(set(spec[1]) | {spec[3]})
+    tasks = [(m, None) for m in sweeps] + [(m, (n, rtol)) for m, sw in sweeps.items()
+                                           for n in sorted(set(sw.values) | {sw.default})
                                            for rtol in rtols]
     for model, setting in tm.progress(tasks, desc="env accuracy", enabled=progress):
-        knob, _, (n_check, n_ref), default_n, make = models[model]
+        sw = sweeps[model]
         if setting is None:  # the converged solution, and its check one grid coarser
-            ref, _, _ = run_stream(make(n_ref), gas, REFERENCE_RTOL, inlet, period)
-            check, _, _ = run_stream(make(n_check), gas, REFERENCE_RTOL, inlet, period)
+            n_check, n_ref = sw.refs
+            ref, _, _ = run_stream(sw.make(n_ref), gas, REFERENCE_RTOL, inlet, period)
+            check, _, _ = run_stream(sw.make(n_check), gas, REFERENCE_RTOL, inlet, period)
             converged[model] = ref
-            res["references"][model] = {"setting": knob, "value": n_ref, "check_value": n_check,
-                                        "cells": make(n_ref).n_cells,
+            res["references"][model] = {"setting": sw.setting, "value": n_ref, "check_value": n_check,
+                                        "cells": sw.make(n_ref).n_cells,
                                         "reference_check": float(np.abs(check - ref).max() / p_max)}
             continue
         n, rtol = setting
-        grid = make(n)
-        p, cost, work = _best_cost(grid, gas, rtol, inlet, period, sz.repeats)
-        tight, _, _ = run_stream(grid, gas, REFERENCE_RTOL, inlet, period)
-        ref = converged[model]
+        grid = sw.make(n)
+        p, cost, work = min((run_stream(grid, gas, rtol, inlet, period)
+                             for _ in range(max(1, sz.repeats))), key=lambda r: r[1])
+        if (model, n) not in tight:  # the same grid in time-converged form, once per grid
+            tight[model, n] = run_stream(grid, gas, REFERENCE_RTOL, inlet, period)[0]
+        exact_in_time, ref = tight[model, n], converged[model]
         res["points"].append({
-            "model": model, "setting": knob, "value": n, "cells": grid.n_cells, "rtol": rtol,
-            "default": n == default_n and rtol == cfg.rtol,
+            "model": model, "setting": sw.setting, "value": n, "cells": grid.n_cells, "rtol": rtol,
+            "default": n == sw.default and rtol == cfg.rtol,
             "total_error": float(np.abs(p - ref).max() / p_max),
-            "temporal_error": float(np.abs(p - tight).max() / p_max),
-            "spatial_error": float(np.abs(tight - ref).max() / p_max),
+            "temporal_error": float(np.abs(p - exact_in_time).max() / p_max),
+            "spatial_error": float(np.abs(exact_in_time - ref).max() / p_max),
             "us_per_control_step": 1e6 * cost, "work_per_control_step": work})
     gap = np.abs(converged["longwave"] - converged["resolved"]) / p_max
     res["model_gap"] = {"max": float(gap.max()), "mean": float(gap.mean()),
