@@ -96,7 +96,11 @@ def measure_accuracy(size: str = "quick", *, config=None, progress: bool = True)
     from pneugym.envs.config import PneuConfig
     from pneugym.fluid.geometry import default_longwave_cells
 
+    from pneugym.errors import ParameterError
+
     cfg = config if config is not None else PneuConfig()
+    if not isinstance(cfg, PneuConfig):
+        raise ParameterError(f"config must be a PneuConfig, got {type(cfg).__name__}")
     sz = ACCURACY_SIZES[tm.check_size(size)]
     act, gas, p_max, period = cfg.actuator, cfg.gas, cfg.p_max_pa, cfg.control_period_s
     inlet = inlet_stream(p_max, sz.episodes, sz.steps)
@@ -123,11 +127,12 @@ def measure_accuracy(size: str = "quick", *, config=None, progress: bool = True)
         sw = sweeps[model]
         if setting is None:  # the converged solution, and its check one grid coarser
             n_check, n_ref = sw.refs
-            ref, _, _ = run_stream(sw.make(n_ref), gas, REFERENCE_RTOL, inlet, period)
+            ref_grid = sw.make(n_ref)
+            ref, _, _ = run_stream(ref_grid, gas, REFERENCE_RTOL, inlet, period)
             check, _, _ = run_stream(sw.make(n_check), gas, REFERENCE_RTOL, inlet, period)
             converged[model] = ref
             res["references"][model] = {"setting": sw.setting, "value": n_ref, "check_value": n_check,
-                                        "cells": sw.make(n_ref).n_cells,
+                                        "cells": ref_grid.n_cells,
                                         "reference_check": float(np.abs(check - ref).max() / p_max)}
             continue
         n, rtol = setting

@@ -57,3 +57,13 @@ def test_default_longwave_fluid_error_is_far_below_the_model_gap_eq20_23(stream,
     gap = np.abs(converged["longwave"] - converged["resolved"]).max()
     assert err < 2e-3
     assert gap > 10 * err
+
+
+def test_accuracy_sweep_refuses_bad_input():
+    from pneugym.bench.env_accuracy import measure_accuracy
+    from pneugym.errors import ParameterError
+
+    with pytest.raises(ParameterError, match="config must be a PneuConfig"):
+        measure_accuracy("tiny", config={"rtol": 1e-3}, progress=False)
+    with pytest.raises(ParameterError, match="size"):
+        measure_accuracy("huge", progress=False)
