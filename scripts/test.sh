@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
-# The README's test command: install, then run the default test suite (slow runs excluded).
+# The README's test command: install (into .venv/), then
+# run the default test suite (slow runs excluded). Extra arguments go to pytest.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/install.sh
 export MUJOCO_GL="${MUJOCO_GL:-egl}"
-python -m pytest -q "$@"
+.venv/bin/python -m pytest -q "$@"
