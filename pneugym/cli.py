@@ -22,12 +22,24 @@ def _command_modules():
             yield importlib.import_module(f"pneugym.commands.{info.name}")
 
 
+class _Parser(argparse.ArgumentParser):
+    """An ArgumentParser that never takes an abbreviation of a long option (``--out`` is
+    not ``--outlet``); subcommand parsers inherit the class, so the rule holds everywhere."""
+
+    def __init__(self, *args, **kwargs):
+        kwargs["allow_abbrev"] = False
+        super().__init__(*args, **kwargs)
+
+
 def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(
+    from pneugym import __version__
+
+    parser = _Parser(
         prog="pneugym",
         description="Viscous-compressible gas in miniaturized pneumatic soft actuators: "
         "fluid simulation, Gymnasium rollouts, experiments, paper figures and benchmarks.",
     )
+    parser.add_argument("--version", action="version", version=f"pneugym {__version__}")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     sub.required = True
     for mod in _command_modules():
@@ -51,18 +63,45 @@ def _join_negative_values(argv: list[str]) -> list[str]:
     return out
 
 
+def _one_line_warning(message, category, filename, lineno, file=None, line=None):
+    """Warnings as one line on stderr (no source line, no file name)."""
+    print(f"pneugym: warning: {message}", file=sys.stderr if file is None else file)
+
+
+def _os_error_text(exc: OSError) -> str:
+    """'cannot write PATH: reason' for an OSError (disk full, permissions, ...)."""
+    names = [n for n in (exc.filename, exc.filename2) if n is not None]
+    where = " -> ".join(str(n) for n in names) if names else "a file"
+    return f"{where}: {exc.strerror or exc}"
+
+
 def main(argv: list[str] | None = None) -> int:
+    import warnings
+
     parser = build_parser()
     args = parser.parse_args(_join_negative_values(sys.argv[1:] if argv is None else list(argv)))
+    shown = warnings.showwarning
+    warnings.showwarning = _one_line_warning
     try:
         return int(args._run(args) or 0)
     except (PneugymError, ValueError) as exc:
-        # Bad input: one line naming the parameter, no traceback.
+        # Bad input, or a run stopped on purpose: one line, no traceback. An error that
+        # stands for a stop by a signal carries its own exit status.
         print(f"pneugym {args.command}: error: {exc}", file=sys.stderr)
+        return int(getattr(exc, "exit_status", 2))
+    except OSError as exc:
+        # A file that could not be written or read (disk full, permissions): name it.
+        print(f"pneugym {args.command}: error: {_os_error_text(exc)}", file=sys.stderr)
+        return 2
+    except MemoryError:
+        print(f"pneugym {args.command}: error: out of memory; ask for fewer samples, cells or "
+              f"points", file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print("interrupted", file=sys.stderr)
         return 130
+    finally:
+        warnings.showwarning = shown
 
 
 if __name__ == "__main__":  # pragma: no cover

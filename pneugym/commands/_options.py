@@ -5,12 +5,18 @@ and :class:`pneugym.fluid.Gas`; they are written out here so that ``--help`` nee
 import of the solver, and ``tests/test_cli.py`` checks that they agree.
 """
 
+import sys
+import threading
+
 ACTUATOR_DEFAULTS = dict(length=0.10, bladders=10, r_channel=50e-6, r_bladder=1e-3, wall=5e-6,
-                         youngs=10e6, viscosity=18.5e-6, p_atm=1e5)
+                         youngs=10e6, viscosity=18.5e-6, p_atm=1e5, channel_fraction=0.5)
+#: seconds the solver's warm-up may take before the command says it is compiling
+COMPILE_NOTICE_AFTER_S = 1.0
 
 
 def add_actuator_options(p, wall_help="wall thickness of channels and bladders, m (default 5e-6)"):
-    """--model, --bladders, --length, --r-channel, --r-bladder, --wall, --youngs, --viscosity, --p-atm."""
+    """--model, --bladders, --length, --r-channel, --r-bladder, --wall, --wall-channel,
+    --wall-bladder, --channel-fraction, --youngs, --viscosity, --p-atm."""
     d = ACTUATOR_DEFAULTS
     p.add_argument("--model", default="resolved", help="resolved (Eq. 11/17) or longwave (Eq. 20); default resolved")
     p.add_argument("--bladders", type=int, default=d["bladders"], help="number of bladders N (default 10)")
@@ -18,6 +24,13 @@ def add_actuator_options(p, wall_help="wall thickness of channels and bladders, 
     p.add_argument("--r-channel", type=float, default=d["r_channel"], help="connecting-channel radius r_1, m (default 50e-6)")
     p.add_argument("--r-bladder", type=float, default=d["r_bladder"], help="bladder radius r_2, m (default 1e-3)")
     p.add_argument("--wall", type=float, default=d["wall"], help=wall_help)
+    p.add_argument("--wall-channel", type=float, default=None,
+                   help="wall thickness of the connecting channels w_1, m (default: --wall)")
+    p.add_argument("--wall-bladder", type=float, default=None,
+                   help="wall thickness of the bladders w_2, m (default: --wall)")
+    p.add_argument("--channel-fraction", type=float, default=d["channel_fraction"],
+                   help="length of a connecting channel over the cell length, l_1 / (L/N), in (0, 1) "
+                        "(default 0.5)")
     p.add_argument("--youngs", type=float, default=d["youngs"], help="Young's modulus E, Pa (default 10e6)")
     p.add_argument("--viscosity", type=float, default=d["viscosity"], help="gas viscosity mu, Pa s (default 18.5e-6)")
     p.add_argument("--p-atm", type=float, default=d["p_atm"], help="atmospheric pressure, Pa absolute (default 1e5)")
@@ -29,3 +42,28 @@ def add_grid_options(p):
     p.add_argument("--cells-per-bladder", type=int, default=1, help="resolved model: cells per bladder (default 1)")
     p.add_argument("--longwave-cells", type=int, default=None, help="long-wave model: number of cells (default max(40, 4N))")
     p.add_argument("--backend", default="auto", help="auto, numba or reference (default auto)")
+
+
+def walls(args) -> tuple[float, float]:
+    """(channel wall, bladder wall), m: --wall-channel / --wall-bladder where given, else --wall."""
+    return (args.wall if args.wall_channel is None else args.wall_channel,
+            args.wall if args.wall_bladder is None else args.wall_bladder)
+
+
+def warm_up_solver(backend: str) -> None:
+    """Compile (or load from numba's cache) the solver kernel before a timed run, and say so
+    on stderr, once, when that takes long: the first run compiles for ~20 s."""
+    if backend == "reference":
+        return
+    try:
+        from pneugym.fluid._kernel import warm_up
+    except ImportError:  # no numba: the reference backend runs, nothing to compile
+        return
+    notice = threading.Timer(COMPILE_NOTICE_AFTER_S, lambda: print(
+        "compiling the solver (first run only, ~20 s)...", file=sys.stderr, flush=True))
+    notice.daemon = True
+    notice.start()
+    try:
+        warm_up()
+    finally:
+        notice.cancel()

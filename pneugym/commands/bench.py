@@ -69,7 +69,7 @@ def _run_stress(args) -> int:
         print("pneugym bench stress: the stress benchmark is not available: pneugym.bench.stress "
               f"could not be imported ({exc}).", file=sys.stderr)
         return 1
-    parser = argparse.ArgumentParser(prog="pneugym bench stress",
+    parser = argparse.ArgumentParser(prog="pneugym bench stress", allow_abbrev=False,
                                      description=(stress.__doc__ or "").strip().split("\n")[0] or None)
     stress.add_arguments(parser)
     return int(stress.run(parser.parse_args(args.stress_args)) or 0)

@@ -74,11 +74,17 @@ def add_arguments(parser) -> None:
     s.add_argument("--out", default="out/sweep", help="output folder (default out/sweep)")
     s.add_argument("--metric", default=None,
                    help="metric to plot (default final_heading_deg when --param is a schedule "
-                        "duration, delay_s otherwise); any key of the lines' 'metrics'")
+                        "duration, delay_s otherwise); a key of ValveResult.summary(): final_heading_deg, "
+                        "max_heading_deg, delay_s, delay_heading_s, final_tip_y_m, final_mean_pressure_pa, "
+                        "... (a wrong name lists them all)")
     s.add_argument("--workers", type=int, default=None, help="parallel workers (default: all cores)")
     s.add_argument("--ray", default=None, metavar="MODE",
                    help="run on Ray: local (start one with --workers CPUs), auto, or HOST:PORT")
-    s.add_argument("--fresh", action="store_true", help="discard earlier results in OUT/sweep.jsonl")
+    s.add_argument("--fresh", action="store_true",
+                   help="discard earlier results in OUT/sweep.jsonl (unreadable lines need no --fresh: "
+                        "they are moved to OUT/sweep.jsonl.bad and their points computed again)")
+    s.add_argument("--retry-failed", action="store_true",
+                   help="compute the points whose earlier result is an error again")
     s.add_argument("--max-points", type=int, default=None, help="stop after this many new points")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.add_argument("--no-plots", action="store_true", help="skip sweep.png")
@@ -89,14 +95,14 @@ def _schedule(args):
     from pneugym.errors import ParameterError
     from pneugym.experiments.schedule import DEFAULT_SCHEDULE, Schedule
 
-    if args.schedule and args.events:
+    if args.schedule is not None and args.events is not None:
         raise ParameterError("give either --schedule or --events, not both")
-    if args.events:
+    if args.events is not None:
         sched = Schedule.load(args.events, args.duration)
     else:
         if args.duration is not None:
             raise ParameterError("--duration goes with --events (a --schedule sets its own duration)")
-        sched = Schedule.parse(args.schedule or DEFAULT_SCHEDULE)
+        sched = Schedule.parse(DEFAULT_SCHEDULE if args.schedule is None else args.schedule)
     return sched.repeated(args.repeat)
 
 
@@ -107,7 +113,9 @@ def _config(args):
     if args.conductance is not None:
         kw["conductance_m3"] = args.conductance
     return ValveConfig(length=args.length, bladders=args.bladders, r_channel=args.r_channel,
-                       r_bladder=args.r_bladder, wall=args.wall, youngs=args.youngs,
+                       r_bladder=args.r_bladder, wall=args.wall, wall_channel=args.wall_channel,
+                       wall_bladder=args.wall_bladder, channel_fraction=args.channel_fraction,
+                       youngs=args.youngs,
                        viscosity=args.viscosity, p_atm=args.p_atm, model=args.model,
                        supply_pa=args.supply, compliance_deg_per_bar=args.compliance,
                        dt_out=args.dt_out, rtol=args.rtol, cells_per_channel=args.cells_per_channel,
@@ -126,13 +134,23 @@ def _size(text):
 
 
 def _run_valve(args) -> int:
-    from pneugym.experiments.valve import render_video, run_valve
+    from pneugym.commands._options import warm_up_solver
+    from pneugym.commands._output import check_suffix, prepare_output
+    from pneugym.experiments.valve import check_sampling, render_video, run_valve
+    from pneugym.video import VIDEO_SUFFIXES
 
     sched, cfg = _schedule(args), _config(args)
-    size = _size(args.video_size) if args.video else None
+    check_sampling(sched.duration, cfg.dt_out, cfg.bladders)
+    out = prepare_output(args.out, "--out", kind="dir")
+    size = None
+    if args.video is not None:
+        check_suffix(args.video, "--video", VIDEO_SUFFIXES)
+        prepare_output(args.video, "--video")
+        size = _size(args.video_size)
+    warm_up_solver(cfg.backend)
     res = run_valve(sched, cfg)
-    paths = res.save(args.out, plots=not args.no_plots)
-    if args.video:
+    paths = res.save(out, plots=not args.no_plots)
+    if args.video is not None:
         paths["video"] = render_video(res, args.video, fps=args.video_fps, speed=args.video_speed,
                                       size=size)
     s = res.summary()
@@ -146,10 +164,11 @@ def _run_valve(args) -> int:
 
 
 def _run_sweep(args) -> int:
-    from pathlib import Path
-
+    from pneugym.commands._options import warm_up_solver
+    from pneugym.commands._output import prepare_output
     from pneugym.errors import ParameterError
-    from pneugym.experiments.sweep import grid_points, parse_values, run_sweep, write_summary
+    from pneugym.experiments.sweep import (check_metric, grid_points, parse_values, run_sweep,
+                                           write_summary)
 
     axes = [(args.param, parse_values(args.param, args.values))]
     if (args.param2 is None) != (args.values2 is None):
@@ -157,16 +176,21 @@ def _run_sweep(args) -> int:
     if args.param2:
         axes.append((args.param2, parse_values(args.param2, args.values2)))
     points = grid_points(axes)
+    if args.metric is not None:
+        check_metric(args.metric)
     sched, cfg = _schedule(args), _config(args)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = prepare_output(args.out, "--out", kind="dir")
+    if args.backend != "reference" and not args.ray:
+        warm_up_solver(args.backend)  # once here, not in every worker (they fork from here)
     rep = run_sweep(points, cfg, sched, out / "sweep.jsonl", workers=args.workers, ray=args.ray,
-                    progress=not args.no_progress, fresh=args.fresh, max_points=args.max_points)
+                    progress=not args.no_progress, fresh=args.fresh, max_points=args.max_points,
+                    retry_failed=args.retry_failed)
     paths = write_summary(rep, cfg, sched, out, args.metric, plot=not args.no_plots)
     errors = sum(1 for r in rep.records if r.get("error"))
     print(f"sweep of {len(points)} points: {rep.computed} computed ({rep.backend}, {rep.workers} "
           f"workers, {rep.seconds:.2f} s), {rep.skipped} already done"
-          + (f", {errors} failed (see 'error' in the lines)" if errors else "")
+          + (f", {errors} failed (see 'error' in the lines; --retry-failed computes them again)"
+             if errors else "")
           + f"; wrote {rep.path}, " + ", ".join(str(p) for p in paths.values()))
     return 0
 

@@ -246,6 +246,9 @@ def _events_from_json(text: str, path: Path):
         data = json.loads(text)
     except json.JSONDecodeError as exc:
         raise ParameterError(f"events file {str(path)!r} is not valid JSON: {exc}") from None
+    except RecursionError:  # json.loads recurses once per level of nesting
+        raise ParameterError(f"events file {str(path)!r}: the JSON is nested too deeply; expected "
+                             f"a list of [time_s, state] pairs") from None
     if isinstance(data, dict):
         if "events" not in data:
             raise ParameterError(f"events file {str(path)!r}: a JSON object needs an 'events' list")

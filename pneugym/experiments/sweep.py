@@ -16,7 +16,19 @@ fsynced) as each point finishes. Each line holds the point's ``key`` (its parame
 canonical JSON) and ``base_id`` (a hash of the base configuration and schedule). Running
 the same sweep again skips every point whose key is already in the file -- an interrupted
 sweep resumes where it stopped; a truncated last line (a kill during the write) is
-dropped. A file written for another base is refused.
+dropped; a line that cannot be read is moved to ``FILE.bad`` (with a warning) and its point
+computed again. A failed point (its line has an ``error``) counts as done unless
+``retry_failed`` is given. Beside the file, ``FILE.spec.json`` records what the sweep is
+(its parameter names, base configuration and schedule): a sweep of other parameters, or of
+another base, is refused with the difference named, so two sweeps never mix their lines.
+
+One sweep at a time writes a results file: an exclusive lock (``FILE.lock``, ``flock``,
+released by the operating system when the process dies) refuses a second one.
+Stopping: SIGINT or SIGTERM stops the workers and raises :class:`SweepStopped` saying
+what was kept; pool workers also die with the sweep when it is killed (SIGKILL), by
+``PR_SET_PDEATHSIG`` on Linux and by watching their parent elsewhere. A worker that
+dies (killed, out of memory) ends the sweep with :class:`SweepError`; the finished points
+are kept.
 
 Execution: ``workers=1`` runs in this process; ``workers > 1`` on a
 ``concurrent.futures.ProcessPoolExecutor``; ``ray=...`` on a Ray cluster (optional
@@ -28,6 +40,7 @@ backend gives the same numbers.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import hashlib
 import itertools
@@ -35,16 +48,21 @@ import json
 import math
 import multiprocessing
 import os
+import signal
+import sys
+import threading
 import time
+import warnings
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable, Sequence
 
 import numpy as np
 
-from pneugym.errors import ParameterError, check_int
+from pneugym.commands._output import atomic_output, write_text
+from pneugym.errors import ParameterError, PneugymError, check_int
 from pneugym.experiments.schedule import Schedule
-from pneugym.experiments.valve import ValveConfig, run_valve
+from pneugym.experiments.valve import METRICS, ValveConfig, run_valve
 
 SCHEDULE_PARAMETERS = ("open_time", "hold_time", "vent_time", "repeat")
 GROUP_PARAMETERS = ("pi_E", "pi_P")
@@ -59,6 +77,33 @@ _TEXT_PARAMETERS = ("model", "longwave_form", "backend")
 #: Metrics of :meth:`ValveResult.summary` that a sweep line holds.
 DEFAULT_METRIC_FOR_SCHEDULE = "final_heading_deg"
 DEFAULT_METRIC = "delay_s"
+#: The most points one sweep may have (the grid is checked before it is built).
+MAX_POINTS = 1_000_000
+#: Seconds to wait for Ray to start or join a cluster before giving up.
+RAY_CONNECT_TIMEOUT_S = 60.0
+
+
+class SweepError(PneugymError, RuntimeError):
+    """A sweep could not go on (a worker died, another sweep holds the results file); the
+    message says what was kept."""
+
+    exit_status = 1
+
+
+class SweepStopped(SweepError):
+    """The sweep was stopped by a signal (SIGINT, SIGTERM); the message says what was kept."""
+
+    def __init__(self, message: str, signum: int):
+        super().__init__(message)
+        self.signum = signum
+        self.exit_status = 128 + signum
+
+
+def check_metric(metric: str) -> str:
+    """``metric`` after checking it is one of :data:`~pneugym.experiments.valve.METRICS`."""
+    if metric not in METRICS:
+        raise ParameterError(f"unknown metric {metric!r}; allowed: {', '.join(METRICS)}")
+    return metric
 
 
 def canonical_parameter(name: str) -> str:
@@ -134,6 +179,10 @@ def grid_points(axes: Sequence[tuple[str, Sequence]]) -> list[dict]:
     names = [canonical_parameter(n) for n, _ in axes]
     if len(set(names)) != len(names):
         raise ParameterError(f"each parameter may be swept once, got {names}")
+    count = math.prod(len(list(v)) for _, v in axes)
+    if count > MAX_POINTS:
+        raise ParameterError(f"the grid has {' x '.join(str(len(list(v))) for _, v in axes)} = "
+                             f"{count} points; at most {MAX_POINTS} per sweep")
     out, seen = [], set()
     for combo in itertools.product(*[list(v) for _, v in axes]):
         point = dict(zip(names, combo))
@@ -199,42 +248,67 @@ def _finite_or_none(d: dict) -> dict:
 
 
 class ResultStore:
-    """The JSON-lines results file: one finished point per line, appended as they finish."""
+    """The JSON-lines results file: one finished point per line, appended as they finish.
+
+    Beside it: ``FILE.bad`` (lines that could not be read, moved there), ``FILE.spec.json``
+    (what the sweep is) and ``FILE.lock`` (held while a sweep writes).
+    """
 
     def __init__(self, path):
         self.path = Path(path)
+        self.bad_path = self.path.with_name(self.path.name + ".bad")
+        self.spec_path = self.path.with_name(self.path.name + ".spec.json")
+        self.lock_path = self.path.with_name(self.path.name + ".lock")
 
-    def load(self, bid: str | None = None) -> dict:
-        """{key: record} of the complete lines; drops a truncated last line from the file.
+    def load(self, bid: str | None = None, params: Sequence[str] | None = None) -> dict:
+        """{key: record} of the complete lines (the last line of a key wins).
 
-        ParameterError if a line belongs to another base (``bid``) or a middle line is
-        not valid JSON.
+        Drops a truncated last line from the file; moves lines that are not sweep records
+        to :attr:`bad_path` with a warning. ParameterError if a line belongs to another base
+        (``bid``) or to a sweep of other parameters (``params``).
         """
         if not self.path.exists():
             return {}
         data = self.path.read_bytes()
         complete = data.rfind(b"\n") + 1  # a line counts once its newline is on disk
-        records = {}
+        records, good, bad = {}, [], []
         for k, line in enumerate(data[:complete].split(b"\n")[:-1]):
             if not line.strip():
                 continue
-            try:
-                rec = json.loads(line)
-                if not isinstance(rec, dict) or "key" not in rec:
-                    raise ValueError("no key")
-            except ValueError:
-                raise ParameterError(f"results file {str(self.path)!r}: line {k + 1} is not a "
-                                     f"sweep record; move the file away or pass --fresh") from None
+            rec = _parse_record(line)
+            if rec is None:
+                bad.append((k + 1, line))
+                continue
             if bid is not None and rec.get("base_id") != bid:
                 raise ParameterError(
                     f"results file {str(self.path)!r} holds a sweep of another base "
                     f"configuration/schedule (base_id {rec.get('base_id')!r}, this sweep "
                     f"{bid!r}); use another --out or pass --fresh to start over")
+            if params is not None and sorted(rec["params"]) != sorted(params):
+                raise ParameterError(
+                    f"results file {str(self.path)!r} holds a sweep of {', '.join(sorted(rec['params']))}; "
+                    f"this sweep is of {', '.join(sorted(params))}: use another --out (or --fresh "
+                    f"to discard those results)")
             records[rec["key"]] = rec
-        if complete < len(data):  # the tail of a line cut by a kill: drop it
+            good.append(line)
+        if bad:
+            self._quarantine(bad, good)
+        elif complete < len(data):  # the tail of a line cut by a kill: drop it
             with self.path.open("r+b") as fh:
                 fh.truncate(complete)
         return records
+
+    def _quarantine(self, bad, good) -> None:
+        """Append the unreadable lines to :attr:`bad_path`, rewrite the file without them."""
+        with self.bad_path.open("ab") as fh:
+            fh.write(b"".join(line + b"\n" for _, line in bad))
+            fh.flush()
+            os.fsync(fh.fileno())
+        write_text(self.path, "".join(line.decode("utf-8", "replace") + "\n" for line in good))
+        where = ", ".join(str(k) for k, _ in bad[:10]) + (", ..." if len(bad) > 10 else "")
+        warnings.warn(f"results file {str(self.path)!r}: {len(bad)} unreadable line(s) (line {where}) "
+                      f"moved to {str(self.bad_path)!r}; their points are computed again",
+                      SweepWarning, stacklevel=3)
 
     def append(self, record: dict) -> None:
         self.path.parent.mkdir(parents=True, exist_ok=True)
@@ -243,6 +317,88 @@ class ResultStore:
             fh.write(line)
             fh.flush()
             os.fsync(fh.fileno())
+
+    def check_spec(self, spec: dict) -> None:
+        """Refuse this sweep when :attr:`spec_path` says the results belong to another sweep
+        (naming what differs)."""
+        if self.spec_path.exists():
+            try:
+                old = json.loads(self.spec_path.read_text())
+            except (ValueError, RecursionError, UnicodeDecodeError):
+                old = None
+            if isinstance(old, dict) and old != spec:
+                raise ParameterError(f"results file {str(self.path)!r} holds another sweep "
+                                     f"(another base or other parameters): {_spec_difference(old, spec)}; "
+                                     f"use another --out or pass --fresh to start over")
+
+    def write_spec(self, spec: dict) -> None:
+        if not self.spec_path.exists():
+            write_text(self.spec_path, json.dumps(spec, indent=1, sort_keys=True) + "\n")
+
+    def remove(self) -> None:
+        """Delete the results and the spec (``--fresh``); the quarantine file is kept."""
+        for p in (self.path, self.spec_path):
+            with contextlib.suppress(FileNotFoundError):
+                p.unlink()
+
+    @contextlib.contextmanager
+    def lock(self):
+        """Hold the exclusive lock of the results file; SweepError if another sweep has it."""
+        import fcntl
+
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 64).decode(errors="replace").strip() or "?"
+            os.close(fd)
+            raise SweepError(f"another sweep (pid {holder}) is writing {str(self.path)!r}; wait "
+                             f"for it to finish or give another --out") from None
+        try:
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+            yield fd
+        finally:
+            fcntl.flock(fd, fcntl.LOCK_UN)
+            os.close(fd)
+
+
+class SweepWarning(UserWarning):
+    """Something in a results file was set aside (e.g. unreadable lines)."""
+
+
+def _parse_record(line: bytes):
+    """The record of one line, or None when the line is not a sweep record."""
+    try:
+        rec = json.loads(line)
+    except (ValueError, RecursionError):
+        return None
+    if not isinstance(rec, dict) or not isinstance(rec.get("key"), str) \
+            or not isinstance(rec.get("params"), dict):
+        return None
+    return rec
+
+
+def sweep_spec(config: ValveConfig, schedule: Schedule, params: Sequence[str]) -> dict:
+    """What a sweep is, apart from its values: parameter names, base configuration, schedule."""
+    return {"params": sorted(params), "base_id": base_id(config, schedule),
+            "config": json.loads(json.dumps(config.to_json(), default=str)),
+            "schedule": schedule.to_text()}
+
+
+def _spec_difference(old: dict, new: dict) -> str:
+    parts = []
+    if old.get("params") != new["params"]:
+        parts.append(f"parameters {', '.join(old.get('params') or [])} there, "
+                     f"{', '.join(new['params'])} here")
+    if old.get("schedule") != new["schedule"]:
+        parts.append(f"schedule {old.get('schedule')!r} there, {new['schedule']!r} here")
+    oc, nc = old.get("config") or {}, new["config"]
+    for k in sorted(set(oc) | set(nc)):
+        if oc.get(k) != nc.get(k):
+            parts.append(f"{k} = {oc.get(k)!r} there, {nc.get(k)!r} here")
+    return "; ".join(parts[:6]) or "the recorded base differs"
 
 
 @dataclass
@@ -271,12 +427,13 @@ def _default_workers() -> int:
 
 def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, path, *,
               workers: int | None = None, ray: str | None = None, progress: bool = True,
-              fresh: bool = False, max_points: int | None = None,
+              fresh: bool = False, max_points: int | None = None, retry_failed: bool = False,
               on_record: Callable[[dict], None] | None = None) -> SweepReport:
     """Run every point not already in the results file ``path``; see the module docstring.
 
     ``max_points`` stops after that many newly computed points (a deliberate interruption,
-    for tests and for chunking a long sweep). ``on_record`` is called with each new record.
+    for tests and for chunking a long sweep). ``retry_failed`` computes the points whose
+    earlier line holds an error again. ``on_record`` is called with each new record.
     """
     if not isinstance(config, ValveConfig):
         raise ParameterError(f"config must be a ValveConfig, got {type(config).__name__}")
@@ -290,44 +447,98 @@ def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, p
     points = [dict(p) for p in points]
     if not points:
         raise ParameterError("a sweep needs at least one point")
+    if len(points) > MAX_POINTS:
+        raise ParameterError(f"a sweep may have at most {MAX_POINTS} points, got {len(points)}")
     for p in points:  # validate every point before anything runs
         point_setup(config, schedule, p)
+    names = list(dict.fromkeys(canonical_parameter(n) for p in points for n in p))
     bid = base_id(config, schedule)
+    spec = sweep_spec(config, schedule, names)
     store = ResultStore(path)
-    if fresh and store.path.exists():
-        store.path.unlink()
-    done = store.load(bid)
-    keys = [point_key(p) for p in points]
-    todo = [(k, p) for k, p in zip(keys, points) if k not in done]
-    todo = list({k: (k, p) for k, p in todo}.values())
-    skipped = len(points) - len(todo)
-    if max_points is not None:
-        todo = todo[:max_points]
+    with store.lock() as lock_fd:
+        if fresh:
+            store.remove()
+        store.check_spec(spec)
+        done = store.load(bid, names)
+        store.write_spec(spec)
+        keys = [point_key(p) for p in points]
+        todo = [(k, p) for k, p in zip(keys, points)
+                if k not in done or (retry_failed and done[k].get("error"))]
+        todo = list({k: (k, p) for k, p in todo}.values())
+        skipped = len(points) - len(todo)
+        if max_points is not None:
+            todo = todo[:max_points]
 
-    t0 = time.perf_counter()
-    computed = 0
+        t0 = time.perf_counter()
+        computed = 0
 
-    def record(rec):
-        nonlocal computed
-        store.append(rec)
-        done[rec["key"]] = rec
-        computed += 1
-        if on_record is not None:
-            on_record(rec)
+        def record(rec):
+            nonlocal computed
+            store.append(rec)
+            done[rec["key"]] = rec
+            computed += 1
+            if on_record is not None:
+                on_record(rec)
 
-    backend = "serial"
-    if todo:
-        if ray:
-            backend = "ray"
-            _run_ray(todo, config, schedule, bid, ray, workers, progress, record)
-        elif workers > 1 and len(todo) > 1:
-            backend = "processes"
-            _run_processes(todo, config, schedule, bid, workers, progress, record)
-        else:
-            _run_serial(todo, config, schedule, bid, progress, record)
-    params = list(dict.fromkeys(n for p in points for n in p))
+        def kept() -> str:
+            have = sum(1 for k in set(keys) if k in done)
+            return (f"{computed} point(s) computed in this run, {have} of {len(set(keys))} in "
+                    f"total, are kept in {str(store.path)!r}; run the same command again to resume")
+
+        backend = "serial"
+        if todo:
+            try:
+                with _stop_on_signals():
+                    if ray:
+                        backend = "ray"
+                        _run_ray(todo, config, schedule, bid, ray, workers, progress, record)
+                    elif workers > 1 and len(todo) > 1:
+                        backend = "processes"
+                        _run_processes(todo, config, schedule, bid, workers, progress, record, lock_fd)
+                    else:
+                        _run_serial(todo, config, schedule, bid, progress, record)
+            except _Stop as stop:
+                name = signal.Signals(stop.signum).name
+                raise SweepStopped(f"sweep stopped by {name}: the workers were stopped; {kept()}",
+                                   stop.signum) from None
+            except _WorkerDied as exc:
+                raise SweepError(f"a worker process died while computing a point ({exc}; killed, "
+                                 f"or out of memory?); the points it was running were not "
+                                 f"recorded; {kept()}") from None
     return SweepReport(store.path, [done[k] for k in keys if k in done], computed, skipped,
-                       time.perf_counter() - t0, backend, workers, params)
+                       time.perf_counter() - t0, backend, workers, names)
+
+
+class _Stop(BaseException):
+    """Raised in the main thread by SIGINT/SIGTERM while a sweep runs (not an Exception, so
+    a point's own error handling does not swallow it)."""
+
+    def __init__(self, signum: int):
+        super().__init__(signum)
+        self.signum = signum
+
+
+class _WorkerDied(Exception):
+    """A pool worker died (concurrent.futures' BrokenProcessPool)."""
+
+
+@contextlib.contextmanager
+def _stop_on_signals():
+    """Turn SIGINT and SIGTERM into :class:`_Stop` while the block runs (main thread only;
+    elsewhere signals cannot be handled and the block runs as it is)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise _Stop(signum)
+
+    old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for sig, h in old.items():
+            signal.signal(sig, h)
 
 
 def _bar(total, progress):
@@ -350,20 +561,75 @@ def _mp_context():
     return multiprocessing.get_context("fork" if "fork" in methods else None)
 
 
-def _run_processes(todo, config, schedule, bid, workers, progress, record):
-    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+def _die_with_parent(parent_pid: int) -> None:
+    """Make this process end when ``parent_pid`` does (a SIGKILLed sweep leaves no orphans):
+    PR_SET_PDEATHSIG on Linux, else a thread that watches the parent."""
+    if sys.platform.startswith("linux"):
+        import ctypes
 
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=_mp_context())
+        try:
+            libc = ctypes.CDLL(None, use_errno=True)
+            if libc.prctl(1, signal.SIGKILL, 0, 0, 0) == 0:  # 1 = PR_SET_PDEATHSIG
+                if os.getppid() != parent_pid:  # the parent died before prctl took effect
+                    os._exit(1)
+                return
+        except (OSError, AttributeError):  # pragma: no cover - no prctl in this libc
+            pass
+
+    def watch():  # pragma: no cover - not Linux
+        while os.getppid() == parent_pid:
+            time.sleep(0.5)
+        os._exit(1)
+
+    threading.Thread(target=watch, daemon=True).start()
+
+
+def _worker_init(parent_pid: int, lock_fd: int | None) -> None:
+    """Pool worker start: die with the parent, leave SIGINT to the parent (it stops the
+    workers and reports), and drop the inherited lock descriptor (the parent's lock is
+    released when the parent's descriptor closes, not held on by an orphan)."""
+    _die_with_parent(parent_pid)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    if lock_fd is not None:
+        with contextlib.suppress(OSError):
+            os.close(lock_fd)
+
+
+def _stop_pool(pool) -> None:
+    """Kill the pool's workers now (they compute one point for seconds; waiting is not stopping)."""
+    procs = list((getattr(pool, "_processes", None) or {}).values())
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.kill()
+    pool.shutdown(wait=False, cancel_futures=True)
+    for proc in procs:
+        with contextlib.suppress(Exception):
+            proc.join(timeout=5)
+
+
+def _run_processes(todo, config, schedule, bid, workers, progress, record, lock_fd=None):
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+    from concurrent.futures.process import BrokenProcessPool
+
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=_mp_context(),
+                               initializer=_worker_init, initargs=(os.getpid(), lock_fd))
     try:
         pending = {pool.submit(run_point, config, schedule, p, bid) for _, p in todo}
         with _bar(len(todo), progress) as bar:
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
-                    record(fut.result())
+                    try:
+                        rec = fut.result()
+                    except BrokenProcessPool as exc:
+                        raise _WorkerDied(str(exc) or "the pool broke") from None
+                    record(rec)
                     bar.update()
-    finally:
-        pool.shutdown(wait=True, cancel_futures=True)
+    except BaseException:
+        _stop_pool(pool)
+        raise
+    pool.shutdown(wait=True)
 
 
 def ray_available() -> bool:
@@ -374,6 +640,33 @@ def ray_available() -> bool:
     return True
 
 
+def _ray_init(ray, address: str, workers: int) -> None:
+    """ray.init with a time limit: joining an unreachable HOST:PORT otherwise waits for minutes."""
+    kwargs = dict(include_dashboard=False, log_to_driver=False)
+    outcome = {}
+
+    def connect():
+        try:
+            if address == "local":
+                ray.init(num_cpus=workers, **kwargs)
+            else:  # "auto" or HOST:PORT (ray://HOST:PORT for a Ray client)
+                ray.init(address=address, **kwargs)
+            outcome["ok"] = True
+        except BaseException as exc:  # reported in the caller's thread
+            outcome["error"] = exc
+
+    thread = threading.Thread(target=connect, name="ray-connect", daemon=True)
+    thread.start()
+    thread.join(RAY_CONNECT_TIMEOUT_S)
+    if thread.is_alive():
+        raise ParameterError(f"could not start or join Ray at {address!r} within "
+                             f"{RAY_CONNECT_TIMEOUT_S:g} s (is the head node running and reachable "
+                             f"from here?)")
+    exc = outcome.get("error")
+    if exc is not None:
+        raise ParameterError(f"could not start or join Ray at {address!r}: {exc}") from None
+
+
 def _run_ray(todo, config, schedule, bid, address, workers, progress, record):
     try:
         import ray
@@ -381,14 +674,7 @@ def _run_ray(todo, config, schedule, bid, address, workers, progress, record):
         raise ParameterError("--ray needs the optional dependency ray: pip install ray") from None
     started = False
     if not ray.is_initialized():
-        kwargs = dict(include_dashboard=False, log_to_driver=False)
-        try:
-            if address == "local":
-                ray.init(num_cpus=workers, **kwargs)
-            else:  # "auto" or HOST:PORT (ray://HOST:PORT for a Ray client)
-                ray.init(address=address, **kwargs)
-        except (ConnectionError, RuntimeError) as exc:
-            raise ParameterError(f"could not start or join Ray at {address!r}: {exc}") from None
+        _ray_init(ray, address, workers)
         started = True
     try:
         remote = ray.remote(num_cpus=1)(run_point)
@@ -410,7 +696,7 @@ def write_summary(report: SweepReport, config: ValveConfig, schedule: Schedule, 
     """``sweep.json`` (every point's parameters and metrics) and ``sweep.png`` (``metric``
     against the first parameter, one curve per value of the second)."""
     out = Path(out_dir)
-    metric = metric or default_metric(report.params)
+    metric = check_metric(metric or default_metric(report.params))
     table = {"base": {"config": config.to_json(), "schedule": schedule.to_json(),
                       "base_id": base_id(config, schedule)},
              "params": report.params, "metric": metric,
@@ -419,7 +705,7 @@ def write_summary(report: SweepReport, config: ValveConfig, schedule: Schedule, 
              "computed": report.computed, "skipped": report.skipped,
              "backend": report.backend, "workers": report.workers, "seconds": report.seconds}
     paths = {"json": out / "sweep.json"}
-    paths["json"].write_text(json.dumps(table, indent=1))
+    write_text(paths["json"], json.dumps(table, indent=1))
     if plot and report.records:
         paths["png"] = plot_sweep(report, metric, out / "sweep.png")
     return paths
@@ -462,11 +748,13 @@ def plot_sweep(report: SweepReport, metric: str, path) -> Path:
         ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)
     return Path(path)
 
 
-__all__ = ["ALIASES", "PARAMETERS", "ResultStore", "SweepReport", "base_id", "canonical_parameter",
+__all__ = ["ALIASES", "MAX_POINTS", "PARAMETERS", "ResultStore", "SweepError", "SweepReport",
+           "SweepStopped", "SweepWarning", "base_id", "canonical_parameter", "check_metric",
            "default_metric", "grid_points", "parse_values", "point_key", "point_setup",
-           "ray_available", "run_point", "run_sweep", "write_summary"]
+           "ray_available", "run_point", "run_sweep", "sweep_spec", "write_summary"]

@@ -34,17 +34,29 @@ from pathlib import Path
 
 import numpy as np
 
+from pneugym.commands._output import atomic_output, write_text
 from pneugym.errors import (ParameterError, check_choice, check_int, check_positive,
                             check_range)
 from pneugym.experiments.schedule import Schedule
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, FluidStepper, Gas
 from pneugym.fluid.geometry import MODELS, LONGWAVE_FORMS
+from pneugym.fluid.simulate import MAX_OUTPUT_VALUES, check_cell_count
 from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR, Mechanics, compliance_from_deg_per_bar
 
 #: The valve states' colours in the plots (open, hold, vent).
 STATE_COLORS = {"open": "#2ca02c", "hold": "#9e9e9e", "vent": "#d62728"}
 STATE_CODES = {"open": 0, "hold": 1, "vent": 2}
 DELAY_FRACTION = 0.9
+#: Bounds checked before anything is allocated: samples per run (t = 0 to the end every
+#: dt_out), stored pressures (samples x bladders, MAX_OUTPUT_VALUES = 10^7, 80 MB per
+#: array) and the run time, s (11.6 days of simulated time).
+MAX_OUTPUT_SAMPLES = 1_000_000
+MAX_DURATION_S = 1e6
+#: The scalar results of :meth:`ValveResult.summary` (what a sweep can plot).
+METRICS = ("final_heading_deg", "final_tip_x_m", "final_tip_y_m", "max_heading_deg",
+           "final_mean_pressure_pa", "final_mass_kg", "steady_heading_deg", "steady_tip_y_m",
+           "delay_s", "delay_heading_s", "mass_balance_error", "pi_E_bladder", "pi_E_channel",
+           "pi_P", "steps")
 
 
 @dataclass(frozen=True)
@@ -52,7 +64,8 @@ class ValveConfig:
     """Everything that defines a valve experiment except the schedule (SI; paper Fig. 4 defaults).
 
     Geometry (Eq. 18, :class:`~pneugym.fluid.BladderActuator`): ``length`` (m), ``bladders``
-    N, ``r_channel`` r_1 and ``r_bladder`` r_2 (m), ``wall`` w_1 = w_2 (m), ``youngs`` E (Pa),
+    N, ``r_channel`` r_1 and ``r_bladder`` r_2 (m), ``wall`` w_1 = w_2 (m) unless
+    ``wall_channel`` (w_1) or ``wall_bladder`` (w_2) is given, ``youngs`` E (Pa),
     ``channel_fraction`` (l_1 / l_cell). Gas: ``viscosity`` (Pa s), ``p_atm`` (Pa absolute).
     Model: ``model`` "resolved" (Eq. 11/17) or "longwave" (Eq. 20), with its grid options.
     Valve: ``supply_pa`` (Pa gauge), ``conductance_m3`` (m^3; ``inf`` = ideal valve).
@@ -65,6 +78,8 @@ class ValveConfig:
     r_channel: float = 50e-6
     r_bladder: float = 1e-3
     wall: float = 5e-6
+    wall_channel: float | None = None
+    wall_bladder: float | None = None
     youngs: float = 10e6
     channel_fraction: float = 0.5
     viscosity: float = 18.5e-6
@@ -107,12 +122,15 @@ class ValveConfig:
             set_(self, "longwave_cells", check_int("longwave_cells", self.longwave_cells, 2))
         self.actuator()  # validates the geometry
         self.gas()
+        check_cell_count(self.actuator(), self.model, self.cells_per_channel,
+                         self.cells_per_bladder, self.longwave_cells)
 
     # -- the parts ------------------------------------------------------------------------
     def actuator(self) -> BladderActuator:
         return BladderActuator(length=self.length, n_bladders=self.bladders,
                                r_channel=self.r_channel, r_bladder=self.r_bladder,
-                               w_channel=self.wall, w_bladder=self.wall, youngs=self.youngs,
+                               w_channel=self.channel_wall, w_bladder=self.bladder_wall,
+                               youngs=self.youngs,
                                channel_fraction=self.channel_fraction)
 
     def gas(self) -> Gas:
@@ -129,6 +147,16 @@ class ValveConfig:
                                     longwave_form=self.longwave_form)
 
     @property
+    def channel_wall(self) -> float:
+        """w_1, m: ``wall_channel`` if given, else ``wall``."""
+        return self.wall if self.wall_channel is None else self.wall_channel
+
+    @property
+    def bladder_wall(self) -> float:
+        """w_2, m: ``wall_bladder`` if given, else ``wall``."""
+        return self.wall if self.wall_bladder is None else self.wall_bladder
+
+    @property
     def ideal_valve(self) -> bool:
         return math.isinf(self.conductance_m3)
 
@@ -136,12 +164,12 @@ class ValveConfig:
     @property
     def pi_E(self) -> float:
         """Π_E = E w / (p_in r) of the bladders (the tubes that hold the gas), p_in = supply."""
-        return self.youngs * self.wall / (self.supply_pa * self.r_bladder)
+        return self.youngs * self.bladder_wall / (self.supply_pa * self.r_bladder)
 
     @property
     def pi_E_channel(self) -> float:
         """Π_E of the connecting channels (the tubes that make the resistance)."""
-        return self.youngs * self.wall / (self.supply_pa * self.r_channel)
+        return self.youngs * self.channel_wall / (self.supply_pa * self.r_channel)
 
     @property
     def pi_P(self) -> float:
@@ -162,7 +190,7 @@ class ValveConfig:
         cfg = dataclasses.replace(self, **params)
         if pi_e is not None:
             pi_e = check_positive("pi_E", pi_e)
-            cfg = dataclasses.replace(cfg, youngs=pi_e * cfg.supply_pa * cfg.r_bladder / cfg.wall)
+            cfg = dataclasses.replace(cfg, youngs=pi_e * cfg.supply_pa * cfg.r_bladder / cfg.bladder_wall)
         if pi_p is not None:
             pi_p = check_positive("pi_P", pi_p)
             cfg = dataclasses.replace(cfg, p_atm=pi_p * cfg.supply_pa)
@@ -261,8 +289,9 @@ class ValveResult:
                    "tip_heading_rad"])
 
     def write_csv(self, path) -> Path:
+        """Write the samples as CSV (atomically: a full disk leaves no half file)."""
         path = Path(path)
-        with path.open("w", newline="") as fh:
+        with atomic_output(path) as tmp, tmp.open("w", newline="") as fh:
             w = csv.writer(fh)
             w.writerow(self.csv_header())
             for k in range(self.t.size):
@@ -274,9 +303,7 @@ class ValveResult:
         return path
 
     def write_json(self, path) -> Path:
-        path = Path(path)
-        path.write_text(json.dumps(self.to_json(), indent=1))
-        return path
+        return write_text(path, json.dumps(self.to_json(), indent=1))
 
     def save(self, out_dir, *, plots: bool = True, stem: str = "valve") -> dict:
         """Write ``stem.csv``, ``stem.json`` and (``plots``) ``stem_heatmap.png`` and
@@ -317,8 +344,27 @@ def crossing_time(t, values, level) -> float | None:
     return float(t[k - 1] + (t[k] - t[k - 1]) * (level - v0) / (v1 - v0))
 
 
+def check_sampling(duration: float, dt_out: float, bladders: int = 1) -> int:
+    """The number of samples of a run (t = 0 to ``duration`` every ``dt_out`` s), after
+    checking it and the duration against :data:`MAX_OUTPUT_SAMPLES`, :data:`MAX_OUTPUT_VALUES`
+    and :data:`MAX_DURATION_S` (before anything is allocated)."""
+    duration = check_positive("duration", duration, "s")
+    dt_out = check_positive("dt_out", dt_out, "s")
+    if duration > MAX_DURATION_S:
+        raise ParameterError(f"the schedule lasts {duration:g} s; at most {MAX_DURATION_S:g} s per run")
+    count = math.floor(duration / dt_out * (1 + 1e-12)) + 2  # the end may add a sample
+    if count > MAX_OUTPUT_SAMPLES:
+        raise ParameterError(f"dt_out = {dt_out:g} s over {duration:g} s gives {count} samples; at most "
+                             f"{MAX_OUTPUT_SAMPLES} per run (dt_out >= {duration / (MAX_OUTPUT_SAMPLES - 2):.3g} s)")
+    if count * bladders > MAX_OUTPUT_VALUES:
+        raise ParameterError(f"{count} samples x {bladders} bladders = {count * bladders} pressures; at "
+                             f"most {MAX_OUTPUT_VALUES} per run (raise dt_out)")
+    return int(count)
+
+
 def sample_times(duration: float, dt_out: float) -> np.ndarray:
     """0, dt_out, 2 dt_out, ... up to ``duration``, with ``duration`` itself last."""
+    check_sampling(duration, dt_out)
     n = int(math.floor(duration / dt_out * (1 + 1e-12)))
     t = np.arange(n + 1) * dt_out
     if duration - t[-1] > 1e-9 * max(1.0, duration):
@@ -345,6 +391,7 @@ def run_valve(schedule: Schedule, config: ValveConfig = ValveConfig()) -> ValveR
         raise ParameterError(f"schedule must be a Schedule, got {type(schedule).__name__}")
     if not isinstance(config, ValveConfig):
         raise ParameterError(f"config must be a ValveConfig, got {type(config).__name__}")
+    check_sampling(schedule.duration, config.dt_out, config.bladders)
     grid = config.grid()
     gas = config.gas()
     stepper = FluidStepper(grid, gas, rtol=config.rtol, backend=config.backend)
@@ -458,7 +505,8 @@ def plot_heatmap(result: ValveResult, path) -> Path:
     cfg = result.config
     ax_v.set_title(f"{cfg.model}, N = {cfg.bladders}, supply {cfg.supply_pa / 1e5:g} bar gauge, "
                    f"{result.schedule.duration:g} s", fontsize=9)
-    fig.savefig(path, dpi=100)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)
     return Path(path)
 
@@ -502,7 +550,8 @@ def plot_tip(result: ValveResult, path) -> Path:
     ax2.legend(handles=ax2.get_legend_handles_labels()[0] + _state_legend(ax2, result.valve),
                fontsize=7, loc="best")
     fig.tight_layout()
-    fig.savefig(path, dpi=100)
+    with atomic_output(path) as tmp:
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)
     return Path(path)
 
@@ -535,11 +584,12 @@ def render_video(result: ValveResult, path, *, fps: float = 25.0, speed: float =
                 yield scene.render(width, height, camera)
 
         pressures = (result.p_bladder[k] for k in idx)
-        write_video(path, frames_with_panel(frames(), pressures, p_max), fps=fps)
+        with atomic_output(path) as tmp:
+            write_video(tmp, frames_with_panel(frames(), pressures, p_max), fps=fps)
     finally:
         scene.close()
     return Path(path)
 
 
-__all__ = ["DELAY_FRACTION", "ValveConfig", "ValveResult", "crossing_time", "plot_heatmap",
-           "plot_tip", "render_video", "run_valve", "sample_times"]
+__all__ = ["DELAY_FRACTION", "MAX_DURATION_S", "MAX_OUTPUT_SAMPLES", "METRICS", "ValveConfig", "ValveResult", "crossing_time", "plot_heatmap",
+           "plot_tip", "render_video", "run_valve", "sample_times", "check_sampling"]

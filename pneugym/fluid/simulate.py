@@ -6,17 +6,25 @@ defaults), far end sealed, inlet stepped to 1 bar gauge at t = 0 from rest at 0 
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from pneugym.errors import ParameterError, check_finite
-from pneugym.fluid.geometry import BladderActuator
+from pneugym.errors import ParameterError, check_finite, check_int
+from pneugym.fluid.geometry import BladderActuator, default_longwave_cells
 from pneugym.fluid.stepper import FluidStepper, Gas
 
 #: output times of the default run, s (the paper's Fig. 4 covers 5 s)
 DEFAULT_TIMES = (0.1, 0.25, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0)
+#: Bounds checked before anything is allocated: output times per run, the last output
+#: time (s; 11.6 days of simulated time), cells of the grid, and stored output values
+#: (times x bladders; 8 bytes each, so 80 MB per array).
+MAX_OUTPUT_TIMES = 1_000_000
+MAX_TIME_S = 1e6
+MAX_CELLS = 100_000
+MAX_OUTPUT_VALUES = 10_000_000
 
 
 @dataclass
@@ -64,10 +72,13 @@ def simulate(actuator: BladderActuator = BladderActuator(), *, model: str = "res
     ``outlet`` is "sealed" or a far-end gauge pressure in Pa. The first output row is
     the state at t = 0 (rest), so ``inflow`` and ``mass`` start there.
     """
-    times = np.atleast_1d(np.asarray(times, float))
-    if times.size == 0 or not np.all(np.isfinite(times)) or np.any(times <= 0) or np.any(np.diff(times) <= 0):
-        raise ParameterError(f"times must be positive, finite and increasing (s), got {times.tolist()}")
+    if not isinstance(actuator, BladderActuator):
+        raise ParameterError(f"actuator must be a BladderActuator, got {type(actuator).__name__}")
+    if not isinstance(gas, Gas):
+        raise ParameterError(f"gas must be a Gas, got {type(gas).__name__}")
+    times = check_output_times(times, actuator.n_bladders)
     check_finite("p_in", p_in)
+    check_cell_count(actuator, model, cells_per_channel, cells_per_bladder, longwave_cells)
     grid = actuator.grid(model, cells_per_channel=cells_per_channel,
                          cells_per_bladder=cells_per_bladder, longwave_cells=longwave_cells,
                          longwave_form=longwave_form)
@@ -80,6 +91,7 @@ def simulate(actuator: BladderActuator = BladderActuator(), *, model: str = "res
         except (TypeError, ValueError):
             raise ParameterError(f"outlet must be 'sealed' or a gauge pressure in Pa, got {outlet!r}") from None
         stepper.set_outlet("pressure", p_out)
+        outlet = p_out
     stepper.set_inlet("pressure", p_in)
     if stepper.backend == "numba":
         from pneugym.fluid._kernel import warm_up
@@ -94,19 +106,101 @@ def simulate(actuator: BladderActuator = BladderActuator(), *, model: str = "res
         rows.append((t, stepper.probe_pressure()[0], stepper.end_pressure()[0],
                      stepper.mass()[0], stepper.inflow[0]))
     t, pb, pe, m, q = zip(*rows)
+    settings = {
+        "actuator": dataclasses.asdict(actuator),
+        "gas": dataclasses.asdict(gas),
+        "grid": {"model": model, "cells_per_channel": cells_per_channel,
+                 "cells_per_bladder": cells_per_bladder, "longwave_cells": longwave_cells,
+                 "longwave_form": longwave_form, "cells": grid.n_cells},
+        "solver": {"rtol": rtol, "backend": backend, "backend_used": stepper.backend},
+        "p_in": p_in, "outlet": outlet, "times": times.tolist(),
+        "units": {"actuator": "m, Pa (youngs); n_bladders and channel_fraction without unit",
+                  "gas": "viscosity Pa s, p_atm Pa absolute, R J/(kg K), T K",
+                  "p_in": "Pa gauge", "outlet": "'sealed' or Pa gauge", "times": "s"},
+    }
     return SimulationResult(np.array(t), grid.probe_x.copy(), np.array(pb), np.array(pe),
-                            np.array(m), np.array(q), stepper.work(), solver,
-                            settings={"model": model, "rtol": rtol, "cells": grid.n_cells,
-                                      "p_in": p_in, "outlet": outlet, "backend": stepper.backend})
+                            np.array(m), np.array(q), stepper.work(), solver, settings=settings)
+
+
+def simulate_from_settings(settings: dict) -> SimulationResult:
+    """Repeat a run from the ``settings`` recorded in its JSON (``to_json()["settings"]``)."""
+    try:
+        grid, solver = settings["grid"], settings["solver"]
+        actuator = BladderActuator(**settings["actuator"])
+        gas = Gas(**settings["gas"])
+        return simulate(actuator, model=grid["model"], gas=gas, times=settings["times"],
+                        p_in=settings["p_in"], outlet=settings["outlet"], rtol=solver["rtol"],
+                        cells_per_channel=grid["cells_per_channel"],
+                        cells_per_bladder=grid["cells_per_bladder"],
+                        longwave_cells=grid["longwave_cells"], longwave_form=grid["longwave_form"],
+                        backend=solver["backend"])
+    except (KeyError, TypeError) as exc:
+        raise ParameterError(f"settings are not those of a pneugym simulation ({type(exc).__name__}: "
+                             f"{exc})") from None
+
+
+def check_output_times(times, n_bladders: int = 1) -> np.ndarray:
+    """``times`` (s) as a float array after checking it: positive, finite, increasing, at most
+    :data:`MAX_OUTPUT_TIMES` of them up to :data:`MAX_TIME_S`."""
+    if isinstance(times, (str, bytes)):
+        raise ParameterError(f"times must be a sequence of seconds, e.g. [0.5, 1.0], got the text "
+                             f"{times!r} (parse_times turns '0.5,1' into a list)")
+    try:
+        size = np.size(times)
+    except Exception:  # a generator or another object numpy cannot size
+        size = None
+    if size is not None and size > MAX_OUTPUT_TIMES:
+        raise ParameterError(f"times: at most {MAX_OUTPUT_TIMES} output times per run, got {size}")
+    try:
+        arr = np.atleast_1d(np.asarray(times, float))
+    except (TypeError, ValueError):
+        raise ParameterError(f"times must be a sequence of seconds, got {times!r}") from None
+    if arr.ndim != 1 or arr.size == 0 or not np.all(np.isfinite(arr)) or np.any(arr <= 0) \
+            or np.any(np.diff(arr) <= 0):
+        raise ParameterError(f"times must be positive, finite and increasing (s), got {arr.tolist()[:20]}")
+    if arr.size > MAX_OUTPUT_TIMES:
+        raise ParameterError(f"times: at most {MAX_OUTPUT_TIMES} output times per run, got {arr.size}")
+    if arr[-1] > MAX_TIME_S:
+        raise ParameterError(f"times must be <= {MAX_TIME_S:g} s, got {arr[-1]:g} s")
+    if (arr.size + 1) * n_bladders > MAX_OUTPUT_VALUES:
+        raise ParameterError(f"times: {arr.size + 1} output rows x {n_bladders} bladders = "
+                             f"{(arr.size + 1) * n_bladders} pressures; at most {MAX_OUTPUT_VALUES}")
+    return arr
+
+
+def check_cell_count(actuator: BladderActuator, model: str, cells_per_channel, cells_per_bladder,
+                     longwave_cells) -> int:
+    """The grid's cell count, after checking it is at most :data:`MAX_CELLS` (before any
+    array is made)."""
+    if model == "longwave":
+        cells = default_longwave_cells(actuator.n_bladders) if longwave_cells is None else longwave_cells
+        cells = check_int("longwave_cells", cells, 2, MAX_CELLS)
+    elif model == "resolved":
+        per = (check_int("cells_per_channel", cells_per_channel, 1, MAX_CELLS)
+               + check_int("cells_per_bladder", cells_per_bladder, 1, MAX_CELLS))
+        cells = actuator.n_bladders * per
+        if cells > MAX_CELLS:
+            raise ParameterError(f"the resolved grid would have {actuator.n_bladders} bladders x {per} "
+                                 f"cells = {cells} cells; at most {MAX_CELLS}")
+    else:
+        cells = 0  # the grid names the allowed models
+    return cells
 
 
 def parse_times(text: str) -> list[float]:
     """'0.5,1,2' -> [0.5, 1.0, 2.0] with a clear error for anything else."""
+    if not isinstance(text, str) or not text.strip():
+        raise ParameterError(f"times must be a comma list of seconds, e.g. '0.5,1,2', got {text!r}")
+    items = text.split(",")
+    if len(items) > MAX_OUTPUT_TIMES:
+        raise ParameterError(f"times: at most {MAX_OUTPUT_TIMES} output times per run, got {len(items)}")
     try:
-        vals = [float(v) for v in text.split(",") if v.strip()]
+        vals = [float(v) for v in items if v.strip()]
     except ValueError:
         raise ParameterError(f"times must be a comma list of seconds, got {text!r}") from None
     return vals
 
 
-__all__ = ["DEFAULT_TIMES", "SimulationResult", "parse_times", "simulate"]
+__all__ = ["DEFAULT_TIMES", "MAX_CELLS", "MAX_OUTPUT_TIMES", "MAX_OUTPUT_VALUES", "MAX_TIME_S",
+           "SimulationResult", "check_cell_count", "check_output_times", "parse_times", "simulate",
+           "simulate_from_settings"]
