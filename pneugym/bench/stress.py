@@ -742,6 +742,11 @@ def run(args) -> int:
     env_steps = check_int("env-steps", args.env_steps, 0, 100_000)
     max_cells = check_int("max-cells", args.max_cells, 10)
     max_work = check_int("max-work", args.max_work, 1)
+    from pneugym.commands._output import prepare_output, write_text
+
+    # check the output files before hours of work, not after
+    json_path = None if args.json is None else prepare_output(args.json, "--json")
+    md_path = None if args.markdown is None else prepare_output(args.markdown, "--markdown")
     rng = np.random.default_rng(args.seed)
     started = time.perf_counter()
     results: list[CaseResult] = []
@@ -789,12 +794,10 @@ def run(args) -> int:
     summary["failing_cases"] = failing_cases
     print(format_table(summary))
     print(f"\n{summary['command']}: {summary['seconds']:.0f} s")
-    if args.json:
-        with open(args.json, "w") as fh:
-            json.dump(summary, fh, indent=1, default=str)
-    if args.markdown:
-        with open(args.markdown, "w") as fh:
-            fh.write(markdown_report(summary))
+    if json_path is not None:
+        write_text(json_path, json.dumps(summary, indent=1, default=str))
+    if md_path is not None:
+        write_text(md_path, markdown_report(summary))
     bad = any(r["cases_violating"] for r in summary["rows"]) or any(e["violations"] for e in summary["envs"])
     return 1 if bad else 0
 

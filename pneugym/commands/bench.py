@@ -18,14 +18,15 @@ def _common(p, what: str) -> None:
     p.add_argument("--json", metavar="FILE", default=f"bench_{what}.json",
                    help=f"write every measured point here (default bench_{what}.json)")
     p.add_argument("--plot", metavar="FILE", default=f"bench_{what}.png",
-                   help=f"write the plot here, PNG (default bench_{what}.png; '' to skip)")
+                   help=f"write the plot here, PNG (default bench_{what}.png)")
+    p.add_argument("--no-plot", action="store_true", help="write no plot")
     size = p.add_mutually_exclusive_group()
     size.add_argument("--quick", dest="size", action="store_const", const="quick",
                       help="a smaller sweep (minutes under load) for smoke runs")
     size.add_argument("--size", dest="size", choices=("tiny", "quick", "full"),
                       help="sweep size: tiny (seconds, used by the tests), quick, full (default)")
     p.set_defaults(size="full")
-    p.add_argument("--markdown", metavar="FILE", default="",
+    p.add_argument("--markdown", metavar="FILE", default=None,
                    help="also write the tables (as in docs/benchmarks.md) here")
     p.add_argument("--no-progress", dest="progress", action="store_false",
                    help="no tqdm progress bars")
@@ -75,32 +76,45 @@ def _run_stress(args) -> int:
     return int(stress.run(parser.parse_args(args.stress_args)) or 0)
 
 
-def _finish(results, summary_text, args, module) -> int:
-    from pneugym.bench._timing import write_json
+def _outputs(args) -> dict:
+    """{kind: Path} of the files this benchmark will write, checked before it runs."""
+    from pneugym.commands._output import check_suffix, prepare_output
 
-    if args.json:
-        write_json(args.json, results)
-    if args.plot:
-        module.plot(results, args.plot)
-    if args.markdown:
-        with open(args.markdown, "w") as fh:
-            fh.write(module.markdown(results) + "\n")
+    outs = {"json": prepare_output(args.json, "--json")}
+    if not args.no_plot:
+        outs["plot"] = check_suffix(prepare_output(args.plot, "--plot"), "--plot")
+    if args.markdown is not None:
+        outs["markdown"] = prepare_output(args.markdown, "--markdown")
+    return outs
+
+
+def _finish(results, summary_text, outs, module) -> int:
+    from pneugym.bench._timing import write_json
+    from pneugym.commands._output import atomic_output, write_text
+
+    with atomic_output(outs["json"]) as tmp:
+        write_json(tmp, results)
+    if "plot" in outs:
+        with atomic_output(outs["plot"]) as tmp:
+            module.plot(results, tmp)
+    if "markdown" in outs:
+        write_text(outs["markdown"], module.markdown(results) + "\n")
     print(summary_text)
-    wrote = [f for f in (args.json, args.plot, args.markdown) if f]
-    if wrote:
-        print("wrote " + ", ".join(wrote))
+    print("wrote " + ", ".join(str(p) for p in outs.values()))
     return 0
 
 
 def _run_fluid(args) -> int:
+    outs = _outputs(args)
     from pneugym.bench import fluid
 
     res = fluid.measure(args.size, progress=args.progress)
-    return _finish(res, fluid.summary(res), args, fluid)
+    return _finish(res, fluid.summary(res), outs, fluid)
 
 
 def _run_env(args) -> int:
+    outs = _outputs(args)
     from pneugym.bench import env
 
     res = env.measure(args.size, progress=args.progress)
-    return _finish(res, env.summary(res), args, env)
+    return _finish(res, env.summary(res), outs, env)

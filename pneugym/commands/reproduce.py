@@ -18,6 +18,7 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
+    from pneugym.commands._output import prepare_output
     from pneugym.errors import ParameterError
     from pneugym.experiments.reproduce import FIGURES, headline, reproduce
 
@@ -25,8 +26,9 @@ def run(args) -> int:
     for fig in figs:
         if fig not in FIGURES:
             raise ParameterError(f"FIG must be one of {', '.join(FIGURES)} or all, got {fig!r}")
+    out = prepare_output(args.out, "--out", kind="dir")
     for fig in figs:
-        res = reproduce(fig, args.out, quick=args.quick, plot=not args.no_plot)
+        res = reproduce(fig, out, quick=args.quick, plot=not args.no_plot)
         wrote = ", ".join(str(res[k]) for k in ("json", "png") if k in res)
         print(f"{fig} ({res['seconds']:.1f} s): {headline(fig, res['data'])}; wrote {wrote}")
     return 0

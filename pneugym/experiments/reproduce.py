@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pneugym.commands._output import atomic_output, write_text
 from pneugym.errors import ParameterError, check_choice
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
 from pneugym.fluid import analytic as an
@@ -711,10 +712,11 @@ def reproduce(fig: str, out_dir, *, quick: bool = False, plot: bool = True) -> d
     data = make(quick=quick)
     data["quick"] = bool(quick)
     data["seconds"] = time.perf_counter() - t0
-    paths = {"json": out / f"{fig}.json"}
-    paths["json"].write_text(json.dumps(data, indent=1, allow_nan=False))
-    if plot:
-        paths["png"] = draw(data, out / f"{fig}.png")
+    paths = {"json": write_text(out / f"{fig}.json", json.dumps(data, indent=1, allow_nan=False))}
+    if plot:  # atomic: an interrupted or failed plot leaves no half file
+        with atomic_output(out / f"{fig}.png") as tmp:
+            draw(data, tmp)
+        paths["png"] = out / f"{fig}.png"
     paths["data"] = data
     paths["seconds"] = data["seconds"]
     return paths

@@ -129,3 +129,10 @@ def test_bad_event_files_raise_clear_errors(tmp_path, name, text, match):
 def test_missing_event_file_is_a_parameter_error(tmp_path):
     with pytest.raises(ParameterError, match="cannot read events file"):
         read_events(tmp_path / "nope.json")
+
+
+def test_deeply_nested_event_json_is_a_parameter_error(tmp_path):
+    path = tmp_path / "deep.json"
+    path.write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ParameterError, match="nested too deeply"):
+        Schedule.load(path, 1.0)

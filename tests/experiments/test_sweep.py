@@ -13,7 +13,7 @@ from pneugym.cli import main
 from pneugym.errors import ParameterError
 from pneugym.experiments import Schedule, ValveConfig
 from pneugym.experiments.sweep import (ResultStore, grid_points, parse_values, point_key,
-                                       ray_available, run_sweep)
+                                       ray_available, run_point, run_sweep)
 
 CFG = ValveConfig(bladders=4, dt_out=0.02)
 SCHED = Schedule.parse("open:0.3,hold:0.3")
@@ -229,3 +229,195 @@ def test_ray_local_equals_serial(tmp_path):
     assert ray_rep.backend == "ray" and ray_rep.computed == 3
     assert _metrics(ser) == _metrics(ray_rep)
     assert point_key(pts[0]) in _metrics(ray_rep)
+
+
+# --- outputs, locks, failed points, mixing, bad lines, signals --------------------------------
+
+def _lines(path):
+    return [json.loads(x) for x in path.read_text().splitlines()]
+
+
+def test_unknown_metric_is_refused_before_the_sweep(tmp_path, capsys):
+    out = tmp_path / "m"
+    assert main(["experiment", "sweep", "--param", "open_time", "--values", "0.1", "--metric", "bogus",
+                 "--out", str(out), "--no-progress"]) == 2
+    assert "unknown metric 'bogus'; allowed: final_heading_deg" in capsys.readouterr().err
+    assert not (out / "sweep.jsonl").exists()
+
+
+def test_metrics_list_is_the_summary_keys():
+    from pneugym.experiments import run_valve
+    from pneugym.experiments.valve import METRICS
+
+    keys = set(run_valve(Schedule.parse("open:0.05"), ValveConfig(bladders=2, dt_out=0.05)).summary())
+    assert set(METRICS) == keys - {"solver_seconds"}
+
+
+def test_grid_size_is_bounded_before_it_is_built():
+    from pneugym.experiments.sweep import MAX_POINTS
+
+    with pytest.raises(ParameterError, match=f"100000 x 100000 = 10000000000 points; at most {MAX_POINTS}"):
+        grid_points([("open_time", range(100_000)), ("hold_time", range(100_000))])
+
+
+def test_a_second_sweep_into_the_same_file_is_refused_while_the_first_holds_the_lock(tmp_path):
+    from pneugym.experiments.sweep import SweepError
+
+    path = tmp_path / "s.jsonl"
+    with ResultStore(path).lock():  # another sweep is running
+        with pytest.raises(SweepError, match=f"another sweep \\(pid {os.getpid()}\\) is writing"):
+            run_sweep(POINTS[:1], CFG, SCHED, path, workers=1, progress=False)
+    assert not path.exists()
+    assert run_sweep(POINTS[:1], CFG, SCHED, path, workers=1, progress=False).computed == 1  # released
+
+
+def test_failed_points_are_kept_and_computed_again_with_retry_failed(tmp_path):
+    from pneugym.experiments.sweep import base_id
+
+    path = tmp_path / "s.jsonl"
+    run_sweep(POINTS[:2], CFG, SCHED, path, workers=1, progress=False)
+    lines = _lines(path)
+    failed = dict(lines[0], metrics=None, error="SolverError: Newton failed")  # as a failed run writes it
+    assert failed["base_id"] == base_id(CFG, SCHED)
+    path.write_text(json.dumps(failed) + "\n" + json.dumps(lines[1]) + "\n")
+    again = run_sweep(POINTS[:2], CFG, SCHED, path, workers=1, progress=False)
+    assert again.computed == 0 and again.records[0]["error"]  # a failure counts as done...
+    retry = run_sweep(POINTS[:2], CFG, SCHED, path, workers=1, progress=False, retry_failed=True)
+    assert retry.computed == 1 and retry.records[0]["error"] is None  # ...until asked again
+    assert retry.records[0]["metrics"] == lines[0]["metrics"]
+    assert ResultStore(path).load()[lines[0]["key"]]["error"] is None  # the last line wins
+
+
+def test_a_sweep_of_other_parameters_is_refused_naming_the_difference(tmp_path, capsys):
+    out = tmp_path / "sw"
+    base = ["--schedule", "open:0.1,hold:0.1", "--bladders", "3", "--workers", "1", "--out", str(out),
+            "--no-progress", "--no-plots"]
+    assert main(["experiment", "sweep", "--param", "open_time", "--values", "0.1", *base]) == 0
+    table = (out / "sweep.json").read_text()
+    capsys.readouterr()
+    assert main(["experiment", "sweep", "--param", "hold_time", "--values", "0.2", *base]) == 2
+    err = capsys.readouterr().err
+    assert "parameters open_time there, hold_time here" in err
+    assert (out / "sweep.json").read_text() == table and len(_lines(out / "sweep.jsonl")) == 1
+    assert main(["experiment", "sweep", "--param", "open_time", "--values", "0.1", *base[:-4],
+                 "--youngs", "5e6", *base[-4:]]) == 2
+    assert "youngs = 10000000.0 there, 5000000.0 here" in capsys.readouterr().err
+
+
+def test_bad_lines_are_quarantined_not_fatal(tmp_path):
+    from pneugym.experiments.sweep import SweepWarning
+
+    path = tmp_path / "s.jsonl"
+    run_sweep(POINTS[:3], CFG, SCHED, path, workers=1, progress=False)
+    lines = path.read_text().splitlines()
+    kept = {json.loads(x)["key"]: json.loads(x) for x in (lines[0], lines[2])}
+    path.write_text(lines[0] + "\nnot json at all\n" + "[" * 100_000 + "\n" + lines[2] + "\n")
+    with pytest.warns(SweepWarning, match=r"2 unreadable line\(s\) \(line 2, 3\) moved to .*s.jsonl.bad"):
+        rep = run_sweep(POINTS[:3], CFG, SCHED, path, workers=1, progress=False)
+    assert rep.computed == 1 and rep.skipped == 2  # only the lost point is computed again
+    assert (tmp_path / "s.jsonl.bad").read_text().splitlines()[0] == "not json at all"
+    recs = _lines(path)
+    assert len(recs) == 3 and all(kept[r["key"]] == r for r in recs if r["key"] in kept)
+
+
+_REAL_RUN_POINT = run_point
+
+
+def _dies_on_the_second(config, schedule, params, bid=""):
+    """run_point, but the worker computing POINTS[1] is killed (as the OOM killer would)."""
+    if params == POINTS[1]:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return _REAL_RUN_POINT(config, schedule, params, bid)
+
+
+def test_a_dead_worker_is_one_error_that_says_what_was_kept(tmp_path, monkeypatch):
+    import pneugym.experiments.sweep as sw
+    from pneugym.experiments.sweep import SweepError
+
+    monkeypatch.setattr(sw, "run_point", _dies_on_the_second)
+    path = tmp_path / "s.jsonl"
+    with pytest.raises(SweepError, match="a worker process died .* are kept in .*s.jsonl"):
+        run_sweep(POINTS[:3], CFG, SCHED, path, workers=2, progress=False)
+    # what finished before the pool broke (often nothing: the others were queued) is intact
+    assert all(r["error"] is None for r in ResultStore(path).load().values())
+
+
+def test_ray_connection_times_out_with_a_clear_error(tmp_path, monkeypatch):
+    import pneugym.experiments.sweep as sw
+
+    class Unreachable(_FakeRay):
+        def init(self, **kwargs):
+            time.sleep(3)
+
+    monkeypatch.setitem(sys.modules, "ray", Unreachable())
+    monkeypatch.setattr(sw, "RAY_CONNECT_TIMEOUT_S", 0.2)
+    t0 = time.monotonic()
+    with pytest.raises(ParameterError, match="could not start or join Ray at '10.9.9.9:6379' within 0.2 s"):
+        run_sweep(POINTS[:1], CFG, SCHED, tmp_path / "r.jsonl", ray="10.9.9.9:6379", progress=False)
+    assert time.monotonic() - t0 < 2
+
+
+def _children(pid):
+    """PIDs whose parent is ``pid`` (from /proc)."""
+    out = []
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = open(f"/proc/{d}/stat").read()
+            except OSError:
+                continue
+            if int(stat.rsplit(")", 1)[1].split()[1]) == pid:
+                out.append(int(d))
+    return out
+
+
+def _alive(pid):
+    """Running (not gone, not a zombie waiting for a reaper)."""
+    try:
+        stat = open(f"/proc/{pid}/stat").read()
+    except OSError:
+        return False
+    return stat.rsplit(")", 1)[1].split()[0] != "Z"
+
+
+def _start_slow_sweep(out):
+    # each point samples 6e5 times (> 10 s): the workers are busy when the signal comes
+    args = ["experiment", "sweep", "--param", "pi_E", "--values", "0.5,1,2,4", "--schedule", "open:60",
+            "--dt-out", "1e-4", "--bladders", "10", "--workers", "2", "--out", str(out), "--no-progress",
+            "--no-plots"]
+    proc = subprocess.Popen([sys.executable, "-m", "pneugym", *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 30
+    workers = []
+    while time.monotonic() < deadline and proc.poll() is None and len(workers) < 2:
+        time.sleep(0.05)
+        workers = _children(proc.pid)
+    assert len(workers) == 2, f"the sweep did not start its 2 workers: {proc.poll()}"
+    return proc, workers
+
+
+def _wait_gone(pids, timeout=10):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline and any(_alive(p) for p in pids):
+        time.sleep(0.05)
+    return [p for p in pids if _alive(p)]
+
+
+@pytest.mark.parametrize("sig", [signal.SIGTERM, signal.SIGINT])
+def test_a_stopped_sweep_stops_its_workers_and_says_what_was_kept(tmp_path, sig):
+    proc, workers = _start_slow_sweep(tmp_path / "sw")
+    proc.send_signal(sig)
+    _, err = proc.communicate(timeout=20)
+    assert proc.returncode == 128 + sig, err
+    assert "Traceback" not in err
+    assert f"sweep stopped by {signal.Signals(sig).name}" in err and "run the same command again" in err
+    assert "kept in" in err
+    assert _wait_gone(workers) == []
+
+
+def test_a_killed_sweep_leaves_no_orphan_workers(tmp_path):
+    proc, workers = _start_slow_sweep(tmp_path / "sw")
+    proc.kill()
+    proc.wait(timeout=10)
+    assert _wait_gone(workers, timeout=5) == []  # PR_SET_PDEATHSIG: they die with the sweep, not
+    # after their > 10 s point

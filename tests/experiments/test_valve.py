@@ -194,3 +194,42 @@ def test_cli_defaults_are_the_valve_config_defaults():
         args = build_parser().parse_args(argv)
         assert _config(args) == ValveConfig()
         assert _schedule(args) == Schedule.parse(DEFAULT_SCHEDULE)
+
+
+def test_sample_counts_and_durations_are_bounded_before_allocation():
+    from pneugym.experiments.valve import MAX_DURATION_S, MAX_OUTPUT_SAMPLES
+
+    with pytest.raises(ParameterError, match=f"2000000002 samples; at most {MAX_OUTPUT_SAMPLES} per run"):
+        run_valve(Schedule.parse("open:2"), ValveConfig(dt_out=1e-9))
+    assert MAX_DURATION_S == 1e6
+    with pytest.raises(ParameterError, match=r"lasts 1e\+09 s; at most 1e\+06 s"):
+        run_valve(Schedule.parse("open:1e9"))
+    with pytest.raises(ParameterError, match="pressures; at most 10000000"):
+        run_valve(Schedule.parse("open:100"), ValveConfig(bladders=1000, dt_out=0.01))
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--schedule", ""], "schedule must be a list like"),
+    (["--dt-out", "1e-9"], "samples; at most 1000000"),
+    (["--schedule", "open:1e9"], "at most 1e+06 s"),
+])
+def test_cli_valve_refuses_empty_schedules_and_huge_runs(tmp_path, capsys, argv, words):
+    assert main(["experiment", "valve", "--out", str(tmp_path / "o"), *argv]) == 2
+    assert words in capsys.readouterr().err
+    assert not (tmp_path / "o" / "valve.csv").exists()
+
+
+def test_channel_fraction_and_separate_walls(tmp_path, capsys):
+    """valve takes --channel-fraction (as sweep's channel_fraction), and --wall-channel /
+    --wall-bladder set w_1 and w_2 apart (--wall still sets both)."""
+    out = tmp_path / "cf"
+    assert main(["experiment", "valve", "--schedule", "open:0.1", "--bladders", "3", "--channel-fraction", "0.3",
+                 "--wall-bladder", "8e-6", "--out", str(out), "--no-plots"]) == 0
+    cfg = json.loads((out / "valve.json").read_text())["config"]
+    assert cfg["channel_fraction"] == 0.3 and cfg["wall_bladder"] == 8e-6 and cfg["wall_channel"] is None
+    c = ValveConfig(wall=5e-6, wall_bladder=8e-6)
+    act = c.actuator()
+    assert (act.w_channel, act.w_bladder) == (5e-6, 8e-6)
+    assert c.pi_E == pytest.approx(10e6 * 8e-6 / (1e5 * 1e-3))
+    assert c.pi_E_channel == pytest.approx(10e6 * 5e-6 / (1e5 * 50e-6))
+    assert c.with_params(pi_E=2.0).pi_E == pytest.approx(2.0)  # E is set from the bladder wall
