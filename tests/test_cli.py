@@ -132,7 +132,8 @@ def test_output_sizes_are_bounded_with_the_limit_in_the_message():
     from pneugym.errors import ParameterError
     from pneugym.fluid.simulate import MAX_OUTPUT_TIMES, check_output_times, simulate
 
-    with pytest.raises(ParameterError, match=f"at most {MAX_OUTPUT_TIMES} output times.*got {MAX_OUTPUT_TIMES + 1}"):
+    limit = f"at most {MAX_OUTPUT_TIMES} output times.*got {MAX_OUTPUT_TIMES + 1}"
+    with pytest.raises(ParameterError, match=limit):
         check_output_times(np.arange(1.0, MAX_OUTPUT_TIMES + 2))
     with pytest.raises(ParameterError, match=r"<= 1e\+06 s"):
         simulate(times=[1e9])
@@ -252,3 +253,21 @@ def test_every_command_checks_its_outputs_before_the_work(tmp_path, monkeypatch,
     assert main(argv) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words.replace("{tmp}", str(tmp_path)) in err[0], err
+
+
+def test_a_slow_solver_warm_up_says_it_is_compiling_once(monkeypatch, capsys):
+    """A cold numba cache compiles for ~20 s: say so on stderr, once; a warm one says nothing."""
+    import time
+
+    import pneugym.commands._options as opts
+    import pneugym.fluid._kernel as kernel
+
+    monkeypatch.setattr(opts, "COMPILE_NOTICE_AFTER_S", 0.05)
+    monkeypatch.setattr(kernel, "warm_up", lambda: time.sleep(0.5))
+    opts.warm_up_solver("auto")
+    assert capsys.readouterr().err == "compiling the solver (first run only, ~20 s)...\n"
+    monkeypatch.setattr(kernel, "warm_up", lambda: None)
+    opts.warm_up_solver("auto")
+    opts.warm_up_solver("reference")
+    time.sleep(0.1)
+    assert capsys.readouterr().err == ""

@@ -22,7 +22,8 @@ def add_arguments(parser) -> None:
                         help=f"kinematic updates to time, 1..{MAX_UPDATES} (default 50000)")
     parser.add_argument("--sizes", default="160x120,320x240,640x480",
                         help="render sizes WxH, comma separated ('' to skip rendering)")
-    parser.add_argument("--frames", type=int, default=60, help=f"frames timed per size, 1..{MAX_FRAMES} (default 60)")
+    parser.add_argument("--frames", type=int, default=60,
+                        help=f"frames timed per size, 1..{MAX_FRAMES} (default 60)")
 
 
 def measure(links=30, length=0.1, updates=50_000, sizes=((160, 120), (320, 240)), frames=60):

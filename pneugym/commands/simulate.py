@@ -64,7 +64,8 @@ def run(args) -> int:
 def csv_text(res) -> str:
     """One row per output time: t_s, p1_pa..pN_pa (Pa gauge), p_end_pa, mass_pa_m3, inflow_pa_m3."""
     n = res.p_bladder.shape[1]
-    rows = [",".join(["t_s"] + [f"p{i + 1}_pa" for i in range(n)] + ["p_end_pa", "mass_pa_m3", "inflow_pa_m3"])]
+    header = ["t_s"] + [f"p{i + 1}_pa" for i in range(n)] + ["p_end_pa", "mass_pa_m3", "inflow_pa_m3"]
+    rows = [",".join(header)]
     for k in range(res.t.size):
         vals = [res.t[k], *res.p_bladder[k], res.p_end[k], res.mass[k], res.inflow[k]]
         rows.append(",".join(f"{v:.10g}" for v in vals))

@@ -354,8 +354,9 @@ def check_sampling(duration: float, dt_out: float, bladders: int = 1) -> int:
         raise ParameterError(f"the schedule lasts {duration:g} s; at most {MAX_DURATION_S:g} s per run")
     count = math.floor(duration / dt_out * (1 + 1e-12)) + 2  # the end may add a sample
     if count > MAX_OUTPUT_SAMPLES:
+        smallest = duration / (MAX_OUTPUT_SAMPLES - 2)
         raise ParameterError(f"dt_out = {dt_out:g} s over {duration:g} s gives {count} samples; at most "
-                             f"{MAX_OUTPUT_SAMPLES} per run (dt_out >= {duration / (MAX_OUTPUT_SAMPLES - 2):.3g} s)")
+                             f"{MAX_OUTPUT_SAMPLES} per run (dt_out >= {smallest:.3g} s)")
     if count * bladders > MAX_OUTPUT_VALUES:
         raise ParameterError(f"{count} samples x {bladders} bladders = {count * bladders} pressures; at "
                              f"most {MAX_OUTPUT_VALUES} per run (raise dt_out)")

@@ -223,8 +223,8 @@ def test_channel_fraction_and_separate_walls(tmp_path, capsys):
     """valve takes --channel-fraction (as sweep's channel_fraction), and --wall-channel /
     --wall-bladder set w_1 and w_2 apart (--wall still sets both)."""
     out = tmp_path / "cf"
-    assert main(["experiment", "valve", "--schedule", "open:0.1", "--bladders", "3", "--channel-fraction", "0.3",
-                 "--wall-bladder", "8e-6", "--out", str(out), "--no-plots"]) == 0
+    assert main(["experiment", "valve", "--schedule", "open:0.1", "--bladders", "3", "--channel-fraction",
+                 "0.3", "--wall-bladder", "8e-6", "--out", str(out), "--no-plots"]) == 0
     cfg = json.loads((out / "valve.json").read_text())["config"]
     assert cfg["channel_fraction"] == 0.3 and cfg["wall_bladder"] == 8e-6 and cfg["wall_channel"] is None
     c = ValveConfig(wall=5e-6, wall_bladder=8e-6)
