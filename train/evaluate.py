@@ -11,7 +11,10 @@ L), and the *settle time*: the first time t (s, 0 = reset) from which the tip st
 distance is outside the band never settles: its settle time is +inf (so it counts above
 every settled one in the median), and the fraction of such episodes is reported. Policies:
 random, constant/static, bangbang, pid (pneugym.envs.policies) or the path of a saved SB3
-model (with its VecNormalize statistics if saved beside it).
+model (with its VecNormalize statistics if saved beside it). A saved model runs on the env
+id and settings recorded beside it (<model>.env.json; --set overrides single settings); an
+--env that differs from the recorded one is refused, as are spaces that differ from the
+model's. Bad input is one line naming the parameter (exit status 2).
 """
 
 from __future__ import annotations
@@ -24,6 +27,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from pneugym.envs.policies import ALGOS
+from pneugym.errors import ParameterError, check_int, check_positive
 
 DEFAULT_ENV = "PneuGym/BendReach-v0"
 DEFAULT_BAND = 0.02
@@ -122,42 +128,60 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--policy", action="append", required=True, metavar="NAME|PATH",
                         help="static|constant|bangbang|pid|random or a model zip (repeatable)")
-    parser.add_argument("--env", default=DEFAULT_ENV, metavar="ID")
+    parser.add_argument("--env", default=None, metavar="ID",
+                        help=f"environment id (default: a model's recorded one, else {DEFAULT_ENV})")
     parser.add_argument("--episodes", type=int, default=100)
     parser.add_argument("--seed", type=int, default=0, help="episode i uses reset seed seed+i")
     parser.add_argument("--band", type=float, default=DEFAULT_BAND, help="settle band (L)")
-    parser.add_argument("--algo", default="auto", choices=("auto", "ppo", "sac"))
+    parser.add_argument("--algo", default="auto", choices=ALGOS,
+                        help="algorithm of a saved model (auto: the one recorded beside it)")
     parser.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
-                        help="PneuConfig override (repeatable); default: the model's training "
-                             "env settings saved beside it, else none")
+                        help="PneuConfig override (repeatable), over a model's training env "
+                             "settings recorded beside it")
     parser.add_argument("--json", default=None, metavar="FILE")
     parser.add_argument("--plot", default=None, metavar="FILE")
     args = parser.parse_args(argv)
+    try:
+        return evaluate(args)
+    except ParameterError as exc:  # bad input: one line naming the parameter
+        print(f"evaluate.py: error: {exc}", file=sys.stderr)
+        return 2
 
+
+def evaluate(args) -> int:
     import gymnasium as gym
     import torch
 
     torch.set_num_threads(1)
-    import pneugym.envs  # noqa: F401
-    from pneugym.commands.rollout import parse_settings
-    from pneugym.envs.policies import make_policy
+    from pneugym.commands.rollout import check_env_id, parse_settings
+    from pneugym.envs.policies import make_policy, policy_env
 
-    out = {"env": args.env, "episodes": args.episodes, "seed": args.seed, "band_L": args.band,
+    check_int("--episodes", args.episodes, low=1)
+    check_int("--seed", args.seed, low=0)
+    check_positive("--band", args.band, "L")
+    if args.env is not None:
+        check_env_id(args.env)
+    settings = parse_settings(args.settings)
+    out = {"env": args.env or DEFAULT_ENV, "episodes": args.episodes, "seed": args.seed, "band_L": args.band,
            "unsettled_rule": ("an episode that ends outside the band never settles: +inf in "
                               "settle_time_median_s (null when the median itself is inf) and "
                               "per_episode settle_time_s = null; the episode length in *_capped_s"),
            "policies": {}}
     all_records = {}
     for name in args.policy:
-        settings = parse_settings(args.settings) if args.settings else model_env_settings(name)
-        env = gym.make(args.env, **settings)
-        policy = make_policy(name, env, args.algo)
+        env_id, env_settings = policy_env(name, args.env, settings, DEFAULT_ENV)
+        env = gym.make(env_id, **env_settings)
+        try:
+            policy = make_policy(name, env, args.algo)
+        except ParameterError:
+            env.close()
+            raise
         t0 = time.time()
         records = run_episodes(env, policy, args.episodes, args.seed, args.band)
         episode_s = env.unwrapped.config.control_period_s * len(records[0]["t"][1:])
         env.close()
         summary = summarize(records, episode_s)
-        summary["settings"] = settings
+        summary["env"], summary["settings"] = env_id, env_settings
         summary["wall_s"] = time.time() - t0
         label = Path(name).stem if name.endswith(".zip") else name
         out["policies"][label] = summary
@@ -172,7 +196,7 @@ def main(argv=None) -> int:
         Path(args.json).write_text(json.dumps(out, indent=1, allow_nan=False, default=_jsonable))
     if args.plot:
         plot(all_records, args.plot, args.band,
-             f"{args.env}: {args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1}")
+             f"{out['env']}: {args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1}")
     return 0
 
 
@@ -191,17 +215,6 @@ def _jsonable(value):
     if isinstance(value, np.ndarray):
         return value.tolist()
     return str(value)
-
-
-def model_env_settings(name: str) -> dict:
-    """The PneuConfig overrides a model was trained with (``<model>.env.json`` beside it)."""
-    p = Path(name)
-    if p.suffix != ".zip":
-        return {}
-    meta = p.with_name(p.stem + ".env.json")
-    if not meta.is_file():
-        return {}
-    return json.loads(meta.read_text()).get("env_kwargs", {})
 
 
 if __name__ == "__main__":

@@ -5,7 +5,8 @@
 
 The config (JSON, or TOML when ``tomllib`` is available: Python >= 3.11) holds:
 
-  algo               "ppo" or "sac"
+  algo               ppo, a2c (any action space), sac, td3, ddpg (Box: BendReach) or
+                     dqn (Discrete: ValveReach); a mismatch is refused before training
   env_id             e.g. "PneuGym/BendReach-v0"
   env_kwargs         PneuConfig overrides passed to gym.make_vec (e.g. {"observation": "all"})
   max_episode_steps  null = the registration's 120
@@ -15,39 +16,42 @@ The config (JSON, or TOML when ``tomllib`` is available: Python >= 3.11) holds:
   max_wall_s         stop early after this many seconds (null = no limit); the run's
                      summary says whether it stopped early
   policy             SB3 policy name, default "MlpPolicy"
-  algo_kwargs        keyword arguments of PPO / SAC (learning_rate, n_steps, ...)
+  algo_kwargs        keyword arguments of the algorithm (learning_rate, n_steps, ...; JSON)
   policy_kwargs      e.g. {"net_arch": [64, 64]}
   vecnormalize       null, or VecNormalize kwargs ({"norm_obs": true, "norm_reward": true});
-                     the statistics are saved beside the model (<model>.vecnormalize.pkl)
+                     the statistics are saved beside the model as JSON
+                     (<model>.vecnormalize.json, never a pickle: models are shared files)
   checkpoint_freq    environment steps between checkpoints (0 = none)
   eval_freq          environment steps between evaluations (0 = none): the deterministic
                      policy on eval_episodes fixed episodes (seeds eval_seed + i, disjoint
                      from the training seeds) -> eval.csv and TensorBoard "eval/*"
   eval_episodes, eval_seed
   log_dir            TensorBoard logs, monitor.csv, eval.csv, checkpoints, summary.json
-  output             the model (.zip); <output>.env.json records env_id/env_kwargs
+  output             the model (.zip); <output>.env.json records env_id, env_kwargs, algo,
+                     policy, algo_kwargs and policy_kwargs (what loading needs, see
+                     docs/models.md)
   keep               "last" (the model at the end of training) or "best" (the evaluation
                      with the highest mean return on the eval_seed episodes, which are
                      disjoint from train/evaluate.py's seeds 0..99; needs eval_freq > 0)
   algo_kwargs.learning_rate may be a number or "linear:<lr0>" (decays linearly to 0)
 
-Output: the model zip, <model>.env.json, <model>.vecnormalize.pkl (if used), and
-<log_dir>/summary.json (steps, wall time, final eval).
+Output: the model zip, <model>.env.json, <model>.vecnormalize.json (if used), and
+<log_dir>/summary.json (steps, wall time, final eval). A bad config is one line naming the
+key (exit status 2).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
+import math
 import sys
 import time
 from pathlib import Path
 
 import numpy as np
 
-HERE = Path(__file__).resolve().parent
-if str(HERE) not in sys.path:
-    sys.path.insert(0, str(HERE))
+from pneugym.errors import ParameterError
 
 DEFAULTS = {
     "algo": "ppo", "env_id": "PneuGym/BendReach-v0", "env_kwargs": {}, "max_episode_steps": None,
@@ -58,46 +62,75 @@ DEFAULTS = {
     "keep": "last",
 }
 BAND = 0.02
+#: the algorithms of pneugym.sb3.ALGORITHMS (named here so that load_config needs no SB3)
+ALGOS = ("ppo", "a2c", "sac", "td3", "ddpg", "dqn")
 
 
-def load_config(path, overrides=()) -> dict:
-    path = Path(path)
+def _read_config_file(path: Path) -> dict:
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise ParameterError(f"--config {str(path)!r}: cannot read it ({exc.strerror})") from None
     if path.suffix == ".toml":
         try:
             import tomllib
         except ImportError:  # Python 3.10
-            raise SystemExit(f"{path}: TOML configs need Python >= 3.11 (tomllib); use the "
-                             f"JSON config instead") from None
-        data = tomllib.loads(path.read_text())
+            raise ParameterError(f"--config {path}: TOML configs need Python >= 3.11 (tomllib); "
+                                 f"use the JSON config instead") from None
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as exc:
+            raise ParameterError(f"--config {path}: not valid TOML ({exc})") from None
     else:
-        data = json.loads(path.read_text())
+        try:
+            data = json.loads(text)
+        except json.JSONDecodeError as exc:
+            raise ParameterError(f"--config {path}: not valid JSON ({exc})") from None
+    if not isinstance(data, dict):
+        raise ParameterError(f"--config {path}: must be a JSON object of config keys, got "
+                             f"{type(data).__name__}")
+    return data
+
+
+def load_config(path, overrides=()) -> dict:
+    """The config in ``path`` (JSON/TOML) over DEFAULTS, with ``KEY=VALUE`` overrides, checked."""
+    path = Path(path)
+    data = _read_config_file(path)
     unknown = sorted(set(data) - set(DEFAULTS))
     if unknown:
-        raise SystemExit(f"{path}: unknown config key(s) {unknown}; valid: {sorted(DEFAULTS)}")
+        raise ParameterError(f"--config {path}: unknown config key(s) {unknown}; valid: {sorted(DEFAULTS)}")
     cfg = {**DEFAULTS, **data}
     import ast
 
     for item in overrides:
-        key, _, text = item.partition("=")
-        if key not in DEFAULTS:
-            raise SystemExit(f"--set {key}: unknown config key; valid: {sorted(DEFAULTS)}")
+        key, sep, text = item.partition("=")
+        if not sep or key not in DEFAULTS:
+            raise ParameterError(f"--set {item!r}: needs KEY=VALUE with KEY one of {sorted(DEFAULTS)}")
         try:
             cfg[key] = ast.literal_eval(text)
         except (ValueError, SyntaxError):
             cfg[key] = text
     if cfg["keep"] not in ("last", "best"):
-        raise SystemExit(f"keep must be last or best, got {cfg['keep']!r}")
-    if cfg["algo"] not in ("ppo", "sac"):
-        raise SystemExit(f"algo must be ppo or sac, got {cfg['algo']!r}")
+        raise ParameterError(f"keep must be last or best, got {cfg['keep']!r}")
+    if cfg["algo"] not in ALGOS:
+        raise ParameterError(f"algo must be one of {', '.join(ALGOS)}, got {cfg['algo']!r}")
+    for key in ("env_kwargs", "algo_kwargs", "policy_kwargs"):
+        if not isinstance(cfg[key], dict):
+            raise ParameterError(f"{key} must be a JSON object, got {cfg[key]!r}")
+    if cfg["vecnormalize"] is not None and not isinstance(cfg["vecnormalize"], dict):
+        raise ParameterError(f"vecnormalize must be null or a JSON object, got {cfg['vecnormalize']!r}")
     return cfg
 
 
 def fixed_eval(model, cfg, obs_normalizer=None) -> dict:
     """Deterministic policy on eval_episodes fixed episodes, in one batched vector env."""
-    from sb3_vec import make_pneu_vec
+    import gymnasium as gym
 
     n = int(cfg["eval_episodes"])
-    venv = make_pneu_vec(cfg["env_id"], n, cfg["env_kwargs"], cfg["max_episode_steps"])
+    kwargs = dict(cfg["env_kwargs"])
+    if cfg["max_episode_steps"] is not None:
+        kwargs["max_episode_steps"] = cfg["max_episode_steps"]
+    venv = gym.make_vec(cfg["env_id"], num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
     obs, info = venv.reset(seed=int(cfg["eval_seed"]))
     steps = venv.unwrapped.max_episode_steps
     dists = [info["distance"].copy()]
@@ -122,6 +155,16 @@ def fixed_eval(model, cfg, obs_normalizer=None) -> dict:
 
 def make_callbacks(cfg, log_dir: Path, vec_norm):
     from stable_baselines3.common.callbacks import BaseCallback, CheckpointCallback
+
+    from pneugym.sb3 import normalization_path, save_normalization
+
+    class Checkpoint(CheckpointCallback):
+        """SB3's checkpoints, with the normalisation statistics as JSON (not a pickle)."""
+
+        def _on_step(self):
+            if vec_norm is not None and self.n_calls % self.save_freq == 0:
+                save_normalization(vec_norm, normalization_path(self._checkpoint_path(extension="zip")))
+            return super()._on_step()
 
     num_envs = int(cfg["num_envs"])
 
@@ -181,28 +224,50 @@ def make_callbacks(cfg, log_dir: Path, vec_norm):
                 self.best = res["return_mean"]
                 self.model.save(log_dir / "best_model.zip")
                 if vec_norm is not None:
-                    vec_norm.save(str(log_dir / "best_model.vecnormalize.pkl"))
+                    save_normalization(vec_norm, normalization_path(log_dir / "best_model.zip"))
 
     cbs = {"wall": WallClock(cfg["max_wall_s"]), "eval": FixedEval(int(cfg["eval_freq"]))}
     if cfg["progress_bar"]:
         cbs["bar"] = TqdmBar()
     if cfg["checkpoint_freq"]:
-        cbs["ckpt"] = CheckpointCallback(max(1, int(cfg["checkpoint_freq"]) // num_envs),
-                                         str(log_dir / "checkpoints"), name_prefix="model",
-                                         save_vecnormalize=vec_norm is not None)
+        cbs["ckpt"] = Checkpoint(max(1, int(cfg["checkpoint_freq"]) // num_envs),
+                                 str(log_dir / "checkpoints"), name_prefix="model")
     return cbs
+
+
+def learning_rate(value, linear_schedule):
+    """A number, or "linear:<lr0>" (lr0 decaying linearly to 0 over training)."""
+    if isinstance(value, str):
+        head, _, lr0 = value.partition(":")
+        try:
+            rate = float(lr0)
+        except ValueError:
+            rate = math.nan
+        if head != "linear" or not rate > 0:
+            raise ParameterError(f"algo_kwargs.learning_rate must be a number or 'linear:<lr0>' "
+                                 f"(lr0 > 0), got {value!r}")
+        return linear_schedule(rate)
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
+        raise ParameterError(f"algo_kwargs.learning_rate must be > 0, got {value!r}")
+    return float(value)
 
 
 def train(cfg: dict) -> dict:
     import torch
 
     torch.set_num_threads(1)
-    from stable_baselines3 import PPO, SAC
     from stable_baselines3.common.utils import set_random_seed
     from stable_baselines3.common.vec_env import VecMonitor, VecNormalize
 
-    from pneugym.envs.policies import vecnormalize_path
-    from sb3_vec import PneuSB3VecEnv, make_pneu_vec
+    from pneugym.sb3 import (
+        ModelRecord,
+        check_algorithm,
+        linear_schedule,
+        make_sb3_vec_env,
+        normalization_path,
+        save_normalization,
+        write_model_record,
+    )
 
     log_dir = Path(cfg["log_dir"])
     log_dir.mkdir(parents=True, exist_ok=True)
@@ -210,19 +275,15 @@ def train(cfg: dict) -> dict:
     (log_dir / "config.json").write_text(json.dumps(cfg, indent=1))
     seed = int(cfg["seed"])
     set_random_seed(seed)
-    venv = make_pneu_vec(cfg["env_id"], int(cfg["num_envs"]), cfg["env_kwargs"], cfg["max_episode_steps"])
-    env = VecMonitor(PneuSB3VecEnv(venv, seed=seed), str(log_dir / "monitor.csv"))
+    venv = make_sb3_vec_env(cfg["env_id"], int(cfg["num_envs"]), seed=seed,
+                            max_episode_steps=cfg["max_episode_steps"], **cfg["env_kwargs"])
+    cls = check_algorithm(cfg["algo"], venv.action_space)  # before any training: dqn needs Discrete
+    env = VecMonitor(venv, str(log_dir / "monitor.csv"))
     vec_norm = None
     if cfg["vecnormalize"]:
         env = vec_norm = VecNormalize(env, **cfg["vecnormalize"])
-    cls = {"ppo": PPO, "sac": SAC}[cfg["algo"]]
     algo_kwargs = dict(cfg["algo_kwargs"])
-    lr = algo_kwargs.get("learning_rate")
-    if isinstance(lr, str):
-        if not lr.startswith("linear:"):
-            raise SystemExit(f"learning_rate must be a number or 'linear:<lr0>', got {lr!r}")
-        lr0 = float(lr.split(":", 1)[1])
-        algo_kwargs["learning_rate"] = lambda progress_remaining: lr0 * progress_remaining
+    algo_kwargs["learning_rate"] = learning_rate(algo_kwargs.get("learning_rate", 3e-4), linear_schedule)
     model = cls(cfg["policy"], env, seed=seed, device="cpu", verbose=0,
                 tensorboard_log=str(log_dir / "tb"), policy_kwargs=cfg["policy_kwargs"] or None,
                 **algo_kwargs)
@@ -240,15 +301,16 @@ def train(cfg: dict) -> dict:
 
         shutil.copyfile(log_dir / "best_model.zip", out)
         if vec_norm is not None:
-            shutil.copyfile(log_dir / "best_model.vecnormalize.pkl", vecnormalize_path(out))
+            shutil.copyfile(normalization_path(log_dir / "best_model.zip"), normalization_path(out))
         kept = "best"
     else:
         model.save(out)
         if vec_norm is not None:
-            vec_norm.save(str(vecnormalize_path(out)))
-    env_meta = {"env_id": cfg["env_id"], "env_kwargs": cfg["env_kwargs"], "algo": cfg["algo"],
-                "max_episode_steps": cfg["max_episode_steps"]}
-    out.with_name(out.stem + ".env.json").write_text(json.dumps(env_meta, indent=1))
+            save_normalization(vec_norm, normalization_path(out))
+    write_model_record(out, ModelRecord(
+        env_id=cfg["env_id"], env_kwargs=cfg["env_kwargs"], algo=cfg["algo"], policy=cfg["policy"],
+        max_episode_steps=cfg["max_episode_steps"], algo_kwargs=cfg["algo_kwargs"],
+        policy_kwargs=cfg["policy_kwargs"]))
     summary = {"timesteps": int(model.num_timesteps), "wall_s": wall,
                "steps_per_s": model.num_timesteps / max(wall, 1e-9),
                "stopped_by_wall_clock": cbs["wall"].stopped, "output": str(out), "kept": kept,
@@ -267,7 +329,11 @@ def main(argv=None) -> int:
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                         help="override a top-level config key (Python literal), repeatable")
     args = parser.parse_args(argv)
-    summary = train(load_config(args.config, args.overrides))
+    try:
+        summary = train(load_config(args.config, args.overrides))
+    except ParameterError as exc:  # bad input: one line naming the parameter
+        print(f"train.py: error: {exc}", file=sys.stderr)
+        return 2
     print(json.dumps(summary, indent=1))
     return 0
 

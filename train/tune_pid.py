@@ -15,8 +15,6 @@ import json
 import sys
 from pathlib import Path
 
-import numpy as np
-
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 GRID = {"kp": (1.0, 2.0, 4.0, 8.0, 16.0, 32.0), "ki": (0.0, 1.0, 4.0), "kd": (0.0, 0.05, 0.2)}
@@ -28,14 +26,14 @@ def main(argv=None) -> int:
     parser.add_argument("--episodes", type=int, default=30)
     parser.add_argument("--seed", type=int, default=5000)
     parser.add_argument("--json", default=None)
-    for k in GRID:
-        parser.add_argument(f"--{k}", type=float, nargs="+", default=list(GRID[k]))
+    for k, values in GRID.items():
+        parser.add_argument(f"--{k}", type=float, nargs="+", default=list(values))
     args = parser.parse_args(argv)
     grid = {k: tuple(getattr(args, k)) for k in GRID}
     import gymnasium as gym
+    from evaluate import run_episodes, summarize
 
     import pneugym.envs  # noqa: F401
-    from evaluate import run_episodes, summarize
     from pneugym.envs.policies import PIDPolicy
 
     env = gym.make(args.env)

@@ -2,9 +2,12 @@
 
     pneugym rollout --video out/rollout.mp4 --plot out/rollout.png
     pneugym rollout --env PneuGym/ValveReach-v0 --policy constant --seed 3
-    pneugym rollout --policy models/ppo_bend.zip --algo ppo --set observation=end
+    pneugym rollout --policy train/models/valvereach_ppo.zip --set fluid_model=longwave
 
-Prints one line: the return, the final tip-to-target distance, and the solver work.
+A saved model runs on the env id and settings recorded beside it (``<model>.env.json``;
+``--set`` overrides single settings); an ``--env`` that differs from the recorded one is
+refused, and so are spaces that differ from the model's. Prints one line: the return, the
+final tip-to-target distance, and the solver work.
 """
 
 from __future__ import annotations
@@ -20,15 +23,17 @@ DEFAULT_POLICY = "bangbang"
 
 
 def add_arguments(parser) -> None:
-    parser.add_argument("--env", default=DEFAULT_ENV, metavar="ID",
-                        help=f"environment id (default {DEFAULT_ENV})")
+    parser.add_argument("--env", default=None, metavar="ID",
+                        help=f"environment id (default: a saved model's recorded one, else {DEFAULT_ENV})")
     parser.add_argument("--policy", default=DEFAULT_POLICY, metavar="NAME|PATH",
                         help="random, static (= constant: the static-inverse pressure), bangbang "
                              "(fill, then hold; default), pid (static pressure plus a PID on the "
                              "bend) or the path of a saved stable-baselines3 model, e.g. "
                              "train/models/bendreach_ppo.zip")
-    parser.add_argument("--algo", default="auto", choices=("auto", "ppo", "sac"),
-                        help="algorithm of a saved model (auto: try PPO, then SAC)")
+    parser.add_argument("--algo", default="auto",
+                        choices=("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn"),
+                        help="algorithm of a saved model (auto: the one recorded beside it, else "
+                             "read from the zip)")
     parser.add_argument("--seed", type=int, default=0, help="reset seed (default 0)")
     parser.add_argument("--steps", type=int, default=None, metavar="N",
                         help="episode length in steps (default: the registration's, 120 = 6 s)")
@@ -59,12 +64,22 @@ def parse_settings(items) -> dict:
     return out
 
 
+def check_env_id(env_id, parameter: str = "--env") -> str:
+    """``env_id`` if it is a PneuGym task (the policies and the plot need one)."""
+    from pneugym.envs import ENV_IDS
+    from pneugym.errors import ParameterError
+
+    if env_id not in ENV_IDS:
+        raise ParameterError(f"{parameter} must be one of {', '.join(ENV_IDS)}; got {env_id!r}")
+    return env_id
+
+
 def run(args) -> int:
     import gymnasium as gym
     import numpy as np
 
     import pneugym.envs  # noqa: F401  (registers the ids)
-    from pneugym.envs.policies import make_policy
+    from pneugym.envs.policies import make_policy, policy_env
     from pneugym.errors import ParameterError, check_int
 
     if args.video is not None:
@@ -73,19 +88,21 @@ def run(args) -> int:
         if not str(args.video).lower().endswith(VIDEO_SUFFIXES):
             raise ParameterError(f"--video must end in {' or '.join(VIDEO_SUFFIXES)}, got "
                                  f"{args.video!r}")
-    settings = parse_settings(args.settings)
-    make_kwargs = dict(settings)
+    seed = check_int("--seed", args.seed, low=0)
+    if args.env is not None:
+        check_env_id(args.env)
+    env_id, make_kwargs = policy_env(args.policy, args.env, parse_settings(args.settings), DEFAULT_ENV)
     if args.steps is not None:
         make_kwargs["max_episode_steps"] = check_int("--steps", args.steps, low=1)
     if args.video is not None:
         make_kwargs["render_mode"] = "rgb_array"
     try:
-        env = gym.make(args.env, **make_kwargs)
+        env = gym.make(env_id, **make_kwargs)
     except gym.error.Error as exc:
         raise ParameterError(f"--env: {exc}") from None
     try:
         policy = make_policy(args.policy, env, args.algo)
-        record = _run_episode(env, policy, args.seed, args.video)
+        record = _run_episode(env, policy, seed, args.video)
     finally:
         env.close()
     if args.plot is not None:
@@ -93,7 +110,7 @@ def run(args) -> int:
     final = record["infos"][-1]
     length = env.unwrapped.config.length_m
     work = final["fluid_work"]
-    print(f"{args.env} policy={args.policy} seed={args.seed} steps={len(record['rewards'])} "
+    print(f"{env_id} policy={args.policy} seed={seed} steps={len(record['rewards'])} "
           f"return={float(np.sum(record['rewards'])):.4f} "
           f"final_distance={final['distance']:.4g} L ({final['distance'] * length * 1e3:.3g} mm) "
           f"solver_steps={work['steps']}"

@@ -26,14 +26,16 @@ of the last ``reset``/``step``, and has ``reset(seed)`` (call it after each ``en
   :data:`PID_GAINS` (grid-searched by ``train/tune_pid.py`` on seeds 5000..5029, see
   docs/training.md).
 
-``make_policy(name_or_path, env)`` builds any of them, or wraps a saved model (PPO or SAC
-zip; a VecNormalize statistics file ``<model>.vecnormalize.pkl`` beside it is applied to the
-observations when present).
+``make_policy(name_or_path, env)`` builds any of them, or wraps a saved model (a zip of any
+algorithm of :data:`ALGOS`, loaded by :mod:`pneugym.sb3` without unpickling anything; its
+``<model>.vecnormalize.json`` statistics are applied to the observations when present, a
+``<model>.vecnormalize.pkl`` is refused unread). A model runs only on the env recorded
+beside it (``<model>.env.json``, :func:`policy_env`) and with the spaces it was trained
+with. See docs/models.md.
 """
 
 from __future__ import annotations
 
-import pickle
 from pathlib import Path
 
 import numpy as np
@@ -41,12 +43,14 @@ import numpy as np
 from pneugym.errors import ParameterError
 
 SCRIPTED = ("random", "constant", "static", "bangbang", "pid")
-ALGOS = ("auto", "ppo", "sac")
+#: "auto" and the SB3 algorithms of :data:`pneugym.sb3.ALGORITHMS` (kept here: no SB3 import)
+ALGOS = ("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn")
+DEFAULT_ENV = "PneuGym/BendReach-v0"
 VALVE_BAND = 0.01  # the ValveReach "constant" regulator's dead band, fraction of p_max
 #: (Kp, Ki [1/s], Kd [s]) of the "pid" baseline per task (tuned by train/tune_pid.py).
 PID_GAINS = {"bend": (2.0, 0.0, 0.0), "valve": (2.0, 0.0, 0.0)}
-#: Suffix of the VecNormalize statistics saved beside a model zip.
-VECNORMALIZE_SUFFIX = ".vecnormalize.pkl"
+#: Suffix of the VecNormalize statistics saved beside a model zip (JSON, never a pickle).
+VECNORMALIZE_SUFFIX = ".vecnormalize.json"
 
 
 def _task_of(env):
@@ -155,74 +159,128 @@ class PIDPolicy(ConstantPolicy):
 
 
 class ModelPolicy:
-    """A saved stable-baselines3 model (deterministic actions), with optional VecNormalize
-    observation statistics (``obs_rms``: an object with ``mean`` and ``var``)."""
+    """A saved stable-baselines3 model (deterministic actions), with the VecNormalize
+    statistics it was trained with (a :class:`pneugym.sb3.Normalization`, or None)."""
 
-    def __init__(self, model, obs_rms=None, clip_obs: float = 10.0, epsilon: float = 1e-8):
+    def __init__(self, model, normalization=None):
         self.model = model
-        self.obs_rms, self.clip_obs, self.epsilon = obs_rms, float(clip_obs), float(epsilon)
+        self.normalization = normalization
+
+    @property
+    def obs_rms(self):
+        """The observation statistics applied (mean, var, count), None if none."""
+        norm = self.normalization
+        return norm.obs_rms if norm is not None and norm.norm_obs else None
 
     def reset(self, seed=None):
         pass
 
     def normalize(self, obs):
-        if self.obs_rms is None:
-            return obs
-        z = (np.asarray(obs, dtype=np.float64) - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
-        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
+        return obs if self.normalization is None else self.normalization.normalize_obs(obs)
 
     def __call__(self, obs, info):
         action, _ = self.model.predict(self.normalize(obs), deterministic=True)
         return action
 
 
-def _model_file(path) -> Path:
-    p = Path(path)
-    if p.is_file():
+def model_file(path) -> Path:
+    """The model zip named by ``path`` (``.zip`` may be left out)."""
+    text = str(path)
+    p = Path(text)
+    if text.strip() and p.is_file():
         return p
-    if p.with_suffix(".zip").is_file():
+    if text.strip() and p.name and p.with_suffix(".zip").is_file():
         return p.with_suffix(".zip")
     raise ParameterError(f"policy must be one of {', '.join(SCRIPTED)} or the path of a saved "
-                         f"model; {str(path)!r} is neither")
+                         f"model zip; {text!r} is neither")
 
 
 def vecnormalize_path(model_path) -> Path:
-    """Where the VecNormalize statistics of ``model_path`` (a .zip) are kept."""
-    p = Path(model_path)
-    if p.suffix == ".zip":
-        p = p.with_suffix("")
-    return p.with_name(p.name + VECNORMALIZE_SUFFIX)
+    """Where the VecNormalize statistics of ``model_path`` (a .zip) are kept (JSON)."""
+    from pneugym.sb3 import normalization_path
+
+    return normalization_path(model_path)
+
+
+def is_model(name: str) -> bool:
+    """Whether ``name`` is a saved model's path rather than a scripted policy's name."""
+    return name not in SCRIPTED
+
+
+def policy_env(name: str, env_id: str | None = None, settings: dict | None = None,
+               default_env: str = DEFAULT_ENV) -> tuple[str, dict]:
+    """``(env id, gym.make settings)`` to run policy ``name`` on.
+
+    A saved model runs on the env recorded beside it (``<model>.env.json``), with its
+    settings; ``settings`` override single ones. An ``env_id`` that differs from the
+    recorded one is refused. A scripted policy (or a model without a record) runs on
+    ``env_id``, else ``default_env``."""
+    settings = dict(settings or {})
+    if not is_model(name):
+        return env_id or default_env, settings
+    from pneugym.sb3 import read_model_record, record_path
+
+    path = model_file(name)
+    record = read_model_record(path)
+    if record is None:
+        return env_id or default_env, settings
+    if env_id is not None and env_id != record.env_id:
+        raise ParameterError(f"env {env_id!r} is not the env {record.env_id!r} that policy "
+                             f"{name!r} was trained on ({record_path(path)}); leave env out to "
+                             f"use the recorded one")
+    return record.env_id, {**record.env_kwargs, **settings}
+
+
+def _env_spaces(path, env):
+    """The observation and action spaces to load ``path`` for, and the env's name; with no
+    env, those of the env recorded beside the model."""
+    from pneugym.sb3 import read_model_record, record_path
+
+    record = read_model_record(path)
+    if env is None:
+        if record is None:
+            raise ParameterError(f"policy {str(path)!r} has no {record_path(path).name} beside it: "
+                                 f"pass the env to load it for")
+        import gymnasium as gym
+
+        made = gym.make(record.env_id, **record.env_kwargs)
+        made.close()
+        return made.observation_space, made.action_space, record.env_id
+    spec_id = getattr(getattr(env, "spec", None), "id", None)
+    if record is not None and spec_id is not None and spec_id != record.env_id:
+        raise ParameterError(f"policy {str(path)!r} was trained on {record.env_id} "
+                             f"({record_path(path).name}); refusing to run it on {spec_id}")
+    return env.observation_space, env.action_space, spec_id or repr(env.unwrapped)
 
 
 def load_model(path, algo: str = "auto", env=None):
-    """Load a saved SB3 model: PPO or SAC (``algo="auto"`` tries PPO, then SAC)."""
+    """Load a saved SB3 model without unpickling anything (see :mod:`pneugym.sb3`).
+
+    ``algo``: one of :data:`ALGOS` ("auto": the one recorded beside the model, else detected
+    from the zip). ``env``: the env to run it on (its spaces must be the model's); None =
+    the env recorded beside the model."""
     if algo not in ALGOS:
         raise ParameterError(f"algo must be one of {', '.join(ALGOS)}; got {algo!r}")
-    p = _model_file(path)
-    from stable_baselines3 import PPO, SAC
+    p = model_file(path)
+    from pneugym import sb3
 
-    classes = {"ppo": [PPO], "sac": [SAC], "auto": [PPO, SAC]}[algo]
-    errors = []
-    for cls in classes:
-        try:
-            return cls.load(str(p), env=env, device="cpu")
-        except Exception as exc:  # the wrong algorithm fails while rebuilding the policy
-            errors.append(f"{cls.__name__}: {exc}")
-    raise ParameterError(f"could not load {str(path)!r} as {' or '.join(c.__name__ for c in classes)} "
-                         f"({'; '.join(errors)})")
+    observation_space, action_space, env_name = _env_spaces(p, env)
+    return sb3.load_model(p, observation_space, action_space, algo, env_name)
 
 
-def load_model_policy(path, algo: str = "auto") -> ModelPolicy:
-    """A :class:`ModelPolicy` of a saved model, with its VecNormalize statistics if saved."""
-    model = load_model(path, algo)
-    stats = vecnormalize_path(_model_file(path))
-    if not stats.is_file():
-        return ModelPolicy(model)
-    with open(stats, "rb") as fh:  # a pickled VecNormalize (its venv is not pickled)
-        vecnorm = pickle.load(fh)
-    if not getattr(vecnorm, "norm_obs", True):
-        return ModelPolicy(model)
-    return ModelPolicy(model, vecnorm.obs_rms, vecnorm.clip_obs, vecnorm.epsilon)
+def load_model_policy(path, algo: str = "auto", env=None) -> ModelPolicy:
+    """A :class:`ModelPolicy` of a saved model, with its normalisation statistics if saved
+    (JSON; a pickle beside the model is refused unread)."""
+    from pneugym.sb3 import model_normalization
+
+    p = model_file(path)
+    normalization = model_normalization(p)
+    model = load_model(p, algo, env)
+    if normalization is not None and normalization.obs_rms.mean.shape != model.observation_space.shape:
+        raise ParameterError(f"the normalisation statistics beside {str(p)!r} have shape "
+                             f"{normalization.obs_rms.mean.shape}; the model's observations "
+                             f"{model.observation_space.shape}")
+    return ModelPolicy(model, normalization)
 
 
 def make_policy(name: str, env, algo: str = "auto"):
@@ -235,4 +293,4 @@ def make_policy(name: str, env, algo: str = "auto"):
         return BangBangPolicy(env)
     if name == "pid":
         return PIDPolicy(env)
-    return load_model_policy(name, algo)
+    return load_model_policy(name, algo, env)
