@@ -550,6 +550,36 @@ class LinearDecay:
         return self.initial * progress_remaining
 
 
+def _known_classes() -> dict[str, type]:
+    """Classes a saved ``policy_kwargs`` may name, by their repr (SB3 writes it readably
+    beside the pickle): torch optimisers and activations, SB3's feature extractors."""
+    import torch
+    from stable_baselines3.common import torch_layers
+
+    classes = [torch.optim.Adam, torch.optim.AdamW, torch.optim.RMSprop, torch.optim.SGD,
+               torch.nn.ReLU, torch.nn.Tanh, torch.nn.ELU, torch.nn.LeakyReLU, torch.nn.SiLU,
+               torch.nn.GELU, torch.nn.Sigmoid, torch_layers.FlattenExtractor]
+    return {str(c): c for c in classes}
+
+
+def _readable_kwargs(path, entry: dict) -> dict:
+    """A pickled ``policy_kwargs`` rebuilt from its readable items; a class is taken only
+    from :func:`_known_classes`, anything else that is not plain JSON is refused."""
+    known = _known_classes()
+
+    def rebuilt(name, value):
+        if isinstance(value, dict):
+            return {k: rebuilt(f"{name}.{k}", v) for k, v in value.items()}
+        if isinstance(value, str) and value.startswith("<") and value.endswith(">"):
+            if value not in known:
+                raise ParameterError(f"{str(path)!r}: {name} = {value} is not one of the classes "
+                                     f"pneugym rebuilds ({', '.join(c.__name__ for c in known.values())})")
+            return known[value]
+        return value
+
+    return {k: rebuilt(f"policy_kwargs.{k}", v) for k, v in entry.items() if not k.startswith(":")}
+
+
 def safe_custom_objects(path, data: dict, cls: type, record: ModelRecord | None,
                         observation_space, action_space) -> dict[str, Any]:
     """A replacement for every pickled entry of ``data`` (so SB3 unpickles none of them);
@@ -567,8 +597,8 @@ def safe_custom_objects(path, data: dict, cls: type, record: ModelRecord | None,
             out[key] = None
         elif key in HYPER:
             out[key] = _hyper_value(key, data, cls, record)
-        elif key == "policy_kwargs" and record is not None and record.policy_kwargs:
-            out[key] = dict(record.policy_kwargs)
+        elif key == "policy_kwargs":
+            out[key] = _readable_kwargs(path, value)
         else:
             raise ParameterError(f"{str(path)!r}: its data entry {key!r} is a pickled object, which "
                                  f"pneugym does not unpickle (it could run any code; docs/models.md)")
