@@ -11,8 +11,14 @@ import pytest
 import torch
 
 import pneugym.envs  # noqa: F401
-from pneugym.envs.policies import (PIDPolicy, SCRIPTED, load_model_policy, make_policy,
-                                   vecnormalize_path)
+from pneugym.envs.policies import (
+    SCRIPTED,
+    PIDPolicy,
+    load_model_policy,
+    make_policy,
+    vecnormalize_path,
+)
+from pneugym.errors import ParameterError
 
 TRAIN_DIR = Path(__file__).resolve().parents[2] / "train"
 if str(TRAIN_DIR) not in sys.path:  # train/ is scripts, not a package
@@ -65,9 +71,12 @@ def test_smoke_training_with_vecnormalize_saves_and_applies_the_statistics(tmp_p
     from train import train
 
     train(_smoke_cfg(tmp_path, vecnormalize={"norm_obs": True, "norm_reward": True},
-                     total_timesteps=256, eval_freq=0, checkpoint_freq=0))
+                     total_timesteps=256, eval_freq=0, checkpoint_freq=128))
     model = tmp_path / "model.zip"
     assert vecnormalize_path(model).is_file()
+    # statistics are JSON everywhere (models are shared files; a pickle would run code)
+    assert vecnormalize_path(model).suffix == ".json" and not list(tmp_path.rglob("*.pkl"))
+    assert list((tmp_path / "run" / "checkpoints").glob("model_*_steps.vecnormalize.json"))
     policy = load_model_policy(model)
     assert policy.obs_rms is not None
     obs = np.zeros(16, np.float32)
@@ -76,6 +85,7 @@ def test_smoke_training_with_vecnormalize_saves_and_applies_the_statistics(tmp_p
 
 def test_evaluate_writes_valid_json_for_scripted_and_saved_policies(tmp_path):
     from evaluate import main
+
     from train import train
 
     train(_smoke_cfg(tmp_path, total_timesteps=256, eval_freq=0, checkpoint_freq=0))
@@ -177,3 +187,56 @@ def test_the_shipped_default_agent_beats_the_static_inverse():
     assert agent["unsettled_fraction"] == 0.0
     assert agent["settle_time_median_s"] < 0.5 * static["settle_time_median_s"]
     assert agent["return_mean"] > static["return_mean"]
+
+
+def test_a_malformed_config_is_one_line_naming_it(tmp_path, capsys):
+    from train import main
+
+    bad = tmp_path / "bad.json"
+    bad.write_text('{"algo": ')
+    assert main(["--config", str(bad)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--config" in err and "not valid JSON" in err
+
+
+def test_an_algorithm_that_does_not_fit_the_action_space_is_refused_before_training(tmp_path):
+    from train import train
+
+    with pytest.raises(ParameterError, match="algo=dqn needs a Discrete action space"):
+        train(_smoke_cfg(tmp_path, algo="dqn"))
+    assert not (tmp_path / "model.zip").exists()
+
+
+def test_dqn_trains_on_valvereach_and_loading_needs_no_guessing(tmp_path):
+    """The algorithm and env are recorded beside the model: evaluate.py, given only the
+    model, loads it as DQN and runs it on ValveReach with the recorded settings."""
+    from evaluate import main
+
+    from pneugym.sb3 import read_model_record
+    from train import train
+
+    train(_smoke_cfg(tmp_path, algo="dqn", env_id=VALVE, total_timesteps=128, eval_freq=0,
+                     checkpoint_freq=0, algo_kwargs={"learning_starts": 32, "batch_size": 16}))
+    model = tmp_path / "model.zip"
+    record = read_model_record(model)
+    assert (record.algo, record.env_id, record.env_kwargs) == ("dqn", VALVE, {"fluid_model": "longwave"})
+    assert type(load_model_policy(model).model).__name__ == "DQN"
+    out = tmp_path / "eval.json"
+    assert main(["--policy", str(model), "--episodes", "1", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())["policies"]["model"]
+    assert data["env"] == VALVE and data["settings"] == {"fluid_model": "longwave"}
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--policy", "missing.zip"], "'missing.zip' is neither"),
+    (["--policy", ""], "policy must be one of"),
+    (["--policy", "static", "--episodes", "0"], "--episodes must be an integer >= 1"),
+    (["--policy", "static", "--env", "CartPole-v1"], "--env must be one of"),
+    (["--policy", str(TRAIN_DIR / "models" / "valvereach_ppo.zip"), "--env", BEND], "is not the env"),
+])
+def test_evaluate_bad_input_is_one_line_naming_the_parameter(capsys, argv, match):
+    from evaluate import main
+
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and match in err
