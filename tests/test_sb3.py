@@ -133,3 +133,22 @@ def test_bad_normalization_statistics_are_refused_naming_the_field(tmp_path, cha
 def test_make_sb3_vec_env_refuses_a_foreign_env_id():
     with pytest.raises(ParameterError, match="env_id must be one of PneuGym/BendReach-v0"):
         sb3.make_sb3_vec_env("CartPole-v1", 2)
+
+
+def test_a_trusted_pickle_converts_to_the_same_statistics(tmp_path):
+    """convert_trusted_pickle (for a .pkl the user made) keeps mean, var, count and settings."""
+    import pickle
+
+    from stable_baselines3.common.vec_env import VecNormalize
+
+    vec = VecNormalize(sb3.make_sb3_vec_env(BEND, 2, seed=0, max_episode_steps=4, **FAST), clip_obs=7.0)
+    vec.reset()
+    for _ in range(3):
+        vec.step(np.zeros((2, 1), np.float32))
+    pkl = tmp_path / "m.vecnormalize.pkl"
+    pkl.write_bytes(pickle.dumps(vec))  # VecNormalize pickles without its venv
+    stats = sb3.read_normalization(sb3.convert_trusted_pickle(pkl))
+    np.testing.assert_array_equal(stats.obs_rms.mean, vec.obs_rms.mean)
+    np.testing.assert_array_equal(stats.obs_rms.var, vec.obs_rms.var)
+    assert (stats.obs_rms.count, stats.clip_obs) == (vec.obs_rms.count, 7.0)
+    vec.close()
