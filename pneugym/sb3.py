@@ -249,6 +249,8 @@ def read_model_record(model_path) -> ModelRecord | None:
         if not isinstance(getattr(record, name), typ):
             raise ParameterError(f"{path}: {name} must be a {typ.__name__}, got "
                                  f"{getattr(record, name)!r}")
+    # only the registered tasks: gym.make("module:Env") would import a module the file names
+    _check_env_id(record.env_id, f"{path}: env_id")
     if record.algo is not None:
         check_algorithm(record.algo, parameter=f"{path}: algo")
     return record
@@ -447,7 +449,7 @@ def resolve_algo(path, algo: str, record: ModelRecord | None, data: dict) -> str
         raise ParameterError(f"cannot tell the algorithm of {str(path)!r}: pass algo (one of "
                              f"{', '.join(ALGORITHMS)})")
     if found and chosen not in found:
-        raise ParameterError(f"{str(path)!r} holds a {'/'.join(found)} model, not {chosen}")
+        raise ParameterError(f"could not load {str(path)!r} as {chosen}: it holds a {'/'.join(found)} model")
     return chosen
 
 

@@ -165,7 +165,7 @@ def test_a_recorded_algorithm_that_contradicts_the_zip_is_refused(tmp_path):
     with pytest.raises(ParameterError, match="algo=ppo, but .* records sac"):
         load_model_policy(model, algo="ppo")
     sb3.write_model_record(model, sb3.ModelRecord(env_id=BEND, env_kwargs={}, algo="ppo"))
-    with pytest.raises(ParameterError, match="holds a sac model, not ppo"):
+    with pytest.raises(ParameterError, match="could not load .* as ppo: it holds a sac model"):
         load_model_policy(model)
 
 
@@ -200,3 +200,16 @@ def test_rollout_bad_input_is_one_line_naming_the_parameter(capsys, argv, match)
     assert cli_main(["rollout", *argv, "--steps", "2"]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err
+
+
+@pytest.mark.parametrize("record, match", [
+    ({"env_id": "os:Anything-v0", "env_kwargs": {}}, "env_id must be one of PneuGym/BendReach-v0"),
+    ({"env_id": BEND, "env_kwargs": {}, "algo": "trpo"}, "algo must be one of"),
+    ({"env_id": BEND, "env_kwargs": [], "algo": "ppo"}, "env_kwargs must be a dict"),
+    ({"env_id": BEND, "code": "x"}, "a model record is a JSON object"),
+])
+def test_a_bad_model_record_is_refused_naming_the_field(tmp_path, record, match):
+    model = _tiny_model(tmp_path)
+    sb3.record_path(model).write_text(json.dumps(record))
+    with pytest.raises(ParameterError, match=match):
+        load_model_policy(model)
