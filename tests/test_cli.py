@@ -271,3 +271,33 @@ def test_a_slow_solver_warm_up_says_it_is_compiling_once(monkeypatch, capsys):
     opts.warm_up_solver("reference")
     time.sleep(0.1)
     assert capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["rollout", "--plot", "{tmp}/file.txt/p.png"], "is a file, not a folder"),
+    (["rollout", "--plot", "{tmp}/p.txt"], "--plot must end in"),
+    (["rollout", "--video", "{tmp}"], "--video must end in"),
+    (["rollout", "--video", "/proc/x/v.mp4"], "--video '/proc/x/v.mp4'"),
+])
+def test_rollout_checks_its_outputs_before_the_episode(tmp_path, monkeypatch, capsys, argv, words):
+    """Issue 15.5: a rollout must not run an episode whose video or plot cannot be written."""
+    import gymnasium
+
+    def boom(*a, **k):
+        raise AssertionError("the episode started before the outputs were checked")
+
+    monkeypatch.setattr(gymnasium, "make", boom)
+    (tmp_path / "file.txt").write_text("x")
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words.replace("{tmp}", str(tmp_path)) in err[0], err
+
+
+def test_rollout_writes_its_plot_and_video_atomically(tmp_path):
+    """The rollout's files appear whole, under their own names, with no temporary left over."""
+    plot, video = tmp_path / "sub" / "r.png", tmp_path / "v.gif"
+    assert main(["rollout", "--policy", "static", "--steps", "3", "--plot", str(plot),
+                 "--video", str(video)]) == 0
+    assert plot.stat().st_size > 0 and video.stat().st_size > 0
+    assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == ["r.png", "v.gif"]

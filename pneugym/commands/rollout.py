@@ -82,12 +82,17 @@ def run(args) -> int:
     from pneugym.envs.policies import make_policy, policy_env
     from pneugym.errors import ParameterError, check_int
 
+    from pneugym.commands._output import check_suffix, prepare_output
+
+    # Outputs are checked (folders made, writability probed) before the episode runs.
     if args.video is not None:
         from pneugym.video import VIDEO_SUFFIXES
 
-        if not str(args.video).lower().endswith(VIDEO_SUFFIXES):
-            raise ParameterError(f"--video must end in {' or '.join(VIDEO_SUFFIXES)}, got "
-                                 f"{args.video!r}")
+        check_suffix(args.video, "--video", VIDEO_SUFFIXES)
+        prepare_output(args.video, "--video")
+    if args.plot is not None:
+        check_suffix(args.plot, "--plot")
+        prepare_output(args.plot, "--plot")
     seed = check_int("--seed", args.seed, low=0)
     if args.env is not None:
         check_env_id(args.env)
@@ -143,9 +148,11 @@ def _run_episode(env, policy, seed, video_path):
         for _ in frames():
             pass
     else:
+        from pneugym.commands._output import atomic_output
         from pneugym.video import write_video
 
-        write_video(video_path, frames(), fps=env.metadata["render_fps"])
+        with atomic_output(video_path) as tmp:
+            write_video(tmp, frames(), fps=env.metadata["render_fps"])
     return record
 
 
@@ -197,6 +204,7 @@ def _plot(record, path, config) -> None:
     ax3.set_yscale("log" if np.all(dist > 0) else "linear")
     ax3.grid(alpha=0.3, which="both")
     fig.suptitle(f"return {np.sum(record['rewards']):.3f}, final distance {dist[-1]:.3g} mm")
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    from pneugym.commands._output import atomic_output
+
+    with atomic_output(Path(path)) as tmp:
+        fig.savefig(tmp, dpi=110)
