@@ -6,7 +6,14 @@ Layers (each imports only the ones above it):
   implicit batched stepper, dimensionless form and analytic solutions;
 * :mod:`pneugym.mechanics` -- bladder pressure to joint angles (Eq. 19) and tip pose;
 * :mod:`pneugym.chain` -- the MuJoCo chain of links and its offscreen renderer;
-* :mod:`pneugym.envs` -- the Gymnasium tasks (registered on import of ``pneugym.envs``).
+* :mod:`pneugym.envs` -- the Gymnasium tasks;
+* :mod:`pneugym.settings` -- the TOML configuration file of actuator, gas and env.
+
+``import pneugym`` registers the Gymnasium ids (``PneuGym/BendReach-v0``,
+``PneuGym/ValveReach-v0``) with string entry points, so it costs only Gymnasium's registry:
+neither numba nor MuJoCo nor :mod:`pneugym.envs` is imported until an env is made. This is
+what makes ``gym.make`` work in a worker process (``SubprocVecEnv`` with the forkserver or
+spawn start) that only ran ``import pneugym``.
 """
 
 import os as _os
@@ -19,4 +26,30 @@ if not _os.environ.get("DISPLAY") and not _os.environ.get("WAYLAND_DISPLAY"):
 from pneugym.errors import ParameterError, PneugymError, SolverError  # noqa: E402
 
 __version__ = "0.1.0"
-__all__ = ["ParameterError", "PneugymError", "SolverError", "__version__"]
+
+#: Steps per episode of the registered ids: 6 s at the default 0.05 s control period.
+DEFAULT_EPISODE_STEPS = 120
+
+#: id -> (entry point, vector entry point), as strings: nothing is imported to register.
+ENV_IDS = {
+    "PneuGym/BendReach-v0": ("pneugym.envs.reach:BendReachEnv",
+                             "pneugym.envs.vector:BendReachVectorEnv"),
+    "PneuGym/ValveReach-v0": ("pneugym.envs.reach:ValveReachEnv",
+                              "pneugym.envs.vector:ValveReachVectorEnv"),
+}
+
+
+def register_envs() -> None:
+    """Register :data:`ENV_IDS` with Gymnasium (idempotent: a second call changes nothing)."""
+    from gymnasium.envs.registration import register, registry
+
+    for env_id, (entry, vector_entry) in ENV_IDS.items():
+        if env_id not in registry:  # importing twice (or reloading) must not warn
+            register(id=env_id, entry_point=entry, vector_entry_point=vector_entry,
+                     max_episode_steps=DEFAULT_EPISODE_STEPS)
+
+
+register_envs()
+
+__all__ = ["DEFAULT_EPISODE_STEPS", "ENV_IDS", "ParameterError", "PneugymError", "SolverError",
+           "__version__", "register_envs"]

@@ -1,6 +1,7 @@
-"""Gymnasium tasks of the pneumatic bending actuator (registered on import).
+"""Gymnasium tasks of the pneumatic bending actuator.
 
-After ``import pneugym.envs``::
+The ids are registered by ``import pneugym`` (string entry points, see
+:func:`pneugym.register_envs`); after it::
 
     env = gymnasium.make("PneuGym/BendReach-v0")            # pressure regulator, Box(-1, 1)
     env = gymnasium.make("PneuGym/ValveReach-v0")           # 3-way valve, Discrete(3)
@@ -17,30 +18,13 @@ manual), :mod:`~pneugym.envs.vector` (vector environments), :mod:`~pneugym.envs.
 (scripted baselines), :mod:`~pneugym.envs.rendering` (render-mode checks).
 """
 
-from gymnasium.envs.registration import register, registry
-
-from pneugym.envs.config import DEFAULT_EPISODE_STEPS, PneuConfig, make_config
+from pneugym import DEFAULT_EPISODE_STEPS, ENV_IDS, register_envs
+from pneugym.envs.config import PneuConfig, make_config
 from pneugym.envs.reach import BendReachEnv, PneuReachEnv, ValveReachEnv
 from pneugym.envs.rendering import DisplayError
 from pneugym.envs.vector import BendReachVectorEnv, PneuReachVectorEnv, ValveReachVectorEnv
 
-#: id -> (entry point, vector entry point)
-ENV_IDS = {
-    "PneuGym/BendReach-v0": ("pneugym.envs.reach:BendReachEnv",
-                             "pneugym.envs.vector:BendReachVectorEnv"),
-    "PneuGym/ValveReach-v0": ("pneugym.envs.reach:ValveReachEnv",
-                              "pneugym.envs.vector:ValveReachVectorEnv"),
-}
-
-
-def _register() -> None:
-    for env_id, (entry, vector_entry) in ENV_IDS.items():
-        if env_id not in registry:  # importing twice (or reloading) must not warn
-            register(id=env_id, entry_point=entry, vector_entry_point=vector_entry,
-                     max_episode_steps=DEFAULT_EPISODE_STEPS)
-
-
-_register()
+register_envs()  # again, in case the registry was cleared since ``import pneugym``
 
 __all__ = [
     "BendReachEnv",

@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from pneugym import DEFAULT_EPISODE_STEPS  # noqa: F401 - 6 s at 0.05 s, the registered limit
 from pneugym.errors import (ParameterError, check_choice, check_int, check_nonnegative,
                             check_positive, check_range)
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, Gas
@@ -29,7 +30,6 @@ DOMAIN_FACTORS = ("pi_e", "pi_p", "viscosity", "compliance")
 
 DEFAULT_P_MAX_PA = 1.0e5          # 1 bar gauge: the paper's Fig. 4 inlet step (ERRATA 4)
 DEFAULT_CONTROL_PERIOD_S = 0.05   # 20 Hz; see the environments' docstrings for why
-DEFAULT_EPISODE_STEPS = 120       # 6 s at 0.05 s: the registered max_episode_steps
 
 
 def _pair(name: str, value, low=0.0, high=math.inf, *, low_open=True, unit=""):

@@ -2,8 +2,12 @@
 
 import dataclasses
 import importlib
+import os
 import re
+import subprocess
+import sys
 import warnings
+from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
@@ -15,6 +19,8 @@ from _envtools import BEND, IDS, VALVE
 from pneugym.envs import (BendReachEnv, BendReachVectorEnv, PneuConfig, ValveReachEnv,
                           ValveReachVectorEnv)
 from pneugym.envs.config import DEFAULT_EPISODE_STEPS
+
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_ids_are_registered_with_time_limit_and_vector_entry_point():
@@ -73,3 +79,70 @@ def test_manual_lists_every_setting_with_its_default(cls):
         assert eval(literal.group(1)) == getattr(config, name), name  # noqa: S307
     assert float(table["compliance_rad_per_pa"]) == pytest.approx(config.compliance_rad_per_pa, rel=1e-2)
     assert float(table["valve_conductance_m3"]) == pytest.approx(config.valve_conductance_m3, rel=1e-2)
+
+
+def _child_env() -> dict:
+    """The environment of a child interpreter that imports this checkout (PYTHONPATH on)."""
+    paths = [str(ROOT)] + ([os.environ["PYTHONPATH"]] if os.environ.get("PYTHONPATH") else [])
+    return {**os.environ, "PYTHONPATH": os.pathsep.join(paths)}
+
+
+def _run_fresh(code: str) -> subprocess.CompletedProcess:
+    """``code`` in a fresh interpreter that sees this checkout."""
+    return subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
+                          env=_child_env(), timeout=240)
+
+
+def test_import_pneugym_alone_registers_the_ids_cheaply():
+    """19.4: ``import pneugym`` registers every id, importing neither numba, MuJoCo nor the envs."""
+    out = _run_fresh(
+        "import sys, pneugym, gymnasium as gym\n"
+        "print(sorted(i for i in gym.registry if i.startswith('PneuGym/')))\n"
+        "print(sorted(m for m in ('numba', 'mujoco', 'pneugym.envs') if m in sys.modules))\n"
+        "env = gym.make('PneuGym/BendReach-v0'); env.reset(seed=0)\n"
+        "print(type(env.unwrapped).__name__, env.spec.max_episode_steps)\n")
+    assert out.returncode == 0, out.stderr
+    ids, heavy, made = out.stdout.splitlines()
+    assert ids == str(sorted(IDS))
+    assert heavy == "[]"
+    assert made == "BendReachEnv 120"
+
+
+FORKSERVER_SCRIPT = """
+import gymnasium as gym
+import pneugym  # noqa: F401 - the only pneugym import: the forkserver runs it as __mp_main__
+
+
+def main():
+    from stable_baselines3.common.vec_env import SubprocVecEnv
+
+    venv = SubprocVecEnv([lambda: gym.make("PneuGym/ValveReach-v0")] * 2, start_method="forkserver")
+    obs = venv.reset()
+    venv.step([0, 1])
+    venv.close()
+    print(obs.shape)
+
+
+if __name__ == "__main__":
+    main()
+"""
+
+
+def test_subproc_vec_env_with_forkserver_and_only_import_pneugym(tmp_path):
+    """19.4: SB3's SubprocVecEnv (forkserver start) in a script that imports only ``pneugym``:
+    the workers see what the forkserver's run of the script registered."""
+    pytest.importorskip("stable_baselines3")
+    script = tmp_path / "train_forkserver.py"
+    script.write_text(FORKSERVER_SCRIPT)
+    out = subprocess.run([sys.executable, str(script)], capture_output=True, text=True,
+                         env=_child_env(), timeout=240)
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "(2, 16)"
+
+
+def test_module_prefixed_id_needs_no_import_at_all():
+    """Gymnasium's ``module:id`` form imports pneugym itself (for workers that import nothing)."""
+    out = _run_fresh("import gymnasium as gym\n"
+                     "env = gym.make('pneugym:PneuGym/BendReach-v0'); env.reset(seed=0); print('ok')")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "ok"
