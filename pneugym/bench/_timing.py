@@ -6,8 +6,10 @@ Nothing here imports the fluid or env layers, so it is cheap to import.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import math
+import multiprocessing
 import os
 import platform
 import sys
@@ -44,6 +46,42 @@ def best_of(fn: Callable, repeats: int = 3, *, setup: Callable | None = None,
         if wall > slow_s:
             break
     return best, result, runs
+
+
+def _spin(started) -> None:  # pragma: no cover - runs in a child process
+    """Keep one core busy until killed (the target of :func:`busy_cores`)."""
+    started.set()
+    while True:
+        pass
+
+
+@contextlib.contextmanager
+def busy_cores(n: int, *, start_timeout_s: float = 30.0):
+    """Run ``n`` busy-loop processes for the duration of the ``with`` block.
+
+    They stand for other programs sharing the machine. Spawned (not forked: no copy of
+    this process's threads or GL contexts) and always terminated and joined on exit, also
+    when the block raises.
+    """
+    ctx = multiprocessing.get_context("spawn")
+    procs = []
+    try:
+        for _ in range(int(n)):
+            started = ctx.Event()
+            proc = ctx.Process(target=_spin, args=(started,), daemon=True)
+            proc.start()
+            procs.append(proc)
+            if not started.wait(start_timeout_s):
+                raise RuntimeError(f"a busy-loop process did not start within {start_timeout_s:g} s")
+        yield procs
+    finally:
+        for proc in procs:
+            proc.terminate()
+        for proc in procs:
+            proc.join(5.0)
+            if proc.is_alive():  # pragma: no cover - terminate() ignored
+                proc.kill()
+                proc.join()
 
 
 def load_average() -> list[float] | None:

@@ -15,6 +15,10 @@ action space, ``reset`` when an episode ends, resets inside the timing):
 * **cost per step against bladders** N = 5, 10, 30, 100 for the resolved and long-wave
   models (the cell count follows: 5N resolved, max(40, 4N) long-wave), with the fluid work
   per step;
+* **threads**: the batched vector env (B = 16 BendReach) with the fluid kernel serial
+  against numba-parallel (``fluid_parallel``), with 0, 1 and 2 busy-loop processes beside
+  it (spawned and always killed by the benchmark), to show what the threaded loop costs
+  on a shared machine (see docs/threads.md);
 * a **cProfile** of BendReach steps: the top entries by own time and by cumulative time;
 * the **fluid accuracy** of the env settings against their cost (error of the bladder
   pressures against a converged solution under random-action inlet streams, both models,
@@ -30,6 +34,7 @@ from __future__ import annotations
 import cProfile
 import io
 import json
+import math
 import os
 import pstats
 import subprocess
@@ -60,14 +65,20 @@ class Size:
     repeats: int
     memory_steps: int
     rss_subprocess: bool
+    thread_vector_steps: int       # vector steps per timed run of the threads table
+
+
+#: The threads table: batch size and the busy-loop processes run beside it.
+THREAD_NUM_ENVS = 16
+THREAD_BUSY_PROCESSES = (0, 1, 2)
 
 
 SIZES = {
     "full": Size(3000, 20000, (1, 8, 64, 256), 20000, (1, 8, 64, 256), (5, 10, 30, 100), 1000,
-                 1000, 3, 300, True),
+                 1000, 3, 300, True, 400),
     "quick": Size(600, 4000, (1, 8, 64, 256), 4000, (1, 8, 64), (5, 10, 30, 100), 200, 300, 3,
-                  100, True),
-    "tiny": Size(20, 50, (1, 4), 16, (1, 2), (5, 10), 10, 10, 1, 5, False),
+                  100, True, 120),
+    "tiny": Size(20, 50, (1, 4), 16, (1, 2), (5, 10), 10, 10, 1, 5, False, 4),
 }
 
 
@@ -242,6 +253,66 @@ def _profile(gym, steps: int, top: int = 15) -> dict:
                     "unprofiled ones"}
 
 
+def measure_threads(vector_steps: int = 120, repeats: int = 3, *, num_envs: int = THREAD_NUM_ENVS,
+                    busy: tuple[int, ...] = THREAD_BUSY_PROCESSES, progress: bool = False) -> dict:
+    """Env-steps/s of the batched BendReach vector env, serial against numba-parallel fluid,
+    with 0, 1, 2 ... busy-loop processes beside it.
+
+    The two envs run in turns (best of ``repeats`` each) under the same load, so drifts in
+    the machine's load hit both. Returns rows {busy_processes, serial, parallel, ratio,
+    load_average} and the numba threading layer and thread count the parallel runs had.
+    """
+    gym = _import_envs()
+    import numba
+
+    envs = {mode: _make_vector(gym, PNEU_IDS[0], num_envs, fluid_parallel=(mode == "parallel"))
+            for mode in ("serial", "parallel")}
+    try:
+        for e in envs.values():
+            _vector_loop(e, 3)  # compile and start the thread pool outside the timing
+        rows = []
+        for n in tm.progress(busy, desc="threads", enabled=progress):
+            with tm.busy_cores(n):
+                time.sleep(0.5)  # let the scheduler spread the spinners
+                best = {mode: math.inf for mode in envs}
+                for _ in range(max(1, repeats)):
+                    for mode, e in envs.items():
+                        t0 = time.perf_counter()
+                        _vector_loop(e, vector_steps)
+                        best[mode] = min(best[mode], time.perf_counter() - t0)
+                load = tm.load_average()
+            rate = {mode: num_envs * vector_steps / w for mode, w in best.items()}
+            rows.append({"busy_processes": n, "serial_env_steps_per_s": rate["serial"],
+                         "parallel_env_steps_per_s": rate["parallel"],
+                         "parallel_over_serial": rate["parallel"] / rate["serial"],
+                         "load_average": load})
+    finally:
+        for e in envs.values():
+            e.close()
+    try:
+        layer = numba.threading_layer()
+    except ValueError:  # pragma: no cover - no parallel region ran
+        layer = None
+    return {"env_id": PNEU_IDS[0], "num_envs": num_envs, "vector_steps": vector_steps,
+            "repeats": repeats, "numba_threads": numba.config.NUMBA_NUM_THREADS,
+            "threading_layer": layer, "cpu_count": os.cpu_count(), "rows": rows}
+
+
+def threads_markdown(th: dict) -> list[str]:
+    """The threads table (markdown lines)."""
+    out = ["", f"Batched {th['env_id']} vector env, B = {th['num_envs']}, random actions: fluid "
+           f"kernel serial (`fluid_parallel=False`, the default) against numba-parallel "
+           f"({th['numba_threads']} threads, `{th['threading_layer']}` layer, "
+           f"{th['cpu_count']} cores), with busy-loop processes beside it:", "",
+           "| busy processes | serial env-steps/s | parallel env-steps/s | parallel / serial "
+           "| load average (1, 5, 15 min) |", "|---|---|---|---|---|"]
+    for r in th["rows"]:
+        out.append(f"| {r['busy_processes']} | {r['serial_env_steps_per_s']:,.0f} | "
+                   f"{r['parallel_env_steps_per_s']:,.0f} | {r['parallel_over_serial']:.2f} | "
+                   f"{r['load_average']} |")
+    return out
+
+
 def measure(size: str = "quick", *, progress: bool = True) -> dict:
     """Run the env benchmark at ``size`` ("tiny", "quick" or "full"); returns the results."""
     cfg = SIZES[tm.check_size(size)]
@@ -310,6 +381,7 @@ def measure(size: str = "quick", *, progress: bool = True) -> dict:
                 "us_per_step_vs_bladders": tm.loglog_slope([p["n_bladders"] for p in pts],
                                                            [p["us_per_step"] for p in pts])}
 
+    res["threads"] = measure_threads(cfg.thread_vector_steps, cfg.repeats, progress=progress)
     res["profile"] = _profile(gym, cfg.profile_steps)
     res["accuracy"] = measure_accuracy(size, progress=progress)
     res["headline"] = _headline(res)
@@ -450,6 +522,10 @@ def summary(res: dict) -> str:
         if p["default"]:
             lines.append(f"  default {p['model']} fluid ({p['cells']} cells, rtol {p['rtol']:g}): error "
                          f"{p['total_error']:.1e} p_max, {p['us_per_control_step']:.0f} us per control step")
+    for r in res.get("threads", {}).get("rows", []):
+        lines.append(f"  threads, {r['busy_processes']} busy: serial {r['serial_env_steps_per_s']:,.0f}, "
+                     f"parallel {r['parallel_env_steps_per_s']:,.0f} env-steps/s "
+                     f"({r['parallel_over_serial']:.2f}x)")
     top = res["profile"]["top_by_tottime"][:3]
     lines.append("  profile (own time): " + "; ".join(
         f"{t['function']} {t['tottime_us_per_step']:.0f} us/step" for t in top))
@@ -490,6 +566,8 @@ def markdown(res: dict) -> str:
         name = r["env_id"] + (f" (vector, B={r['num_envs']})" if "num_envs" in r else "")
         rss = r.get("rss", {}).get("env_rss_growth_mib")
         out.append(f"| {name} | {r['tracemalloc_peak_mib']:.2f} | {'-' if rss is None else f'{rss:.1f}'} |")
+    if res.get("threads"):
+        out += threads_markdown(res["threads"])
     p = res["profile"]
     out += ["", f"cProfile of {p['steps']} BendReach-v0 steps ({p['profiled_us_per_step']:.0f} us/step "
             "under the profiler), top by own time:", "",

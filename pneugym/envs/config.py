@@ -101,6 +101,12 @@ class PneuConfig:
         Pi_E = E w / (p_in r) through Young's modulus (E -> s E), Pi_P = p_atm / p_in
         through the atmospheric pressure (p_atm -> s p_atm), the gas viscosity (mu -> s mu)
         and the bladder compliance (c -> s c). Default (1, 1) each: no randomisation.
+    fluid_parallel : bool
+        Spread the batch's channels over numba threads in each solver call (vector
+        environments). Default False: serial, because the threaded loop falls far behind
+        the serial one as soon as another process keeps a core busy (measured 8k vs 22k
+        env-steps/s with one busy core, 16 envs; see docs/threads.md) for a small gain on
+        an idle machine. Results are the same bit for bit either way.
     render_width, render_height : int
         Frame size (px) of ``render_mode="rgb_array"``.
     camera : "bend" | "side"
@@ -126,6 +132,7 @@ class PneuConfig:
     randomize_pi_p: tuple[float, float] = (1.0, 1.0)
     randomize_viscosity: tuple[float, float] = (1.0, 1.0)
     randomize_compliance: tuple[float, float] = (1.0, 1.0)
+    fluid_parallel: bool = False
     render_width: int = 480
     render_height: int = 480
     camera: str = "bend"
@@ -160,6 +167,9 @@ class PneuConfig:
         for name in DOMAIN_FACTORS:
             field = f"randomize_{name}"
             set_(self, field, _pair(field, getattr(self, field), 0.0, 1e3))
+        if not isinstance(self.fluid_parallel, (bool, np.bool_)):
+            raise ParameterError(f"fluid_parallel must be true or false, got {self.fluid_parallel!r}")
+        set_(self, "fluid_parallel", bool(self.fluid_parallel))
         for name in ("render_width", "render_height"):
             value = getattr(self, name)
             if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or not 16 <= value <= 4096:

@@ -248,7 +248,8 @@ class ReachCore:
         keep = np.ones(b, bool)
         keep[idx] = False
         p0 = 0.0 if old is None or not keep.any() else np.where(keep[:, None], old.p, 0.0)
-        st = FluidStepper(self.grids, self.gases, rtol=cfg.rtol, initial_pressure=p0)
+        st = FluidStepper(self.grids, self.gases, rtol=cfg.rtol, initial_pressure=p0,
+                          parallel=cfg.fluid_parallel)
         if old is not None and keep.any():
             st.t = old.t
             names = {v: k for k, v in {"pressure": _sc.BC_PRESSURE, "valve": _sc.BC_VALVE,

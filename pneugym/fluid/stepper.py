@@ -26,8 +26,6 @@ discrete maximum principle then keeps every cell above both.
 
 from __future__ import annotations
 
-import os
-
 from dataclasses import dataclass
 from typing import Sequence
 
@@ -43,9 +41,6 @@ from pneugym.fluid.laws import CellLaws
 INLET_KINDS = {"pressure": sc.BC_PRESSURE, "valve": sc.BC_VALVE, "sealed": sc.BC_SEALED}
 OUTLET_KINDS = {"pressure": sc.BC_PRESSURE, "sealed": sc.BC_SEALED}
 BACKENDS = ("auto", "numba", "reference")
-
-#: Batches at least this large run their channels on several cores by default.
-PARALLEL_MIN_BATCH = 4
 
 #: Default valve conductance, m^3: a short, wide restriction (about the conductance of a
 #: 1 mm long tube of 0.3 mm radius), so the valve is fast next to the actuator channels.
@@ -108,16 +103,17 @@ class FluidStepper:
     fixed_step : if given (s), take steps of this size with no error control (for
         convergence studies); the last step of each interval is shortened to land on it
     initial_pressure : gauge pressure at rest, Pa (scalar, (B,) or (B, cells))
-    parallel : spread the channels over the machine's cores (numba threads); default: when
-        the batch has at least :data:`PARALLEL_MIN_BATCH` channels and there are 2+ cores.
-        Channels are independent, so the results do not depend on it.
+    parallel : spread the channels over the machine's cores (numba threads); default False.
+        Serial by default because the threaded loop stalls when another process holds a
+        core (measured up to 20x slower, for at most ~1.2x on an idle machine: see
+        docs/threads.md). Channels are independent, so the results are the same bit for bit.
     """
 
     def __init__(self, grids: Grid | Sequence[Grid], gas: Gas | Sequence[Gas] = Gas(), *,
                  rtol: float = 1e-4, atol: float | None = None, backend: str = "auto",
                  fixed_step: float | None = None, initial_pressure=0.0,
                  max_principle_slack: float = 1.0, rest_tolerance: float = 1e-3,
-                 parallel: bool | None = None):
+                 parallel: bool = False):
         grids = [grids] if isinstance(grids, Grid) else list(grids)
         if not grids:
             raise ParameterError("grids must hold at least one Grid")
@@ -143,8 +139,8 @@ class FluidStepper:
         if backend == "numba" and not all_cell:
             raise ParameterError("backend 'numba' needs thin-shell CellLaws; use backend='reference' for user laws")
         self.backend = backend
-        if parallel is None:
-            parallel = b >= PARALLEL_MIN_BATCH and (os.cpu_count() or 1) > 1
+        if not isinstance(parallel, (bool, np.bool_)):
+            raise ParameterError(f"parallel must be True or False, got {parallel!r}")
         self.parallel = bool(parallel)
 
         self.p_atm = np.array([g.p_atm for g in gases])
