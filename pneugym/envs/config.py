@@ -15,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from pneugym import DEFAULT_EPISODE_STEPS  # noqa: F401 - 6 s at 0.05 s, the registered limit
+from pneugym import settings
 from pneugym.errors import (ParameterError, check_choice, check_int, check_nonnegative,
                             check_positive, check_range)
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, Gas
@@ -24,6 +25,21 @@ FLUID_MODELS = ("resolved", "longwave")
 MECHANICS_MODES = ("kinematic", "dynamic")
 OBSERVATION_SETS = ("none", "end", "all")
 CAMERAS = ("bend", "side")
+COMPLIANCE_SCALINGS = ("fixed", "inverse_stiffness")
+
+#: Largest total bend N c p_max (rad) a config may ask for, with the largest compliance its
+#: randomisation allows: two full turns. Beyond it a chain of links winds over itself, and a
+#: huge c would put inf in the observation bounds (issue 15.7).
+MAX_TOTAL_BEND_RAD = 4.0 * math.pi
+#: Wall of the Fig. 4 actuator, E w (Pa m): the stiffness that c = 3 deg/bar belongs to.
+REFERENCE_WALL_STIFFNESS_PA_M = 10e6 * 5e-6
+#: Smallest and largest p_max_pa (Pa gauge) the solver and the rewards are checked at.
+P_MAX_RANGE_PA = (1e2, 1e6)
+#: Allowed range of each domain-randomisation factor, where the solver is tested at every
+#: corner (with p_max_pa at both ends). A wall softer than 0.1 E at 10 bar swells beyond
+#: what the Newton iteration follows (and far beyond where the thin-shell law holds).
+RANDOMIZE_RANGES = {"pi_e": (0.1, 1e2), "pi_p": (1e-2, 1e2), "viscosity": (1e-2, 1e2),
+                    "compliance": (1e-2, 1e2)}
 
 #: Names of the domain-randomisation factors, in the order of ``info["domain_factors"]``.
 DOMAIN_FACTORS = ("pi_e", "pi_p", "viscosity", "compliance")
@@ -79,9 +95,17 @@ class PneuConfig:
         follows those angles with inertia (one MuJoCo model per environment).
     compliance_rad_per_pa : float > 0
         c of Eq. 19, rad per Pa of bladder gauge pressure (default 3 deg/bar, ERRATA 5).
+        c is a property of the bending layer, given, not derived: by default it does not
+        change with the wall's Young's modulus or thickness (``actuator.youngs``,
+        ``w_bladder``), which change only the flow (the bladders' swelling and so the
+        timing). At most ``MAX_TOTAL_BEND_RAD`` (4 pi) of total bend N c p_max.
+    compliance_scaling : "fixed" | "inverse_stiffness"
+        "fixed" (default): c as given. "inverse_stiffness": c is the compliance of the
+        Fig. 4 wall and scales as c E0 w0 / (E w) with the actuator's wall (E0 w0 = 10 MPa
+        x 5 um; E = ``youngs``, w = ``w_bladder``), and with each episode's randomised E.
     observation : "none" | "end" | "all"
         Pressure sensors in the observation: none, the far end only, or every bladder.
-    p_max_pa : float in (0, 1e6]
+    p_max_pa : float in [1e2, 1e6]
         Top of the inlet pressure range (Pa gauge): action +1 of BendReach, the supply of
         ValveReach, and the normaliser of every pressure in the observation. At most 10 bar:
         beyond that the thin-shell law (Eq. 12) would have the default bladders swell more
@@ -101,6 +125,8 @@ class PneuConfig:
         Pi_E = E w / (p_in r) through Young's modulus (E -> s E), Pi_P = p_atm / p_in
         through the atmospheric pressure (p_atm -> s p_atm), the gas viscosity (mu -> s mu)
         and the bladder compliance (c -> s c). Default (1, 1) each: no randomisation.
+        Allowed (``RANDOMIZE_RANGES``, where the solver is tested at every corner): Pi_E
+        factors in [0.1, 100], the others in [0.01, 100].
     fluid_parallel : bool
         Spread the batch's channels over numba threads in each solver call (vector
         environments). Default False: serial, because the threaded loop falls far behind
@@ -120,6 +146,7 @@ class PneuConfig:
     rtol: float = 1e-3
     mechanics: str = "kinematic"
     compliance_rad_per_pa: float = DEFAULT_COMPLIANCE_RAD_PER_PA
+    compliance_scaling: str = "fixed"
     observation: str = "all"
     p_max_pa: float = DEFAULT_P_MAX_PA
     control_period_s: float = DEFAULT_CONTROL_PERIOD_S
@@ -139,11 +166,17 @@ class PneuConfig:
 
     def __post_init__(self):
         set_ = object.__setattr__
+        # a table of fields (from a file, --set or JSON) becomes the object, fields checked
+        if isinstance(self.actuator, dict):
+            set_(self, "actuator", settings.actuator_from_dict(self.actuator, "PneuConfig"))
+        if isinstance(self.gas, dict):
+            set_(self, "gas", settings.gas_from_dict(self.gas, "PneuConfig"))
         if not isinstance(self.actuator, BladderActuator):
-            raise ParameterError(f"actuator must be a pneugym.fluid.BladderActuator, got "
-                                 f"{type(self.actuator).__name__}")
+            raise ParameterError(f"actuator must be a pneugym.fluid.BladderActuator or a table of "
+                                 f"its fields, got {type(self.actuator).__name__}")
         if not isinstance(self.gas, Gas):
-            raise ParameterError(f"gas must be a pneugym.fluid.Gas, got {type(self.gas).__name__}")
+            raise ParameterError(f"gas must be a pneugym.fluid.Gas or a table of its fields, got "
+                                 f"{type(self.gas).__name__}")
         check_choice("fluid_model", self.fluid_model, FLUID_MODELS)
         set_(self, "cells_per_channel", check_int("cells_per_channel", self.cells_per_channel, 1, 64))
         set_(self, "rtol", check_range("rtol", self.rtol, 1e-8, 1e-1))
@@ -151,7 +184,8 @@ class PneuConfig:
         set_(self, "compliance_rad_per_pa",
              check_positive("compliance_rad_per_pa", self.compliance_rad_per_pa, "rad/Pa"))
         check_choice("observation", self.observation, OBSERVATION_SETS)
-        set_(self, "p_max_pa", check_range("p_max_pa", self.p_max_pa, 0.0, 1e6, low_open=True,
+        check_choice("compliance_scaling", self.compliance_scaling, COMPLIANCE_SCALINGS)
+        set_(self, "p_max_pa", check_range("p_max_pa", self.p_max_pa, *P_MAX_RANGE_PA,
                                            unit="Pa gauge"))
         set_(self, "control_period_s",
              check_range("control_period_s", self.control_period_s, 1e-4, 10.0, unit="s"))
@@ -166,7 +200,8 @@ class PneuConfig:
         set_(self, "gas_weight", check_nonnegative("gas_weight", self.gas_weight))
         for name in DOMAIN_FACTORS:
             field = f"randomize_{name}"
-            set_(self, field, _pair(field, getattr(self, field), 0.0, 1e3))
+            set_(self, field, _pair(field, getattr(self, field), *RANDOMIZE_RANGES[name],
+                                    low_open=False))
         if not isinstance(self.fluid_parallel, (bool, np.bool_)):
             raise ParameterError(f"fluid_parallel must be true or false, got {self.fluid_parallel!r}")
         set_(self, "fluid_parallel", bool(self.fluid_parallel))
@@ -176,6 +211,13 @@ class PneuConfig:
                 raise ParameterError(f"{name} must be an integer in [16, 4096] px, got {value!r}")
             set_(self, name, int(value))
         check_choice("camera", self.camera, CAMERAS)
+        bend = self.n_bladders * self.largest_compliance() * self.p_max_pa
+        if not bend <= MAX_TOTAL_BEND_RAD:
+            raise ParameterError(
+                f"compliance_rad_per_pa: the largest total bend N c p_max must be <= 4 pi rad "
+                f"(MAX_TOTAL_BEND_RAD), got {bend:.3g} rad (N = {self.n_bladders}, c = "
+                f"{self.largest_compliance():.3g} rad/Pa at most with compliance_scaling and "
+                f"randomize_compliance, p_max = {self.p_max_pa:g} Pa)")
         # The collapse limit (ERRATA 9) can only rise toward 0 with a softer wall; the
         # lowest boundary pressure used is 0 (vent), so every Young's factor > 0 is safe.
         # A randomised p_atm must stay positive: ensured by the (0, high] check above.
@@ -191,6 +233,23 @@ class PneuConfig:
     def length_m(self) -> float:
         """Actuator length L (m): the distance unit of the observation and the reward."""
         return self.actuator.length
+
+    @property
+    def compliance(self) -> float:
+        """c of Eq. 19 (rad/Pa) of this actuator, after ``compliance_scaling``."""
+        if self.compliance_scaling == "fixed":
+            return self.compliance_rad_per_pa
+        wall = self.actuator.youngs * self.actuator.w_bladder
+        return self.compliance_rad_per_pa * REFERENCE_WALL_STIFFNESS_PA_M / wall
+
+    def episode_compliance(self, youngs_factor: float, compliance_factor: float) -> float:
+        """c (rad/Pa) of an episode whose domain factors scale E and c."""
+        stiffness = youngs_factor if self.compliance_scaling == "inverse_stiffness" else 1.0
+        return self.compliance * compliance_factor / stiffness
+
+    def largest_compliance(self) -> float:
+        """The largest c (rad/Pa) the randomisation can draw."""
+        return self.episode_compliance(self.randomize_pi_e[0], self.randomize_compliance[1])
 
     @property
     def randomized(self) -> bool:
@@ -212,19 +271,37 @@ class PneuConfig:
         """A copy with ``changes`` (validated again)."""
         return dataclasses.replace(self, **changes)
 
+    @classmethod
+    def from_file(cls, path, overrides=()) -> "PneuConfig":
+        """The config of a TOML configuration file (docs/configuration.md), with optional
+        ``"section.field=value"`` overrides on top."""
+        return settings.config_from_settings(settings.settings_from_cli(path, list(overrides)),
+                                             str(path))
 
-def make_config(config: PneuConfig | None = None, **overrides) -> PneuConfig:
-    """``config`` (default ``PneuConfig()``) with keyword ``overrides`` of its fields.
+
+def make_config(config: PneuConfig | None = None, config_file=None, **overrides) -> PneuConfig:
+    """``config`` (default ``PneuConfig()``, or that of ``config_file``) with keyword
+    ``overrides`` of its fields.
 
     This is what ``gymnasium.make(id, **kwargs)`` goes through: unknown names raise a
-    ParameterError listing the valid ones.
+    ParameterError listing the valid ones; ``actuator`` and ``gas`` may be tables (dicts)
+    of their fields.
     """
+    if config is not None and config_file is not None:
+        raise ParameterError("give config or config_file, not both")
+    if config_file is not None:
+        config = PneuConfig.from_file(config_file)
     if config is None:
         config = PneuConfig()
     elif not isinstance(config, PneuConfig):
         raise ParameterError(f"config must be a PneuConfig, got {type(config).__name__}")
     names = {f.name for f in dataclasses.fields(PneuConfig)}
     unknown = sorted(set(overrides) - names)
+    for name in ("actuator", "gas"):  # a table overrides fields of the base's object
+        if not unknown and isinstance(overrides.get(name), dict):
+            base = dataclasses.asdict(getattr(config, name))
+            overrides[name] = settings.check_settings({name: overrides[name]}, "gym.make")[name]
+            overrides[name] = {**base, **overrides[name]}
     if unknown:
         raise ParameterError(f"unknown setting(s) {', '.join(unknown)}; valid settings: "
                              f"{', '.join(sorted(names))}")

@@ -139,7 +139,7 @@ class ReachCore:
         self._grid_kwargs = {"model": config.fluid_model, "cells_per_channel": config.cells_per_channel}
         self._base_grid = config.actuator.grid(**self._grid_kwargs)
         self._grid_cache = {1.0: self._base_grid}
-        self._base_mech = Mechanics(n, length / n, config.compliance_rad_per_pa)
+        self._base_mech = Mechanics(n, length / n, config.compliance)
         self.grids = [self._base_grid] * b
         self.gases = [config.gas] * b
         self.mechs = [self._base_mech] * b
@@ -169,13 +169,13 @@ class ReachCore:
             self.scenes = [ChainScene(n_links=n, link_length_m=length / n, mode="dynamic")
                            for _ in range(b)]
         # The heading bound of the observation: the largest bend the pressures can make.
-        c_hi = config.compliance_rad_per_pa * config.randomize_compliance[1]
+        c_hi = config.largest_compliance()
         self.heading_bound = max(math.pi, 1.5 * n * c_hi * config.p_max_pa * PRESSURE_OBS_BOUNDS[1])
         self._bounds = self._make_bounds()
         self._bounds_64 = tuple(b_.astype(float) for b_ in self._bounds)
         self._obs_shape = (b, self.observation_size())
         self._obs_code = OBSERVATION_SETS.index(config.observation)  # 0 none, 1 end, 2 all
-        self._compliance = np.full(b, config.compliance_rad_per_pa)  # c of each channel, rad/Pa
+        self._compliance = np.full(b, config.compliance)  # c of each channel, rad/Pa
         self._inlet = np.zeros(b)          # inlet sensor and far-end pressure after the last
         self._end = np.zeros(b)            # pose update, Pa gauge
         # scratch of the per-step read-out
@@ -216,7 +216,7 @@ class ReachCore:
                 self.gases[k] = dataclasses.replace(cfg.gas, p_atm=cfg.gas.p_atm * f[1],
                                                     viscosity=cfg.gas.viscosity * f[2])
                 self.mechs[k] = Mechanics(self.n_bladders, self._base_mech.link_length_m,
-                                          cfg.compliance_rad_per_pa * f[3])
+                                          cfg.episode_compliance(f[0], f[3]))
                 self._compliance[k] = self.mechs[k].compliance_rad_per_pa
             self.target_pressure[k] = u * cfg.p_max_pa
             tx, ty, _ = self.mechs[k].steady_tip(self.target_pressure[k])
@@ -354,7 +354,10 @@ class ReachCore:
         low = np.full(size, PRESSURE_OBS_BOUNDS[0])
         low[[0, 1, 3, 4]], high[[0, 1, 3, 4]] = -POSITION_OBS_BOUND, POSITION_OBS_BOUND
         low[2], high[2] = -self.heading_bound, self.heading_bound
-        return low.astype(np.float32), high.astype(np.float32)
+        low, high = low.astype(np.float32), high.astype(np.float32)
+        if not (np.isfinite(low).all() and np.isfinite(high).all()):  # the config bounds c and p_max
+            raise AssertionError(f"non-finite observation bounds {low}, {high}")  # pragma: no cover
+        return low, high
 
     def observations(self) -> np.ndarray:
         """(B, size) float32 observations (layout in the environments' docstrings)."""

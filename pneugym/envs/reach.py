@@ -82,9 +82,9 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
     task = ""
 
     def __init__(self, config: PneuConfig | None = None, render_mode: str | None = None,
-                 **settings):
-        utils.EzPickle.__init__(self, config, render_mode, **settings)
-        self.config = make_config(config, **settings)
+                 config_file=None, **settings):
+        utils.EzPickle.__init__(self, config, render_mode, config_file, **settings)
+        self.config = make_config(config, config_file, **settings)
         self.render_mode = check_render_mode(render_mode)
         self._core = ReachCore(self.config, self.task, 1)
         low, high = self._core.observation_bounds()
@@ -246,8 +246,9 @@ _COMMON_DOC = r"""
     | `rtol`                  | float            | `1e-3`         | solver tolerance                                 |
     | `mechanics`             | str              | `"kinematic"`  | or `"dynamic"` (MuJoCo chain with inertia)       |
     | `compliance_rad_per_pa` | float            | 5.24e-7        | c of Eq. 19 (3 deg/bar)                          |
+    | `compliance_scaling`    | str              | `"fixed"`      | or `"inverse_stiffness"`: c ~ 1 / (E w)          |
     | `observation`           | str              | `"all"`        | pressure sensors: `"none"`, `"end"`, `"all"`     |
-    | `p_max_pa`              | float            | `1e5`          | top of the pressure range (Pa gauge)             |
+    | `p_max_pa`              | float            | `1e5`          | top of the pressure range, 1e2-1e6 Pa gauge      |
     | `control_period_s`      | float            | `0.05`         | seconds per step                                 |
     | `regulator_lag_s`       | float            | `0`            | BendReach: regulator time constant (s)           |
     | `valve_conductance_m3`  | float            | 3.18e-12       | ValveReach: valve conductance G (m^3)            |
@@ -262,7 +263,8 @@ _COMMON_DOC = r"""
     | `render_width`, `render_height` | int      | `480`, `480`   | frame size (px)                                  |
     | `camera`                | str              | `"bend"`       | `"bend"` or `"side"`                             |
 
-    Domain randomisation: each factor is drawn log-uniformly in its range at reset;
+    Domain randomisation: each factor is drawn log-uniformly in its range (Pi_E factors
+    within [0.1, 100], the others within [0.01, 100]) at reset;
     Pi_E = E w / (p_in r) is scaled through Young's modulus, Pi_P = p_atm / p_in through the
     atmospheric pressure (p_max stays the same gauge pressure), mu and c directly.
 

@@ -55,11 +55,12 @@ class PneuReachVectorEnv(VectorEnv):
     task = ""
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = DEFAULT_EPISODE_STEPS,
-                 render_mode: str | None = None, config: PneuConfig | None = None, **settings):
+                 render_mode: str | None = None, config: PneuConfig | None = None,
+                 config_file=None, **settings):
         self.num_envs = check_int("num_envs", num_envs, low=1)
         self.max_episode_steps = (None if max_episode_steps is None
                                   else check_int("max_episode_steps", max_episode_steps, low=1))
-        self.config = make_config(config, **settings)
+        self.config = make_config(config, config_file, **settings)
         self.render_mode = check_render_mode(render_mode, ("rgb_array",))
         self._core = ReachCore(self.config, self.task, self.num_envs)
         low, high = self._core.observation_bounds()
