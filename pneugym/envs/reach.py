@@ -53,25 +53,32 @@ def check_box_actions(actions, batch: int | None) -> np.ndarray:
 _INTEGER_TYPES = (int, np.int64, np.int32)
 
 
+def check_seed(seed) -> int | None:
+    """A reset seed as a Python int >= 0 (numpy integers accepted), or None; ValueError
+    naming the seed otherwise (Gymnasium's own check refuses numpy integers)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed must be None or an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
 def check_discrete_actions(actions, batch: int | None, n: int = 3) -> np.ndarray:
-    """ValveReach actions -> int (B,); ValueError naming the action unless each is 0..n-1."""
+    """ValveReach actions -> int (B,); ValueError naming the action unless each is an
+    integer 0..n-1 (Python or numpy integers; floats such as 1.0 or array([1.]) are refused,
+    as ``Discrete.contains`` refuses them)."""
     if batch is None and type(actions) in _INTEGER_TYPES and 0 <= actions < n:
         return np.array([actions], dtype=np.int64)  # the common case, e.g. Discrete.sample()
     want = () if batch is None else (batch,)
     a = np.asarray(actions)
     if batch is None and a.shape == (1,):
         a = a.reshape(())
-    if a.shape != want or a.dtype == bool or a.dtype.kind not in "iuf":
-        raise ParameterError(f"action must be an integer in 0..{n - 1}"
-                             f"{'' if batch is None else f' for each of {batch} environments'}"
-                             f", got {actions!r}")
-    if a.dtype.kind == "f":
-        if not np.all(np.isfinite(a)):
-            raise ParameterError(f"action must be finite (an integer in 0..{n - 1}), got {actions!r}")
-        if not np.all(a == np.round(a)):
-            raise ParameterError(f"action must be an integer in 0..{n - 1}, got {actions!r}")
+    where = '' if batch is None else f' for each of {batch} environments'
+    if a.shape != want or a.dtype.kind not in "iu":
+        kind = f" (got dtype {a.dtype})" if a.shape == want and a.dtype.kind == "f" else ""
+        raise ParameterError(f"action must be an integer in 0..{n - 1}{where}, got {actions!r}{kind}")
     if not np.all((a >= 0) & (a < n)):
-        raise ParameterError(f"action must be an integer in 0..{n - 1}, got {actions!r}")
+        raise ParameterError(f"action must be an integer in 0..{n - 1}{where}, got {actions!r}")
     return a.astype(np.int64).reshape(-1)
 
 
@@ -101,7 +108,7 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
         return self.config.control_period_s
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         self._core.reset([0], [self.np_random])
         self._needs_reset = False
         if self.render_mode == "human":
@@ -343,7 +350,7 @@ class ValveReachEnv(PneuReachEnv):
 
     G = `valve_conductance_m3` (default: a 1 mm long, 0.3 mm radius restriction, fast next to
     the actuator's own channels). The valve starts closed. Anything but an integer 0, 1 or
-    2 raises ValueError. Observation 5 is the gauge pressure in the inlet's first cell (a
+    2 (a Python or numpy integer; not a float, not even 1.0) raises ValueError. Observation 5 is the gauge pressure in the inlet's first cell (a
     port sensor), / p_max. `regulator_lag_s` must be 0.
     """ + _COMMON_DOC
 

@@ -25,7 +25,7 @@ from gymnasium.vector.utils import batch_space
 
 from pneugym.envs.config import DEFAULT_EPISODE_STEPS, PneuConfig, make_config
 from pneugym.envs.core import ReachCore
-from pneugym.envs.reach import check_box_actions, check_discrete_actions, render_fps
+from pneugym.envs.reach import check_box_actions, check_discrete_actions, check_seed, render_fps
 from pneugym.envs.rendering import check_render_mode
 from pneugym.errors import ParameterError, check_int
 
@@ -97,8 +97,8 @@ class PneuReachVectorEnv(VectorEnv):
             if self._rngs is None:
                 self._rngs = [seeding.np_random()[0] for _ in range(b)]
             return
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(b)]
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            seeds = [check_seed(seed) + i for i in range(b)]
         else:
             try:
                 seeds = list(seed)
@@ -106,12 +106,13 @@ class PneuReachVectorEnv(VectorEnv):
                 raise ParameterError(f"seed must be None, an int or {b} ints, got {seed!r}") from None
             if len(seeds) != b:
                 raise ParameterError(f"seed must be None, an int or {b} ints, got {len(seeds)}")
+            seeds = [check_seed(s) for s in seeds]
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
 
     # -- the VectorEnv API ----------------------------------------------------------------------
     def reset(self, *, seed=None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
         self._seed_channels(seed)
+        super().reset(seed=check_seed(seed) if isinstance(seed, (int, np.integer)) else None)
         every = np.arange(self.num_envs)
         self._core.reset(every, self._rngs)
         self._steps[:] = 0
