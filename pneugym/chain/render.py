@@ -6,12 +6,27 @@ Headless Linux needs ``MUJOCO_GL=egl`` (or ``osmesa``) *before* mujoco is import
 
 from __future__ import annotations
 
+import atexit
+import weakref
+
 import mujoco
 import numpy as np
 
 from pneugym.errors import ParameterError, check_int
 
 MAX_SIZE_PX = 8192
+
+#: Every LazyRenderer that may hold a GL context. A context left to ``Renderer.__del__``
+#: at interpreter exit is freed after the GL module's globals are gone (osmesa prints
+#: "Exception ignored in Renderer.__del__"); :func:`close_all` frees them first.
+_LIVE: weakref.WeakSet = weakref.WeakSet()
+
+
+@atexit.register
+def close_all() -> None:
+    """Free the GL context of every renderer still open (run at exit, before teardown)."""
+    for frames in list(_LIVE):
+        frames.close()
 
 
 class LazyRenderer:
@@ -45,6 +60,7 @@ class LazyRenderer:
                                "headless machine set MUJOCO_GL=egl (or osmesa) before mujoco "
                                "is imported") from exc
         self._size = (width, height)
+        _LIVE.add(self)
         return self._renderer
 
     def render(self, data: mujoco.MjData, width: int, height: int, camera: str) -> np.ndarray:
@@ -62,5 +78,6 @@ class LazyRenderer:
     def close(self) -> None:
         """Free the GL context; idempotent."""
         renderer, self._renderer, self._size = self._renderer, None, None
+        _LIVE.discard(self)
         if renderer is not None:
             renderer.close()

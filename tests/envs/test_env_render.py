@@ -74,3 +74,32 @@ def test_human_mode_without_display_raises_a_clear_error(cls, monkeypatch):
         gym.make(BEND, render_mode="human")
     with pytest.raises(ValueError, match="render_mode"):  # vector: frames only
         gym.make_vec(BEND, num_envs=2, render_mode="human")
+
+
+UNCLOSED_SCRIPT = """
+import gymnasium as gym, pneugym
+env = gym.make("PneuGym/BendReach-v0", render_mode="rgb_array", render_width=32, render_height=32)
+env.reset(seed=0)
+print(env.render().shape)
+"""
+
+
+@pytest.mark.parametrize("backend", ["osmesa", "egl"])
+def test_an_unclosed_env_exits_with_a_clean_stderr(backend):
+    """19.10: a GL context left to Renderer.__del__ at exit printed 'Exception ignored'
+    (osmesa); the renderers are now closed at exit, before the interpreter's teardown."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = str(Path(__file__).resolve().parents[2])
+    env = {**os.environ, "MUJOCO_GL": backend,
+           "PYTHONPATH": os.pathsep.join([root, os.environ.get("PYTHONPATH", "")])}
+    out = subprocess.run([sys.executable, "-c", UNCLOSED_SCRIPT], capture_output=True, text=True,
+                         env=env, timeout=120, check=False)
+    if out.returncode != 0 and "OpenGL context" in out.stderr:
+        pytest.skip(f"no {backend} GL backend here")
+    assert out.returncode == 0, out.stderr
+    assert out.stdout.strip() == "(32, 32, 3)"
+    assert out.stderr.strip() == ""
