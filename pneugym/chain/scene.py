@@ -139,6 +139,25 @@ class ChainScene:
         self._targets[:] = 0.0
         mujoco.mj_kinematics(self.model, self.data)
 
+    # -- state ----------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """The simulation state, bit for bit: MuJoCo's full integration state (time, qpos,
+        qvel, act, ctrl, warm start, ...) and the joint targets. Plain numpy arrays."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        state = np.empty(mujoco.mj_stateSize(self.model, spec))
+        mujoco.mj_getState(self.model, self.data, state, spec)
+        return {"mujoco_integration": state, "targets": self._targets.copy()}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` of a scene of the same model."""
+        spec = mujoco.mjtState.mjSTATE_INTEGRATION
+        arr = np.asarray(state["mujoco_integration"], dtype=float)
+        if arr.shape != (mujoco.mj_stateSize(self.model, spec),):
+            raise ParameterError(f"scene state of shape {arr.shape} does not fit this chain")
+        mujoco.mj_setState(self.model, self.data, arr, spec)
+        self._targets[:] = state["targets"]
+        mujoco.mj_kinematics(self.model, self.data)  # as advance() leaves the positions
+
     # -- output ---------------------------------------------------------------------------
     def joint_angles(self) -> np.ndarray:
         """Actual relative joint angles (rad), shape (N,)."""

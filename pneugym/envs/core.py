@@ -14,6 +14,7 @@ The task-specific part -- how an action becomes an inlet boundary condition -- i
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -28,6 +29,10 @@ from pneugym.fluid.geometry import interpolate_rows
 from pneugym.mechanics import Mechanics, chain_tip, linear_tip_poses
 
 WORK_NAMES = _sc.COUNTER_NAMES
+#: The per-channel arrays of a ReachCore that :meth:`ReachCore.get_state` snapshots.
+STATE_ARRAYS = ("factors", "target_pressure", "target", "mass_rest", "mass_full", "mass_target",
+                "inflow", "last_inflow", "work", "elapsed", "tip", "bladder_p", "_seen_work",
+                "_seen_inflow", "_distance", "_compliance", "_inlet", "_end")
 #: Most ramps per control period used to follow the regulator lag (see BendTask).
 MAX_REGULATOR_RAMPS = 8
 #: Bounds of normalised pressures in the observation (they stay in [0, 1] physically).
@@ -330,6 +335,39 @@ class ReachCore:
                 self.tip = np.where(active[:, None], pose, self.tip)
         _distances(self.tip, self.target, self.config.length_m, self._distance)
 
+    # -- state ------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """A snapshot of the whole simulation, to restore bit for bit with :meth:`set_state`:
+        the fluid stepper (cell gas and pressures, time, integrator memory, counters, inlet
+        settings), the episode's draws (targets, domain factors, per-channel grids, gases
+        and mechanics), the read-outs and, in dynamic mode, each MuJoCo chain's state.
+        A plain dict of numpy arrays and frozen objects (copyable, picklable)."""
+        return {"task": self.task.name, "batch_size": self.batch_size,
+                "n_cells": self.stepper.n_cells,
+                "arrays": {name: getattr(self, name).copy() for name in STATE_ARRAYS},
+                "grids": list(self.grids), "gases": list(self.gases), "mechs": list(self.mechs),
+                "skipped_solves": self.skipped_solves, "stepper": _copy_stepper(self.stepper),
+                "scenes": None if self.scenes is None else [s.get_state() for s in self.scenes]}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` of a core of the same task, batch size and grid."""
+        want = (self.task.name, self.batch_size, self._base_grid.n_cells)
+        try:
+            got = (state["task"], state["batch_size"], state["n_cells"])
+        except (TypeError, KeyError):
+            raise ParameterError("state must be a dict made by get_state()") from None
+        if got != want:
+            raise ParameterError(f"state of a (task, batch, cells) = {got} simulation does not fit "
+                                 f"this {want} one")
+        for name in STATE_ARRAYS:
+            setattr(self, name, np.array(state["arrays"][name], copy=True))
+        self.grids, self.gases, self.mechs = (list(state[k]) for k in ("grids", "gases", "mechs"))
+        self.skipped_solves = state["skipped_solves"]
+        self.stepper = _copy_stepper(state["stepper"])  # the state stays reusable
+        if self.scenes is not None:
+            for scene, s in zip(self.scenes, state["scenes"]):
+                scene.set_state(s)
+
     # -- read-outs --------------------------------------------------------------------------
     def distance(self) -> np.ndarray:
         """Tip-to-target distance in actuator lengths, (B,)."""
@@ -445,6 +483,16 @@ class ReachCore:
             if s is not None:
                 s.close()
         self._view = None
+
+
+def _copy_stepper(stepper: FluidStepper) -> FluidStepper:
+    """A copy of ``stepper`` whose arrays are its own (its grids and gases are immutable and
+    shared): it advances exactly as the original would, bit for bit."""
+    out = copy.copy(stepper)
+    for name, value in vars(stepper).items():
+        if isinstance(value, np.ndarray):
+            setattr(out, name, value.copy())
+    return out
 
 
 def project_to_pixels(xy, length_m: float, camera: str, width: int, height: int):

@@ -7,6 +7,7 @@ channels. ``step`` reads as: check the action, advance the core, observe, reward
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -144,6 +145,40 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
         if self._viewer is not None:
             self._viewer.close()
         self._core.close()
+
+    # -- state (planning, MPC) ----------------------------------------------------------------
+    def get_state(self) -> dict:
+        """A snapshot to restore with :meth:`set_state`, bit for bit: the whole simulation
+        (:meth:`ReachCore.get_state`: fluid state with the integrator's memory, counters,
+        target, regulator output, MuJoCo state in dynamic mode) and the env's random
+        generator. A plain dict (``copy.deepcopy`` and ``pickle`` work). The step count of a
+        ``TimeLimit`` wrapper is the wrapper's, not part of it (``info["time_s"]`` is)."""
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before get_state()")
+        return {"env": type(self).__name__, "core": self._core.get_state(),
+                "np_random": copy.deepcopy(self.np_random)}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` of an env of the same task and config shape."""
+        if not isinstance(state, dict) or state.get("env") != type(self).__name__:
+            raise ParameterError(f"state must come from {type(self).__name__}.get_state()")
+        self._core.set_state(state["core"])
+        self._np_random = copy.deepcopy(state["np_random"])
+        self._needs_reset = False
+
+    def __getstate__(self):
+        """EzPickle's constructor arguments and, once reset, the simulation state: a copy
+        or pickle continues exactly where this env is."""
+        out = utils.EzPickle.__getstate__(self)
+        if not self._needs_reset:
+            out["simulation_state"] = self.get_state()
+        return out
+
+    def __setstate__(self, d):
+        state = d.pop("simulation_state", None)
+        utils.EzPickle.__setstate__(self, d)
+        if state is not None:
+            self.set_state(state)
 
     # -- extras ---------------------------------------------------------------------------------
     @property

@@ -14,6 +14,7 @@ arrays, each key with its ``_key`` mask, as ``SyncVectorEnv`` builds it.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import gymnasium as gym
@@ -151,6 +152,41 @@ class PneuReachVectorEnv(VectorEnv):
             for key, value in zip(REWARD_KEYS, (r_dist, r_gas)):
                 info[key], info[f"_{key}"] = value, active.copy()
         return core.observations(), rewards, terminated, truncated, info
+
+    # -- state (planning, MPC) ----------------------------------------------------------------
+    def get_state(self) -> dict:
+        """A snapshot of all B channels to restore with :meth:`set_state`, bit for bit: the
+        simulation (:meth:`ReachCore.get_state`), each channel's random generator, the step
+        counts and the pending autoresets. A plain dict (copyable, picklable)."""
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before get_state()")
+        return {"env": type(self).__name__, "core": self._core.get_state(),
+                "rngs": copy.deepcopy(self._rngs), "np_random": copy.deepcopy(self._np_random),
+                "steps": self._steps.copy(), "prev_done": self._prev_done.copy()}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` of a vector env of the same task, size and grid."""
+        if not isinstance(state, dict) or state.get("env") != type(self).__name__:
+            raise ParameterError(f"state must come from {type(self).__name__}.get_state()")
+        self._core.set_state(state["core"])
+        self._rngs = copy.deepcopy(state["rngs"])
+        self._np_random = copy.deepcopy(state["np_random"])
+        self._steps = state["steps"].copy()
+        self._prev_done = state["prev_done"].copy()
+        self._needs_reset = False
+
+    def __getstate__(self):
+        """The constructor's arguments and, once reset, the simulation state (so a copy or a
+        pickle continues where this one is; MuJoCo objects are rebuilt, not copied)."""
+        out = {"args": (self.num_envs, self.max_episode_steps, self.render_mode, self.config)}
+        if not self._needs_reset:
+            out["simulation_state"] = self.get_state()
+        return out
+
+    def __setstate__(self, d):
+        type(self).__init__(self, *d["args"])
+        if d.get("simulation_state") is not None:
+            self.set_state(d["simulation_state"])
 
     def render(self):
         if self.render_mode is None:
