@@ -2,7 +2,8 @@
 
 The container follows the file suffix: ``.mp4`` (H.264 through the ffmpeg that ships with
 imageio-ffmpeg; frames are streamed, never all held) or ``.gif`` (Pillow).  The panel is
-plain numpy (a few tens of microseconds per frame), no matplotlib.
+plain numpy (a few tens of microseconds per frame), no matplotlib; its labels (axis units,
+time, inlet or valve state) use a built-in 3x5 pixel font.
 """
 
 from __future__ import annotations
@@ -20,6 +21,60 @@ VIDEO_SUFFIXES = (".mp4", ".gif")
 _BACKGROUND = 246
 _AXIS = 90
 _GRID = 215
+_TEXT = 40
+
+# 3x5 pixel glyphs, rows top to bottom, "1" = ink (text is drawn upper-case).
+_GLYPHS = {
+    "A": "010101111101101", "B": "110101110101110", "C": "011100100100011", "D": "110101101101110",
+    "E": "111100110100111", "F": "111100110100100", "G": "011100101101011", "H": "101101111101101",
+    "I": "111010010010111", "J": "001001001101010", "K": "101101110101101", "L": "100100100100111",
+    "M": "101111111101101", "N": "110101101101101", "O": "010101101101010", "P": "110101110100100",
+    "Q": "010101101110011", "R": "110101110101101", "S": "011100010001110", "T": "111010010010010",
+    "U": "101101101101111", "V": "101101101101010", "W": "101101111111101", "X": "101101010101101",
+    "Y": "101101010010010", "Z": "111001010100111", "0": "111101101101111", "1": "010110010010111",
+    "2": "110001010100111", "3": "110001010001110", "4": "101101111001001", "5": "111100110001110",
+    "6": "011100111101111", "7": "111001010010010", "8": "111101111101111", "9": "111101111001110",
+    ".": "000000000000010", ",": "000000000010100", "-": "000000111000000", "+": "000010111010000", ":": "000010000010000",
+    "/": "001001010100100", "=": "000111000111000", "(": "010100100100010", ")": "010001001001010",
+    " ": "000000000000000",
+}
+
+
+def draw_text(image: np.ndarray, text: str, row: int, col: int, scale: int = 1,
+              color: int = _TEXT) -> int:
+    """Draw ``text`` (upper-cased; unknown characters as blanks) into ``image`` in place,
+    top-left corner at (row, col), each font pixel ``scale`` x ``scale``; clipped to the
+    image. Returns the column after the text."""
+    h, w = image.shape[:2]
+    for ch in str(text).upper():
+        bits = np.array([c == "1" for c in _GLYPHS.get(ch, _GLYPHS[" "])]).reshape(5, 3)
+        glyph = np.kron(bits, np.ones((scale, scale), bool))
+        r1, c1 = min(h, row + glyph.shape[0]), min(w, col + glyph.shape[1])
+        if row < h and col < w and r1 > row and c1 > col:
+            region = image[row:r1, col:c1]
+            region[glyph[:r1 - row, :c1 - col]] = color
+        col += 4 * scale
+    return col
+
+
+def text_width(text: str, scale: int = 1) -> int:
+    """Width in pixels of :func:`draw_text` of ``text``."""
+    return max(0, 4 * scale * len(str(text)) - scale)
+
+
+def pressure_unit(p_max: float) -> tuple[str, float]:
+    """("bar", 1e5) for panels up to >= 0.1 bar, else ("kPa", 1e3): the axis unit, Pa each."""
+    return ("bar", 1e5) if abs(p_max) >= 1e4 else ("kPa", 1e3)
+
+
+def inlet_text(inlet) -> str:
+    """The inlet line of a panel: a string as given (e.g. "valve supply"), a number as a
+    gauge pressure in Pa."""
+    if isinstance(inlet, str):
+        return inlet
+    value = float(inlet)
+    unit, scale = pressure_unit(value if value else 1e5)
+    return f"inlet {value / scale:.2f} {unit}"
 
 
 def _check_frame(frame, shape=None) -> np.ndarray:
@@ -91,13 +146,18 @@ def _write_gif(path: Path, first: np.ndarray, rest: Iterator, fps: float) -> Non
                        duration=duration_ms, loop=0)
 
 
-def pressure_panel(p, p_max: float, height: int, width: int, *, p_min: float = 0.0) -> np.ndarray:
+def pressure_panel(p, p_max: float, height: int, width: int, *, p_min: float = 0.0,
+                   labels: bool = False, time_s: float | None = None, inlet=None) -> np.ndarray:
     """uint8 (height, width, 3) bar chart of bladder pressures along the actuator.
 
     Bladder 1 (inlet side) is on the left.  The vertical axis runs from ``p_min`` (bottom)
     to ``p_max`` (top), in Pa gauge; bars start at 0 Pa (or ``p_min`` if that is above 0),
     are clipped to the axis, and have the links' colours (viridis, 0 -> p_max).  Light grid
     lines mark quarters of the axis; the dark horizontal line is 0 Pa.
+
+    ``labels``: a header with the axis unit ("gauge p, bar" or kPa), the time ``time_s``
+    (s) and the ``inlet`` state (a string such as "valve supply", or a pressure in Pa), the
+    axis' top and bottom values, and "bladder 1 ... N" under the bars.
     """
     p = np.asarray(check_finite("p", p), dtype=float)
     if p.ndim != 1 or p.size == 0:
@@ -114,6 +174,11 @@ def pressure_panel(p, p_max: float, height: int, width: int, *, p_min: float = 0
     margin = max(2, min(height, width) // 20)
     top, bottom = margin, height - margin           # rows [top, bottom) are the plot
     left, right = margin, width - margin
+    text = None
+    if labels:
+        text = _label_layout(p.size, p_max, p_min, height, width, margin, time_s, inlet)
+        if text is not None:
+            top, bottom, left = text["top"], text["bottom"], text["left"]
     plot_h, plot_w = bottom - top, right - left
 
     def row_of(value):  # pressure -> row (float), p_max at `top`, p_min at `bottom`
@@ -142,32 +207,75 @@ def pressure_panel(p, p_max: float, height: int, width: int, *, p_min: float = 0
     zero = int(min(bottom - 1, row_of(max(0.0, p_min))))
     panel[zero, left:right] = _AXIS
     panel[top:bottom, left] = _AXIS
+    if text is not None:
+        s, lh = text["scale"], text["line"]
+        for k, line in enumerate(text["header"]):
+            draw_text(panel, line, margin + k * lh, margin, s)
+        for value, row in ((p_max, top), (p_min, bottom - 5 * s)):
+            label = text["tick"](value)
+            draw_text(panel, label, row, left - s - text_width(label, s) - s, s)
+        draw_text(panel, f"bladder 1-{p.size}", bottom + s + 1, left, s)
     return panel
 
 
+def _label_layout(n, p_max, p_min, height, width, margin, time_s, inlet):
+    """Rows and columns of the labelled panel; None when it is too small for text."""
+    scale = max(1, min(height, 2 * width) // 160)
+    line = 6 * scale + 1
+    unit, unit_pa = pressure_unit(max(abs(p_max), abs(p_min)))
+    header = [f"gauge p, {unit}"]
+    if time_s is not None:
+        header.append(f"t = {float(time_s):.2f} s")
+    if inlet is not None:
+        header.append(inlet_text(inlet))
+
+    def tick(value):
+        return f"{value / unit_pa:.2f}".rstrip("0").rstrip(".") if value else "0"
+
+    left = margin + max(text_width(tick(p_max), scale), text_width(tick(p_min), scale)) + 2 * scale
+    top = margin + len(header) * line + 2 * scale
+    bottom = height - margin - line
+    if bottom - top < 8 or width - margin - left < n:
+        return None
+    return {"scale": scale, "line": line, "header": header, "tick": tick, "top": top,
+            "bottom": bottom, "left": left}
+
+
 def compose_with_panel(frame, p, p_max: float, *, panel_width: int | None = None,
-                       p_min: float = 0.0) -> np.ndarray:
-    """``frame`` with :func:`pressure_panel` of ``p`` on its right (same height).
+                       p_min: float = 0.0, time_s: float | None = None, inlet=None,
+                       labels: bool = True) -> np.ndarray:
+    """``frame`` with :func:`pressure_panel` of ``p`` on its right (same height), labelled
+    (axis unit and values, ``time_s`` in s, the ``inlet`` state) unless ``labels=False``.
 
     ``panel_width`` defaults to half the frame height.
     """
     frame = _check_frame(frame)
     h = frame.shape[0]
     panel_width = max(8, h // 2) if panel_width is None else panel_width
-    panel = pressure_panel(p, p_max, h, panel_width, p_min=p_min)
+    panel = pressure_panel(p, p_max, h, panel_width, p_min=p_min, labels=labels, time_s=time_s,
+                           inlet=inlet)
     return np.concatenate([frame, panel], axis=1)
 
 
-def frames_with_panel(frames: Iterable, pressures: Iterable, p_max: float, **kwargs) -> Iterator:
-    """Lazily apply :func:`compose_with_panel` to matching frames and pressure vectors.
+def frames_with_panel(frames: Iterable, pressures: Iterable, p_max: float, *,
+                      times: Iterable | None = None, inlets: Iterable | None = None,
+                      **kwargs) -> Iterator:
+    """Lazily apply :func:`compose_with_panel` to matching frames and pressure vectors (and,
+    if given, times in s and inlet states, one per frame).
 
     ParameterError if one runs out before the other."""
     sentinel = object()
     frames, pressures = iter(frames), iter(pressures)
+    times = None if times is None else iter(times)
+    inlets = None if inlets is None else iter(inlets)
     while True:
         frame, p = next(frames, sentinel), next(pressures, sentinel)
         if frame is sentinel and p is sentinel:
             return
         if frame is sentinel or p is sentinel:
             raise ParameterError("frames and pressures must have the same length")
-        yield compose_with_panel(frame, p, p_max, **kwargs)
+        t = None if times is None else next(times, sentinel)
+        inlet = None if inlets is None else next(inlets, sentinel)
+        if t is sentinel or inlet is sentinel:
+            raise ParameterError("times and inlets must have one entry per frame")
+        yield compose_with_panel(frame, p, p_max, time_s=t, inlet=inlet, **kwargs)

@@ -109,3 +109,34 @@ def test_composer_puts_panel_on_the_right():
         compose_with_panel(frame, [1.0], 0.0)
     with pytest.raises(ParameterError, match="same length"):
         list(frames_with_panel([frame, frame], [[1.0]], 1.0))
+
+
+def test_labelled_panel_shows_unit_time_and_inlet_state():
+    """19.10: the panel names its unit, the time and the valve/inlet state; each label is
+    drawn (ink in the header) and changes the pixels when its value changes."""
+    from pneugym.video import draw_text, inlet_text, text_width
+
+    p = np.linspace(1e5, 2e4, 10)
+    plain = pressure_panel(p, 1e5, 240, 160)
+    a = pressure_panel(p, 1e5, 240, 160, labels=True, time_s=1.0, inlet="valve supply")
+    b = pressure_panel(p, 1e5, 240, 160, labels=True, time_s=2.5, inlet="valve supply")
+    c = pressure_panel(p, 1e5, 240, 160, labels=True, time_s=1.0, inlet="valve vent")
+    header = slice(0, 30)
+    assert (a[header] == 40).any() and not (plain[header] == 40).any()
+    assert (a[header] != b[header]).any() and (a[header] != c[header]).any()
+    assert (a[30:] == b[30:]).all()  # only the header depends on the time
+    one = np.full((5, 3, 3), 246, np.uint8)
+    assert draw_text(one, "1", 0, 0) == 4 and (one[:, 1] == 40).all()  # the stem of a "1"
+    assert text_width("t = 1.00 s") == 39
+    assert inlet_text(8e4) == "inlet 0.80 bar" and inlet_text(500.0) == "inlet 0.50 kPa"
+    tiny = pressure_panel(p, 1e5, 20, 12, labels=True, time_s=1.0)  # too small: no text
+    np.testing.assert_array_equal(tiny, pressure_panel(p, 1e5, 20, 12))
+
+
+def test_frames_with_panel_takes_times_and_inlets_per_frame():
+    frame = np.zeros((120, 160, 3), np.uint8)
+    out = list(frames_with_panel([frame, frame], [[1e4], [2e4]], 1e5, times=[0.0, 0.05],
+                                 inlets=["hold", 5e4]))
+    assert len(out) == 2 and out[0].shape == (120, 220, 3)
+    with pytest.raises(ParameterError, match="one entry per frame"):
+        list(frames_with_panel([frame, frame], [[1e4], [2e4]], 1e5, times=[0.0]))
