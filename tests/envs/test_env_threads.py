@@ -54,3 +54,21 @@ def test_busy_cores_are_always_killed():
             assert len(procs) == 1 and procs[0].is_alive()
             raise RuntimeError("inside")
     assert not procs[0].is_alive()
+
+
+def test_the_threads_benchmark_measures_both_kernels_under_load_and_cleans_up():
+    """``pneugym bench env``'s threads table: one row per busy-process count, both kernels."""
+    import multiprocessing
+
+    from pneugym.bench.env import measure_threads, threads_markdown
+
+    th = measure_threads(vector_steps=2, repeats=1, num_envs=2, busy=(0, 1))
+    assert [r["busy_processes"] for r in th["rows"]] == [0, 1]
+    for r in th["rows"]:
+        assert r["serial_env_steps_per_s"] > 0 and r["parallel_env_steps_per_s"] > 0
+        assert r["parallel_over_serial"] == pytest.approx(
+            r["parallel_env_steps_per_s"] / r["serial_env_steps_per_s"])
+    assert not multiprocessing.active_children()
+    table = "\n".join(threads_markdown(th))
+    assert "| busy processes | serial env-steps/s | parallel env-steps/s |" in table
+    assert table.count("\n| ") >= 3
