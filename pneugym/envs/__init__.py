@@ -8,8 +8,9 @@ The ids are registered by ``import pneugym`` (string entry points, see
     envs = gymnasium.make_vec("PneuGym/BendReach-v0", num_envs=64,
                               vectorization_mode="vector_entry_point")  # one batched solve
 
-Both take ``config=PneuConfig(...)`` and/or any PneuConfig field as a keyword
-(``gym.make("PneuGym/BendReach-v0", fluid_model="longwave", observation="end")``).
+Both take ``config=PneuConfig(...)`` or ``config_file="my.toml"`` (docs/configuration.md)
+and/or any PneuConfig field as a keyword
+(``gym.make("PneuGym/BendReach-v0", fluid_model="longwave", actuator={"n_bladders": 6})``).
 Episodes are truncated after ``max_episode_steps`` = 120 steps (6 s at 0.05 s per step).
 
 Modules: :mod:`~pneugym.envs.config` (PneuConfig), :mod:`~pneugym.envs.core` (the batched
