@@ -36,9 +36,9 @@ REFERENCE_WALL_STIFFNESS_PA_M = 10e6 * 5e-6
 #: Smallest and largest p_max_pa (Pa gauge) the solver and the rewards are checked at.
 P_MAX_RANGE_PA = (1e2, 1e6)
 #: Allowed range of each domain-randomisation factor, where the solver is tested at every
-#: corner (with p_max_pa at both ends). A wall softer than 0.1 E at 10 bar swells beyond
+#: corner (with p_max_pa at both ends). A wall softer than 0.03 E at 10 bar swells beyond
 #: what the Newton iteration follows (and far beyond where the thin-shell law holds).
-RANDOMIZE_RANGES = {"pi_e": (0.1, 1e2), "pi_p": (1e-2, 1e2), "viscosity": (1e-2, 1e2),
+RANDOMIZE_RANGES = {"pi_e": (0.03, 1e2), "pi_p": (1e-2, 1e2), "viscosity": (1e-2, 1e2),
                     "compliance": (1e-2, 1e2)}
 
 #: Names of the domain-randomisation factors, in the order of ``info["domain_factors"]``.
@@ -126,7 +126,7 @@ class PneuConfig:
         through the atmospheric pressure (p_atm -> s p_atm), the gas viscosity (mu -> s mu)
         and the bladder compliance (c -> s c). Default (1, 1) each: no randomisation.
         Allowed (``RANDOMIZE_RANGES``, where the solver is tested at every corner): Pi_E
-        factors in [0.1, 100], the others in [0.01, 100].
+        factors in [0.03, 100], the others in [0.01, 100].
     fluid_parallel : bool
         Spread the batch's channels over numba threads in each solver call (vector
         environments). Default False: serial, because the threaded loop falls far behind

@@ -306,7 +306,7 @@ _COMMON_DOC = r"""
     | `camera`                | str              | `"bend"`       | `"bend"` or `"side"`                             |
 
     Domain randomisation: each factor is drawn log-uniformly in its range (Pi_E factors
-    within [0.1, 100], the others within [0.01, 100]) at reset;
+    within [0.03, 100], the others within [0.01, 100]) at reset;
     Pi_E = E w / (p_in r) is scaled through Young's modulus, Pi_P = p_atm / p_in through the
     atmospheric pressure (p_max stays the same gauge pressure), mu and c directly.
 

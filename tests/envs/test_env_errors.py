@@ -180,7 +180,7 @@ def test_p_max_outside_the_working_range_is_refused(p_max):
 
 
 @pytest.mark.parametrize("name, value", [("randomize_viscosity", (1e-300, 1e3)),
-                                         ("randomize_pi_e", (0.05, 1.0)),
+                                         ("randomize_pi_e", (0.01, 1.0)),
                                          ("randomize_pi_p", (1.0, 1e3))])
 def test_randomisation_outside_the_tested_ranges_is_refused(name, value):
     with pytest.raises(ParameterError, match=name):
