@@ -14,6 +14,7 @@ The task-specific part -- how an action becomes an inlet boundary condition -- i
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 import math
 
@@ -28,6 +29,10 @@ from pneugym.fluid.geometry import interpolate_rows
 from pneugym.mechanics import Mechanics, chain_tip, linear_tip_poses
 
 WORK_NAMES = _sc.COUNTER_NAMES
+#: The per-channel arrays of a ReachCore that :meth:`ReachCore.get_state` snapshots.
+STATE_ARRAYS = ("factors", "target_pressure", "target", "mass_rest", "mass_full", "mass_target",
+                "inflow", "last_inflow", "work", "elapsed", "tip", "bladder_p", "_seen_work",
+                "_seen_inflow", "_distance", "_compliance", "_inlet", "_end")
 #: Most ramps per control period used to follow the regulator lag (see BendTask).
 MAX_REGULATOR_RAMPS = 8
 #: Bounds of normalised pressures in the observation (they stay in [0, 1] physically).
@@ -139,7 +144,7 @@ class ReachCore:
         self._grid_kwargs = {"model": config.fluid_model, "cells_per_channel": config.cells_per_channel}
         self._base_grid = config.actuator.grid(**self._grid_kwargs)
         self._grid_cache = {1.0: self._base_grid}
-        self._base_mech = Mechanics(n, length / n, config.compliance_rad_per_pa)
+        self._base_mech = Mechanics(n, length / n, config.compliance)
         self.grids = [self._base_grid] * b
         self.gases = [config.gas] * b
         self.mechs = [self._base_mech] * b
@@ -169,13 +174,13 @@ class ReachCore:
             self.scenes = [ChainScene(n_links=n, link_length_m=length / n, mode="dynamic")
                            for _ in range(b)]
         # The heading bound of the observation: the largest bend the pressures can make.
-        c_hi = config.compliance_rad_per_pa * config.randomize_compliance[1]
+        c_hi = config.largest_compliance()
         self.heading_bound = max(math.pi, 1.5 * n * c_hi * config.p_max_pa * PRESSURE_OBS_BOUNDS[1])
         self._bounds = self._make_bounds()
         self._bounds_64 = tuple(b_.astype(float) for b_ in self._bounds)
         self._obs_shape = (b, self.observation_size())
         self._obs_code = OBSERVATION_SETS.index(config.observation)  # 0 none, 1 end, 2 all
-        self._compliance = np.full(b, config.compliance_rad_per_pa)  # c of each channel, rad/Pa
+        self._compliance = np.full(b, config.compliance)  # c of each channel, rad/Pa
         self._inlet = np.zeros(b)          # inlet sensor and far-end pressure after the last
         self._end = np.zeros(b)            # pose update, Pa gauge
         # scratch of the per-step read-out
@@ -216,7 +221,7 @@ class ReachCore:
                 self.gases[k] = dataclasses.replace(cfg.gas, p_atm=cfg.gas.p_atm * f[1],
                                                     viscosity=cfg.gas.viscosity * f[2])
                 self.mechs[k] = Mechanics(self.n_bladders, self._base_mech.link_length_m,
-                                          cfg.compliance_rad_per_pa * f[3])
+                                          cfg.episode_compliance(f[0], f[3]))
                 self._compliance[k] = self.mechs[k].compliance_rad_per_pa
             self.target_pressure[k] = u * cfg.p_max_pa
             tx, ty, _ = self.mechs[k].steady_tip(self.target_pressure[k])
@@ -248,7 +253,8 @@ class ReachCore:
         keep = np.ones(b, bool)
         keep[idx] = False
         p0 = 0.0 if old is None or not keep.any() else np.where(keep[:, None], old.p, 0.0)
-        st = FluidStepper(self.grids, self.gases, rtol=cfg.rtol, initial_pressure=p0)
+        st = FluidStepper(self.grids, self.gases, rtol=cfg.rtol, initial_pressure=p0,
+                          parallel=cfg.fluid_parallel)
         if old is not None and keep.any():
             st.t = old.t
             names = {v: k for k, v in {"pressure": _sc.BC_PRESSURE, "valve": _sc.BC_VALVE,
@@ -329,6 +335,39 @@ class ReachCore:
                 self.tip = np.where(active[:, None], pose, self.tip)
         _distances(self.tip, self.target, self.config.length_m, self._distance)
 
+    # -- state ------------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """A snapshot of the whole simulation, to restore bit for bit with :meth:`set_state`:
+        the fluid stepper (cell gas and pressures, time, integrator memory, counters, inlet
+        settings), the episode's draws (targets, domain factors, per-channel grids, gases
+        and mechanics), the read-outs and, in dynamic mode, each MuJoCo chain's state.
+        A plain dict of numpy arrays and frozen objects (copyable, picklable)."""
+        return {"task": self.task.name, "batch_size": self.batch_size,
+                "n_cells": self.stepper.n_cells,
+                "arrays": {name: getattr(self, name).copy() for name in STATE_ARRAYS},
+                "grids": list(self.grids), "gases": list(self.gases), "mechs": list(self.mechs),
+                "skipped_solves": self.skipped_solves, "stepper": _copy_stepper(self.stepper),
+                "scenes": None if self.scenes is None else [s.get_state() for s in self.scenes]}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` of a core of the same task, batch size and grid."""
+        want = (self.task.name, self.batch_size, self._base_grid.n_cells)
+        try:
+            got = (state["task"], state["batch_size"], state["n_cells"])
+        except (TypeError, KeyError):
+            raise ParameterError("state must be a dict made by get_state()") from None
+        if got != want:
+            raise ParameterError(f"state of a (task, batch, cells) = {got} simulation does not fit "
+                                 f"this {want} one")
+        for name in STATE_ARRAYS:
+            setattr(self, name, np.array(state["arrays"][name], copy=True))
+        self.grids, self.gases, self.mechs = (list(state[k]) for k in ("grids", "gases", "mechs"))
+        self.skipped_solves = state["skipped_solves"]
+        self.stepper = _copy_stepper(state["stepper"])  # the state stays reusable
+        if self.scenes is not None:
+            for scene, s in zip(self.scenes, state["scenes"]):
+                scene.set_state(s)
+
     # -- read-outs --------------------------------------------------------------------------
     def distance(self) -> np.ndarray:
         """Tip-to-target distance in actuator lengths, (B,)."""
@@ -353,7 +392,10 @@ class ReachCore:
         low = np.full(size, PRESSURE_OBS_BOUNDS[0])
         low[[0, 1, 3, 4]], high[[0, 1, 3, 4]] = -POSITION_OBS_BOUND, POSITION_OBS_BOUND
         low[2], high[2] = -self.heading_bound, self.heading_bound
-        return low.astype(np.float32), high.astype(np.float32)
+        low, high = low.astype(np.float32), high.astype(np.float32)
+        if not (np.isfinite(low).all() and np.isfinite(high).all()):  # the config bounds c and p_max
+            raise AssertionError(f"non-finite observation bounds {low}, {high}")  # pragma: no cover
+        return low, high
 
     def observations(self) -> np.ndarray:
         """(B, size) float32 observations (layout in the environments' docstrings)."""
@@ -441,6 +483,16 @@ class ReachCore:
             if s is not None:
                 s.close()
         self._view = None
+
+
+def _copy_stepper(stepper: FluidStepper) -> FluidStepper:
+    """A copy of ``stepper`` whose arrays are its own (its grids and gases are immutable and
+    shared): it advances exactly as the original would, bit for bit."""
+    out = copy.copy(stepper)
+    for name, value in vars(stepper).items():
+        if isinstance(value, np.ndarray):
+            setattr(out, name, value.copy())
+    return out
 
 
 def project_to_pixels(xy, length_m: float, camera: str, width: int, height: int):

@@ -7,6 +7,7 @@ channels. ``step`` reads as: check the action, advance the core, observe, reward
 
 from __future__ import annotations
 
+import copy
 import math
 from typing import Any
 
@@ -53,25 +54,32 @@ def check_box_actions(actions, batch: int | None) -> np.ndarray:
 _INTEGER_TYPES = (int, np.int64, np.int32)
 
 
+def check_seed(seed) -> int | None:
+    """A reset seed as a Python int >= 0 (numpy integers accepted), or None; ValueError
+    naming the seed otherwise (Gymnasium's own check refuses numpy integers)."""
+    if seed is None:
+        return None
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
+        raise ParameterError(f"seed must be None or an integer >= 0, got {seed!r}")
+    return int(seed)
+
+
 def check_discrete_actions(actions, batch: int | None, n: int = 3) -> np.ndarray:
-    """ValveReach actions -> int (B,); ValueError naming the action unless each is 0..n-1."""
+    """ValveReach actions -> int (B,); ValueError naming the action unless each is an
+    integer 0..n-1 (Python or numpy integers; floats such as 1.0 or array([1.]) are refused,
+    as ``Discrete.contains`` refuses them)."""
     if batch is None and type(actions) in _INTEGER_TYPES and 0 <= actions < n:
         return np.array([actions], dtype=np.int64)  # the common case, e.g. Discrete.sample()
     want = () if batch is None else (batch,)
     a = np.asarray(actions)
     if batch is None and a.shape == (1,):
         a = a.reshape(())
-    if a.shape != want or a.dtype == bool or a.dtype.kind not in "iuf":
-        raise ParameterError(f"action must be an integer in 0..{n - 1}"
-                             f"{'' if batch is None else f' for each of {batch} environments'}"
-                             f", got {actions!r}")
-    if a.dtype.kind == "f":
-        if not np.all(np.isfinite(a)):
-            raise ParameterError(f"action must be finite (an integer in 0..{n - 1}), got {actions!r}")
-        if not np.all(a == np.round(a)):
-            raise ParameterError(f"action must be an integer in 0..{n - 1}, got {actions!r}")
+    where = '' if batch is None else f' for each of {batch} environments'
+    if a.shape != want or a.dtype.kind not in "iu":
+        kind = f" (got dtype {a.dtype})" if a.shape == want and a.dtype.kind == "f" else ""
+        raise ParameterError(f"action must be an integer in 0..{n - 1}{where}, got {actions!r}{kind}")
     if not np.all((a >= 0) & (a < n)):
-        raise ParameterError(f"action must be an integer in 0..{n - 1}, got {actions!r}")
+        raise ParameterError(f"action must be an integer in 0..{n - 1}{where}, got {actions!r}")
     return a.astype(np.int64).reshape(-1)
 
 
@@ -82,9 +90,9 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
     task = ""
 
     def __init__(self, config: PneuConfig | None = None, render_mode: str | None = None,
-                 **settings):
-        utils.EzPickle.__init__(self, config, render_mode, **settings)
-        self.config = make_config(config, **settings)
+                 config_file=None, **settings):
+        utils.EzPickle.__init__(self, config, render_mode, config_file, **settings)
+        self.config = make_config(config, config_file, **settings)
         self.render_mode = check_render_mode(render_mode)
         self._core = ReachCore(self.config, self.task, 1)
         low, high = self._core.observation_bounds()
@@ -101,7 +109,7 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
         return self.config.control_period_s
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed)
+        super().reset(seed=check_seed(seed))
         self._core.reset([0], [self.np_random])
         self._needs_reset = False
         if self.render_mode == "human":
@@ -137,6 +145,40 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
         if self._viewer is not None:
             self._viewer.close()
         self._core.close()
+
+    # -- state (planning, MPC) ----------------------------------------------------------------
+    def get_state(self) -> dict:
+        """A snapshot to restore with :meth:`set_state`, bit for bit: the whole simulation
+        (:meth:`ReachCore.get_state`: fluid state with the integrator's memory, counters,
+        target, regulator output, MuJoCo state in dynamic mode) and the env's random
+        generator. A plain dict (``copy.deepcopy`` and ``pickle`` work). The step count of a
+        ``TimeLimit`` wrapper is the wrapper's, not part of it (``info["time_s"]`` is)."""
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before get_state()")
+        return {"env": type(self).__name__, "core": self._core.get_state(),
+                "np_random": copy.deepcopy(self.np_random)}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` of an env of the same task and config shape."""
+        if not isinstance(state, dict) or state.get("env") != type(self).__name__:
+            raise ParameterError(f"state must come from {type(self).__name__}.get_state()")
+        self._core.set_state(state["core"])
+        self._np_random = copy.deepcopy(state["np_random"])
+        self._needs_reset = False
+
+    def __getstate__(self):
+        """EzPickle's constructor arguments and, once reset, the simulation state: a copy
+        or pickle continues exactly where this env is."""
+        out = utils.EzPickle.__getstate__(self)
+        if not self._needs_reset:
+            out["simulation_state"] = self.get_state()
+        return out
+
+    def __setstate__(self, d):
+        state = d.pop("simulation_state", None)
+        utils.EzPickle.__setstate__(self, d)
+        if state is not None:
+            self.set_state(state)
 
     # -- extras ---------------------------------------------------------------------------------
     @property
@@ -246,8 +288,9 @@ _COMMON_DOC = r"""
     | `rtol`                  | float            | `1e-3`         | solver tolerance                                 |
     | `mechanics`             | str              | `"kinematic"`  | or `"dynamic"` (MuJoCo chain with inertia)       |
     | `compliance_rad_per_pa` | float            | 5.24e-7        | c of Eq. 19 (3 deg/bar)                          |
+    | `compliance_scaling`    | str              | `"fixed"`      | or `"inverse_stiffness"`: c ~ 1 / (E w)          |
     | `observation`           | str              | `"all"`        | pressure sensors: `"none"`, `"end"`, `"all"`     |
-    | `p_max_pa`              | float            | `1e5`          | top of the pressure range (Pa gauge)             |
+    | `p_max_pa`              | float            | `1e5`          | top of the pressure range, 1e2-1e6 Pa gauge      |
     | `control_period_s`      | float            | `0.05`         | seconds per step                                 |
     | `regulator_lag_s`       | float            | `0`            | BendReach: regulator time constant (s)           |
     | `valve_conductance_m3`  | float            | 3.18e-12       | ValveReach: valve conductance G (m^3)            |
@@ -258,10 +301,12 @@ _COMMON_DOC = r"""
     | `randomize_pi_p`        | (float, float)   | `(1, 1)`       | factor range on Pi_P (scales p_atm)              |
     | `randomize_viscosity`   | (float, float)   | `(1, 1)`       | factor range on mu                               |
     | `randomize_compliance`  | (float, float)   | `(1, 1)`       | factor range on c                                |
+    | `fluid_parallel`        | bool             | `False`        | numba threads over a batch's channels            |
     | `render_width`, `render_height` | int      | `480`, `480`   | frame size (px)                                  |
     | `camera`                | str              | `"bend"`       | `"bend"` or `"side"`                             |
 
-    Domain randomisation: each factor is drawn log-uniformly in its range at reset;
+    Domain randomisation: each factor is drawn log-uniformly in its range (Pi_E factors
+    within [0.03, 100], the others within [0.01, 100]) at reset;
     Pi_E = E w / (p_in r) is scaled through Young's modulus, Pi_P = p_atm / p_in through the
     atmospheric pressure (p_max stays the same gauge pressure), mu and c directly.
 
@@ -340,7 +385,7 @@ class ValveReachEnv(PneuReachEnv):
 
     G = `valve_conductance_m3` (default: a 1 mm long, 0.3 mm radius restriction, fast next to
     the actuator's own channels). The valve starts closed. Anything but an integer 0, 1 or
-    2 raises ValueError. Observation 5 is the gauge pressure in the inlet's first cell (a
+    2 (a Python or numpy integer; not a float, not even 1.0) raises ValueError. Observation 5 is the gauge pressure in the inlet's first cell (a
     port sensor), / p_max. `regulator_lag_s` must be 0.
     """ + _COMMON_DOC
 

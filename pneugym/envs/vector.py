@@ -14,6 +14,7 @@ arrays, each key with its ``_key`` mask, as ``SyncVectorEnv`` builds it.
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import gymnasium as gym
@@ -25,7 +26,7 @@ from gymnasium.vector.utils import batch_space
 
 from pneugym.envs.config import DEFAULT_EPISODE_STEPS, PneuConfig, make_config
 from pneugym.envs.core import ReachCore
-from pneugym.envs.reach import check_box_actions, check_discrete_actions, render_fps
+from pneugym.envs.reach import check_box_actions, check_discrete_actions, check_seed, render_fps
 from pneugym.envs.rendering import check_render_mode
 from pneugym.errors import ParameterError, check_int
 
@@ -55,11 +56,12 @@ class PneuReachVectorEnv(VectorEnv):
     task = ""
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = DEFAULT_EPISODE_STEPS,
-                 render_mode: str | None = None, config: PneuConfig | None = None, **settings):
+                 render_mode: str | None = None, config: PneuConfig | None = None,
+                 config_file=None, **settings):
         self.num_envs = check_int("num_envs", num_envs, low=1)
         self.max_episode_steps = (None if max_episode_steps is None
                                   else check_int("max_episode_steps", max_episode_steps, low=1))
-        self.config = make_config(config, **settings)
+        self.config = make_config(config, config_file, **settings)
         self.render_mode = check_render_mode(render_mode, ("rgb_array",))
         self._core = ReachCore(self.config, self.task, self.num_envs)
         low, high = self._core.observation_bounds()
@@ -96,8 +98,8 @@ class PneuReachVectorEnv(VectorEnv):
             if self._rngs is None:
                 self._rngs = [seeding.np_random()[0] for _ in range(b)]
             return
-        if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
-            seeds = [int(seed) + i for i in range(b)]
+        if isinstance(seed, (int, np.integer)) and not isinstance(seed, (bool, np.bool_)):
+            seeds = [check_seed(seed) + i for i in range(b)]
         else:
             try:
                 seeds = list(seed)
@@ -105,12 +107,13 @@ class PneuReachVectorEnv(VectorEnv):
                 raise ParameterError(f"seed must be None, an int or {b} ints, got {seed!r}") from None
             if len(seeds) != b:
                 raise ParameterError(f"seed must be None, an int or {b} ints, got {len(seeds)}")
+            seeds = [check_seed(s) for s in seeds]
         self._rngs = [seeding.np_random(s)[0] for s in seeds]
 
     # -- the VectorEnv API ----------------------------------------------------------------------
     def reset(self, *, seed=None, options: dict[str, Any] | None = None):
-        super().reset(seed=seed if isinstance(seed, (int, np.integer)) else None)
         self._seed_channels(seed)
+        super().reset(seed=check_seed(seed) if isinstance(seed, (int, np.integer)) else None)
         every = np.arange(self.num_envs)
         self._core.reset(every, self._rngs)
         self._steps[:] = 0
@@ -149,6 +152,41 @@ class PneuReachVectorEnv(VectorEnv):
             for key, value in zip(REWARD_KEYS, (r_dist, r_gas)):
                 info[key], info[f"_{key}"] = value, active.copy()
         return core.observations(), rewards, terminated, truncated, info
+
+    # -- state (planning, MPC) ----------------------------------------------------------------
+    def get_state(self) -> dict:
+        """A snapshot of all B channels to restore with :meth:`set_state`, bit for bit: the
+        simulation (:meth:`ReachCore.get_state`), each channel's random generator, the step
+        counts and the pending autoresets. A plain dict (copyable, picklable)."""
+        if self._needs_reset:
+            raise gym.error.ResetNeeded("call reset() before get_state()")
+        return {"env": type(self).__name__, "core": self._core.get_state(),
+                "rngs": copy.deepcopy(self._rngs), "np_random": copy.deepcopy(self._np_random),
+                "steps": self._steps.copy(), "prev_done": self._prev_done.copy()}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` of a vector env of the same task, size and grid."""
+        if not isinstance(state, dict) or state.get("env") != type(self).__name__:
+            raise ParameterError(f"state must come from {type(self).__name__}.get_state()")
+        self._core.set_state(state["core"])
+        self._rngs = copy.deepcopy(state["rngs"])
+        self._np_random = copy.deepcopy(state["np_random"])
+        self._steps = state["steps"].copy()
+        self._prev_done = state["prev_done"].copy()
+        self._needs_reset = False
+
+    def __getstate__(self):
+        """The constructor's arguments and, once reset, the simulation state (so a copy or a
+        pickle continues where this one is; MuJoCo objects are rebuilt, not copied)."""
+        out = {"args": (self.num_envs, self.max_episode_steps, self.render_mode, self.config)}
+        if not self._needs_reset:
+            out["simulation_state"] = self.get_state()
+        return out
+
+    def __setstate__(self, d):
+        type(self).__init__(self, *d["args"])
+        if d.get("simulation_state") is not None:
+            self.set_state(d["simulation_state"])
 
     def render(self):
         if self.render_mode is None:
