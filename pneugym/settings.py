@@ -20,6 +20,7 @@ Every field is documented in docs/configuration.md. The API:
 * :func:`apply_overrides` -- ``["actuator.n_bladders=6", "env.p_max_pa=2e5"]`` on top;
 * :func:`settings_from_cli` -- both, for ``--config FILE`` and repeated ``--set``;
 * :func:`config_from_settings` -- settings -> a validated :class:`~pneugym.envs.PneuConfig`;
+* :func:`make_kwargs` -- settings -> ``gym.make`` keyword arguments;
 * :func:`actuator_from_dict`, :func:`gas_from_dict` -- one table -> its object.
 
 Unknown tables and fields raise a :class:`~pneugym.errors.ParameterError` that names the
@@ -147,6 +148,27 @@ def settings_from_cli(config_path=None, set_list=None) -> dict:
     """Settings of ``--config FILE`` (None: none) with the ``--set`` items on top."""
     base = load_settings(config_path) if config_path else {}
     return apply_overrides(base, set_list or [])
+
+
+def make_kwargs(settings: dict) -> dict:
+    """``gym.make`` keyword arguments of ``settings``: the [env] fields, and the [actuator]
+    and [gas] tables as dicts (PneuConfig builds their objects)."""
+    check_settings(settings)
+    out = dict(settings.get("env", {}))
+    out.update({name: dict(settings[name]) for name in _OWN_TABLE if name in settings})
+    return out
+
+
+def merge_make_kwargs(base: dict, overrides: dict) -> dict:
+    """``base`` gym.make keyword arguments with ``overrides`` on top; an actuator or gas
+    table given as a dict on both sides is merged field by field."""
+    out = dict(base)
+    for key, value in overrides.items():
+        if key in _OWN_TABLE and isinstance(value, dict) and isinstance(out.get(key), dict):
+            out[key] = {**out[key], **value}
+        else:
+            out[key] = value
+    return out
 
 
 def _build(section: str, table, where: str, **objects):

@@ -28,6 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pneugym.commands._options import add_config_options
 from pneugym.envs.policies import ALGOS
 from pneugym.errors import ParameterError, check_int, check_positive
 
@@ -120,8 +121,10 @@ def plot(all_records: dict, path, band: float, title: str) -> None:
     for ax in (ax1, ax2, ax3):
         ax.grid(alpha=0.3)
     fig.suptitle(title)
-    Path(path).parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
+    from pneugym.commands._output import atomic_output
+
+    with atomic_output(Path(path)) as tmp:
+        fig.savefig(tmp, dpi=100)
 
 
 def main(argv=None) -> int:
@@ -135,9 +138,7 @@ def main(argv=None) -> int:
     parser.add_argument("--band", type=float, default=DEFAULT_BAND, help="settle band (L)")
     parser.add_argument("--algo", default="auto", choices=ALGOS,
                         help="algorithm of a saved model (auto: the one recorded beside it)")
-    parser.add_argument("--set", dest="settings", action="append", default=[], metavar="KEY=VALUE",
-                        help="PneuConfig override (repeatable), over a model's training env "
-                             "settings recorded beside it")
+    add_config_options(parser)
     parser.add_argument("--json", default=None, metavar="FILE")
     parser.add_argument("--plot", default=None, metavar="FILE")
     args = parser.parse_args(argv)
@@ -153,7 +154,7 @@ def evaluate(args) -> int:
     import torch
 
     torch.set_num_threads(1)
-    from pneugym.commands.rollout import check_env_id, parse_settings
+    from pneugym.commands.rollout import check_env_id, env_settings
     from pneugym.envs.policies import make_policy, policy_env
 
     check_int("--episodes", args.episodes, low=1)
@@ -161,7 +162,14 @@ def evaluate(args) -> int:
     check_positive("--band", args.band, "L")
     if args.env is not None:
         check_env_id(args.env)
-    settings = parse_settings(args.settings)
+    settings = env_settings(args)
+    from pneugym.commands._output import check_suffix, prepare_output
+
+    if args.json is not None:  # outputs are checked before the episodes run
+        prepare_output(args.json, "--json")
+    if args.plot is not None:
+        check_suffix(args.plot, "--plot")
+        prepare_output(args.plot, "--plot")
     out = {"env": args.env or DEFAULT_ENV, "episodes": args.episodes, "seed": args.seed, "band_L": args.band,
            "unsettled_rule": ("an episode that ends outside the band never settles: +inf in "
                               "settle_time_median_s (null when the median itself is inf) and "
@@ -192,8 +200,9 @@ def evaluate(args) -> int:
               f"final dist mean {summary['final_distance_mean']:.4f} median "
               f"{summary['final_distance_median']:.4f} L  [{summary['wall_s']:.0f} s]", flush=True)
     if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps(out, indent=1, allow_nan=False, default=_jsonable))
+        from pneugym.commands._output import write_text
+
+        write_text(args.json, json.dumps(out, indent=1, allow_nan=False, default=_jsonable))
     if args.plot:
         plot(all_records, args.plot, args.band,
              f"{out['env']}: {args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1}")

@@ -8,7 +8,11 @@ The config (JSON, or TOML when ``tomllib`` is available: Python >= 3.11) holds:
   algo               ppo, a2c (any action space), sac, td3, ddpg (Box: BendReach) or
                      dqn (Discrete: ValveReach); a mismatch is refused before training
   env_id             e.g. "PneuGym/BendReach-v0"
-  env_kwargs         PneuConfig overrides passed to gym.make_vec (e.g. {"observation": "all"})
+  env_kwargs         PneuConfig overrides passed to gym.make_vec (e.g. {"observation": "all"};
+                     "actuator" and "gas" may be tables of their fields)
+  env_config         null, or a TOML file of [actuator], [gas], [env] tables
+                     (docs/configuration.md) under env_kwargs; `--set actuator.n_bladders=6`
+                     (or gas.*, env.*) sets one of its fields
   max_episode_steps  null = the registration's 120
   num_envs           channels of the pneugym vector env (one batched fluid solve per step)
   seed               seeds torch/SB3 and the training env (channel i: seed + i)
@@ -59,7 +63,7 @@ DEFAULTS = {
     "policy": "MlpPolicy", "algo_kwargs": {}, "policy_kwargs": {}, "vecnormalize": None,
     "checkpoint_freq": 0, "eval_freq": 0, "eval_episodes": 16, "eval_seed": 100_000,
     "log_dir": "train/runs/default", "output": "train/models/model.zip", "progress_bar": True,
-    "keep": "last",
+    "keep": "last", "env_config": None,
 }
 BAND = 0.02
 #: the algorithms of pneugym.sb3.ALGORITHMS (named here so that load_config needs no SB3)
@@ -102,7 +106,12 @@ def load_config(path, overrides=()) -> dict:
     cfg = {**DEFAULTS, **data}
     import ast
 
+    from pneugym.settings import SECTIONS, make_kwargs, merge_make_kwargs, settings_from_cli
+
+    env_items = [item for item in overrides if item.partition("=")[0].partition(".")[0] in SECTIONS]
     for item in overrides:
+        if item in env_items:
+            continue
         key, sep, text = item.partition("=")
         if not sep or key not in DEFAULTS:
             raise ParameterError(f"--set {item!r}: needs KEY=VALUE with KEY one of {sorted(DEFAULTS)}")
@@ -119,6 +128,10 @@ def load_config(path, overrides=()) -> dict:
             raise ParameterError(f"{key} must be a JSON object, got {cfg[key]!r}")
     if cfg["vecnormalize"] is not None and not isinstance(cfg["vecnormalize"], dict):
         raise ParameterError(f"vecnormalize must be null or a JSON object, got {cfg['vecnormalize']!r}")
+    if cfg["env_config"] is not None or env_items:
+        # the file's tables go into env_kwargs, so the model's record holds the whole env
+        settings = make_kwargs(settings_from_cli(cfg["env_config"], env_items))
+        cfg["env_kwargs"] = merge_make_kwargs(settings, cfg["env_kwargs"])
     return cfg
 
 
@@ -327,7 +340,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--config", required=True)
     parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
-                        help="override a top-level config key (Python literal), repeatable")
+                        help="override a top-level config key (Python literal), repeatable; "
+                             "actuator.X, gas.X and env.X set one env setting")
     args = parser.parse_args(argv)
     try:
         summary = train(load_config(args.config, args.overrides))

@@ -44,6 +44,24 @@ def add_grid_options(p):
     p.add_argument("--backend", default="auto", help="auto, numba or reference (default auto)")
 
 
+def add_config_options(p, config_flag: str = "--config") -> None:
+    """``--config FILE`` (a TOML file of [actuator], [gas], [env] tables) and repeatable
+    ``--set KEY=VALUE`` (``actuator.n_bladders=6``; a bare KEY is an [env] field)."""
+    p.add_argument(config_flag, dest="config_file", default=None, metavar="FILE",
+                   help="TOML file with [actuator], [gas] and [env] tables (docs/configuration.md; "
+                        "example: models/fig4_actuator.toml)")
+    p.add_argument("--set", dest="set_items", action="append", default=[], metavar="KEY=VALUE",
+                   help="override one setting (repeatable), e.g. --set actuator.n_bladders=6 "
+                        "--set env.p_max_pa=2e5; a bare KEY is an [env] field (--set rtol=1e-4)")
+
+
+def cli_settings(args) -> dict:
+    """The settings of ``--config`` with the ``--set`` items on top (checked names)."""
+    from pneugym.settings import settings_from_cli
+
+    return settings_from_cli(args.config_file, args.set_items)
+
+
 def walls(args) -> tuple[float, float]:
     """(channel wall, bladder wall), m: --wall-channel / --wall-bladder where given, else --wall."""
     return (args.wall if args.wall_channel is None else args.wall_channel,

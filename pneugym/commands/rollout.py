@@ -3,16 +3,17 @@
     pneugym rollout --video out/rollout.mp4 --plot out/rollout.png
     pneugym rollout --env PneuGym/ValveReach-v0 --policy constant --seed 3
     pneugym rollout --policy train/models/valvereach_ppo.zip --set fluid_model=longwave
+    pneugym rollout --config models/fig4_actuator.toml --set actuator.n_bladders=6
 
 A saved model runs on the env id and settings recorded beside it (``<model>.env.json``;
-``--set`` overrides single settings); an ``--env`` that differs from the recorded one is
+``--config``/``--set`` override single settings); an ``--env`` that differs from the recorded one is
 refused, and so are spaces that differ from the model's. Prints one line: the return, the
 final tip-to-target distance, and the solver work.
 """
 
 from __future__ import annotations
 
-import ast
+from pneugym.commands._options import add_config_options, cli_settings
 
 NAME = "rollout"
 HELP = ("run one episode of a PneuGym task with a scripted or saved policy; write a video "
@@ -41,27 +42,14 @@ def add_arguments(parser) -> None:
                         help="write the episode as a video (.mp4 or .gif, by suffix)")
     parser.add_argument("--plot", default=None, metavar="FILE",
                         help="write a plot of bladder pressures, tip and target over time")
-    parser.add_argument("--set", dest="settings", action="append", default=[],
-                        metavar="KEY=VALUE",
-                        help="override a PneuConfig setting (repeatable), e.g. "
-                             "--set fluid_model=longwave --set p_max_pa=2e5")
+    add_config_options(parser)
 
 
-def parse_settings(items) -> dict:
-    """``["key=value", ...]`` -> dict; values are Python literals, else strings."""
-    from pneugym.errors import ParameterError
+def env_settings(args) -> dict:
+    """``gym.make`` keyword arguments of ``--config`` and ``--set`` (see docs/configuration.md)."""
+    from pneugym.settings import make_kwargs
 
-    out = {}
-    for item in items:
-        key, sep, text = item.partition("=")
-        if not sep or not key.strip():
-            raise ParameterError(f"--set needs KEY=VALUE, got {item!r}")
-        try:
-            value = ast.literal_eval(text)
-        except (ValueError, SyntaxError):
-            value = text
-        out[key.strip()] = value
-    return out
+    return make_kwargs(cli_settings(args))
 
 
 def check_env_id(env_id, parameter: str = "--env") -> str:
@@ -96,7 +84,7 @@ def run(args) -> int:
     seed = check_int("--seed", args.seed, low=0)
     if args.env is not None:
         check_env_id(args.env)
-    env_id, make_kwargs = policy_env(args.policy, args.env, parse_settings(args.settings), DEFAULT_ENV)
+    env_id, make_kwargs = policy_env(args.policy, args.env, env_settings(args), DEFAULT_ENV)
     if args.steps is not None:
         make_kwargs["max_episode_steps"] = check_int("--steps", args.steps, low=1)
     if args.video is not None:

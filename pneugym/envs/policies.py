@@ -228,7 +228,9 @@ def policy_env(name: str, env_id: str | None = None, settings: dict | None = Non
         raise ParameterError(f"env {env_id!r} is not the env {record.env_id!r} that policy "
                              f"{name!r} was trained on ({record_path(path)}); leave env out to "
                              f"use the recorded one")
-    return record.env_id, {**record.env_kwargs, **settings}
+    from pneugym.settings import merge_make_kwargs
+
+    return record.env_id, merge_make_kwargs(record.env_kwargs, settings)
 
 
 def _env_spaces(path, env):

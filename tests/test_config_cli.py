@@ -1,0 +1,111 @@
+"""The configuration file (docs/configuration.md) reaches every command that makes an env:
+``--config FILE`` and nested ``--set section.field=value`` (issue 19.6)."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from pneugym.cli import main
+
+ROOT = Path(__file__).resolve().parents[1]
+EXAMPLE = ROOT / "models" / "fig4_actuator.toml"
+
+
+def _six_bladders(tmp_path) -> Path:
+    path = tmp_path / "six.toml"
+    path.write_text("[actuator]\nn_bladders = 6\nyoungs = 5e6\n\n[env]\nobservation = \"end\"\n")
+    return path
+
+
+def test_rollout_takes_a_config_file_and_nested_sets(tmp_path, capsys):
+    plot = tmp_path / "r.png"
+    assert main(["rollout", "--policy", "static", "--steps", "2", "--config", str(_six_bladders(tmp_path)),
+                 "--set", "actuator.r_bladder=8e-4", "--plot", str(plot)]) == 0
+    assert "steps=2" in capsys.readouterr().out and plot.is_file()
+
+
+def test_env_settings_of_config_and_set_reach_gym_make(tmp_path):
+    import argparse
+
+    import gymnasium as gym
+
+    import pneugym  # noqa: F401
+    from pneugym.commands._options import add_config_options
+    from pneugym.commands.rollout import env_settings
+
+    parser = argparse.ArgumentParser()
+    add_config_options(parser)
+    args = parser.parse_args(["--config", str(_six_bladders(tmp_path)), "--set", "actuator.r_bladder=8e-4",
+                              "--set", "rtol=1e-4"])
+    env = gym.make("PneuGym/BendReach-v0", **env_settings(args))
+    cfg = env.unwrapped.config
+    assert (cfg.actuator.n_bladders, cfg.actuator.youngs, cfg.actuator.r_bladder) == (6, 5e6, 8e-4)
+    assert cfg.observation == "end" and cfg.rtol == 1e-4
+    env.close()
+
+
+def test_the_example_file_gives_the_default_env(tmp_path):
+    import argparse
+
+    from pneugym.commands._options import add_config_options
+    from pneugym.commands.rollout import env_settings
+    from pneugym.envs import PneuConfig
+    from pneugym.envs.config import make_config
+
+    parser = argparse.ArgumentParser()
+    add_config_options(parser)
+    assert make_config(**env_settings(parser.parse_args(["--config", str(EXAMPLE)]))) == PneuConfig()
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["--config", "{tmp}/missing.toml"], "does not exist"),
+    (["--set", "actuator.bladders=6"], "unknown field 'bladders' in [actuator]"),
+    (["--set", "actuator.n_bladders=0"], "n_bladders"),
+    (["--set", "pump.x=1"], "unknown section [pump]"),
+])
+def test_bad_config_is_one_line_naming_the_field(tmp_path, capsys, argv, words):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
+    assert main(["rollout", "--policy", "static", "--steps", "1", *argv]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+
+
+def test_train_config_takes_an_env_file_and_nested_sets(tmp_path):
+    sys.path.insert(0, str(ROOT / "train"))
+    try:
+        from train import load_config
+    finally:
+        sys.path.pop(0)
+    cfg_path = tmp_path / "c.json"
+    cfg_path.write_text(json.dumps({"env_config": str(_six_bladders(tmp_path)),
+                                    "env_kwargs": {"actuator": {"youngs": 7e6}}}))
+    cfg = load_config(cfg_path, ["actuator.r_bladder=8e-4", "gas.viscosity=2e-5", "seed=3"])
+    kwargs = cfg["env_kwargs"]
+    # the config's own env_kwargs win over the file; --set wins over both
+    assert kwargs["actuator"] == {"n_bladders": 6, "youngs": 7e6, "r_bladder": 8e-4}
+    assert kwargs["gas"] == {"viscosity": 2e-5} and kwargs["observation"] == "end" and cfg["seed"] == 3
+
+
+def test_evaluate_takes_a_config_file(tmp_path):
+    out = tmp_path / "e.json"
+    proc = subprocess.run([sys.executable, str(ROOT / "train" / "evaluate.py"), "--policy", "static",
+                           "--episodes", "1", "--config", str(_six_bladders(tmp_path)),
+                           "--json", str(out)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr
+    summary = json.loads(out.read_text())
+    assert summary["policies"]["static"]["settings"]["actuator"]["n_bladders"] == 6
+
+
+def test_evaluate_checks_its_outputs_before_the_episodes(tmp_path):
+    """Issue 15.5: a bad --json path is one line before any episode runs."""
+    (tmp_path / "file.txt").write_text("x")
+    proc = subprocess.run([sys.executable, str(ROOT / "train" / "evaluate.py"), "--policy", "static",
+                           "--episodes", "1", "--json", str(tmp_path / "file.txt" / "e.json")],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 2 and "is a file, not a folder" in proc.stderr
+    assert "return" not in proc.stdout  # no episode ran
