@@ -122,13 +122,14 @@ def _run_episode(env, policy, seed, video_path):
         policy.reset(seed)
         record["infos"].append(info)
         if video_path is not None:
-            yield _frame(env, info, p_max)
+            yield _frame(env, info, p_max, None)
         while True:
-            obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+            action = policy(obs, info)
+            obs, reward, terminated, truncated, info = env.step(action)
             record["rewards"].append(float(reward))
             record["infos"].append(info)
             if video_path is not None:
-                yield _frame(env, info, p_max)
+                yield _frame(env, info, p_max, action)
             if terminated or truncated:
                 return
 
@@ -144,10 +145,23 @@ def _run_episode(env, policy, seed, video_path):
     return record
 
 
-def _frame(env, info, p_max):
+#: what a ValveReach action does, as the video's panel shows it
+VALVE_LABELS = ("valve supply", "valve hold", "valve vent")
+
+
+def _frame(env, info, p_max, action):
+    """The rendered chain with the pressure panel: time, and the valve position (ValveReach)
+    or the inlet pressure (BendReach)."""
+    import gymnasium as gym
+
     from pneugym.video import compose_with_panel
 
-    return compose_with_panel(env.render(), info["bladder_pressure_pa"], p_max)
+    if action is not None and isinstance(env.action_space, gym.spaces.Discrete):
+        inlet = VALVE_LABELS[int(action)]
+    else:
+        inlet = info["inlet_pressure_pa"]
+    return compose_with_panel(env.render(), info["bladder_pressure_pa"], p_max, time_s=info["time_s"],
+                              inlet=inlet)
 
 
 def _plot(record, path, config) -> None:
