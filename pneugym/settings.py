@@ -72,8 +72,8 @@ def _check_section(section: str, table, where: str) -> dict:
         if name not in valid:
             hint = (f" (it has its own [{name}] section)" if section == "env" and name in _OWN_TABLE
                     else "")
-            raise ParameterError(f"{where}: unknown field {name!r} in [{section}]{hint}; valid "
-                                 f"fields: {', '.join(valid)}")
+            raise ParameterError(f"{where}: unknown setting {name!r} (no such field in [{section}]){hint}; "
+                                 f"valid fields: {', '.join(valid)}")
     return table
 
 
@@ -126,7 +126,8 @@ def apply_overrides(settings: dict, overrides) -> dict:
         key, sep, text = str(item).partition("=")
         key = key.strip()
         if not sep or not key:
-            raise ParameterError(f"{where}: expected section.field=value, e.g. actuator.n_bladders=6")
+            raise ParameterError(f"{where}: expected section.field=value (KEY=VALUE), e.g. "
+                                 f"actuator.n_bladders=6")
         value = parse_value(text)
         parts = key.split(".")
         if len(parts) == 1 and key in SECTIONS:

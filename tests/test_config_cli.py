@@ -64,7 +64,7 @@ def test_the_example_file_gives_the_default_env(tmp_path):
 
 @pytest.mark.parametrize("argv, words", [
     (["--config", "{tmp}/missing.toml"], "does not exist"),
-    (["--set", "actuator.bladders=6"], "unknown field 'bladders' in [actuator]"),
+    (["--set", "actuator.bladders=6"], "unknown setting 'bladders' (no such field in [actuator])"),
     (["--set", "actuator.n_bladders=0"], "n_bladders"),
     (["--set", "pump.x=1"], "unknown section [pump]"),
 ])
