@@ -1,12 +1,18 @@
 """The exceptions pneugym raises on purpose, and the checks that raise them.
 
 Every check names the parameter and the allowed range, so a user never sees a NaN or an
-exception from deep inside numpy for a bad input.
+exception from deep inside numpy for a bad input. Where a number is expected, the checks
+refuse strings (``'1e5'`` is not silently 10^5), booleans (``True`` is not 1) and complex
+numbers (no imaginary part dropped with a warning); ``scalar=True`` also refuses
+sequences and arrays, for fields that must hold one number. Each check returns the
+converted value (a float, or a float array), which the caller stores.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
+import reprlib
 
 import numpy as np
 
@@ -23,68 +29,106 @@ class SolverError(PneugymError, RuntimeError):
     """The fluid solver could not advance (Newton failed even at the smallest step)."""
 
 
-def _as_array(name: str, value) -> np.ndarray:
+_short = reprlib.Repr()
+_short.maxstring = _short.maxother = 60
+
+
+def show(value) -> str:
+    """A short repr for error messages (a 10^8-element list prints its first few)."""
+    return _short.repr(value)
+
+
+#: numpy dtype kinds that hold real numbers (signed, unsigned, float); bool is "b"
+_REAL_KINDS = "iuf"
+_NOT_NUMBERS = (str, bytes, bool, np.bool_, complex, np.complexfloating)
+
+
+def _is_real(v) -> bool:
+    return isinstance(v, numbers.Real) and not isinstance(v, (bool, np.bool_))
+
+
+def _as_array(name: str, value, scalar: bool = False) -> np.ndarray:
+    """``value`` as a finite float array (0-d for a number); ParameterError otherwise."""
+    what = "a real number" if scalar else "a real number or an array of them"
+    if isinstance(value, _NOT_NUMBERS):
+        raise ParameterError(f"{name} must be {what}, got {show(value)}")
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number, got {value!r}") from None
+        arr = np.asarray(value)
+        if arr.dtype.kind == "O":  # Fractions, or a list mixing numbers with something else
+            if not all(_is_real(v) for v in arr.flat):
+                raise TypeError
+            arr = arr.astype(float)
+        elif arr.dtype.kind not in _REAL_KINDS:  # strings, bools, complex, dates
+            raise TypeError
+        else:
+            arr = arr.astype(float, copy=False)
+    except (TypeError, ValueError, OverflowError):  # ValueError: a ragged list
+        raise ParameterError(f"{name} must be {what}, got {show(value)}") from None
+    if scalar and arr.ndim:
+        raise ParameterError(f"{name} must be a single number, got an array of shape {arr.shape}")
     if not np.all(np.isfinite(arr)):
-        raise ParameterError(f"{name} must be finite, got {value!r}")
+        raise ParameterError(f"{name} must be finite, got {show(value)}")
     return arr
 
 
-def check_finite(name: str, value):
+def check_finite(name: str, value, *, scalar: bool = False):
     """Return ``value`` as float (or float array) after checking it is finite."""
-    arr = _as_array(name, value)
+    arr = _as_array(name, value, scalar)
     return float(arr) if arr.ndim == 0 else arr
 
 
-def check_positive(name: str, value, unit: str = ""):
-    """Return ``value`` after checking it is finite and > 0."""
-    arr = _as_array(name, value)
+def check_positive(name: str, value, unit: str = "", *, scalar: bool = False):
+    """Return ``value`` as float (or float array) after checking it is finite and > 0."""
+    arr = _as_array(name, value, scalar)
     if not np.all(arr > 0):
-        raise ParameterError(f"{name} must be > 0{' ' + unit if unit else ''}, got {value!r}")
+        raise ParameterError(f"{name} must be > 0{' ' + unit if unit else ''}, got {show(value)}")
     return float(arr) if arr.ndim == 0 else arr
 
 
-def check_nonnegative(name: str, value, unit: str = ""):
-    """Return ``value`` after checking it is finite and >= 0."""
-    arr = _as_array(name, value)
+def check_nonnegative(name: str, value, unit: str = "", *, scalar: bool = False):
+    """Return ``value`` as float (or float array) after checking it is finite and >= 0."""
+    arr = _as_array(name, value, scalar)
     if not np.all(arr >= 0):
-        raise ParameterError(f"{name} must be >= 0{' ' + unit if unit else ''}, got {value!r}")
+        raise ParameterError(f"{name} must be >= 0{' ' + unit if unit else ''}, got {show(value)}")
     return float(arr) if arr.ndim == 0 else arr
 
 
 def check_range(name: str, value, low=-math.inf, high=math.inf, *, low_open=False,
-                high_open=False, unit: str = ""):
-    """Return ``value`` after checking ``low <= value <= high`` (open ends if asked)."""
-    arr = _as_array(name, value)
+                high_open=False, unit: str = "", scalar: bool = False):
+    """Return ``value`` as float (or float array) after checking ``low <= value <= high``
+    (open ends if asked)."""
+    arr = _as_array(name, value, scalar)
     ok_low = arr > low if low_open else arr >= low
     ok_high = arr < high if high_open else arr <= high
     if not (np.all(ok_low) and np.all(ok_high)):
         lb = "(" if low_open else "["
         hb = ")" if high_open else "]"
         u = f" {unit}" if unit else ""
-        raise ParameterError(f"{name} must be in {lb}{low:g}, {high:g}{hb}{u}, got {value!r}")
+        raise ParameterError(f"{name} must be in {lb}{low:g}, {high:g}{hb}{u}, got {show(value)}")
     return float(arr) if arr.ndim == 0 else arr
 
 
 def check_int(name: str, value, low: int = 1, high: int | None = None) -> int:
-    """Return ``value`` as int after checking it is an integer in [low, high]."""
-    if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
+    """Return ``value`` as int after checking it is an integer in [low, high] (a float
+    with an integer value, such as 4.0, is accepted; bools and strings are not)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, np.integer)):
         if isinstance(value, float) and value.is_integer():
             value = int(value)
         else:
-            raise ParameterError(f"{name} must be an integer, got {value!r}")
+            raise ParameterError(f"{name} must be an integer, got {show(value)}")
     value = int(value)
     if value < low or (high is not None and value > high):
         rng = f"[{low}, {high}]" if high is not None else f">= {low}"
-        raise ParameterError(f"{name} must be an integer {rng}, got {value}")
+        raise ParameterError(f"{name} must be an integer {rng}, got {show(value)}")
     return value
 
 
 def check_choice(name: str, value, choices):
     """Return ``value`` after checking it is one of ``choices``."""
-    if value not in choices:
-        raise ParameterError(f"{name} must be one of {', '.join(map(str, choices))}; got {value!r}")
+    try:  # an array compared with a name gives an array, not a yes or no
+        ok = not isinstance(value, (np.ndarray, bool, np.bool_)) and value in choices
+    except (TypeError, ValueError):
+        ok = False
+    if not ok:
+        raise ParameterError(f"{name} must be one of {', '.join(map(str, choices))}; got {show(value)}")
     return value

@@ -22,11 +22,48 @@ from typing import Callable, Sequence
 import numpy as np
 from numba import njit
 
-from pneugym.errors import ParameterError, check_choice, check_int, check_positive, check_range
-from pneugym.fluid.laws import CellLaws, shell_compliance, validate_shell
+from pneugym.errors import ParameterError, check_choice, check_finite, check_int, check_range, show
+from pneugym.fluid.laws import CellLaws, UserLaws, shell_compliance, validate_shell
 
 MODELS = ("resolved", "longwave")
 LONGWAVE_FORMS = ("full", "dominant")
+
+#: Most cells of one grid: every count that builds a grid (cells per channel, per bladder,
+#: long-wave cells, segment cells, bladders) is checked against it before anything is
+#: allocated. (A million cells is 50 x the finest convergence study.)
+MAX_CELLS = 1_000_000
+#: Accepted length of a channel or segment, m.
+LENGTH_RANGE_M = (1e-9, 1e3)
+#: Accepted width of one cell, m (a segment of the shortest length split into MAX_CELLS).
+WIDTH_RANGE_M = (1e-15, 1e3)
+#: Most bladders of one actuator.
+MAX_BLADDERS = 10_000
+
+
+def _check_cell_count(name: str, cells: int) -> int:
+    """``cells`` (already an int) unless it exceeds MAX_CELLS."""
+    if cells > MAX_CELLS:
+        raise ParameterError(f"{name} must be at most MAX_CELLS = {MAX_CELLS:,} cells, got {cells:,}")
+    return cells
+
+
+def _array(name: str, value, kind: str, ndim: int = 1) -> np.ndarray:
+    """``value`` as a C-contiguous ``ndim``-d array: ``kind`` "f" (finite floats), "i"
+    (integers) or "b" (booleans; 0/1 integers accepted)."""
+    if kind == "f":
+        arr = check_finite(name, value)
+    else:
+        arr = np.asarray(value)
+        ok = arr.dtype.kind in ("iu" if kind == "i" else "b")
+        if kind == "b" and arr.dtype.kind in "iu" and np.all((arr == 0) | (arr == 1)):
+            ok = True
+        if not ok:
+            what = "integers" if kind == "i" else "booleans"
+            raise ParameterError(f"{name} must be an array of {what}, got {show(value)}")
+        arr = arr.astype(np.int64 if kind == "i" else np.bool_)
+    if np.ndim(arr) != ndim:
+        raise ParameterError(f"{name} must be a {ndim}-D array, got shape {np.shape(arr)}")
+    return np.ascontiguousarray(arr)
 
 
 @njit(cache=True)
@@ -50,9 +87,14 @@ class Segment:
     cells: int = 1
 
     def __post_init__(self):
-        check_positive("segment length", self.length, "m")
-        validate_shell("segment", self.radius, self.wall, self.youngs)
-        check_int("segment cells", self.cells, 1)
+        set_ = object.__setattr__
+        set_(self, "length", check_range("segment length", self.length, *LENGTH_RANGE_M, unit="m",
+                                         scalar=True))
+        r, w, e = validate_shell("segment", self.radius, self.wall, self.youngs, scalar=True)
+        set_(self, "radius", r)
+        set_(self, "wall", w)
+        set_(self, "youngs", e)
+        set_(self, "cells", _check_cell_count("segment cells", check_int("segment cells", self.cells, 1)))
 
 
 @dataclass(frozen=True)
@@ -72,6 +114,41 @@ class Grid:
     probe_x: np.ndarray = field(default_factory=lambda: np.zeros(0))
     probe_left: np.ndarray = field(default_factory=lambda: np.zeros(0, int))
     probe_weight: np.ndarray = field(default_factory=lambda: np.zeros(0))
+
+    def __post_init__(self):
+        """Check every array the compiled kernel reads unchecked (shapes, dtypes, ranges)
+        and store it C-contiguous in its dtype: a bad grid fails here, not in numba."""
+        set_ = object.__setattr__
+        widths = _array("Grid.widths", self.widths, "f")
+        n = _check_cell_count("Grid.widths", widths.size)
+        if n < 1:
+            raise ParameterError("Grid.widths must hold at least one cell width (m), got none")
+        check_range("Grid.widths", widths, *WIDTH_RANGE_M, unit="m")
+        set_(self, "widths", widths)
+        if not isinstance(self.laws, (CellLaws, UserLaws)):
+            raise ParameterError(f"Grid.laws must be CellLaws or UserLaws, got {type(self.laws).__name__}")
+        if self.laws.n_cells != n:
+            raise ParameterError(f"Grid.laws must describe the grid's {n} cells, got {self.laws.n_cells}")
+        same = _array("Grid.same_law", self.same_law, "b")
+        if same.size != n - 1:
+            raise ParameterError(f"Grid.same_law must have one entry per inner face ({n - 1}), got {same.size}")
+        set_(self, "same_law", same)
+        if self.segment is not None:
+            seg = _array("Grid.segment", self.segment, "i")
+            if seg.size != n:
+                raise ParameterError(f"Grid.segment must number each of the {n} cells, got {seg.size}")
+            set_(self, "segment", seg)
+        x = _array("Grid.probe_x", self.probe_x, "f")
+        left = _array("Grid.probe_left", self.probe_left, "i")
+        weight = _array("Grid.probe_weight", self.probe_weight, "f")
+        if not (x.size == left.size == weight.size):
+            raise ParameterError(f"Grid.probe_x, probe_left and probe_weight must have one length, got "
+                                 f"{x.size}, {left.size}, {weight.size}")
+        check_range("Grid.probe_left", left, 0, n - 1)
+        check_range("Grid.probe_weight", weight, 0.0, 1.0)
+        set_(self, "probe_x", x)
+        set_(self, "probe_left", left)
+        set_(self, "probe_weight", weight)
 
     @property
     def n_cells(self) -> int:
@@ -129,8 +206,9 @@ class Grid:
 
     def with_probes(self, x) -> "Grid":
         """A copy probing at points ``x`` (m); interpolation stays inside one segment."""
-        x = np.atleast_1d(np.asarray(x, float))
-        check_range("probe position", x, 0.0, self.length, unit="m")
+        x = np.atleast_1d(check_range("probe position", x, 0.0, self.length, unit="m"))
+        if x.ndim != 1:
+            raise ParameterError(f"probe positions must be a number or a 1-D array (m), got shape {x.shape}")
         c = self.centres
         seg = np.zeros(self.n_cells, int) if self.segment is None else self.segment
         left = np.clip(np.searchsorted(c, x) - 1, 0, self.n_cells - 1)
@@ -153,8 +231,17 @@ class SegmentedChannel:
     segments: tuple[Segment, ...]
 
     def __post_init__(self):
-        if len(self.segments) == 0:
+        try:
+            segments = tuple(self.segments)
+        except TypeError:
+            raise ParameterError(f"segments must be a sequence of Segments, got {show(self.segments)}") from None
+        if len(segments) == 0:
             raise ParameterError("segments must hold at least one Segment")
+        bad = [s for s in segments if not isinstance(s, Segment)]
+        if bad:
+            raise ParameterError(f"segments must hold Segments only, got {show(bad[0])}")
+        _check_cell_count("the segments' cells together", sum(s.cells for s in segments))
+        object.__setattr__(self, "segments", segments)
 
     @classmethod
     def uniform(cls, length, radius, wall, youngs, cells=50) -> "SegmentedChannel":
@@ -165,13 +252,20 @@ class SegmentedChannel:
     def from_profile(cls, length: float, radius: Callable, wall: Callable, youngs: float,
                      cells: int = 200) -> "SegmentedChannel":
         """Sample r_c(x) and w_c(x) (callables of x in m) at the centres of ``cells`` cells."""
-        check_positive("length", length, "m")
-        cells = check_int("cells", cells, 1)
+        length = check_range("length", length, *LENGTH_RANGE_M, unit="m", scalar=True)
+        cells = _check_cell_count("cells", check_int("cells", cells, 1))
         h = length / cells
         x = (np.arange(cells) + 0.5) * h
-        r = np.broadcast_to(np.asarray(radius(x), float), x.shape)
-        w = np.broadcast_to(np.asarray(wall(x), float), x.shape)
-        return cls(tuple(Segment(h, float(ri), float(wi), youngs, 1) for ri, wi in zip(r, w)))
+        profiles = []
+        for name, fn in (("radius", radius), ("wall", wall)):
+            if not callable(fn):
+                raise ParameterError(f"{name} must be a callable of x (m), got {show(fn)}")
+            values = check_finite(f"{name}(x)", fn(x))
+            if np.shape(values) not in ((), x.shape):
+                raise ParameterError(f"{name}(x) must return a number or one per cell ({cells}), "
+                                     f"got shape {np.shape(values)}")
+            profiles.append(np.broadcast_to(values, x.shape))
+        return cls(tuple(Segment(h, float(ri), float(wi), youngs, 1) for ri, wi in zip(*profiles)))
 
     @property
     def length(self) -> float:
@@ -210,12 +304,18 @@ class BladderActuator:
     channel_fraction: float = 0.5
 
     def __post_init__(self):
-        check_positive("length", self.length, "m")
-        check_int("n_bladders", self.n_bladders, 1, 10_000)
-        validate_shell("channel", self.r_channel, self.w_channel, self.youngs)
-        validate_shell("bladder", self.r_bladder, self.w_bladder, self.youngs)
-        check_range("channel_fraction", self.channel_fraction, 0.0, 1.0, low_open=True,
-                    high_open=True)
+        set_ = object.__setattr__
+        set_(self, "length", check_range("length", self.length, *LENGTH_RANGE_M, unit="m", scalar=True))
+        set_(self, "n_bladders", check_int("n_bladders", self.n_bladders, 1, MAX_BLADDERS))
+        r, w, e = validate_shell("channel", self.r_channel, self.w_channel, self.youngs, scalar=True)
+        set_(self, "r_channel", r)
+        set_(self, "w_channel", w)
+        set_(self, "youngs", e)
+        r, w, _ = validate_shell("bladder", self.r_bladder, self.w_bladder, self.youngs, scalar=True)
+        set_(self, "r_bladder", r)
+        set_(self, "w_bladder", w)
+        set_(self, "channel_fraction", check_range("channel_fraction", self.channel_fraction, 0.0, 1.0,
+                                                   low_open=True, high_open=True, scalar=True))
 
     @property
     def cell_length(self) -> float:
@@ -252,6 +352,11 @@ class BladderActuator:
     def resolved_channel(self, cells_per_channel: int = 4, cells_per_bladder: int = 1
                          ) -> SegmentedChannel:
         """The channel of Eq. 18 as alternating segments, resolved by the grid."""
+        cells_per_channel = check_int("cells_per_channel", cells_per_channel, 1, MAX_CELLS)
+        cells_per_bladder = check_int("cells_per_bladder", cells_per_bladder, 1, MAX_CELLS)
+        _check_cell_count(f"n_bladders x (cells_per_channel + cells_per_bladder) = {self.n_bladders} x "
+                          f"({cells_per_channel} + {cells_per_bladder})",
+                          self.n_bladders * (cells_per_channel + cells_per_bladder))
         segs = []
         for _ in range(self.n_bladders):
             segs.append(Segment(self.channel_length, self.r_channel, self.w_channel,
@@ -263,6 +368,7 @@ class BladderActuator:
     def longwave_laws(self, cells: int, form: str = "full") -> CellLaws:
         """Cell-averaged laws of Eq. 21-23 (``"full"``) or Eq. 25 (``"dominant"``)."""
         check_choice("longwave_form", form, LONGWAVE_FORMS)
+        cells = _check_cell_count("longwave_cells", check_int("longwave_cells", cells, 1))
         phi_c, phi_b = self.channel_fraction, 1.0 - self.channel_fraction
         s_c = shell_compliance(self.r_channel, self.w_channel, self.youngs)
         s_b = shell_compliance(self.r_bladder, self.w_bladder, self.youngs)
@@ -289,11 +395,10 @@ class BladderActuator:
         """The grid of the chosen model, probing at the bladder centres."""
         check_choice("model", model, MODELS)
         if model == "resolved":
-            ch = self.resolved_channel(check_int("cells_per_channel", cells_per_channel, 1),
-                                       check_int("cells_per_bladder", cells_per_bladder, 1))
+            ch = self.resolved_channel(cells_per_channel, cells_per_bladder)
             return ch.grid().with_probes(self.bladder_centres)
         cells = default_longwave_cells(self.n_bladders) if longwave_cells is None else longwave_cells
-        cells = check_int("longwave_cells", cells, 2)
+        cells = _check_cell_count("longwave_cells", check_int("longwave_cells", cells, 2))
         laws = self.longwave_laws(cells, longwave_form)
         g = Grid(np.full(cells, self.length / cells), laws, np.ones(cells - 1, bool))
         return g.with_probes(self.bladder_centres)

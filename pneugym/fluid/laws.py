@@ -28,7 +28,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneugym.errors import ParameterError, check_positive
+from pneugym.errors import ParameterError, check_finite, check_range, show
+
+#: Accepted rest radius and wall thickness of a thin-shell tube, m, and Young's modulus,
+#: Pa. Within them the compliance s = r/(E w) is at most 1e9 / Pa, so even at
+#: MAX_GAUGE_PRESSURE (stepper) the factors (1 + s p)^4 of Eq. 13/16 stay finite.
+RADIUS_RANGE_M = (1e-9, 1.0)
+WALL_RANGE_M = (1e-9, 1.0)
+YOUNGS_RANGE_PA = (1.0, 1e18)
+
+#: Highest gauge pressure (Pa, 10 kbar) accepted anywhere: initial, inlet, outlet and
+#: supply pressures. A hundred times any pneumatic supply (the stress tests drive 1000 bar
+#: steps); it keeps (p + p_atm) a(p) h and K(p) finite for every accepted tube.
+MAX_GAUGE_PRESSURE_PA = 1e9
 
 
 def shell_compliance(radius, wall, youngs):
@@ -64,11 +76,39 @@ class CellLaws:
     res_coef: np.ndarray
     res_comp: np.ndarray
 
+    def __post_init__(self):
+        """Store the four tables as C-contiguous float arrays of one shape (cells >= 1,
+        J >= 1), finite and >= 0, each cell with some area and some resistance: the
+        compiled kernel reads them unchecked."""
+        names = ("area_coef", "area_comp", "res_coef", "res_comp")
+        tables = [check_finite(f"CellLaws.{n}", getattr(self, n)) for n in names]
+        shape = np.shape(tables[0])
+        for n, t in zip(names, tables):
+            if np.ndim(t) != 2 or t.shape != shape or min(shape) < 1:
+                raise ParameterError(
+                    f"CellLaws.{n} must be a (cells, J) array with cells, J >= 1 and the shape of "
+                    f"area_coef {shape}, got shape {np.shape(t)}")
+            if not np.all(t >= 0):
+                raise ParameterError(f"CellLaws.{n} must be >= 0 (a zero coefficient drops a term)")
+            object.__setattr__(self, n, np.ascontiguousarray(t))
+        for n in ("area_coef", "res_coef"):  # a(p) = 0 or 1/K(p) = 0 would divide by zero
+            if not np.all(getattr(self, n).max(axis=1) > 0):
+                raise ParameterError(f"CellLaws.{n} must have a positive term in every cell")
+
     @classmethod
     def single_tube(cls, radius, wall, youngs) -> "CellLaws":
-        """One thin-shell tube per cell (the resolved model, Eq. 17)."""
+        """One thin-shell tube per cell (the resolved model, Eq. 17); radius, wall (m) and
+        modulus (Pa) are scalars or one per cell."""
+        validate_shell("tube", radius, wall, youngs)
         r = np.atleast_1d(np.asarray(radius, float))
-        s = shell_compliance(r, wall, youngs) * np.ones_like(r)
+        try:
+            s = shell_compliance(r, wall, youngs) * np.ones_like(r)
+        except ValueError:
+            raise ParameterError(
+                f"tube radius, wall and Young's modulus must be scalars or of one length, got "
+                f"shapes {np.shape(radius)}, {np.shape(wall)}, {np.shape(youngs)}") from None
+        if r.ndim != 1 or s.shape != r.shape:
+            raise ParameterError(f"tube radius must be a scalar or one per cell, got shape {np.shape(radius)}")
         col = lambda v: np.asarray(v, float).reshape(-1, 1)  # noqa: E731
         return cls(col(np.pi * r**2), col(s), col(8.0 / (np.pi * r**4)), col(s))
 
@@ -107,14 +147,19 @@ class CellLaws:
         return k, dk
 
 
-def validate_shell(name: str, radius, wall, youngs) -> None:
-    """Raise ParameterError unless radius, wall and modulus are finite and positive."""
-    check_positive(f"{name} radius", radius, "m")
-    check_positive(f"{name} wall thickness", wall, "m")
-    check_positive(f"{name} Young's modulus", youngs, "Pa")
+def validate_shell(name: str, radius, wall, youngs, *, scalar: bool = False):
+    """Radius, wall (m) and modulus (Pa) as floats (or float arrays) within RADIUS_RANGE_M,
+    WALL_RANGE_M and YOUNGS_RANGE_PA; ParameterError naming the first that is not."""
+    return (check_range(f"{name} radius", radius, *RADIUS_RANGE_M, unit="m", scalar=scalar),
+            check_range(f"{name} wall thickness", wall, *WALL_RANGE_M, unit="m", scalar=scalar),
+            check_range(f"{name} Young's modulus", youngs, *YOUNGS_RANGE_PA, unit="Pa", scalar=scalar))
 
 
 __all__ = [
+    "MAX_GAUGE_PRESSURE_PA",
+    "RADIUS_RANGE_M",
+    "WALL_RANGE_M",
+    "YOUNGS_RANGE_PA",
     "CellLaws",
     "UserLaws",
     "collapse_pressure",
@@ -135,6 +180,10 @@ class UserLaws:
     differences unless ``d_area`` / ``d_permeability`` are given. Only the numpy reference
     backend runs these (the compiled kernel knows the thin-shell mixtures only).
     ``collapse`` is the gauge pressure below which the laws are invalid (Pa).
+
+    At construction the laws are evaluated once (at p = 0, or just above ``collapse``):
+    they must return finite positive values of the shape of p; every later evaluation is
+    checked the same way.
     """
 
     x: np.ndarray
@@ -143,6 +192,24 @@ class UserLaws:
     d_area_fn: object = None
     d_permeability_fn: object = None
     collapse: float = -np.inf
+
+    def __post_init__(self):
+        x = check_finite("UserLaws.x", self.x)
+        if np.ndim(x) != 1 or x.size < 1:
+            raise ParameterError(f"UserLaws.x must be a 1-D array of cell centres (m), got shape {np.shape(x)}")
+        object.__setattr__(self, "x", np.ascontiguousarray(x))
+        for n in ("area_fn", "permeability_fn"):
+            if not callable(getattr(self, n)):
+                raise ParameterError(f"UserLaws.{n} must be a callable of (x, p), got {show(getattr(self, n))}")
+        for n in ("d_area_fn", "d_permeability_fn"):
+            if getattr(self, n) is not None and not callable(getattr(self, n)):
+                raise ParameterError(f"UserLaws.{n} must be None or a callable of (x, p)")
+        collapse = -np.inf if self.collapse == -np.inf else check_range(
+            "UserLaws.collapse", self.collapse, high=MAX_GAUGE_PRESSURE_PA, unit="Pa gauge", scalar=True)
+        object.__setattr__(self, "collapse", collapse)
+        p = np.full(x.size, 0.0 if collapse < 0 else collapse + max(1.0, abs(collapse)) * 1e-3)
+        self.area(p)
+        self.permeability(p)
 
     @property
     def n_cells(self) -> int:
@@ -155,17 +222,33 @@ class UserLaws:
         return UserLaws(self.x[idx], self.area_fn, self.permeability_fn, self.d_area_fn,
                         self.d_permeability_fn, self.collapse)
 
+    @staticmethod
+    def _result(fn, x, p) -> np.ndarray:
+        """fn(x, p) as a float array of p's shape; ParameterError naming fn otherwise."""
+        raw = fn(x, p)
+        try:
+            out = np.asarray(raw)
+            if out.dtype.kind not in "iuf":
+                raise TypeError
+            return np.broadcast_to(out.astype(float), p.shape).copy()
+        except (TypeError, ValueError):
+            raise ParameterError(
+                f"user law {getattr(fn, '__name__', fn)!s} must return real numbers broadcastable "
+                f"to the pressures' shape {p.shape}, got {show(raw)}") from None
+
     def _eval(self, fn, dfn, p):
         p = np.asarray(p, float)
         x = self.x.reshape((-1,) + (1,) * (p.ndim - 1))
-        val = np.broadcast_to(np.asarray(fn(x, p), float), p.shape).copy()
+        val = self._result(fn, x, p)
         if dfn is not None:
-            der = np.broadcast_to(np.asarray(dfn(x, p), float), p.shape).copy()
+            der = self._result(dfn, x, p)
         else:
             step = 1e-6 * (np.abs(p) + 1e3)
-            der = (np.asarray(fn(x, p + step), float) - np.asarray(fn(x, p - step), float)) / (2 * step)
+            der = (self._result(fn, x, p + step) - self._result(fn, x, p - step)) / (2 * step)
         if not (np.all(np.isfinite(val)) and np.all(val > 0)):
             raise ParameterError("user law returned a non-positive or non-finite value")
+        if not np.all(np.isfinite(der)):
+            raise ParameterError("user law's derivative (given, or by central differences) is not finite")
         return val, der
 
     def area(self, p):

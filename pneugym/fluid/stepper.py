@@ -21,7 +21,10 @@ Boundary conditions, per channel, switchable between any two calls to :meth:`adv
 
 Every boundary pressure must be above -p_atm (absolute pressure positive) and above the
 thin-shell collapse pressure -E w / r of every tube (ERRATA item 9); the scheme's
-discrete maximum principle then keeps every cell above both.
+discrete maximum principle then keeps every cell above both. Every boundary and initial
+pressure must also be at most :data:`~pneugym.fluid.laws.MAX_GAUGE_PRESSURE_PA` (10 kbar),
+which keeps the gas content and the permeabilities finite. The accepted range of every
+input is listed in docs/inputs.md.
 """
 
 from __future__ import annotations
@@ -33,12 +36,15 @@ from typing import Sequence
 
 import numpy as np
 
-from pneugym.errors import ParameterError, SolverError, check_choice, check_positive, check_range
+from numba import njit
+
+from pneugym.errors import (ParameterError, SolverError, check_choice, check_finite, check_positive,
+                            check_range, show)
 from pneugym.fluid import scheme as sc
 from pneugym.fluid._kernel import (advance_batch, advance_batch_parallel, all_at_rest,
-                                   all_finite_above, end_pressures, first_failure, rest_mask)
+                                   end_pressures, first_failure, rest_mask)
 from pneugym.fluid.geometry import Grid
-from pneugym.fluid.laws import CellLaws
+from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA, CellLaws
 
 INLET_KINDS = {"pressure": sc.BC_PRESSURE, "valve": sc.BC_VALVE, "sealed": sc.BC_SEALED}
 OUTLET_KINDS = {"pressure": sc.BC_PRESSURE, "sealed": sc.BC_SEALED}
@@ -50,6 +56,17 @@ PARALLEL_MIN_BATCH = 4
 #: Default valve conductance, m^3: a short, wide restriction (about the conductance of a
 #: 1 mm long tube of 0.3 mm radius), so the valve is fast next to the actuator channels.
 DEFAULT_VALVE_CONDUCTANCE = float(np.pi / 8 * (0.3e-3) ** 4 / 1e-3)
+
+#: Most cells of one batch (channels x cells): the state and the laws of 10^7 cells take
+#: about a gigabyte, so a larger batch is refused before anything is allocated.
+MAX_BATCH_CELLS = 10_000_000
+
+#: Accepted ranges of the Gas fields (SI): every gas and ambient a pneumatic actuator
+#: meets, with room; within them R T >= 1 J/kg, so mass in kg stays finite.
+VISCOSITY_RANGE = (1e-7, 1.0)                 # Pa s (gases are 1e-6 .. 1e-4)
+P_ATM_RANGE = (1.0, 1e10)                     # Pa absolute
+GAS_CONSTANT_RANGE = (1.0, 1e5)               # J/(kg K) (hydrogen: 4124)
+TEMPERATURE_RANGE = (1.0, 1e4)                # K
 
 
 @dataclass(frozen=True)
@@ -63,10 +80,12 @@ class Gas:
     temperature: float = 293.15
 
     def __post_init__(self):
-        check_positive("viscosity", self.viscosity, "Pa s")
-        check_positive("p_atm", self.p_atm, "Pa (absolute)")
-        check_positive("specific_gas_constant", self.specific_gas_constant, "J/(kg K)")
-        check_positive("temperature", self.temperature, "K")
+        for name, (low, high), unit in (("viscosity", VISCOSITY_RANGE, "Pa s"),
+                                        ("p_atm", P_ATM_RANGE, "Pa (absolute)"),
+                                        ("specific_gas_constant", GAS_CONSTANT_RANGE, "J/(kg K)"),
+                                        ("temperature", TEMPERATURE_RANGE, "K")):
+            object.__setattr__(self, name, check_range(name, getattr(self, name), low, high, unit=unit,
+                                                       scalar=True))
 
     @property
     def rt(self) -> float:
@@ -74,16 +93,39 @@ class Gas:
         return self.specific_gas_constant * self.temperature
 
 
-def _per_channel(name, value, batch, dtype=float):
-    try:
-        arr = np.asarray(value, dtype=dtype)
-    except (TypeError, ValueError):
-        raise ParameterError(f"{name} must be a number or {batch} of them, got {value!r}") from None
-    if arr.ndim == 0:
-        arr = np.full(batch, arr, dtype=dtype)
+def _per_channel(name, value, batch):
+    """``value`` as (batch,) finite floats (a number is repeated); ParameterError naming
+    ``name`` for strings, bools, complex numbers, non-finite values or another shape."""
+    arr = check_finite(name, value)
+    if np.ndim(arr) == 0:
+        return np.full(batch, arr)
     if arr.shape != (batch,):
         raise ParameterError(f"{name} must be a scalar or have shape ({batch},), got shape {arr.shape}")
     return arr
+
+
+def _instances(name, value, cls) -> list:
+    """``value`` (one ``cls`` or a non-empty sequence of them) as a list; ParameterError
+    naming ``name`` otherwise."""
+    if isinstance(value, cls):
+        return [value]
+    try:
+        items = list(value)
+    except TypeError:
+        items = None
+    if not items or not all(isinstance(v, cls) for v in items):
+        raise ParameterError(f"{name} must be a {cls.__name__} or a non-empty sequence of them, "
+                             f"got {show(value)}")
+    return items
+
+
+@njit(cache=True)
+def _all_within(values, low, high):
+    """True when every value (1-D) is > low and <= high (False for NaN)."""
+    for v in values:
+        if not (v > low and v <= high):
+            return False
+    return True
 
 
 def _check_conductance(value, n) -> np.ndarray:
@@ -118,24 +160,26 @@ class FluidStepper:
                  fixed_step: float | None = None, initial_pressure=0.0,
                  max_principle_slack: float = 1.0, rest_tolerance: float = 1e-3,
                  parallel: bool | None = None):
-        grids = [grids] if isinstance(grids, Grid) else list(grids)
-        if not grids:
-            raise ParameterError("grids must hold at least one Grid")
+        grids = _instances("grids", grids, Grid)
         m = {g.n_cells for g in grids}
         if len(m) != 1:
             raise ParameterError(f"all channels of a batch need one cell count, got {sorted(m)}")
         self.grids = grids
         self.batch_size = b = len(grids)
         self.n_cells = grids[0].n_cells
-        gases = [gas] * b if isinstance(gas, Gas) else list(gas)
+        if b * self.n_cells > MAX_BATCH_CELLS:
+            raise ParameterError(f"a batch must hold at most MAX_BATCH_CELLS = {MAX_BATCH_CELLS:,} cells, "
+                                 f"got {b:,} channels x {self.n_cells:,} cells")
+        gases = [gas] * b if isinstance(gas, Gas) else _instances("gas", gas, Gas)
         if len(gases) != b:
             raise ParameterError(f"gas must be one Gas or {b} of them, got {len(gases)}")
         self.gases = gases
         self.rtol = _per_channel("rtol", check_range("rtol", rtol, 1e-12, 1.0, low_open=False), b)
         self.atol = None if atol is None else _per_channel("atol", check_positive("atol", atol, "Pa"), b)
-        self.fixed_step = 0.0 if fixed_step is None else check_positive("fixed_step", fixed_step, "s")
-        self.max_principle_slack = check_positive("max_principle_slack", max_principle_slack)
-        self.rest_tolerance = check_range("rest_tolerance", rest_tolerance, 0.0, 1.0)
+        self.fixed_step = 0.0 if fixed_step is None else check_positive("fixed_step", fixed_step, "s",
+                                                                        scalar=True)
+        self.max_principle_slack = check_positive("max_principle_slack", max_principle_slack, scalar=True)
+        self.rest_tolerance = check_range("rest_tolerance", rest_tolerance, 0.0, 1.0, scalar=True)
         check_choice("backend", backend, BACKENDS)
         all_cell = all(isinstance(g.laws, CellLaws) for g in grids)
         if backend == "auto":
@@ -164,7 +208,7 @@ class FluidStepper:
             self._h = np.stack([g.widths for g in grids]).astype(float)
             self._same = np.stack([g.same_law if g.n_cells > 1 else np.ones(1, bool) for g in grids])
 
-        p0 = np.asarray(initial_pressure, float)
+        p0 = np.asarray(check_finite("initial_pressure", initial_pressure))
         if p0.ndim == 1 and p0.size == b:
             p0 = p0[:, None]                      # one uniform pressure per channel
         elif p0.ndim == 1 and b == 1 and p0.size == self.n_cells:
@@ -210,14 +254,17 @@ class FluidStepper:
 
     # --- boundary conditions ---------------------------------------------------------
     def _check_pressure(self, name, p, idx=slice(None)):
-        """Raise unless the pressures ``p`` (Pa gauge; one per channel of ``idx``, or one per
-        cell of each) are finite and above each channel's floor: -p_atm (absolute pressure
-        positive) and the thin-shell collapse pressure -E w / r (ERRATA item 9)."""
-        p = np.asarray(p, float)
-        if all_finite_above(p.ravel(), self._floor_max):
-            return  # above every channel's floor and finite (compiled: the hot paths)
+        """Raise unless the pressures ``p`` (Pa gauge floats; one per channel of ``idx``, or
+        one per cell of each) are finite, at most MAX_GAUGE_PRESSURE_PA and above each
+        channel's floor: -p_atm (absolute pressure positive) and the thin-shell collapse
+        pressure -E w / r (ERRATA item 9)."""
+        if _all_within(p.ravel(), self._floor_max, MAX_GAUGE_PRESSURE_PA):
+            return  # within every channel's range (compiled: the hot paths)
         if not np.all(np.isfinite(p)):
-            raise ParameterError(f"{name} must be finite, got {p}")
+            raise ParameterError(f"{name} must be finite, got {show(p)}")
+        if np.any(p > MAX_GAUGE_PRESSURE_PA):
+            raise ParameterError(f"{name} must be <= MAX_GAUGE_PRESSURE_PA = {MAX_GAUGE_PRESSURE_PA:g} Pa "
+                                 f"gauge, got {float(np.max(p)):g}")
         floor = self.p_floor[idx]
         floor = np.broadcast_to(floor.reshape(floor.shape + (1,) * (p.ndim - 1)), p.shape)
         bad = ~(p > floor)
@@ -231,14 +278,22 @@ class FluidStepper:
         """Channel selection (None, indices or a boolean mask) as an index array."""
         if channels is None:
             return np.arange(self.batch_size)
-        idx = np.atleast_1d(np.asarray(channels))
+        if isinstance(channels, (bool, np.bool_, str)):
+            raise ParameterError(f"channels must be indices in [0, {self.batch_size - 1}] or a mask of "
+                                 f"shape ({self.batch_size},), got {channels!r}")
+        try:
+            idx = np.atleast_1d(np.asarray(channels))
+        except (TypeError, ValueError):  # a ragged list
+            idx = np.array(["?"])
+        if idx.size == 0:
+            return np.zeros(0, dtype=np.int64)  # no channel: a call that changes nothing
         if idx.dtype == bool:
             if idx.shape != (self.batch_size,):
                 raise ParameterError(f"channels mask must have shape ({self.batch_size},), got {idx.shape}")
             return np.flatnonzero(idx)
         if idx.ndim != 1 or not np.issubdtype(idx.dtype, np.integer) or (
                 idx.size and (idx.min() < 0 or idx.max() >= self.batch_size)):
-            raise ParameterError(f"channels must be indices in [0, {self.batch_size - 1}], got {channels!r}")
+            raise ParameterError(f"channels must be indices in [0, {self.batch_size - 1}], got {show(channels)}")
         return idx
 
     def set_inlet(self, kind: str | Sequence[str] = "pressure", pressure=None, conductance=None,
@@ -261,11 +316,10 @@ class FluidStepper:
             else:
                 g = DEFAULT_VALVE_CONDUCTANCE
             if pressure is not None and (type(pressure) is float or np.ndim(pressure) == 0):
-                try:
-                    pr = float(pressure)
-                except (TypeError, ValueError):
-                    raise ParameterError(f"inlet pressure must be a number (Pa gauge), got {pressure!r}") from None
-                if not (pr > self._floor_max and pr < np.inf):
+                # a float as is (the envs); anything else through the check that refuses
+                # strings, bools and complex numbers
+                pr = pressure if type(pressure) is float else check_finite("inlet pressure", pressure)
+                if not (pr > self._floor_max and pr <= MAX_GAUGE_PRESSURE_PA):
                     self._check_pressure("inlet pressure", np.full(self.batch_size, pr))
                 self.in_p.fill(pr)
             elif pressure is not None:
@@ -284,7 +338,11 @@ class FluidStepper:
                 check_choice("inlet kind", kind, tuple(INLET_KINDS))
             codes = np.full(n, INLET_KINDS[kind], dtype=np.int64)
         else:
-            kinds = list(kind)
+            try:
+                kinds = list(kind)
+            except TypeError:
+                raise ParameterError(f"inlet kind must be one of {', '.join(INLET_KINDS)} or a sequence "
+                                     f"of them, got {show(kind)}") from None
             if len(kinds) != n:
                 raise ParameterError(f"kind must be one name or {n} of them, got {len(kinds)}")
             codes = np.array([INLET_KINDS[check_choice("inlet kind", k, tuple(INLET_KINDS))]
@@ -322,8 +380,8 @@ class FluidStepper:
         keeps it afterwards. A call advances all channels or none: if one fails, SolverError
         names it and every channel, the clock and the inflow stay as they were.
         """
-        if not (isinstance(dt, (int, float, np.floating)) and 0.0 < dt < np.inf):
-            dt = check_positive("dt", dt, "s")
+        if not (type(dt) is float and 0.0 < dt < np.inf):
+            dt = check_positive("dt", dt, "s", scalar=True)  # refuses '1e5', True, [0.05]
         b = self.batch_size
         p_start = self.in_p
         if inlet_pressure_end is None:
