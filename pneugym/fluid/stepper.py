@@ -57,6 +57,10 @@ PARALLEL_MIN_BATCH = 4
 #: 1 mm long tube of 0.3 mm radius), so the valve is fast next to the actuator channels.
 DEFAULT_VALVE_CONDUCTANCE = float(np.pi / 8 * (0.3e-3) ** 4 / 1e-3)
 
+#: Number types the per-call checks take as they are (no bool: ``type(True)`` is bool);
+#: anything else goes through the check_* helpers, which refuse strings, bools, complex.
+_PLAIN_REALS = (float, int, np.float64)
+
 #: Most cells of one batch (channels x cells): the state and the laws of 10^7 cells take
 #: about a gigabyte, so a larger batch is refused before anything is allocated.
 MAX_BATCH_CELLS = 10_000_000
@@ -318,7 +322,8 @@ class FluidStepper:
             if pressure is not None and (type(pressure) is float or np.ndim(pressure) == 0):
                 # a float as is (the envs); anything else through the check that refuses
                 # strings, bools and complex numbers
-                pr = pressure if type(pressure) is float else check_finite("inlet pressure", pressure)
+                pr = float(pressure) if type(pressure) in _PLAIN_REALS else check_finite("inlet pressure",
+                                                                                         pressure)
                 if not (pr > self._floor_max and pr <= MAX_GAUGE_PRESSURE_PA):
                     self._check_pressure("inlet pressure", np.full(self.batch_size, pr))
                 self.in_p.fill(pr)
@@ -380,7 +385,7 @@ class FluidStepper:
         keeps it afterwards. A call advances all channels or none: if one fails, SolverError
         names it and every channel, the clock and the inflow stay as they were.
         """
-        if not (type(dt) is float and 0.0 < dt < np.inf):
+        if not (type(dt) in _PLAIN_REALS and 0.0 < dt < np.inf):
             dt = check_positive("dt", dt, "s", scalar=True)  # refuses '1e5', True, [0.05]
         b = self.batch_size
         p_start = self.in_p

@@ -8,6 +8,7 @@ steps and tolerances. (Known gaps are in test_known_bugs.py: bugs 4-7 and 9.)
 from __future__ import annotations
 
 import math
+import re
 
 import numpy as np
 import pytest
@@ -168,3 +169,157 @@ def test_floor_check_over_the_parameter_space(pi_E, pi_P, p_in, frac):
     with pytest.raises(ParameterError, match="inlet pressure"):
         st.set_inlet("pressure", pressure=floor - frac * abs(floor) * 1e-3)
     st.set_inlet("pressure", pressure=floor * (1 - 1e-6))
+
+
+# --- hostile inputs (issue 15, items 2, 6, 7, 9, 10) ------------------------------------
+# Each raised something other than a ParameterError naming the parameter (a numba
+# TypingError, a TypeError or IndexError from numpy, a segfault), or was silently
+# accepted ('1e5' as 10^5 s, True as 1, a complex number without its imaginary part, a
+# pressure that makes the gas content inf). The contract: every public fluid structure is
+# validated once, where it is made, and a bad input raises ParameterError naming it.
+
+from pneugym.fluid import Grid, Segment  # noqa: E402
+from pneugym.fluid.laws import CellLaws, UserLaws  # noqa: E402
+
+_LW = BladderActuator().grid("longwave")
+
+
+def _stepper(**kwargs):
+    return FluidStepper(_LW, **kwargs)
+
+
+def _tubes(n=20):
+    return CellLaws.single_tube(np.full(n, 50e-6), 5e-6, 1e7)
+
+
+def _grid(widths=None, laws=None, same=None, *probes):
+    widths = np.full(20, 1e-3) if widths is None else widths
+    return Grid(widths, _tubes() if laws is None else laws, np.ones(19, bool) if same is None else same,
+                *probes)
+
+
+def _zero_cell_grid_advanced():
+    st = FluidStepper(Grid(np.zeros(0), CellLaws.single_tube(np.zeros(0), 5e-6, 1e7), np.ones(0, bool)))
+    st.set_inlet("pressure", 1e5)
+    st.advance(0.05)
+
+
+def _user_laws(area):
+    return UserLaws(_LW.centres, area, lambda x, p: 1e-18 + 0 * p)
+
+
+HOSTILE = {
+    # shapes, lengths and dtypes that reach compiled code (item 2)
+    "0-cell grid (segfaulted)": (_zero_cell_grid_advanced, "cells"),
+    "same_law shorter than the faces": (lambda: _grid(same=np.ones(0, bool)), "same_law"),
+    "same_law of floats": (lambda: _grid(same=np.full(19, 0.5)), "same_law"),
+    "2-D widths": (lambda: _grid(widths=np.full((20, 1), 1e-3)), "widths"),
+    "NaN width": (lambda: _grid(widths=np.r_[np.full(19, 1e-3), np.nan]), "widths"),
+    "negative width": (lambda: _grid(widths=np.r_[np.full(19, 1e-3), -1.0]), "widths"),
+    "laws for another cell count": (lambda: _grid(laws=_tubes(10)), "laws"),
+    "laws None": (lambda: Grid(np.full(20, 1e-3), None, np.ones(19, bool)), "laws"),
+    "probe index past the last cell": (
+        lambda: _grid(None, None, None, None, np.zeros(1), np.array([99]), np.zeros(1)), "probe_left"),
+    "CellLaws tables of two shapes": (
+        lambda: CellLaws(np.ones((3, 1)), np.ones((3, 2)), np.ones((3, 1)), np.ones((3, 1))), "area_comp"),
+    "CellLaws 1-D tables": (lambda: CellLaws(*[np.ones(3)] * 4), "area_coef"),
+    "CellLaws with no area": (
+        lambda: CellLaws(np.zeros((3, 1)), np.ones((3, 1)), np.ones((3, 1)), np.ones((3, 1))), "area_coef"),
+    "CellLaws negative compliance": (
+        lambda: CellLaws(np.ones((3, 1)), -np.ones((3, 1)), np.ones((3, 1)), np.ones((3, 1))), "area_comp"),
+    "single_tube of mismatched lengths": (
+        lambda: CellLaws.single_tube(np.full(3, 1e-4), np.full(2, 5e-6), 1e7), "tube radius"),
+    "user law of the wrong shape": (lambda: _user_laws(lambda x, p: np.ones(3)), "user law"),
+    "user law returning a string": (lambda: _user_laws(lambda x, p: "big"), "user law"),
+    "user law not callable": (lambda: UserLaws(_LW.centres, 1.0, 2.0), "area_fn"),
+    # stepper arguments (item 10)
+    "FluidStepper(None)": (lambda: FluidStepper(None), "grids"),
+    "grids of strings": (lambda: FluidStepper(["grid"]), "grids"),
+    "gas None": (lambda: FluidStepper(_LW, None), "gas"),
+    "a string among the gases": (lambda: FluidStepper([_LW, _LW], [Gas(), "air"]), "gas"),
+    "initial_pressure 'abc'": (lambda: _stepper(initial_pressure="abc"), "initial_pressure"),
+    "initial_pressure '1e5'": (lambda: _stepper(initial_pressure="1e5"), "initial_pressure"),
+    "initial_pressure True": (lambda: _stepper(initial_pressure=True), "initial_pressure"),
+    "complex initial_pressure": (lambda: _stepper(initial_pressure=np.array([1e4 + 1j])), "initial_pressure"),
+    "rtol '1e-4'": (lambda: _stepper(rtol="1e-4"), "rtol"),
+    "rtol True": (lambda: _stepper(rtol=True), "rtol"),
+    "fixed_step [1e-3]": (lambda: _stepper(fixed_step=[1e-3]), "fixed_step"),
+    "rest_tolerance '0.1'": (lambda: _stepper(rest_tolerance="0.1"), "rest_tolerance"),
+    "backend as an array": (lambda: _stepper(backend=np.array(["numba", "x"])), "backend"),
+    "advance([0.05])": (lambda: _stepper().advance([0.05]), "dt"),
+    "advance('1e5')": (lambda: _stepper().advance("1e5"), "dt"),
+    "advance(True)": (lambda: _stepper().advance(True), "dt"),
+    "inlet_pressure_end '1e4'": (lambda: _stepper().advance(0.1, inlet_pressure_end="1e4"),
+                                 "inlet_pressure_end"),
+    "set_inlet(None, 1e5)": (lambda: _stepper().set_inlet(None, 1e5), "inlet kind"),
+    "set_inlet(3, 1e5)": (lambda: _stepper().set_inlet(3, 1e5), "inlet kind"),
+    "inlet pressure '1e5'": (lambda: _stepper().set_inlet("pressure", "1e5"), "inlet pressure"),
+    "inlet pressure True": (lambda: _stepper().set_inlet("pressure", True), "inlet pressure"),
+    "complex inlet pressures": (lambda: _stepper().set_inlet("pressure", np.array([1e5 + 2j])),
+                                "inlet pressure"),
+    "numpy complex dt": (lambda: _stepper().advance(np.complex128(0.1)), "dt"),
+    "inlet pressure ['1e5']": (lambda: _stepper().set_inlet("pressure", ["1e5"]), "inlet pressure"),
+    "channels True": (lambda: _stepper().set_inlet("pressure", 1e5, channels=True), "channels"),
+    "ragged channels": (lambda: _stepper().set_inlet("pressure", 1e5, channels=[[0], [0, 1]]), "channels"),
+    "conductance '1e-12'": (lambda: _stepper().set_inlet("valve", 1e5, conductance="1e-12"), "conductance"),
+    "conductance True": (lambda: _stepper().set_inlet("valve", 1e5, conductance=True), "conductance"),
+    "outlet pressure True": (lambda: _stepper().set_outlet("pressure", True), "outlet pressure"),
+    "outlet pressure '0'": (lambda: _stepper().set_outlet("pressure", "0"), "outlet pressure"),
+    # upper bounds: no inf mass (item 7)
+    "initial_pressure 1e300": (lambda: _stepper(initial_pressure=1e300), "MAX_GAUGE_PRESSURE_PA"),
+    "inlet pressure 1e300": (lambda: _stepper().set_inlet("pressure", 1e300), "MAX_GAUGE_PRESSURE_PA"),
+    "inlet pressures [1e300]": (lambda: _stepper().set_inlet("pressure", np.array([1e300])),
+                                "MAX_GAUGE_PRESSURE_PA"),
+    "valve supply 1e300": (lambda: _stepper().set_inlet("valve", 1e300), "MAX_GAUGE_PRESSURE_PA"),
+    "outlet pressure 1e300": (lambda: _stepper().set_outlet("pressure", 1e300), "MAX_GAUGE_PRESSURE_PA"),
+    "ramp to 1e300": (lambda: _stepper().advance(0.1, inlet_pressure_end=1e300), "MAX_GAUGE_PRESSURE_PA"),
+    "Gas R T = 1e-600": (lambda: Gas(temperature=1e-300, specific_gas_constant=1e-300), "specific_gas_constant"),
+    "Gas p_atm 1e300": (lambda: Gas(p_atm=1e300), "p_atm"),
+    "tube modulus 1e-300": (lambda: BladderActuator(youngs=1e-300), "Young's modulus"),
+    "bladder radius 1e300": (lambda: BladderActuator(r_bladder=1e300), "bladder radius"),
+    # checked but not converted (item 9)
+    "Gas(viscosity='1.85e-5')": (lambda: Gas(viscosity="1.85e-5"), "viscosity"),
+    "Gas(p_atm=True)": (lambda: Gas(p_atm=True), "p_atm"),
+    "Gas(temperature=numpy complex)": (lambda: Gas(temperature=np.complex128(300)), "temperature"),
+    "Gas(viscosity=[1e-5])": (lambda: Gas(viscosity=[1e-5]), "viscosity"),
+    "BladderActuator(length='0.1')": (lambda: BladderActuator(length="0.1").grid(), "length"),
+    "BladderActuator(youngs=True)": (lambda: BladderActuator(youngs=True), "Young's modulus"),
+    "BladderActuator(youngs=[1e7])": (lambda: BladderActuator(youngs=[1e7]), "Young's modulus"),
+    "Segment(length='0.1')": (lambda: Segment("0.1", 1e-4, 5e-6, 1e7), "segment length"),
+    "segments not Segments": (lambda: SegmentedChannel((1, 2)), "segments"),
+    "segments None": (lambda: SegmentedChannel(None), "segments"),
+    "profile of the wrong length": (lambda: SegmentedChannel.from_profile(
+        0.1, lambda x: np.full(3, 1e-4), lambda x: 5e-6, 1e7, 10), "radius"),
+    "profile not callable": (lambda: SegmentedChannel.from_profile(0.1, 1e-4, 5e-6, 1e7, 10), "radius"),
+    "probe at '0.05'": (lambda: _LW.with_probes("0.05"), "probe position"),
+    "probes as a 2-D array": (lambda: _LW.with_probes(np.full((2, 2), 0.05)), "probe position"),
+    "long-wave laws of 0 cells": (lambda: BladderActuator().longwave_laws(0), "longwave_cells"),
+}
+
+# Huge sizes: refused with the limit in the message, before anything is allocated.
+HUGE = {
+    "cells_per_channel=1e300": (lambda: BladderActuator().grid(cells_per_channel=1e300), "1000000"),
+    "10^4 bladders x 5001 cells": (lambda: BladderActuator(n_bladders=10_000).grid(cells_per_channel=5000),
+                                   "MAX_CELLS"),
+    "longwave_cells=1e9": (lambda: BladderActuator().grid("longwave", longwave_cells=10**9), "MAX_CELLS"),
+    "a Grid of 1e8 cells": (lambda: Grid(np.broadcast_to(1e-3, (10**8,)), _tubes(1), np.ones(1, bool)),
+                            "MAX_CELLS"),
+    "Segment of 1e9 cells": (lambda: Segment(0.1, 1e-4, 5e-6, 1e7, 10**9), "MAX_CELLS"),
+    "two segments of 6e5 cells": (lambda: SegmentedChannel(
+        (Segment(0.1, 1e-4, 5e-6, 1e7, 600_000),) * 2), "MAX_CELLS"),
+    "profile of 1e9 cells": (lambda: SegmentedChannel.from_profile(
+        0.1, lambda x: 1e-4, lambda x: 5e-6, 1e7, 10**9), "MAX_CELLS"),
+    "a batch of 3e5 channels": (lambda: FluidStepper([_LW] * 300_000), "MAX_BATCH_CELLS"),
+}
+
+
+@pytest.mark.parametrize("call, name", list(HOSTILE.values()), ids=list(HOSTILE))
+def test_hostile_input_raises_a_parameter_error_naming_it(call, name):
+    with pytest.raises(ParameterError, match=re.escape(name)):
+        call()
+
+
+@pytest.mark.parametrize("call, limit", list(HUGE.values()), ids=list(HUGE))
+def test_huge_sizes_are_refused_naming_the_limit(call, limit):
+    with pytest.raises(ParameterError, match=limit):
+        call()
