@@ -156,10 +156,8 @@ def regime(pi_E, pi_P):
 
     The porous-medium form of Eq. 35 is accurate only deep inside a regime (Π ≪ 1 or ≫ 1).
     """
-    pi_E = check_positive("pi_E", pi_E)
-    pi_P = check_positive("pi_P", pi_P)
-    if np.ndim(pi_E) or np.ndim(pi_P):
-        raise ParameterError("pi_E and pi_P must be scalars for regime()")
+    pi_E = check_positive("pi_E", pi_E, scalar=True)
+    pi_P = check_positive("pi_P", pi_P, scalar=True)
     small_E, small_P = pi_E < 1.0, pi_P < 1.0
     if small_E and small_P:
         return REGIMES[0]
@@ -210,12 +208,12 @@ def porous_medium_limit(regime_or_pis, pi_E=None, pi_P=None) -> PMELimit:
         return PMELimit(1.0 / 48.0, 2.0, 3.0)
     if pi_E is None:
         raise ParameterError(f"pi_E is required for the {name!r} regime (C depends on it)")
-    pi_E = float(check_positive("pi_E", pi_E))
+    pi_E = check_positive("pi_E", pi_E, scalar=True)
     if name == "viscous-compressible":
         return PMELimit(pi_E**2 / 16.0, 2.0, 1.0)
     if pi_P is None:
         raise ParameterError(f"pi_P is required for the {name!r} regime (C depends on it)")
-    pi_P = float(check_positive("pi_P", pi_P))
+    pi_P = check_positive("pi_P", pi_P, scalar=True)
     return PMELimit(pi_P * pi_E**3 / (8.0 * (2.0 * pi_P + pi_E)), 1.0, 1.0)
 
 
