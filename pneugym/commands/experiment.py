@@ -66,7 +66,7 @@ def add_arguments(parser) -> None:
                         "repeat, pi_E (sets E so that the bladders' E w / (p_in r) has the value, "
                         "p_in = supply), pi_P (sets p_atm = value x supply), bladders (N), length, "
                         "r_channel, r_bladder, wall, youngs, supply_pa, conductance_m3, model, ... "
-                        "(any ValveConfig field)")
+                        "(any ValveConfig parameter by its flat name)")
     s.add_argument("--values", required=True, help="comma list, lin:A,B,N or geom:A,B,N")
     s.add_argument("--param2", default=None, help="a second parameter (grid = product)")
     s.add_argument("--values2", default=None, help="values of --param2")
@@ -112,15 +112,15 @@ def _config(args):
     kw = {}
     if args.conductance is not None:
         kw["conductance_m3"] = args.conductance
-    return ValveConfig(length=args.length, bladders=args.bladders, r_channel=args.r_channel,
-                       r_bladder=args.r_bladder, wall=args.wall, wall_channel=args.wall_channel,
-                       wall_bladder=args.wall_bladder, channel_fraction=args.channel_fraction,
-                       youngs=args.youngs,
-                       viscosity=args.viscosity, p_atm=args.p_atm, model=args.model,
-                       supply_pa=args.supply, compliance_deg_per_bar=args.compliance,
-                       dt_out=args.dt_out, rtol=args.rtol, cells_per_channel=args.cells_per_channel,
-                       cells_per_bladder=args.cells_per_bladder, longwave_cells=args.longwave_cells,
-                       backend=args.backend, **kw)
+    return ValveConfig.from_params(length=args.length, bladders=args.bladders, r_channel=args.r_channel,
+                                   r_bladder=args.r_bladder, wall=args.wall, wall_channel=args.wall_channel,
+                                   wall_bladder=args.wall_bladder, channel_fraction=args.channel_fraction,
+                                   youngs=args.youngs, viscosity=args.viscosity, p_atm=args.p_atm,
+                                   model=args.model, supply_pa=args.supply,
+                                   compliance_deg_per_bar=args.compliance, dt_out=args.dt_out, rtol=args.rtol,
+                                   cells_per_channel=args.cells_per_channel,
+                                   cells_per_bladder=args.cells_per_bladder,
+                                   longwave_cells=args.longwave_cells, backend=args.backend, **kw)
 
 
 def _size(text):

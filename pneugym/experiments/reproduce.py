@@ -240,7 +240,7 @@ def _actuation_delays(quick):
     delay, rise = {}, {}
     cases = [(10, "resolved")] if quick else [(n, m) for n in FIG4_BLADDERS for m in FIG4_MODELS]
     for n, m in cases:
-        cfg = ValveConfig(bladders=n, model=m, conductance_m3="ideal", dt_out=0.02, rtol=1e-5)
+        cfg = ValveConfig.from_params(bladders=n, model=m, conductance_m3="ideal", dt_out=0.02, rtol=1e-5)
         res = run_valve(Schedule.parse("open:30"), cfg)
         delay[_case_name(n, m)] = res.summary()["delay_s"]
         far = res.p_bladder[:, -1]

@@ -31,8 +31,8 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pneugym.errors import ParameterError, check_int
+from pneugym.experiments._physics import VALVE_STATES
 
-VALVE_STATES = ("open", "hold", "vent")
 END = "end"
 ALIASES = {"open": "open", "supply": "open", "hold": "hold", "seal": "hold", "sealed": "hold",
            "close": "hold", "closed": "hold", "vent": "vent", "exhaust": "vent"}

@@ -6,8 +6,8 @@ every point of a grid of parameter values and records the scalar results of each
 
 Parameters (:data:`PARAMETERS`): the schedule's phase durations (``open_time``,
 ``hold_time``, ``vent_time``: every phase of that state gets the value; ``repeat``), any
-field of :class:`ValveConfig` (``bladders``, ``r_channel``, ``supply_pa``, ...; aliases in
-:data:`ALIASES`, e.g. ``N``), and the groups of Eq. 29: ``pi_E`` (sets E so that the
+parameter of :class:`ValveConfig` by its flat name (:data:`~pneugym.experiments.valve.CONFIG_PARAMETERS`:
+``bladders``, ``r_channel``, ``supply_pa``, ...; aliases in :data:`ALIASES`, e.g. ``N``), and the groups of Eq. 29: ``pi_E`` (sets E so that the
 bladders' Π_E = E w / (p_in r_bladder) has the value, p_in = the supply) and ``pi_P``
 (sets p_atm = Π_P * supply). Values: a comma list, ``lin:A,B,N`` or ``geom:A,B,N``.
 
@@ -41,7 +41,6 @@ backend gives the same numbers.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import itertools
 import json
@@ -62,13 +61,12 @@ import numpy as np
 from pneugym.commands._output import atomic_output, write_text
 from pneugym.errors import ParameterError, PneugymError, check_int
 from pneugym.experiments.schedule import Schedule
-from pneugym.experiments.valve import METRICS, ValveConfig, run_valve
+from pneugym.experiments.valve import CONFIG_PARAMETERS, METRICS, ValveConfig, run_valve
 
 SCHEDULE_PARAMETERS = ("open_time", "hold_time", "vent_time", "repeat")
 GROUP_PARAMETERS = ("pi_E", "pi_P")
-_CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(ValveConfig))
 #: Every sweepable parameter name.
-PARAMETERS = SCHEDULE_PARAMETERS + GROUP_PARAMETERS + _CONFIG_FIELDS
+PARAMETERS = SCHEDULE_PARAMETERS + GROUP_PARAMETERS + CONFIG_PARAMETERS
 ALIASES = {"N": "bladders", "n_bladders": "bladders", "supply": "supply_pa",
            "conductance": "conductance_m3", "compliance": "compliance_deg_per_bar",
            "E": "youngs", "pi_e": "pi_E", "pi_p": "pi_P"}

@@ -29,17 +29,17 @@ import dataclasses
 import json
 import math
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from pneugym.commands._output import atomic_output, write_text
-from pneugym.errors import (ParameterError, check_choice, check_int, check_positive,
-                            check_range)
+from pneugym.errors import ParameterError, check_choice, check_int, check_positive, check_range
+from pneugym.experiments._physics import p_atm_for_pi_P, set_valve, youngs_for_pi_E
 from pneugym.experiments.schedule import Schedule
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, FluidStepper, Gas
-from pneugym.fluid.geometry import MODELS, LONGWAVE_FORMS
+from pneugym.fluid.geometry import LONGWAVE_FORMS, MODELS
 from pneugym.fluid.simulate import MAX_OUTPUT_VALUES, check_cell_count
 from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR, Mechanics, compliance_from_deg_per_bar
 
@@ -59,31 +59,43 @@ METRICS = ("final_heading_deg", "final_tip_x_m", "final_tip_y_m", "max_heading_d
            "pi_P", "steps")
 
 
+#: The flat parameter names (CLI flags, sweep parameters, the JSON ``config``) of the actuator
+#: and the gas -> (part, field of :class:`~pneugym.fluid.BladderActuator` or
+#: :class:`~pneugym.fluid.Gas`). ``wall`` sets both walls; ``wall_channel`` / ``wall_bladder``
+#: (applied after it) set one. In this order in :data:`CONFIG_PARAMETERS`.
+FLAT_PARAMETERS = {
+    "length": ("actuator", ("length",)),
+    "bladders": ("actuator", ("n_bladders",)),
+    "r_channel": ("actuator", ("r_channel",)),
+    "r_bladder": ("actuator", ("r_bladder",)),
+    "wall": ("actuator", ("w_channel", "w_bladder")),
+    "wall_channel": ("actuator", ("w_channel",)),
+    "wall_bladder": ("actuator", ("w_bladder",)),
+    "youngs": ("actuator", ("youngs",)),
+    "channel_fraction": ("actuator", ("channel_fraction",)),
+    "viscosity": ("gas", ("viscosity",)),
+    "p_atm": ("gas", ("p_atm",)),
+}
+
+
 @dataclass(frozen=True)
 class ValveConfig:
     """Everything that defines a valve experiment except the schedule (SI; paper Fig. 4 defaults).
 
-    Geometry (Eq. 18, :class:`~pneugym.fluid.BladderActuator`): ``length`` (m), ``bladders``
-    N, ``r_channel`` r_1 and ``r_bladder`` r_2 (m), ``wall`` w_1 = w_2 (m) unless
-    ``wall_channel`` (w_1) or ``wall_bladder`` (w_2) is given, ``youngs`` E (Pa),
-    ``channel_fraction`` (l_1 / l_cell). Gas: ``viscosity`` (Pa s), ``p_atm`` (Pa absolute).
-    Model: ``model`` "resolved" (Eq. 11/17) or "longwave" (Eq. 20), with its grid options.
-    Valve: ``supply_pa`` (Pa gauge), ``conductance_m3`` (m^3; ``inf`` = ideal valve).
+    ``actuator``: the Eq. 18 geometry and thin-shell walls (:class:`~pneugym.fluid.BladderActuator`);
+    ``gas``: viscosity and p_atm (:class:`~pneugym.fluid.Gas`); both default to the paper's
+    Fig. 4. Model: ``model`` "resolved" (Eq. 11/17) or "longwave" (Eq. 20), with its grid
+    options. Valve: ``supply_pa`` (Pa gauge), ``conductance_m3`` (m^3; ``inf`` = ideal valve).
     Mechanics: ``compliance_deg_per_bar`` (relative bend per bladder, Eq. 19; ERRATA 5).
     Output: ``dt_out`` (s). Solver: ``rtol``, ``backend``.
+
+    :meth:`from_params` and :meth:`with_params` take the flat names of :data:`FLAT_PARAMETERS`
+    (``bladders``, ``wall``, ``youngs``, ...; the CLI's and the sweep's vocabulary), and
+    :meth:`to_json` writes them.
     """
 
-    length: float = 0.10
-    bladders: int = 10
-    r_channel: float = 50e-6
-    r_bladder: float = 1e-3
-    wall: float = 5e-6
-    wall_channel: float | None = None
-    wall_bladder: float | None = None
-    youngs: float = 10e6
-    channel_fraction: float = 0.5
-    viscosity: float = 18.5e-6
-    p_atm: float = 1e5
+    actuator: BladderActuator = field(default_factory=BladderActuator)
+    gas: Gas = field(default_factory=Gas)
     model: str = "resolved"
     supply_pa: float = 1e5
     conductance_m3: float = DEFAULT_VALVE_CONDUCTANCE
@@ -98,7 +110,10 @@ class ValveConfig:
 
     def __post_init__(self):
         set_ = object.__setattr__
-        set_(self, "bladders", check_int("bladders", self.bladders, 1, 10_000))
+        if not isinstance(self.actuator, BladderActuator):
+            raise ParameterError(f"actuator must be a BladderActuator, got {type(self.actuator).__name__}")
+        if not isinstance(self.gas, Gas):
+            raise ParameterError(f"gas must be a Gas, got {type(self.gas).__name__}")
         check_choice("model", self.model, MODELS)
         check_choice("longwave_form", self.longwave_form, LONGWAVE_FORMS)
         set_(self, "supply_pa", check_positive("supply_pa", self.supply_pa, "Pa gauge"))
@@ -120,41 +135,60 @@ class ValveConfig:
         set_(self, "cells_per_bladder", check_int("cells_per_bladder", self.cells_per_bladder, 1))
         if self.longwave_cells is not None:
             set_(self, "longwave_cells", check_int("longwave_cells", self.longwave_cells, 2))
-        self.actuator()  # validates the geometry
-        self.gas()
-        check_cell_count(self.actuator(), self.model, self.cells_per_channel,
+        check_cell_count(self.actuator, self.model, self.cells_per_channel,
                          self.cells_per_bladder, self.longwave_cells)
 
-    # -- the parts ------------------------------------------------------------------------
-    def actuator(self) -> BladderActuator:
-        return BladderActuator(length=self.length, n_bladders=self.bladders,
-                               r_channel=self.r_channel, r_bladder=self.r_bladder,
-                               w_channel=self.channel_wall, w_bladder=self.bladder_wall,
-                               youngs=self.youngs,
-                               channel_fraction=self.channel_fraction)
+    # -- flat parameters --------------------------------------------------------------------
+    @classmethod
+    def from_params(cls, **params) -> ValveConfig:
+        """The Fig. 4 defaults with :meth:`with_params` applied (flat names, ``pi_E``, ``pi_P``)."""
+        return cls().with_params(**params)
 
-    def gas(self) -> Gas:
-        return Gas(viscosity=self.viscosity, p_atm=self.p_atm)
+    def with_params(self, **params) -> ValveConfig:
+        """A copy with parameters replaced: the flat names of :data:`FLAT_PARAMETERS`, the
+        other fields, ``pi_E`` (sets E so that the bladders' Π_E has the value at this supply
+        and wall) and ``pi_P`` (sets p_atm = Π_P * supply; the two are independent). A
+        ``wall_channel`` or ``wall_bladder`` of None leaves that wall as it is."""
+        params = dict(params)
+        pi_e = params.pop("pi_E", None)
+        pi_p = params.pop("pi_P", None)
+        bad = sorted(set(params) - set(CONFIG_PARAMETERS))
+        if bad:
+            raise ParameterError(f"unknown parameter(s) {', '.join(bad)}; allowed: "
+                                 f"{', '.join(sorted(set(CONFIG_PARAMETERS) | {'pi_E', 'pi_P'}))}")
+        if "bladders" in params:
+            params["bladders"] = check_int("bladders", params["bladders"], 1, 10_000)
+        parts = {"actuator": {}, "gas": {}}
+        for name, (part, targets) in FLAT_PARAMETERS.items():  # ``wall`` before the single walls
+            value = params.pop(name, None)
+            if value is None:
+                continue
+            parts[part].update(dict.fromkeys(targets, value))
+        cfg = dataclasses.replace(self, actuator=dataclasses.replace(self.actuator, **parts["actuator"]),
+                                  gas=dataclasses.replace(self.gas, **parts["gas"]), **params)
+        if pi_e is not None:
+            youngs = youngs_for_pi_E(pi_e, cfg.supply_pa, cfg.actuator.r_bladder, cfg.actuator.w_bladder)
+            cfg = dataclasses.replace(cfg, actuator=dataclasses.replace(cfg.actuator, youngs=youngs))
+        if pi_p is not None:
+            p_atm = p_atm_for_pi_P(pi_p, cfg.supply_pa)
+            cfg = dataclasses.replace(cfg, gas=dataclasses.replace(cfg.gas, p_atm=p_atm))
+        return cfg
+
+    # -- the parts ------------------------------------------------------------------------
+    @property
+    def bladders(self) -> int:
+        """N, the number of bladders (``actuator.n_bladders``)."""
+        return self.actuator.n_bladders
 
     def mechanics(self) -> Mechanics:
-        return Mechanics(self.bladders, self.length / self.bladders,
+        return Mechanics(self.bladders, self.actuator.cell_length,
                          compliance_from_deg_per_bar(self.compliance_deg_per_bar))
 
     def grid(self):
-        return self.actuator().grid(self.model, cells_per_channel=self.cells_per_channel,
-                                    cells_per_bladder=self.cells_per_bladder,
-                                    longwave_cells=self.longwave_cells,
-                                    longwave_form=self.longwave_form)
-
-    @property
-    def channel_wall(self) -> float:
-        """w_1, m: ``wall_channel`` if given, else ``wall``."""
-        return self.wall if self.wall_channel is None else self.wall_channel
-
-    @property
-    def bladder_wall(self) -> float:
-        """w_2, m: ``wall_bladder`` if given, else ``wall``."""
-        return self.wall if self.wall_bladder is None else self.wall_bladder
+        return self.actuator.grid(self.model, cells_per_channel=self.cells_per_channel,
+                                  cells_per_bladder=self.cells_per_bladder,
+                                  longwave_cells=self.longwave_cells,
+                                  longwave_form=self.longwave_form)
 
     @property
     def ideal_valve(self) -> bool:
@@ -164,46 +198,47 @@ class ValveConfig:
     @property
     def pi_E(self) -> float:
         """Π_E = E w / (p_in r) of the bladders (the tubes that hold the gas), p_in = supply."""
-        return self.youngs * self.bladder_wall / (self.supply_pa * self.r_bladder)
+        a = self.actuator
+        return a.youngs * a.w_bladder / (self.supply_pa * a.r_bladder)
 
     @property
     def pi_E_channel(self) -> float:
         """Π_E of the connecting channels (the tubes that make the resistance)."""
-        return self.youngs * self.channel_wall / (self.supply_pa * self.r_channel)
+        a = self.actuator
+        return a.youngs * a.w_channel / (self.supply_pa * a.r_channel)
 
     @property
     def pi_P(self) -> float:
         """Π_P = p_atm / p_in with p_in = the supply pressure."""
-        return self.p_atm / self.supply_pa
+        return self.gas.p_atm / self.supply_pa
 
-    def with_params(self, **params) -> "ValveConfig":
-        """A copy with fields replaced; ``pi_E`` sets E (bladder Π_E at this supply and wall),
-        ``pi_P`` sets p_atm = Π_P * supply (so the two are independent of each other)."""
-        params = dict(params)
-        pi_e = params.pop("pi_E", None)
-        pi_p = params.pop("pi_P", None)
-        names = {f.name for f in dataclasses.fields(self)}
-        bad = sorted(set(params) - names)
-        if bad:
-            raise ParameterError(f"unknown parameter(s) {', '.join(bad)}; allowed: "
-                                 f"{', '.join(sorted(names | {'pi_E', 'pi_P'}))}")
-        cfg = dataclasses.replace(self, **params)
-        if pi_e is not None:
-            pi_e = check_positive("pi_E", pi_e)
-            cfg = dataclasses.replace(cfg, youngs=pi_e * cfg.supply_pa * cfg.r_bladder / cfg.bladder_wall)
-        if pi_p is not None:
-            pi_p = check_positive("pi_P", pi_p)
-            cfg = dataclasses.replace(cfg, p_atm=pi_p * cfg.supply_pa)
-        return cfg
+    def flat_params(self) -> dict:
+        """The actuator and gas as the flat names of :data:`FLAT_PARAMETERS`. Equal walls
+        are ``wall`` (with ``wall_channel`` = ``wall_bladder`` = None); unequal ones are
+        ``wall`` = the channel wall and ``wall_bladder`` = the bladder wall."""
+        a, g = self.actuator, self.gas
+        split = a.w_channel != a.w_bladder
+        return {"length": a.length, "bladders": a.n_bladders, "r_channel": a.r_channel,
+                "r_bladder": a.r_bladder, "wall": a.w_channel, "wall_channel": None,
+                "wall_bladder": a.w_bladder if split else None, "youngs": a.youngs,
+                "channel_fraction": a.channel_fraction, "viscosity": g.viscosity, "p_atm": g.p_atm}
 
     def to_json(self) -> dict:
-        out = dataclasses.asdict(self)
+        out = self.flat_params()
+        out.update((f.name, getattr(self, f.name)) for f in dataclasses.fields(self)
+                   if f.name not in ("actuator", "gas"))
         if self.ideal_valve:
             out["conductance_m3"] = "ideal"
         out["pi_E_bladder"] = self.pi_E
         out["pi_E_channel"] = self.pi_E_channel
         out["pi_P"] = self.pi_P
         return out
+
+
+#: Every parameter :meth:`ValveConfig.with_params` takes by name (besides ``pi_E``, ``pi_P``),
+#: in the order of the JSON ``config``.
+CONFIG_PARAMETERS = tuple(FLAT_PARAMETERS) + tuple(
+    f.name for f in dataclasses.fields(ValveConfig) if f.name not in ("actuator", "gas"))
 
 
 @dataclass
@@ -375,17 +410,6 @@ def sample_times(duration: float, dt_out: float) -> np.ndarray:
     return t
 
 
-def _apply_state(stepper: FluidStepper, cfg: ValveConfig, state: str) -> None:
-    if state == "hold":
-        stepper.set_inlet("sealed")
-        return
-    target = cfg.supply_pa if state == "open" else 0.0
-    if cfg.ideal_valve:
-        stepper.set_inlet("pressure", pressure=target)
-    else:
-        stepper.set_inlet("valve", pressure=target, conductance=cfg.conductance_m3)
-
-
 def run_valve(schedule: Schedule, config: ValveConfig = ValveConfig()) -> ValveResult:
     """Run ``schedule`` on the actuator of ``config`` from rest (0 Pa gauge everywhere)."""
     if not isinstance(schedule, Schedule):
@@ -394,7 +418,7 @@ def run_valve(schedule: Schedule, config: ValveConfig = ValveConfig()) -> ValveR
         raise ParameterError(f"config must be a ValveConfig, got {type(config).__name__}")
     check_sampling(schedule.duration, config.dt_out, config.bladders)
     grid = config.grid()
-    gas = config.gas()
+    gas = config.gas
     stepper = FluidStepper(grid, gas, rtol=config.rtol, backend=config.backend)
     stepper.set_outlet("sealed")
     if stepper.backend == "numba":
@@ -428,7 +452,7 @@ def run_valve(schedule: Schedule, config: ValveConfig = ValveConfig()) -> ValveR
             solver += time.perf_counter() - c0
         if phase >= 0:
             state = schedule.phases[phase].state
-            _apply_state(stepper, config, state)
+            set_valve(stepper, state, config.supply_pa, config.conductance_m3)
         if is_sample:
             rows_p.append(stepper.probe_pressure()[0].copy())
             rows_end.append(float(stepper.end_pressure()[0]))
@@ -575,7 +599,7 @@ def render_video(result: ValveResult, path, *, fps: float = 25.0, speed: float =
     idx = np.arange(0, result.t.size, stride)
     mech = cfg.mechanics()
     p_max = cfg.supply_pa
-    scene = ChainScene(n_links=cfg.bladders, link_length_m=cfg.length / cfg.bladders)
+    scene = ChainScene(n_links=cfg.bladders, link_length_m=cfg.actuator.cell_length)
     try:
         def frames():
             for k in idx:

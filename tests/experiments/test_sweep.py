@@ -15,7 +15,7 @@ from pneugym.experiments import Schedule, ValveConfig
 from pneugym.experiments.sweep import (ResultStore, grid_points, parse_values, point_key,
                                        ray_available, run_point, run_sweep)
 
-CFG = ValveConfig(bladders=4, dt_out=0.02)
+CFG = ValveConfig.from_params(bladders=4, dt_out=0.02)
 SCHED = Schedule.parse("open:0.3,hold:0.3")
 POINTS = grid_points([("open_time", [0.1, 0.2, 0.3]), ("pi_E", [0.5, 2.0])])
 
@@ -249,7 +249,7 @@ def test_metrics_list_is_the_summary_keys():
     from pneugym.experiments import run_valve
     from pneugym.experiments.valve import METRICS
 
-    keys = set(run_valve(Schedule.parse("open:0.05"), ValveConfig(bladders=2, dt_out=0.05)).summary())
+    keys = set(run_valve(Schedule.parse("open:0.05"), ValveConfig.from_params(bladders=2, dt_out=0.05)).summary())
     assert set(METRICS) == keys - {"solver_seconds"}
 
 

@@ -19,7 +19,7 @@ SMALL = dict(bladders=4, dt_out=0.01)
 @pytest.fixture(scope="module")
 def cycle():
     """open 0.3 s, hold 0.4 s, vent 0.3 s on a 4-bladder actuator (resolved)."""
-    return run_valve(Schedule.parse("open:0.3,hold:0.4,vent:0.3"), ValveConfig(**SMALL))
+    return run_valve(Schedule.parse("open:0.3,hold:0.4,vent:0.3"), ValveConfig.from_params(**SMALL))
 
 
 def test_sampling_grid_and_valve_states(cycle):
@@ -34,7 +34,7 @@ def test_sampling_grid_and_valve_states(cycle):
 
 
 def test_switch_between_samples_is_honoured():
-    res = run_valve(Schedule.parse("open:0.123,hold:0.5,vent:0.0371"), ValveConfig(**SMALL))
+    res = run_valve(Schedule.parse("open:0.123,hold:0.5,vent:0.0371"), ValveConfig.from_params(**SMALL))
     assert res.valve[12] == "open" and res.valve[13] == "hold"
     assert res.t[-1] == pytest.approx(0.6601) and res.valve[-1] == "vent"
     m = res.mass[13:63]  # 0.13 .. 0.62 s: all inside the hold
@@ -51,7 +51,7 @@ def test_sample_times_end_on_the_schedule_end():
 def test_mass_is_conserved(cycle):
     """mass(t) - mass(0) = cumulative inflow through the valve, to round-off."""
     assert cycle.mass_balance_error < 1e-11
-    assert np.allclose(cycle.mass_kg, cycle.mass / ValveConfig().gas().rt)
+    assert np.allclose(cycle.mass_kg, cycle.mass / ValveConfig().gas.rt)
     opened = np.array([s == "open" for s in cycle.valve])
     assert np.all(np.diff(cycle.mass[: opened.sum()]) > 0)  # filling
 
@@ -68,7 +68,7 @@ def test_sealed_hold_keeps_the_mass_constant_while_pressure_redistributes(cycle)
 
 
 def test_vent_returns_the_pressure_toward_zero():
-    cfg = ValveConfig(bladders=4, dt_out=0.1)
+    cfg = ValveConfig.from_params(bladders=4, dt_out=0.1)
     res = run_valve(Schedule.parse("open:1,vent:15"), cfg)
     vent = np.flatnonzero([s == "vent" for s in res.valve])
     pmax = res.p_bladder.max(axis=1)
@@ -81,16 +81,16 @@ def test_vent_returns_the_pressure_toward_zero():
 
 
 def test_ideal_valve_open_matches_the_pressure_step_of_simulate():
-    cfg = ValveConfig(bladders=10, conductance_m3="ideal", dt_out=0.25, rtol=1e-6)
+    cfg = ValveConfig.from_params(bladders=10, conductance_m3="ideal", dt_out=0.25, rtol=1e-6)
     res = run_valve(Schedule.parse("open:1"), cfg)
-    ref = simulate(cfg.actuator(), times=[0.25, 0.5, 0.75, 1.0], rtol=1e-6)
+    ref = simulate(cfg.actuator, times=[0.25, 0.5, 0.75, 1.0], rtol=1e-6)
     assert np.allclose(res.p_bladder, ref.p_bladder, rtol=0, atol=20.0)  # Pa, of 1e5
 
 
 def test_finite_conductance_slows_the_fill():
     s = Schedule.parse("open:0.5")
-    fast = run_valve(s, ValveConfig(conductance_m3="ideal", **SMALL))
-    slow = run_valve(s, ValveConfig(conductance_m3=1e-16, **SMALL))
+    fast = run_valve(s, ValveConfig.from_params(conductance_m3="ideal", **SMALL))
+    slow = run_valve(s, ValveConfig.from_params(conductance_m3=1e-16, **SMALL))
     assert slow.mass[-1] < fast.mass[-1]
     assert slow.p_bladder[-1, 0] < fast.p_bladder[-1, 0]
 
@@ -106,7 +106,7 @@ def test_summary_delay_and_crossing_time():
     assert crossing_time([0, 1, 2], [0, 0.5, 1.0], 0.75) == pytest.approx(1.5)
     assert crossing_time([0, 1, 2], [0, 0.5, 1.0], 2.0) is None
     assert crossing_time([0, 1], [0, -1.0], -0.5) == pytest.approx(0.5)
-    res = run_valve(Schedule.parse("open:8"), ValveConfig(bladders=4, dt_out=0.02))
+    res = run_valve(Schedule.parse("open:8"), ValveConfig.from_params(bladders=4, dt_out=0.02))
     s = res.summary()
     assert 0 < s["delay_s"] < 8
     k = int(np.searchsorted(res.t, s["delay_s"]))
@@ -114,7 +114,7 @@ def test_summary_delay_and_crossing_time():
 
 
 def test_longwave_model_runs_and_conserves():
-    res = run_valve(Schedule.parse("open:0.2,hold:0.2"), ValveConfig(model="longwave", **SMALL))
+    res = run_valve(Schedule.parse("open:0.2,hold:0.2"), ValveConfig.from_params(model="longwave", **SMALL))
     assert res.mass_balance_error < 1e-11
 
 
@@ -140,7 +140,7 @@ def test_pi_groups_and_with_params():
 ])
 def test_bad_config_raises(kw, match):
     with pytest.raises(ParameterError, match=match):
-        ValveConfig(**kw)
+        ValveConfig.from_params(**kw)
 
 
 def test_save_writes_csv_json_and_plots(cycle, tmp_path):
@@ -173,7 +173,7 @@ def test_cli_valve_writes_files_and_reports_bad_input(tmp_path, capsys):
 
 
 def test_render_video_gif(tmp_path):
-    res = run_valve(Schedule.parse("open:0.2,vent:0.1"), ValveConfig(bladders=3, dt_out=0.05))
+    res = run_valve(Schedule.parse("open:0.2,vent:0.1"), ValveConfig.from_params(bladders=3, dt_out=0.05))
     path = render_video(res, tmp_path / "v.gif", fps=10, speed=0.5, size=(64, 48))
     import imageio.v3 as iio
 
@@ -200,12 +200,12 @@ def test_sample_counts_and_durations_are_bounded_before_allocation():
     from pneugym.experiments.valve import MAX_DURATION_S, MAX_OUTPUT_SAMPLES
 
     with pytest.raises(ParameterError, match=f"2000000002 samples; at most {MAX_OUTPUT_SAMPLES} per run"):
-        run_valve(Schedule.parse("open:2"), ValveConfig(dt_out=1e-9))
+        run_valve(Schedule.parse("open:2"), ValveConfig.from_params(dt_out=1e-9))
     assert MAX_DURATION_S == 1e6
     with pytest.raises(ParameterError, match=r"lasts 1e\+09 s; at most 1e\+06 s"):
         run_valve(Schedule.parse("open:1e9"))
     with pytest.raises(ParameterError, match="pressures; at most 10000000"):
-        run_valve(Schedule.parse("open:100"), ValveConfig(bladders=1000, dt_out=0.01))
+        run_valve(Schedule.parse("open:100"), ValveConfig.from_params(bladders=1000, dt_out=0.01))
 
 
 @pytest.mark.parametrize("argv, words", [
@@ -227,8 +227,8 @@ def test_channel_fraction_and_separate_walls(tmp_path, capsys):
                  "0.3", "--wall-bladder", "8e-6", "--out", str(out), "--no-plots"]) == 0
     cfg = json.loads((out / "valve.json").read_text())["config"]
     assert cfg["channel_fraction"] == 0.3 and cfg["wall_bladder"] == 8e-6 and cfg["wall_channel"] is None
-    c = ValveConfig(wall=5e-6, wall_bladder=8e-6)
-    act = c.actuator()
+    c = ValveConfig.from_params(wall=5e-6, wall_bladder=8e-6)
+    act = c.actuator
     assert (act.w_channel, act.w_bladder) == (5e-6, 8e-6)
     assert c.pi_E == pytest.approx(10e6 * 8e-6 / (1e5 * 1e-3))
     assert c.pi_E_channel == pytest.approx(10e6 * 5e-6 / (1e5 * 50e-6))
