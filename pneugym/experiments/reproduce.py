@@ -30,8 +30,10 @@ from pathlib import Path
 
 import numpy as np
 
-from pneugym.commands._output import atomic_output, write_text
+from pneugym.bench.report import figure, pyplot, save_figure
+from pneugym.commands._output import write_text
 from pneugym.errors import ParameterError, check_choice
+from pneugym.experiments._physics import beam_shape, p_in_for_pi_P, youngs_for_pi_E
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
 from pneugym.fluid import analytic as an
 from pneugym.fluid import dimensionless as dl
@@ -52,8 +54,10 @@ FIG4_RTOL = 1e-6
 THETA_STAR_DEG = 3.0
 FIG7_BLADDERS = 25
 FIG7_CASES = ((1.0, 0.01), (1000.0, 0.01))
-#: Uniform channel of the Fig. 7 cross-check (Eq. 26): radius, wall, length (m), p_atm (Pa).
-CROSS_CHECK_CHANNEL = dict(radius=50e-6, wall=5e-6, length=0.01, p_atm=1e5)
+#: Uniform channel of the Fig. 7 cross-check (Eq. 26): radius, wall (the Fig. 4 connecting
+#: channel's), length (m), p_atm (Pa, the default gas's).
+CROSS_CHECK_CHANNEL = dict(radius=BladderActuator().r_channel, wall=BladderActuator().w_channel,
+                           length=0.01, p_atm=Gas().p_atm)
 
 #: Fig. 10: the FEM case of the paper (Fig. 9/10).
 FIG10 = dict(p_in=1.01e6, p_atm=1.01e5, youngs=101e6, r_c=1e-6, w_c=1e-6, l_s=1.4e-4)
@@ -63,15 +67,6 @@ LINEAR_FRONT_LEVEL = 0.05
 #: C of the linearized regime after rescaling time by Π_P Π_E^2 (the Π_E >> Π_P branch of
 #: C = Π_P Π_E^3 / (8 (2Π_P + Π_E))), as in :data:`pneugym.fluid.analytic.PAPER_FRONT_CONSTANTS`.
 LINEAR_C = 1.0 / 8.0
-
-
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
 
 
 def _r(x, digits=3):
@@ -158,14 +153,12 @@ def fig4(quick: bool = False) -> dict:
 
 
 def _time_colors(n):
-    plt = _pyplot()
-    return plt.cm.viridis(np.linspace(0.0, 0.9, n))
+    return pyplot().cm.viridis(np.linspace(0.0, 0.9, n))
 
 
 def plot_fig4(data: dict, path) -> Path:
-    plt = _pyplot()
     t = data["t"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.8), sharey=True)
+    fig, axes = figure(1, 2, figsize=(10, 3.8), sharey=True)
     colors = _time_colors(len(t))
     for ax, n in zip(axes, FIG4_BLADDERS):
         res, lw = data[_case_name(n, "resolved")], data[_case_name(n, "longwave")]
@@ -183,10 +176,7 @@ def plot_fig4(data: dict, path) -> Path:
     axes[0].plot([], [], "k-", lw=0.9, label="long-wave (Eq. 20)")
     axes[0].plot([], [], "--", color="0.4", lw=1.2, label="resolved (Eq. 17)")
     axes[0].legend(fontsize=7, ncol=2, loc="lower left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=90, tight=True)
 
 
 def fig5(quick: bool = False) -> dict:
@@ -198,11 +188,13 @@ def fig5(quick: bool = False) -> dict:
            "t": list(times),
            "units": {"t": "s", "x_bladder": "m", "p_bladder": "Pa gauge", "chain_x": "m",
                      "chain_y": "m", "tip.heading": "rad", "actuation_delay_s": "s"},
-           "settings": {"compliance_deg_per_bar": DEFAULT_COMPLIANCE_DEG_PER_BAR, "link_length_m": "L / N, L = 0.1 m",
+           "settings": {"compliance_deg_per_bar": DEFAULT_COMPLIANCE_DEG_PER_BAR,
+                        "link_length_m": f"L / N, L = {BladderActuator().length:g} m",
                         "sign": "positive pressure bends toward +y (the paper's Θ = -P mirrors it)"}}
     tips = {}
     for (n, m), r in runs.items():
-        mech = Mechanics(n, 0.1 / n, compliance_from_deg_per_bar(DEFAULT_COMPLIANCE_DEG_PER_BAR))
+        act = BladderActuator(n_bladders=n)
+        mech = Mechanics(n, act.cell_length, compliance_from_deg_per_bar(DEFAULT_COMPLIANCE_DEG_PER_BAR))
         pts = mech.chain_points(r["p_bladder"])
         x, y, h = mech.tip_pose(r["p_bladder"])
         tips[(n, m)] = (np.asarray(x), np.asarray(y), np.asarray(h))
@@ -217,7 +209,7 @@ def fig5(quick: bool = False) -> dict:
         xl, yl, hl = tips[(n, "longwave")]
         dist = np.hypot(xl - xr, yl - yr)
         comp[f"N{n}"] = {"max_tip_distance_m": float(dist.max()),
-                         "max_tip_distance_over_L": float(dist.max() / 0.1),
+                         "max_tip_distance_over_L": float(dist.max() / BladderActuator().length),
                          "max_heading_diff_deg": float(np.degrees(np.max(np.abs(hl - hr)))),
                          "max_heading_diff_over_steady": float(np.max(np.abs(hl - hr))
                                                                / (n * compliance_from_deg_per_bar(DEFAULT_COMPLIANCE_DEG_PER_BAR)
@@ -250,9 +242,8 @@ def _actuation_delays(quick):
 
 
 def plot_fig5(data: dict, path) -> Path:
-    plt = _pyplot()
     t = data["t"]
-    fig, axes = plt.subplots(1, 2, figsize=(10, 3.7), sharey=True)
+    fig, axes = figure(1, 2, figsize=(10, 3.7), sharey=True)
     colors = _time_colors(len(t))
     for ax, n in zip(axes, FIG4_BLADDERS):
         res, lw = data[_case_name(n, "resolved")], data[_case_name(n, "longwave")]
@@ -272,10 +263,7 @@ def plot_fig5(data: dict, path) -> Path:
     axes[0].set_ylabel("y (cm)")
     axes[0].plot([], [], "k-", lw=0.8, label="long-wave")
     axes[0].legend(fontsize=7, ncol=2, loc="upper left")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=90, tight=True)
 
 
 # --------------------------------------------------------------------------------------
@@ -285,15 +273,6 @@ def plot_fig5(data: dict, path) -> Path:
 def _kappa(n_bladders=FIG7_BLADDERS, theta_star_deg=THETA_STAR_DEG):
     """Tip heading (rad) per unit dimensionless pressure P: N θ* (Eq. 19/31, long-wave)."""
     return n_bladders * math.radians(theta_star_deg)
-
-
-def _beam(P, X, kappa):
-    """Continuous beam of Eq. 34: Θ(X) = κ ∫_0^X P, y(X) = ∫_0^X sin Θ, x(X) = ∫_0^X cos Θ."""
-    from scipy.integrate import cumulative_trapezoid
-
-    theta = kappa * cumulative_trapezoid(P, X, initial=0.0)
-    return (cumulative_trapezoid(np.cos(theta), X, initial=0.0),
-            cumulative_trapezoid(np.sin(theta), X, initial=0.0))
 
 
 def delta_d_tip_percent(pi_E, pi_P, kappa=None, n_quad=4097) -> float:
@@ -328,8 +307,8 @@ def steady_cross_check(pi_E: float, pi_P: float, cells: int = 100, rtol: float =
     """
     ch = CROSS_CHECK_CHANNEL
     p_atm, r, w, L = ch["p_atm"], ch["radius"], ch["wall"], ch["length"]
-    p_in = p_atm / pi_P
-    E = pi_E * p_in * r / w
+    p_in = p_in_for_pi_P(pi_P, p_atm)
+    E = youngs_for_pi_E(pi_E, p_in, r, w)
     grid = SegmentedChannel.uniform(L, r, w, E, cells=cells).grid()
     gas = Gas(p_atm=p_atm)
     st = FluidStepper(grid, gas, rtol=rtol)
@@ -384,8 +363,8 @@ def fig7(quick: bool = False) -> dict:
         Pi = an.incompressible_steady_profile(X, pe)
         Pbc, Pbi = an.steady_profile(Xb, pe, pp), an.incompressible_steady_profile(Xb, pe)
         ch_c, ch_i = mech.chain_points(Pbc), mech.chain_points(Pbi)
-        bx_c, by_c = _beam(Pc, X, kappa)
-        bx_i, by_i = _beam(Pi, X, kappa)
+        bx_c, by_c = beam_shape(Pc, X, kappa)
+        bx_i, by_i = beam_shape(Pi, X, kappa)
         dc = d_tip(lambda x: an.steady_profile(x, pe, pp), kappa)
         di = d_tip(lambda x: an.incompressible_steady_profile(x, pe), kappa)
         key = _fig7_key(pe, pp)
@@ -409,8 +388,7 @@ def fig7(quick: bool = False) -> dict:
 
 
 def plot_fig7(data: dict, path) -> Path:
-    plt = _pyplot()
-    fig, axes = plt.subplots(2, 2, figsize=(10, 5.6), gridspec_kw={"height_ratios": [1, 1.1]})
+    fig, axes = figure(2, 2, figsize=(10, 5.6), gridspec_kw={"height_ratios": [1, 1.1]})
     for j, key in enumerate(data["cases"]):
         c = data[key]
         ax = axes[0, j]
@@ -439,10 +417,7 @@ def plot_fig7(data: dict, path) -> Path:
         ax.set_aspect("equal", adjustable="datalim")
         ax.legend(fontsize=7, loc="upper left")
         ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=90, tight=True)
 
 
 FIG8_PI_P_CURVES = (0.01, 0.1, 1.0, 10.0, 100.0)
@@ -491,8 +466,7 @@ def fig8(quick: bool = False) -> dict:
 
 
 def plot_fig8(data: dict, path) -> Path:
-    plt = _pyplot()
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10, 3.8))
+    fig, (ax1, ax2) = figure(1, 2, figsize=(10, 3.8))
     a, b = data["a"], data["b"]
     for k, pp in enumerate(a["pi_P_curves"]):
         line, = ax1.semilogx(a["pi_E"], a["delta_D_tip_percent"][k], "-", label=f"Π_P = {pp:g}")
@@ -507,10 +481,7 @@ def plot_fig8(data: dict, path) -> Path:
         ax.set_title(f"{t} solid: κ = 25 x 3 deg; dotted: small-angle limit", fontsize=9)
         ax.legend(fontsize=7)
         ax.grid(alpha=0.3, which="both")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=90, tight=True)
 
 
 def fig10(quick: bool = False) -> dict:
@@ -538,8 +509,7 @@ def fig10(quick: bool = False) -> dict:
 
 
 def plot_fig10(data: dict, path) -> Path:
-    plt = _pyplot()
-    fig, ax = plt.subplots(figsize=(6.0, 3.8))
+    fig, ax = figure(figsize=(6.0, 3.8))
     x = np.array(data["x_m"]) * 1e6
     ax.plot(x, np.array(data["p_compressible_pa"]) / 1e6, "--", color="C3", label="compressible")
     ax.plot(x, np.array(data["p_incompressible_pa"]) / 1e6, "-", color="C0", label="incompressible")
@@ -550,10 +520,7 @@ def plot_fig10(data: dict, path) -> Path:
                  fontsize=9)
     ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=90, tight=True)
 
 
 # --------------------------------------------------------------------------------------
@@ -565,42 +532,15 @@ def heat_front_pde(C: float, level: float, T_end: float = 1.0, cells: int = 800,
     """η where Q = ``level`` at T_end, from a direct solution of Q_T = C Q_XX (Eq. 35, m = 1).
 
     Q(0, T) = 1, Q(L, T) = 0, Q(X, 0) = 0 on L = 8 sqrt(C T_end) (the far boundary is then
-    invisible: erfc(4) ~ 1e-8); second-order differences, variable-step BDF2 with steps
-    growing as dT = ``growth`` T from T0 = 0.1 h^2/C (backward Euler first). Linear
-    interpolation of the level crossing. Returns X_level / sqrt(T_end) (and, with
-    ``profile``, the nodes and Q at T_end). Dimensionless.
+    invisible: erfc(4) ~ 1e-8), solved by the porous-medium solver of
+    :func:`pneugym.fluid.analytic.pme_front_pde` at m = 1 (second-order differences,
+    variable-step BDF2 with steps growing as dT = ``growth`` T from T0 = 0.1 h^2/C, backward
+    Euler first). Linear interpolation of the level crossing. Returns X_level / sqrt(T_end)
+    (and, with ``profile``, the nodes and Q at T_end). Dimensionless.
     """
-    from scipy.linalg import solve_banded
-
-    length = 8.0 * math.sqrt(C * T_end)
-    h = length / cells
-    X = np.linspace(0.0, length, cells + 1)
-    N = cells - 1
-    T0 = min(0.1 * h * h / C, 1e-3 * T_end)
-    steps = max(2, math.ceil(math.log(T_end / T0) / math.log1p(growth)))
-    ratio = (T_end / T0) ** (1.0 / steps)
-    k = C / (h * h)
-
-    def solve(rhs, a0, dt):
-        ab = np.zeros((3, N))
-        ab[1] = a0 + 2.0 * k * dt
-        ab[0, 1:] = -k * dt
-        ab[2, :-1] = -k * dt
-        r = rhs.copy()
-        r[0] += k * dt * 1.0  # Q(0) = 1
-        return solve_banded((1, 1), ab, r)
-
-    Q_prev = np.zeros(N)
-    Q_cur = solve(Q_prev, 1.0, T0)
-    T, dt_old = T0, T0
-    for _ in range(steps):
-        dt = T * (ratio - 1.0)
-        w = dt / dt_old
-        a0, a1, a2 = (1 + 2 * w) / (1 + w), 1 + w, w * w / (1 + w)
-        Q_prev, Q_cur = Q_cur, solve(a1 * Q_cur - a2 * Q_prev, a0, dt)
-        T += dt
-        dt_old = dt
-    Q = np.concatenate([[1.0], Q_cur, [0.0]])
+    # TODO(lead): make analytic._pme_run public (it is the BDF2 solver of pme_front_pde; at
+    # m = 1 its Newton iteration is one linear solve per step).
+    X, Q = an._pme_run(C, 1.0, T_end, cells, growth, 8.0 * math.sqrt(C * T_end))
     i = int(np.flatnonzero(Q < level)[0])
     x = X[i - 1] + (X[i] - X[i - 1]) * (Q[i - 1] - level) / (Q[i - 1] - Q[i])
     eta = float(x / math.sqrt(T_end))
@@ -659,8 +599,7 @@ def fig11(quick: bool = False) -> dict:
 
 
 def plot_fig11(data: dict, path) -> Path:
-    plt = _pyplot()
-    fig, axes = plt.subplots(2, 4, figsize=(12, 5.4), gridspec_kw={"height_ratios": [1.5, 1]})
+    fig, axes = figure(2, 4, figsize=(12, 5.4), gridspec_kw={"height_ratios": [1.5, 1]})
     letters = "abcd"
     for j, r in enumerate(data["regimes"]):
         ax, ins = axes[0, j], axes[1, j]
@@ -689,10 +628,7 @@ def plot_fig11(data: dict, path) -> Path:
     axes[0, 0].set_ylabel("f")
     axes[1, 0].set_ylabel("P(X, T)")
     axes[0, 0].legend(fontsize=6, loc="upper right")
-    fig.tight_layout()
-    fig.savefig(path, dpi=85)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=85, tight=True)
 
 
 # --------------------------------------------------------------------------------------
@@ -713,10 +649,8 @@ def reproduce(fig: str, out_dir, *, quick: bool = False, plot: bool = True) -> d
     data["quick"] = bool(quick)
     data["seconds"] = time.perf_counter() - t0
     paths = {"json": write_text(out / f"{fig}.json", json.dumps(data, indent=1, allow_nan=False))}
-    if plot:  # atomic: an interrupted or failed plot leaves no half file
-        with atomic_output(out / f"{fig}.png") as tmp:
-            draw(data, tmp)
-        paths["png"] = out / f"{fig}.png"
+    if plot:  # atomic (save_figure): an interrupted or failed plot leaves no half file
+        paths["png"] = draw(data, out / f"{fig}.png")
     paths["data"] = data
     paths["seconds"] = data["seconds"]
     return paths

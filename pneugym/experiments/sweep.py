@@ -58,7 +58,8 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from pneugym.commands._output import atomic_output, write_text
+from pneugym.bench.report import figure, save_figure
+from pneugym.commands._output import write_text
 from pneugym.errors import ParameterError, PneugymError, check_int
 from pneugym.experiments.schedule import Schedule
 from pneugym.experiments.valve import CONFIG_PARAMETERS, METRICS, ValveConfig, run_valve
@@ -715,11 +716,7 @@ def default_metric(params) -> str:
 
 
 def plot_sweep(report: SweepReport, metric: str, path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """``metric`` against the first parameter, one curve per value of the second."""
     names = report.params
     p1 = names[0]
     p2 = names[1] if len(names) > 1 else None
@@ -728,7 +725,7 @@ def plot_sweep(report: SweepReport, metric: str, path) -> Path:
         v = None if r.get("metrics") is None else r["metrics"].get(metric)
         g = r["params"].get(p2) if p2 else None
         groups.setdefault(g, []).append((r["params"][p1], np.nan if v is None else v))
-    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    fig, ax = figure(figsize=(6.0, 4.0))
     xs_all = []
     for g, pts in groups.items():
         pts.sort(key=lambda xy: xy[0] if not isinstance(xy[0], str) else 0)
@@ -745,11 +742,7 @@ def plot_sweep(report: SweepReport, metric: str, path) -> Path:
     if p2:
         ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=100, tight=True)
 
 
 __all__ = ["ALIASES", "MAX_POINTS", "PARAMETERS", "ResultStore", "SweepError", "SweepReport",

@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from pneugym.bench.report import figure, save_figure
 from pneugym.commands._output import atomic_output, write_text
 from pneugym.errors import ParameterError, check_choice, check_int, check_positive, check_range
 from pneugym.experiments._physics import p_atm_for_pi_P, set_valve, youngs_for_pi_E
@@ -472,15 +473,6 @@ def run_valve(schedule: Schedule, config: ValveConfig = ValveConfig()) -> ValveR
 # Plots and video
 # --------------------------------------------------------------------------------------
 
-def _pyplot():
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def _shade_states(ax, t, states, alpha=0.12):
     """Background bands in the valve-state colours."""
     start = 0
@@ -501,8 +493,7 @@ def _state_legend(ax, states):
 
 def plot_heatmap(result: ValveResult, path) -> Path:
     """Pressure-position-time heat map (bar gauge) with the valve state above it."""
-    plt = _pyplot()
-    fig, (ax_v, ax) = plt.subplots(2, 1, figsize=(7.5, 4.6), sharex=True,
+    fig, (ax_v, ax) = figure(2, 1, figsize=(7.5, 4.6), sharex=True,
                                    gridspec_kw={"height_ratios": [1, 9]})
     t, x = result.t, result.x_bladder * 100.0
     codes = np.array([STATE_CODES[s] for s in result.valve])
@@ -530,10 +521,7 @@ def plot_heatmap(result: ValveResult, path) -> Path:
     cfg = result.config
     ax_v.set_title(f"{cfg.model}, N = {cfg.bladders}, supply {cfg.supply_pa / 1e5:g} bar gauge, "
                    f"{result.schedule.duration:g} s", fontsize=9)
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=100)
 
 
 def _edges(c):
@@ -546,8 +534,7 @@ def _edges(c):
 
 def plot_tip(result: ValveResult, path) -> Path:
     """Tip trajectory in the chain plane (coloured by time) and tip heading against time."""
-    plt = _pyplot()
-    fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(10.0, 3.6),
+    fig, (ax1, ax2) = figure(1, 2, figsize=(10.0, 3.6),
                                    gridspec_kw={"width_ratios": [1.6, 1.0]})
     mech = result.config.mechanics()
     L = mech.chain_length_m
@@ -574,11 +561,7 @@ def plot_tip(result: ValveResult, path) -> Path:
     ax2.set_ylabel("tip heading (deg)")
     ax2.legend(handles=ax2.get_legend_handles_labels()[0] + _state_legend(ax2, result.valve),
                fontsize=7, loc="best")
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=100, tight=True)
 
 
 def render_video(result: ValveResult, path, *, fps: float = 25.0, speed: float = 1.0,
