@@ -37,7 +37,12 @@ from pneugym.experiments._physics import beam_shape, p_in_for_pi_P, youngs_for_p
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
 from pneugym.fluid import analytic as an
 from pneugym.fluid import dimensionless as dl
-from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR, Mechanics, compliance_from_deg_per_bar, d_tip
+from pneugym.mechanics import (
+    DEFAULT_COMPLIANCE_DEG_PER_BAR,
+    Mechanics,
+    compliance_from_deg_per_bar,
+    d_tip,
+)
 
 FIGURES = ("fig4", "fig5", "fig7", "fig8", "fig10", "fig11")
 

@@ -6,10 +6,12 @@ every point of a grid of parameter values and records the scalar results of each
 
 Parameters (:data:`PARAMETERS`): the schedule's phase durations (``open_time``,
 ``hold_time``, ``vent_time``: every phase of that state gets the value; ``repeat``), any
-parameter of :class:`ValveConfig` by its flat name (:data:`~pneugym.experiments.valve.CONFIG_PARAMETERS`:
-``bladders``, ``r_channel``, ``supply_pa``, ...; aliases in :data:`ALIASES`, e.g. ``N``), and the groups of Eq. 29: ``pi_E`` (sets E so that the
-bladders' Π_E = E w / (p_in r_bladder) has the value, p_in = the supply) and ``pi_P``
-(sets p_atm = Π_P * supply). Values: a comma list, ``lin:A,B,N`` or ``geom:A,B,N``.
+parameter of :class:`ValveConfig` by its flat name
+(:data:`~pneugym.experiments.valve.CONFIG_PARAMETERS`: ``bladders``, ``r_channel``,
+``supply_pa``, ...; aliases in :data:`ALIASES`, e.g. ``N``), and the groups of Eq. 29:
+``pi_E`` (sets E so that the bladders' Π_E = E w / (p_in r_bladder) has the value, p_in =
+the supply) and ``pi_P`` (sets p_atm = Π_P * supply). Values: a comma list, ``lin:A,B,N``
+or ``geom:A,B,N``.
 
 Results go to a JSON-lines file, one line per finished point, written (flushed and
 fsynced) as each point finishes. Each line holds the point's ``key`` (its parameters as

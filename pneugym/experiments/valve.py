@@ -36,13 +36,23 @@ import numpy as np
 
 from pneugym.bench.report import figure, save_figure
 from pneugym.commands._output import atomic_output, write_text
-from pneugym.errors import ParameterError, check_choice, check_int, check_positive, check_range
+from pneugym.errors import (
+    ParameterError,
+    check_choice,
+    check_int,
+    check_positive,
+    check_range,
+)
 from pneugym.experiments._physics import p_atm_for_pi_P, set_valve, youngs_for_pi_E
 from pneugym.experiments.schedule import Schedule
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, FluidStepper, Gas
 from pneugym.fluid.geometry import LONGWAVE_FORMS, MODELS
 from pneugym.fluid.simulate import MAX_OUTPUT_VALUES, check_cell_count
-from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR, Mechanics, compliance_from_deg_per_bar
+from pneugym.mechanics import (
+    DEFAULT_COMPLIANCE_DEG_PER_BAR,
+    Mechanics,
+    compliance_from_deg_per_bar,
+)
 
 #: The valve states' colours in the plots (open, hold, vent).
 STATE_COLORS = {"open": "#2ca02c", "hold": "#9e9e9e", "vent": "#d62728"}

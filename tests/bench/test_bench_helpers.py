@@ -89,3 +89,15 @@ def test_compiled_and_numpy_rhs_agree():
     p = np.linspace(9e4, 0.0, grid.n_cells)
     ra, rb = a.rhs(0.0, p), b.rhs(0.0, p)
     assert np.max(np.abs(ra - rb)) <= 1e-12 * np.max(np.abs(ra))
+
+
+def test_report_kit_tables_and_figures(tmp_path):
+    from pneugym.bench.report import figure, markdown_table, save_figure
+
+    assert markdown_table(("a", "b"), [(1, "x"), (2.5, None)]).splitlines() == [
+        "| a | b |", "|---|---|", "| 1 | x |", "| 2.5 | None |"]
+    fig, ax = figure(figsize=(2, 2))
+    ax.plot([0, 1], [0, 1])
+    path = save_figure(fig, tmp_path / "f.png", dpi=50, tight=True)
+    assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["f.png"]  # no temporary file left

@@ -233,3 +233,28 @@ def test_channel_fraction_and_separate_walls(tmp_path, capsys):
     assert c.pi_E == pytest.approx(10e6 * 8e-6 / (1e5 * 1e-3))
     assert c.pi_E_channel == pytest.approx(10e6 * 5e-6 / (1e5 * 50e-6))
     assert c.with_params(pi_E=2.0).pi_E == pytest.approx(2.0)  # E is set from the bladder wall
+
+
+def test_one_actuator_description_and_one_pi_mapping():
+    """ValveConfig holds BladderActuator and Gas (their defaults are its defaults); the flat
+    names map onto them; the Π inverses and the valve mapping are the shared ones."""
+    from pneugym.experiments._physics import p_atm_for_pi_P, p_in_for_pi_P, valve_inlet, youngs_for_pi_E
+    from pneugym.experiments.valve import CONFIG_PARAMETERS
+    from pneugym.fluid import BladderActuator, Gas
+    from pneugym.fluid import dimensionless as dl
+
+    cfg = ValveConfig()
+    assert cfg.actuator == BladderActuator() and cfg.gas == Gas()
+    c = ValveConfig.from_params(bladders=3, wall=4e-6, wall_channel=3e-6, viscosity=2e-5, youngs=5e6)
+    assert (c.actuator.n_bladders, c.actuator.w_channel, c.actuator.w_bladder) == (3, 3e-6, 4e-6)
+    assert c.gas.viscosity == 2e-5 and c.actuator.youngs == 5e6
+    assert CONFIG_PARAMETERS[:4] == ("length", "bladders", "r_channel", "r_bladder")
+    E = youngs_for_pi_E(2.0, 1e5, 1e-3, 5e-6)
+    assert dl.pi_E(E, 5e-6, 1e5, 1e-3) == pytest.approx(2.0)
+    assert dl.pi_P(p_atm_for_pi_P(0.3, 2e5), 2e5) == pytest.approx(0.3)
+    assert dl.pi_P(1e5, p_in_for_pi_P(0.3, 1e5)) == pytest.approx(0.3)
+    assert valve_inlet("hold", 1e5, 1e-12) == ("sealed", {})
+    assert valve_inlet("vent", 1e5, 1e-12) == ("valve", {"pressure": 0.0, "conductance": 1e-12})
+    assert valve_inlet("open", 1e5, math.inf) == ("pressure", {"pressure": 1e5})
+    with pytest.raises(ParameterError, match="valve state"):
+        valve_inlet("ajar", 1e5, 1e-12)
