@@ -240,6 +240,9 @@ class ValveConfig:
                    if f.name not in ("actuator", "gas"))
         if self.ideal_valve:
             out["conductance_m3"] = "ideal"
+        for name in ("specific_gas_constant", "temperature"):  # no flat name: written when not default
+            if getattr(self.gas, name) != getattr(Gas(), name):
+                out[name] = getattr(self.gas, name)
         out["pi_E_bladder"] = self.pi_E
         out["pi_E_channel"] = self.pi_E_channel
         out["pi_P"] = self.pi_P
@@ -609,5 +612,6 @@ def render_video(result: ValveResult, path, *, fps: float = 25.0, speed: float =
     return Path(path)
 
 
-__all__ = ["DELAY_FRACTION", "MAX_DURATION_S", "MAX_OUTPUT_SAMPLES", "METRICS", "ValveConfig", "ValveResult", "crossing_time", "plot_heatmap",
-           "plot_tip", "render_video", "run_valve", "sample_times", "check_sampling"]
+__all__ = ["CONFIG_PARAMETERS", "DELAY_FRACTION", "FLAT_PARAMETERS", "MAX_DURATION_S", "MAX_OUTPUT_SAMPLES",
+           "METRICS", "ValveConfig", "ValveResult", "check_sampling", "crossing_time", "plot_heatmap",
+           "plot_tip", "render_video", "run_valve", "sample_times"]

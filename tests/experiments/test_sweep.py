@@ -249,7 +249,8 @@ def test_metrics_list_is_the_summary_keys():
     from pneugym.experiments import run_valve
     from pneugym.experiments.valve import METRICS
 
-    keys = set(run_valve(Schedule.parse("open:0.05"), ValveConfig.from_params(bladders=2, dt_out=0.05)).summary())
+    cfg = ValveConfig.from_params(bladders=2, dt_out=0.05)
+    keys = set(run_valve(Schedule.parse("open:0.05"), cfg).summary())
     assert set(METRICS) == keys - {"solver_seconds"}
 
 
