@@ -6,10 +6,12 @@ every point of a grid of parameter values and records the scalar results of each
 
 Parameters (:data:`PARAMETERS`): the schedule's phase durations (``open_time``,
 ``hold_time``, ``vent_time``: every phase of that state gets the value; ``repeat``), any
-field of :class:`ValveConfig` (``bladders``, ``r_channel``, ``supply_pa``, ...; aliases in
-:data:`ALIASES`, e.g. ``N``), and the groups of Eq. 29: ``pi_E`` (sets E so that the
-bladders' Π_E = E w / (p_in r_bladder) has the value, p_in = the supply) and ``pi_P``
-(sets p_atm = Π_P * supply). Values: a comma list, ``lin:A,B,N`` or ``geom:A,B,N``.
+parameter of :class:`ValveConfig` by its flat name
+(:data:`~pneugym.experiments.valve.CONFIG_PARAMETERS`: ``bladders``, ``r_channel``,
+``supply_pa``, ...; aliases in :data:`ALIASES`, e.g. ``N``), and the groups of Eq. 29:
+``pi_E`` (sets E so that the bladders' Π_E = E w / (p_in r_bladder) has the value, p_in =
+the supply) and ``pi_P`` (sets p_atm = Π_P * supply). Values: a comma list, ``lin:A,B,N``
+or ``geom:A,B,N``.
 
 Results go to a JSON-lines file, one line per finished point, written (flushed and
 fsynced) as each point finishes. Each line holds the point's ``key`` (its parameters as
@@ -41,7 +43,6 @@ backend gives the same numbers.
 from __future__ import annotations
 
 import contextlib
-import dataclasses
 import hashlib
 import itertools
 import json
@@ -59,16 +60,16 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from pneugym.commands._output import atomic_output, write_text
+from pneugym.bench.report import figure, save_figure
+from pneugym.commands._output import write_text
 from pneugym.errors import ParameterError, PneugymError, check_int
 from pneugym.experiments.schedule import Schedule
-from pneugym.experiments.valve import METRICS, ValveConfig, run_valve
+from pneugym.experiments.valve import CONFIG_PARAMETERS, METRICS, ValveConfig, run_valve
 
 SCHEDULE_PARAMETERS = ("open_time", "hold_time", "vent_time", "repeat")
 GROUP_PARAMETERS = ("pi_E", "pi_P")
-_CONFIG_FIELDS = tuple(f.name for f in dataclasses.fields(ValveConfig))
 #: Every sweepable parameter name.
-PARAMETERS = SCHEDULE_PARAMETERS + GROUP_PARAMETERS + _CONFIG_FIELDS
+PARAMETERS = SCHEDULE_PARAMETERS + GROUP_PARAMETERS + CONFIG_PARAMETERS
 ALIASES = {"N": "bladders", "n_bladders": "bladders", "supply": "supply_pa",
            "conductance": "conductance_m3", "compliance": "compliance_deg_per_bar",
            "E": "youngs", "pi_e": "pi_E", "pi_p": "pi_P"}
@@ -717,11 +718,7 @@ def default_metric(params) -> str:
 
 
 def plot_sweep(report: SweepReport, metric: str, path) -> Path:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
+    """``metric`` against the first parameter, one curve per value of the second."""
     names = report.params
     p1 = names[0]
     p2 = names[1] if len(names) > 1 else None
@@ -730,7 +727,7 @@ def plot_sweep(report: SweepReport, metric: str, path) -> Path:
         v = None if r.get("metrics") is None else r["metrics"].get(metric)
         g = r["params"].get(p2) if p2 else None
         groups.setdefault(g, []).append((r["params"][p1], np.nan if v is None else v))
-    fig, ax = plt.subplots(figsize=(6.0, 4.0))
+    fig, ax = figure(figsize=(6.0, 4.0))
     xs_all = []
     for g, pts in groups.items():
         pts.sort(key=lambda xy: xy[0] if not isinstance(xy[0], str) else 0)
@@ -747,11 +744,7 @@ def plot_sweep(report: SweepReport, metric: str, path) -> Path:
     if p2:
         ax.legend(fontsize=8)
     ax.grid(alpha=0.3)
-    fig.tight_layout()
-    with atomic_output(path) as tmp:
-        fig.savefig(tmp, dpi=100)
-    plt.close(fig)
-    return Path(path)
+    return save_figure(fig, path, dpi=100, tight=True)
 
 
 __all__ = ["ALIASES", "MAX_POINTS", "PARAMETERS", "ResultStore", "SweepError", "SweepReport",
