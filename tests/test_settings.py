@@ -42,7 +42,7 @@ def test_a_file_changes_only_what_it_names(tmp_path):
     ("[actuator]\nn_bladder = 6\n", ["mine.toml", "'n_bladder'", "[actuator]", "n_bladders, r_channel"]),
     ("[env]\np_max = 1\n", ["mine.toml", "'p_max'", "[env]", "p_max_pa"]),
     ("[env]\nactuator = 1\n", ["'actuator'", "own [actuator] section"]),
-    ("[gas]\nviscosity = -1.0\n", ["mine.toml", "[gas]", "viscosity must be > 0"]),
+    ("[gas]\nviscosity = -1.0\n", ["mine.toml", "[gas]", "viscosity must be in [1e-07, 1] Pa s"]),
     ("[actuator]\nn_bladders = 'six'\n", ["mine.toml", "[actuator]", "n_bladders must be an integer"]),
     ("[env]\np_max_pa = 1e9\n", ["mine.toml", "[env]", "p_max_pa must be in [100, 1e+06]"]),
     ("n_bladders = 6\n", ["mine.toml", "unknown section [n_bladders]"]),
@@ -107,7 +107,7 @@ def test_pneuconfig_and_gym_make_take_tables_for_actuator_and_gas():
     env.close()
     with pytest.raises(ParameterError, match="'n_bladder'.*valid fields: length, n_bladders"):
         PneuConfig(actuator={"n_bladder": 6})
-    with pytest.raises(ParameterError, match=r"PneuConfig: \[actuator\] bladder radius must be > 0"):
+    with pytest.raises(ParameterError, match=r"PneuConfig: \[actuator\] bladder radius must be in \[1e-09, 1\] m"):
         PneuConfig(actuator={"r_bladder": -1.0})
 
 
