@@ -64,7 +64,10 @@ cells, Π_E in [1e-2, 1e4], Π_P in [1e-2, 1e3], p_in in [1e3, 1e6] Pa, control 
 a sealed or held far end, a valve conductance, ramps, and one inlet action per control
 step (random switching among held pressure, suction toward the floor, valve to supply,
 valve to atmosphere, sealed; alternating extremes; suction runs; fill/vent blocks).
-:func:`long_case` is a small grid for 1e5-step runs.
+:func:`long_case` is a small grid for 1e5-step runs; :func:`through_flow_case` (the last
+long run when there are two or more) holds 1 bar at the inlet of the Fig. 4 actuator with
+1 mm channels and its far end at 0, so the gas passing it every control step is 10^4 times
+what it holds: the mass balance over a long run (issue 15).
 """
 
 from __future__ import annotations
@@ -123,6 +126,9 @@ class StressCase:
     conductance: float | None = None
     ramp: bool = False
     initial: float = 0.0  # uniform initial gauge pressure / p_in (above the floor)
+    #: radius of the connecting channels (the uniform tube's radius), m; the through-flow
+    #: case widens it to 1 mm, so the gas passing per step is 10^4 times what the channel holds
+    r_channel: float = R_CHANNEL
 
     @property
     def n_steps(self) -> int:
@@ -149,7 +155,7 @@ class StressCase:
 
 def youngs_modulus(case: StressCase) -> float:
     """E = Π_E p_in r_ref / w_ref for the softest tube (module docstring)."""
-    r_ref = R_CHANNEL if case.model == "uniform" else R_BLADDER
+    r_ref = case.r_channel if case.model == "uniform" else R_BLADDER
     return case.pi_E * case.p_in * r_ref / WALL
 
 
@@ -159,8 +165,8 @@ def build_grid(case: StressCase):
 
     E = youngs_modulus(case)
     if case.model == "uniform":
-        return SegmentedChannel.uniform(LENGTH, R_CHANNEL, WALL, E, max(1, case.cells)).grid()
-    act = BladderActuator(length=LENGTH, n_bladders=case.n_bladders, r_channel=R_CHANNEL,
+        return SegmentedChannel.uniform(LENGTH, case.r_channel, WALL, E, max(1, case.cells)).grid()
+    act = BladderActuator(length=LENGTH, n_bladders=case.n_bladders, r_channel=case.r_channel,
                           r_bladder=R_BLADDER, w_channel=WALL, w_bladder=WALL, youngs=E)
     if case.model == "longwave":
         return act.grid("longwave", longwave_cells=max(2, case.cells))
@@ -449,6 +455,19 @@ def long_case(rng, n_steps: int) -> StressCase:
                       rtol=1e-3)
 
 
+def through_flow_case(n_steps: int, backend: str = "numba") -> StressCase:
+    """Gas flowing through the Fig. 4 actuator with 1 mm connecting channels (issue 15 item
+    4): inlet held at 1 bar, far end held at 0, ``n_steps`` control steps of 50 ms. About
+    10^4 times the gas in the channel passes it every control step, so a bookkeeping sum
+    that loses digits shows as a mass-balance drift growing with the steps (it reached
+    4.4e-9 after 2e4 steps before the compensated sums and the separate linearised
+    boundary corrections)."""
+    return StressCase(model="resolved", n_bladders=10, cells=50, pi_E=0.5, pi_P=1.0, p_in=1e5,
+                      dt=0.05, schedule=(("pressure", 1.0),) * n_steps,
+                      outlet=("pressure", 0.0), backend=backend, rtol=1e-4,
+                      r_channel=1e-3)
+
+
 # --- environments -----------------------------------------------------------------------
 
 ENV_IDS = ("PneuGym/BendReach-v0", "PneuGym/ValveReach-v0")
@@ -711,7 +730,8 @@ def add_arguments(parser) -> None:
                         help="control steps per random case (default 20)")
     parser.add_argument("--long-cases", type=int, default=3,
                         help="long runs (small grids, random inlet actions held 1-200 steps; "
-                             "default 3)")
+                             "from 2 on, the last is the through-flow run: 1 mm channels, 1 bar "
+                             "to a far end held at 0; default 3)")
     parser.add_argument("--long-steps", type=int, default=100_000,
                         help="control steps per long run (default 100000)")
     parser.add_argument("--env-steps", type=int, default=10_000,
@@ -740,6 +760,7 @@ def run(args) -> int:
     n_long = check_int("long-cases", args.long_cases, 0)
     long_steps = check_int("long-steps", args.long_steps, 1)
     env_steps = check_int("env-steps", args.env_steps, 0, 100_000)
+
     max_cells = check_int("max-cells", args.max_cells, 10)
     max_work = check_int("max-work", args.max_work, 1)
     rng = np.random.default_rng(args.seed)
@@ -765,9 +786,11 @@ def run(args) -> int:
     if n_long:
         with tqdm(total=n_long * long_steps, unit="step", desc="long runs", mininterval=0.5,
                   unit_scale=True) as bar:
-            for _ in range(n_long):
-                case = long_case(rng, long_steps)
-                r = run_case(case, group="long runs", progress=bar.update)
+            for k in range(n_long):
+                through = n_long >= 2 and k == n_long - 1
+                case = through_flow_case(long_steps) if through else long_case(rng, long_steps)
+                r = run_case(case, group="through-flow" if through else "long runs",
+                             progress=bar.update)
                 bar.update(case.n_steps - r.steps_run)
                 record(case, r)
     if env_steps:
@@ -831,7 +854,10 @@ def markdown_report(summary: dict) -> str:
         "## Fluid stepper\n",
         _table([list(COLUMNS)] + [_fmt_row(r) for r in summary["rows"]], True) + "\n",
         "Groups are model/backend for the random cases (`uniform` is a straight tube, "
-        "`SegmentedChannel.uniform`); *long runs* are 1e5-step cases. *cases violating*: "
+        "`SegmentedChannel.uniform`); *long runs* are 1e5-step cases; *through-flow* is "
+        "the last long run when there are two or more: gas held at 1 bar flowing through the "
+        "Fig. 4 actuator with 1 mm channels to a far end held at 0 (`through_flow_case`), "
+        "10^4 times its content passing every control step. *cases violating*: "
         "cases with at least one failed invariant check; *worst |mass balance|*: largest "
         "|mass_balance_error()| = |mass - initial - inflow| / max(initial, current mass) after any control "
         f"step (limit {MASS_BALANCE_LIMIT:g}); *imbalance / gas handled*: the same imbalance "
@@ -866,7 +892,13 @@ def markdown_report(summary: dict) -> str:
               "`|mass balance|` is round-off of those additions. (Up to commit 3e777cb the gas "
               "was recomputed from the pressures after every step, and the Newton residual "
               "left in the stiff channel cells added up to 1.1e-7 in soft tubes and with "
-              "through-flow.) *gas gap* is what the pressures owe the carried gas, "
+              "through-flow.) Since issue 15 the cell gas and the inflow are compensated "
+              "(double-double) sums, and a Newton update accepted on linearised fluxes hands "
+              "its boundary corrections on apart from the boundary fluxes (added to an inlet "
+              "flux 10^4 times the channel's gas they were rounded away: a drift of 4.4e-9 "
+              "after 2e4 through-flow steps, 6e-4 in an 810-bar fill against a held far "
+              "end); docs/solver-limits.md says exactly what the figure measures. "
+              "*gas gap* is what the pressures owe the carried gas, "
               "`gas_consistency_error()` as a multiple of the tolerance: round-off of the stiff "
               "face fluxes, which does not add up over steps. Minimal reproducers of the bugs "
               "these runs found are in `tests/stress/test_known_bugs.py`.\n",

@@ -19,9 +19,12 @@ import numpy as np
 from numba import njit, prange
 
 from pneugym.fluid.scheme import (
-    B1, B2, BC_PRESSURE, BC_SEALED, BC_VALVE, ERR_CONST, FAC_MAX, FAC_MIN, FAILED_STEP_TOO_SMALL, GAMMA, GL_W, GL_X, N_FLUXES, N_JACOBIANS,
-    N_NEWTON, N_REJECTED, N_STEPS, NEWTON_FAIL_SHRINK, NEWTON_KAPPA, NEWTON_LINEAR_ACCEPT, NEWTON_MAX_ITER, NEWTON_TOL, OK,
-    ORDER_EXP, ROUNDOFF_FLOOR, SAFETY, predictor_weights,
+    B1, B2, BC_PRESSURE, BC_SEALED, BC_VALVE, ERR_CONST, FAC_MAX, FAC_MIN, FAILED_BELOW_FLOOR, FAILED_STEP_TOO_SMALL,
+    FAILED_TOO_MANY_STEPS, GAMMA, GL_W, GL_X, IN_PROGRESS, N_FLUXES, N_JACOBIANS, N_NEWTON, N_REJECTED, N_STEPS,
+    NEWTON_FAIL_SHRINK, NEWTON_KAPPA, NEWTON_LINEAR_ACCEPT, NEWTON_MAX_ITER, NEWTON_TOL, NOT_STARTED, OK, ORDER_EXP,
+    REJ_ERROR, REJ_FLOOR, REJ_MAX_PRINCIPLE, REJ_NEWTON, REJ_NONE, ROUNDOFF_FLOOR, RS_ATOL, RS_ATTEMPTS, RS_FIRST, RS_H,
+    RS_H_OLD, RS_H_TRIED, RS_JUMP, N_RESUME, RS_MEMO0, RS_MEMO1, RS_N_ACC, RS_PHASE, RS_REASON, RS_T, RS_WORST_FLOOR, SAFETY,
+    ST_H_LAST, ST_INFLOW, ST_INFLOW_LO, ST_JUMP_CONST, ST_LAST_INLET, ST_LAST_KIND, ST_OVERSHOOT, predictor_weights,
 )
 
 _X0, _X1, _X2 = GL_X
@@ -291,7 +294,9 @@ def _valid(p, S, T, pa):
 def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
             f, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx, cp, dq, counters, p_lo, p_hi,
             tol_abs, tol_rel, memo):
-    """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out).
+    """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out, dF_in,
+    dF_out): the boundary fluxes are F_in + dF_in and F_out + dF_out (the d's are the
+    linearised corrections of an accepted update, else 0; kept apart, see below).
 
     Converged when every cell's residual, in pressure units |r_i| / (dm_i/dp), is below
     ``tol_abs + tol_rel |p_i|`` (plus its round-off floor): the gas the step hands on,
@@ -317,7 +322,7 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
             finite = finite and v <= 1e300  # False for NaN or inf
             norm = max(norm, v)
         if not finite:
-            return False, 0.0, 0.0
+            return False, 0.0, 0.0, 0.0, 0.0
         # Newton matrix dm/dp - c df/dp; d f_i / d p_i = dF_{i-1/2}/dp_i - dF_{i+1/2}/dp_i
         lo[0] = 0.0
         up[m - 1] = 0.0
@@ -340,9 +345,9 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
             memo[0] = norm / prev
             memo[1] = prev
         if norm <= 1.0 and it > 0:
-            return True, f_in, f_out
+            return True, f_in, f_out, 0.0, 0.0
         if it == NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
-            return False, 0.0, 0.0  # out of iterations, or the residual stopped shrinking
+            return False, 0.0, 0.0, 0.0, 0.0  # out of iterations, or the residual stopped shrinking
         # the contraction seen so far, or (first correction) the last solve's, scaled up as
         # Newton's quadratic error model says when this residual is the larger
         theta = norm / prev if it > 0 else memo[0] * max(1.0, norm / memo[1])
@@ -360,7 +365,7 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
                 q = p_hi
                 clipped = True
             if not _valid_at(S, T, i, q, pa):
-                return False, 0.0, 0.0
+                return False, 0.0, 0.0, 0.0, 0.0
             p[i] = q
         if theta > 0.0 and not clipped and theta * norm <= NEWTON_LINEAR_ACCEPT:
             # the residual left after this update, at the observed contraction, is inside
@@ -371,15 +376,16 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
                 d = dfa[k] * dx[k] + dfb[k] * dx[k + 1]
                 f[k] -= d
                 f[k + 1] += d
-            d = df_in * dx[0]
-            f[0] += d
-            f_in += d
-            d = df_out * dx[m - 1]
-            f[m - 1] -= d
-            f_out += d
+            # the boundary corrections come back apart from the boundary fluxes: through
+            # a wide channel F_in ~ F_out >> the gas in it, and F_in + d would round d away
+            # at the scale of F_in (the mass balance drifted by that every step, issue 15)
+            d_in = df_in * dx[0]
+            f[0] += d_in
+            d_out = df_out * dx[m - 1]
+            f[m - 1] -= d_out
             _mass(p, h, A, S, pa, mval, dm)
-            return True, f_in, f_out
-    return False, 0.0, 0.0
+            return True, f_in, f_out, d_in, d_out
+    return False, 0.0, 0.0, 0.0, 0.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -397,11 +403,23 @@ def _interval_atol(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol):
 
 
 @njit(cache=True, error_model="numpy")
+def _rest_tolerance(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol, rest_tol):
+    """Tolerance of the rest test, Pa: ``rest_tol`` times the smaller of atol and rtol times
+    the interval's pressure scale (the automatic atol). A given atol, however large, then
+    cannot hide a boundary jump: the scale includes the boundary values, so a jump J is
+    seen unless J <= rest_tol * rtol * scale (1e-7 of the pressures at the defaults)."""
+    auto = _interval_atol(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, 0.0)
+    if atol > 0.0 and atol < auto:
+        return rest_tol * atol
+    return rest_tol * auto
+
+
+@njit(cache=True, error_model="numpy")
 def rest_mask(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol, rest_tol, out):
     """out[b] = True where advance_batch would skip channel b (gas at rest, boundaries agree)."""
     for b in range(p.shape[0]):
-        tol = rest_tol * _interval_atol(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b],
-                                        out_kind[b], p_out[b], rtol[b], atol[b])
+        tol = _rest_tolerance(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
+                              p_out[b], rtol[b], atol[b], rest_tol)
         out[b] = tol > 0.0 and _at_rest(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b],
                                         out_kind[b], p_out[b], tol)
     return out
@@ -411,8 +429,8 @@ def rest_mask(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol, rest_
 def all_at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol, rest_tol):
     """True when advance_batch would skip every channel (:func:`rest_mask` all True)."""
     for b in range(p.shape[0]):
-        tol = rest_tol * _interval_atol(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b],
-                                        out_kind[b], p_out[b], rtol[b], atol[b])
+        tol = _rest_tolerance(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
+                              p_out[b], rtol[b], atol[b], rest_tol)
         if not (tol > 0.0 and _at_rest(p[b], in_kind[b], in_p0[b], in_p1[b], g_in[b],
                                        out_kind[b], p_out[b], tol)):
             return False
@@ -437,19 +455,45 @@ def _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, tol):
     return True
 
 
-@njit(cache=True, error_model="numpy")
-def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
-                 p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters):
-    """Advance one channel from t0 to t1 in place.
+@njit(cache=True, inline="always", error_model="numpy")
+def _dd_add(hi, lo, x):
+    """(hi + lo) + x as a renormalised double-double (hi, lo), |lo| <= ulp(hi) / 2: Knuth's
+    TwoSum twice, exact in strict IEEE arithmetic (this module compiles the accumulation
+    without fastmath). hi is then the correctly rounded running sum: a long sum of small
+    increments into a large total loses nothing."""
+    s = hi + x
+    bp = s - hi
+    e = (hi - (s - bp)) + (x - bp)
+    c = lo + e
+    h2 = s + c
+    bq = h2 - s
+    return h2, (s - (h2 - bq)) + (c - bq)
 
-    ``cm`` holds the gas of each cell, (p + p_atm) a h in Pa m^3: the conserved state. It is
-    updated with the stages' fluxes, the same numbers that enter the inflow, so the channel's
-    gas minus its inflow stays constant to round-off; ``p`` solves m(p) = cm to the Newton
-    tolerance, an error that does not add up over steps (it would if cm were recomputed
-    from p after each step).
+
+@njit(cache=True, error_model="numpy")
+def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, in_p1, g_in,
+                 out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, max_steps,
+                 chunk, state, counters, rs, p_old, p1_old):
+    """Advance one channel from t0 to t1 in place, at most ``chunk`` step attempts at a time.
+
+    ``cm`` holds the gas of each cell, (p + p_atm) a h in Pa m^3: the conserved state, as a
+    compensated sum with ``cl`` (cm + cl: cl collects the rounding error of every update,
+    Kahan-Babuska-Neumaier). It is updated with the stages' fluxes, the same numbers that
+    enter the inflow (state[ST_INFLOW] + state[ST_INFLOW_LO], a renormalised double-double),
+    so the channel's gas minus its inflow stays constant to round-off of the flux
+    arithmetic, not of the sums; ``p`` solves m(p) = cm to the Newton tolerance,
+    an error that does not add up over steps (it would if cm were recomputed from p after
+    each step).
+
+    Returns OK (the channel reached t1), IN_PROGRESS (``chunk`` attempts ran out: call again
+    with the same arguments to go on; ``rs`` and ``p_old``, ``p1_old`` carry everything the
+    step loop needs, so the result is the same bit for bit as one uninterrupted call) or a
+    failure code: FAILED_STEP_TOO_SMALL, FAILED_BELOW_FLOOR (the step fell below the time
+    resolution, the last rejection for a cell at or below ``floor``), FAILED_TOO_MANY_STEPS
+    (``max_steps`` attempts in this call). ``rs`` (see scheme.RS_*) then says where and why.
 
     state = [h_last, inflow, worst max-principle excursion, jump step constant,
-             last inlet pressure, last inlet kind] (kept between calls).
+             last inlet pressure, last inlet kind, inflow (low part)] (kept between calls).
     """
     m = p.shape[0]
     f_1 = np.empty(m)
@@ -472,34 +516,61 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
     cp = np.empty(m)
     dq = np.empty(m)
     est = np.empty(m)
-    p_old = np.empty(m)  # start and stage-1 pressures of the last accepted step (in this
-    p1_old = np.empty(m)  # call), for the stage-1 predictor
-    h_old = 0.0
-    n_acc = 0  # steps accepted in this call
-    memo = np.ones(2)  # the last Newton contraction seen in this call and the residual it
-    memo[0] = 0.0      # was seen from (contraction 0: none yet)
+    # p_old, p1_old: start and stage-1 pressures of the last accepted step (in this call),
+    # for the stage-1 predictor (kept by the caller, so a chunked call goes on unchanged)
+    memo = np.empty(2)  # the last Newton contraction seen in this call and the residual it
+    #                     was seen from (contraction 0: none yet)
 
     span = t1 - t0
-    if span <= 0.0:
-        return OK
-    atol = _interval_atol(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol)
-    if rest_tol > 0.0 and _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rest_tol * atol):
-        state[4] = in_p1
-        state[5] = in_kind
-        return OK  # gas at rest and boundaries agree: nothing moves, skip the solve
-    t = 0.0  # time since t0: the step floor then depends on the interval, not the clock
-    hstep = h_fixed if h_fixed > 0.0 else state[0]
-    if not hstep > 0.0:
-        hstep = 1e-3 * span
-    # A jump of the boundary pressure at the start of the call starts a fast inlet
-    # transient; the step that suits it scales as sqrt(atol / jump) (second-order error
-    # estimate), with a constant learned from the previous jump (state[3]).
-    jump = 0.0
     live = in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0)
-    if live and h_fixed <= 0.0:
-        jump = abs(in_p0 - state[4]) if state[5] == in_kind else abs(in_p0 - p[0])
-        if jump > atol and state[3] > 0.0:
-            hstep = min(hstep, state[3] * math.sqrt(atol / jump))
+    if rs[RS_PHASE] == 0.0:  # a new call
+        if span <= 0.0:
+            return OK
+        if atol > 0.0:  # given: the rest test takes the smaller of it and the automatic one
+            rest = _rest_tolerance(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol,
+                                   rest_tol)
+        else:
+            atol = _interval_atol(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rtol, atol)
+            rest = rest_tol * atol  # = _rest_tolerance, without a second pass over the cells
+        if rest_tol > 0.0 and _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rest):
+            state[ST_LAST_INLET] = in_p1
+            state[ST_LAST_KIND] = in_kind
+            return OK  # gas at rest and boundaries agree: nothing moves, skip the solve
+        hstep = h_fixed if h_fixed > 0.0 else state[ST_H_LAST]
+        if not hstep > 0.0:
+            hstep = 1e-3 * span
+        # A jump of the boundary pressure at the start of the call starts a fast inlet
+        # transient; the step that suits it scales as sqrt(atol / jump) (second-order error
+        # estimate), with a constant learned from the previous jump (state[3]).
+        jump = 0.0
+        if live and h_fixed <= 0.0:
+            jump = abs(in_p0 - state[ST_LAST_INLET]) if state[ST_LAST_KIND] == in_kind else abs(in_p0 - p[0])
+            if jump > atol and state[ST_JUMP_CONST] > 0.0:
+                hstep = min(hstep, state[ST_JUMP_CONST] * math.sqrt(atol / jump))
+        rs[RS_PHASE] = 1.0
+        rs[RS_T] = 0.0  # time since t0: the step floor then depends on the interval, not the clock
+        rs[RS_H] = hstep
+        rs[RS_H_OLD] = 0.0
+        rs[RS_N_ACC] = 0.0
+        rs[RS_MEMO0] = 0.0
+        rs[RS_MEMO1] = 1.0
+        rs[RS_FIRST] = 1.0
+        rs[RS_JUMP] = jump
+        rs[RS_ATOL] = atol
+        rs[RS_ATTEMPTS] = 0.0
+        rs[RS_REASON] = REJ_NONE
+        rs[RS_H_TRIED] = 0.0
+        rs[RS_WORST_FLOOR] = np.inf
+    t = rs[RS_T]
+    hstep = rs[RS_H]
+    h_old = rs[RS_H_OLD]
+    n_acc = int(rs[RS_N_ACC])  # steps accepted in this call
+    memo[0] = rs[RS_MEMO0]
+    memo[1] = rs[RS_MEMO1]
+    first = rs[RS_FIRST] != 0.0
+    jump = rs[RS_JUMP]
+    atol = rs[RS_ATOL]
+    attempts = int(rs[RS_ATTEMPTS])
     # Newton's tolerance: a fraction of the step's error tolerance, or (fixed steps, for
     # convergence studies) near round-off
     if h_fixed > 0.0:
@@ -508,16 +579,25 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
     else:
         tol_abs = NEWTON_KAPPA * atol
         tol_rel = NEWTON_KAPPA * rtol
-    first = True
     h_min = 16.0 * 2.220446049250313e-16 * span  # steps below this vanish in t
-    inflow = state[1]
     slope_in = (in_p1 - in_p0) / span
+    budget = chunk
+    status = OK
     while t < span:
+        if attempts >= max_steps:
+            status = FAILED_TOO_MANY_STEPS
+            break
+        if budget <= 0:
+            status = IN_PROGRESS
+            break
+        budget -= 1
+        attempts += 1
         last = False
         h_unclipped = hstep
         if t + hstep >= span - 1e-12 * span:
             hstep = span - t
             last = True
+        rs[RS_H_TRIED] = hstep
         c = GAMMA * hstep
         # Newton's box: the range of the state and of this step's boundary values, widened
         lo_n = p[0]
@@ -548,10 +628,10 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
         if not _valid(p_1, S, T, pa):
             for i in range(m):
                 p_1[i] = p[i]
-        ok, fin_1, fout_1 = _newton(p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
-                                    in_p0 + slope_in * (t + c), g_in, out_kind, p_out,
-                                    f_1, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx, cp,
-                                    dq, counters, lo_n, hi_n, tol_abs, tol_rel, memo)
+        ok, fin_1, fout_1, din_1, dout_1 = _newton(
+            p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind, in_p0 + slope_in * (t + c), g_in,
+            out_kind, p_out, f_1, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx, cp, dq,
+            counters, lo_n, hi_n, tol_abs, tol_rel, memo)
         if ok:
             # stage 2 (to t + h), predictor extrapolated from p and p_1
             for i in range(m):
@@ -560,15 +640,17 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
             if not _valid(p_2, S, T, pa):
                 for i in range(m):
                     p_2[i] = p_1[i]
-            ok, fin_2, fout_2 = _newton(p_2, psi, c, h, A, S, R, T, same, pa, mu, in_kind,
-                                        in_p0 + slope_in * (t + hstep), g_in, out_kind,
-                                        p_out, f_2, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs,
-                                        dx, cp, dq, counters, lo_n, hi_n, tol_abs, tol_rel, memo)
+            ok, fin_2, fout_2, din_2, dout_2 = _newton(
+                p_2, psi, c, h, A, S, R, T, same, pa, mu, in_kind, in_p0 + slope_in * (t + hstep),
+                g_in, out_kind, p_out, f_2, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx,
+                cp, dq, counters, lo_n, hi_n, tol_abs, tol_rel, memo)
         if not ok:
             counters[N_REJECTED] += 1
+            rs[RS_REASON] = REJ_NEWTON
             hstep *= NEWTON_FAIL_SHRINK
             if hstep < h_min:
-                return FAILED_STEP_TOO_SMALL
+                status = FAILED_STEP_TOO_SMALL
+                break
             continue
 
         err = 0.0
@@ -589,7 +671,7 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
                 if e > err:
                     err = e
         # discrete maximum principle: the new state stays within the range of the old one
-        # and of this step's boundary values (beyond a slack tied to the tolerance)
+        # and of this step's boundary values (beyond a slack tied to the tolerance) ...
         lo_b = p[0]
         hi_b = p[0]
         for i in range(m):
@@ -603,44 +685,82 @@ def _advance_one(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in
         if out_kind == BC_PRESSURE:
             lo_b = min(lo_b, p_out)
             hi_b = max(hi_b, p_out)
+        low = p_2[0]
         for i in range(m):
             over = max(over, lo_b - p_2[i], p_2[i] - hi_b)
+            low = min(low, p_2[i])
+        # ... and the slack never takes a cell to or below the floor (-p_atm, or the
+        # collapse pressure of the channel's softest tube): such a step is retried smaller
+        if not low > floor:
+            counters[N_REJECTED] += 1
+            rs[RS_REASON] = REJ_FLOOR
+            rs[RS_WORST_FLOOR] = min(rs[RS_WORST_FLOOR], low)
+            hstep *= NEWTON_FAIL_SHRINK
+            if h_fixed > 0.0 or hstep < h_min:
+                status = FAILED_BELOW_FLOOR
+                break
+            continue
         if h_fixed <= 0.0 and over > mp_slack * atol:
             err = max(err, 2.0)  # treat as an error-test failure
+            rs[RS_REASON] = REJ_MAX_PRINCIPLE
+        elif h_fixed <= 0.0 and not (err <= 1.0):
+            rs[RS_REASON] = REJ_ERROR
 
         if h_fixed <= 0.0 and not (err <= 1.0):
             counters[N_REJECTED] += 1
             hstep *= max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)) if err < 1e300 else FAC_MIN
             if hstep < h_min:
-                return FAILED_STEP_TOO_SMALL
+                status = FAILED_STEP_TOO_SMALL
+                break
             continue
 
         # accept
         counters[N_STEPS] += 1
-        if over > state[2]:
-            state[2] = over
-        inflow += hstep * (B1 * (fin_1 - fout_1) + B2 * (fin_2 - fout_2))
+        if over > state[ST_OVERSHOOT]:
+            state[ST_OVERSHOOT] = over
+        # the net boundary inflow of each stage, F_in - F_out (exact where they nearly
+        # cancel, as in a through-flow) plus the linearised corrections (small)
+        net_1 = (fin_1 - fout_1) + (din_1 - dout_1)
+        net_2 = (fin_2 - fout_2) + (din_2 - dout_2)
+        state[ST_INFLOW], state[ST_INFLOW_LO] = _dd_add(
+            state[ST_INFLOW], state[ST_INFLOW_LO], hstep * (B1 * net_1 + B2 * net_2))
         for i in range(m):
             p_old[i] = p[i]
             p1_old[i] = p_1[i]
             p[i] = p_2[i]
-            m_n[i] += hstep * (B1 * f_1[i] + B2 * f_2[i])
+            # compensated (Neumaier): the rounding error of each update goes to cl[i]
+            x = hstep * (B1 * f_1[i] + B2 * f_2[i])
+            s_ = m_n[i] + x
+            bp = s_ - m_n[i]
+            cl[i] += (m_n[i] - (s_ - bp)) + (x - bp)
+            m_n[i] = s_
         h_old = hstep
         n_acc += 1
         t = span if last else t + hstep
         if h_fixed <= 0.0:
             fac = FAC_MAX if err == 0.0 else min(FAC_MAX, max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)))
             if first and jump > atol and not last:
-                state[3] = hstep * min(fac, 2.0) * math.sqrt(jump / atol)
+                state[ST_JUMP_CONST] = hstep * min(fac, 2.0) * math.sqrt(jump / atol)
             first = False
             if last:
-                state[0] = max(h_unclipped, hstep * fac)
+                state[ST_H_LAST] = max(h_unclipped, hstep * fac)
             else:
                 hstep *= fac
-    state[1] = inflow
-    state[4] = in_p1
-    state[5] = in_kind
-    return OK
+    rs[RS_T] = t
+    rs[RS_H] = hstep
+    rs[RS_H_OLD] = h_old
+    rs[RS_N_ACC] = n_acc
+    rs[RS_MEMO0] = memo[0]
+    rs[RS_MEMO1] = memo[1]
+    rs[RS_FIRST] = 1.0 if first else 0.0
+    rs[RS_ATTEMPTS] = attempts
+    if status == IN_PROGRESS:
+        return status
+    rs[RS_PHASE] = 0.0  # done or failed: the next call starts afresh
+    if status == OK:
+        state[ST_LAST_INLET] = in_p1
+        state[ST_LAST_KIND] = in_kind
+    return status
 
 
 @njit(cache=True, error_model="numpy")
@@ -663,58 +783,102 @@ def end_pressures(p, out_kind, out_p):
 
 
 @njit(cache=True, error_model="numpy")
-def first_failure(status, p, cm, state, p_saved, cm_saved, state_saved):
-    """-1 if every channel succeeded; else the first failed channel, with every channel's
-    pressures, gas and integrator memory put back as they were (a call advances all or none)."""
+def save_state(p, cm, state, status, buf, aux):
+    """Keep the state a call starts from (it puts it back if a channel fails) and mark every
+    channel in progress; only on the first chunk of a call (status[0] == NOT_STARTED).
+
+    ``buf`` (6, B, cells) holds the cells' gas low parts, the predictor history p_old and
+    p1_old, and the saved p, gas and gas low parts; ``aux`` (B, N_RESUME + N_STATE) the
+    resume records and the saved integrator memory (packed: fewer arguments to dispatch)."""
+    if status[0] != NOT_STARTED:
+        return
+    buf[3] = p
+    buf[4] = cm
+    buf[5] = buf[0]
+    aux[:, N_RESUME:] = state
     for b in range(status.shape[0]):
-        if status[b] != OK:
-            p[:] = p_saved
-            cm[:] = cm_saved
-            state[:] = state_saved
+        status[b] = IN_PROGRESS
+
+
+@njit(cache=True, error_model="numpy")
+def restore_state(p, cm, state, buf, aux):
+    """Put every channel back as it was when the call began (and forget any call in progress)."""
+    p[:, :] = buf[3]
+    cm[:, :] = buf[4]
+    buf[0] = buf[5]
+    state[:, :] = aux[:, N_RESUME:]
+    for b in range(aux.shape[0]):
+        aux[b, RS_PHASE] = 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def settle(status, p, cm, state, buf, aux):
+    """After a chunk: the first failed channel (then every channel is put back as it was: a
+    call advances all or none), else -2 if a channel is still in progress, else -1."""
+    for b in range(status.shape[0]):
+        if status[b] != OK and status[b] != IN_PROGRESS:
+            restore_state(p, cm, state, buf, aux)
             return b
+    for b in range(status.shape[0]):
+        if status[b] == IN_PROGRESS:
+            return -2
     return -1
 
 
 @njit(cache=True, error_model="numpy")
-def advance_batch(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in, out_kind,
-                  p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state, counters,
-                  status):
-    """Advance every channel b of the batch from t0 to t1 (arrays indexed [b, ...]).
+def advance_batch(p, cm, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, in_p1, g_in,
+                  out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, max_steps,
+                  chunk, state, counters, status, buf, aux):
+    """Advance every channel b of the batch from t0 to t1 (arrays indexed [b, ...]), at most
+    ``chunk`` step attempts per channel per call (``buf``, ``aux``: see :func:`save_state`).
 
-    Returns -1, or the first channel that failed (status[b] != OK); then no channel has
-    moved (the work counters keep the attempt)."""
-    p_saved, cm_saved, state_saved = p.copy(), cm.copy(), state.copy()
+    The caller sets status[0] to NOT_STARTED before the first call of an interval and calls
+    again while this returns -2 (a channel is still in progress: the chunk ran out), so a
+    long interval returns to Python between chunks (KeyboardInterrupt gets through; the
+    caller then puts the state back with :func:`restore_state`). Returns -1 when every
+    channel reached t1, or the first channel that failed (status[b] a failure code); then
+    no channel has moved (the work counters keep the attempt)."""
+    save_state(p, cm, state, status, buf, aux)
     for b in range(p.shape[0]):
-        status[b] = _advance_one(p[b], cm[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
-                                 in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
-                                 p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
-                                 rest_tol, state[b], counters[b])
-    return first_failure(status, p, cm, state, p_saved, cm_saved, state_saved)
+        if status[b] == IN_PROGRESS:
+            status[b] = _advance_one(p[b], cm[b], buf[0, b], h[b], A[b], S[b], R[b], T[b],
+                                     same[b], pa[b], mu[b], floor[b], in_kind[b], in_p0[b],
+                                     in_p1[b], g_in[b], out_kind[b], p_out[b], t0, t1, rtol[b],
+                                     atol[b], h_fixed, mp_slack, rest_tol, max_steps, chunk,
+                                     state[b], counters[b], aux[b, :N_RESUME], buf[1, b],
+                                     buf[2, b])
+    return settle(status, p, cm, state, buf, aux)
 
 
 @njit(cache=True, error_model="numpy", parallel=True)
-def advance_batch_parallel(p, cm, h, A, S, R, T, same, pa, mu, in_kind, in_p0, in_p1, g_in,
-                           out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol,
-                           state, counters, status):
+def advance_batch_parallel(p, cm, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, in_p1,
+                           g_in, out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack,
+                           rest_tol, max_steps, chunk, state, counters, status, buf, aux):
     """:func:`advance_batch` with the channels spread over the machine's cores (numba
     prange). Channels are independent, so the results are the same bit for bit."""
-    p_saved, cm_saved, state_saved = p.copy(), cm.copy(), state.copy()
+    save_state(p, cm, state, status, buf, aux)
     for b in prange(p.shape[0]):
-        status[b] = _advance_one(p[b], cm[b], h[b], A[b], S[b], R[b], T[b], same[b], pa[b], mu[b],
-                                 in_kind[b], in_p0[b], in_p1[b], g_in[b], out_kind[b],
-                                 p_out[b], t0, t1, rtol[b], atol[b], h_fixed, mp_slack,
-                                 rest_tol, state[b], counters[b])
-    return first_failure(status, p, cm, state, p_saved, cm_saved, state_saved)
+        if status[b] == IN_PROGRESS:
+            status[b] = _advance_one(p[b], cm[b], buf[0, b], h[b], A[b], S[b], R[b], T[b],
+                                     same[b], pa[b], mu[b], floor[b], in_kind[b], in_p0[b],
+                                     in_p1[b], g_in[b], out_kind[b], p_out[b], t0, t1, rtol[b],
+                                     atol[b], h_fixed, mp_slack, rest_tol, max_steps, chunk,
+                                     state[b], counters[b], aux[b, :N_RESUME], buf[1, b],
+                                     buf[2, b])
+    return settle(status, p, cm, state, buf, aux)
 
 
 def warm_up() -> None:
     """Compile (or load from the cache) the kernel on a 2-cell channel, so that a timed run
     measures the solver and not numba."""
+    from pneugym.fluid.scheme import N_STATE, NOT_STARTED as _ns
+
     b, m = 1, 2
     one = np.ones((b, m, 1))
-    advance_batch(np.zeros((b, m)), np.full((b, m), 1e5), np.ones((b, m)), one, one * 1e-7, one, one * 1e-7,
-                  np.ones((b, 1), dtype=np.bool_), np.ones(b) * 1e5, np.ones(b) * 1e-5,
-                  np.zeros(b, dtype=np.int64), np.ones(b), np.ones(b), np.zeros(b),
-                  np.full(b, 2, dtype=np.int64), np.zeros(b), 0.0, 1e-3, np.full(b, 1e-3),
-                  np.zeros(b), 0.0, 1.0, 1e-3, np.zeros((b, 6)), np.zeros((b, 5), dtype=np.int64),
-                  np.zeros(b, dtype=np.int64))
+    advance_batch(np.zeros((b, m)), np.full((b, m), 1e5), np.ones((b, m)), one, one * 1e-7, one,
+                  one * 1e-7, np.ones((b, 1), dtype=np.bool_), np.ones(b) * 1e5,
+                  np.ones(b) * 1e-5, np.full(b, -1e5), np.zeros(b, dtype=np.int64), np.ones(b),
+                  np.ones(b), np.zeros(b), np.full(b, 2, dtype=np.int64), np.zeros(b), 0.0, 1e-3,
+                  np.full(b, 1e-3), np.zeros(b), 0.0, 1.0, 1e-3, 1000, 1000, np.zeros((b, N_STATE)),
+                  np.zeros((b, 5), dtype=np.int64), np.full(b, _ns, dtype=np.int64),
+                  np.zeros((6, b, m)), np.zeros((b, N_RESUME + N_STATE)))

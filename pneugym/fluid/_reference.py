@@ -141,7 +141,7 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
         if it > 0:  # observed contraction of the residual, and from where
             memo[0], memo[1] = norm / prev, prev
         if norm <= 1.0 and it > 0:  # at least one correction (see the kernel)
-            return p, f, f_in, f_out, ab
+            return p, f, f_in, f_out, 0.0, 0.0, ab
         if it == sc.NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
             return None
         # (first correction: the last solve's, scaled by the quadratic model; see the kernel)
@@ -169,41 +169,55 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
             f[1:] += d
             f[0] += df_in * dx[0]
             f[-1] -= df_out * dx[-1]
-            return p, f, f_in + df_in * dx[0], f_out + df_out * dx[-1], ab
+            # the boundary corrections apart from the (large) boundary fluxes: see the kernel
+            return p, f, f_in, f_out, df_in * dx[0], df_out * dx[-1], ab
     return None
 
 
-def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, in_p1, g_in,
-                out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, state,
-                counters):
+def _dd_add(hi, lo, x):
+    """(hi + lo) + x as a renormalised double-double (TwoSum twice; see the kernel's)."""
+    s = hi + x
+    bp = s - hi
+    e = (hi - (s - bp)) + (x - bp)
+    c = lo + e
+    h2 = s + c
+    bq = h2 - s
+    return h2, (s - (h2 - bq)) + (c - bq)
+
+
+def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, in_kind, in_p0,
+                in_p1, g_in, out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol,
+                max_steps, state, counters, rs):
     """Advance one channel from t0 to t1 in place; same contract as the kernel's
-    (``cell_gas``, the conserved gas of each cell, is updated with the stage fluxes)."""
+    (``cell_gas`` + ``cell_lo``, the conserved gas of each cell as a compensated sum, is
+    updated with the stage fluxes; ``rs`` receives where and why a failed call stopped).
+    Python code, so Ctrl-C interrupts it anywhere; there are no chunks."""
     ch = _Channel(widths, laws, same_law, p_atm, mu)
     span = t1 - t0
     if span <= 0:
         return sc.OK
+    live = in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0)
+    bscale = max(max(abs(in_p0), abs(in_p1)) if live else 0.0,
+                 abs(p_out) if out_kind == sc.BC_PRESSURE else 0.0)
+    auto = rtol * max(np.abs(p).max(), bscale, 1.0)
     if atol <= 0:  # automatic: rtol times the pressure scale of this interval
-        live = in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0)
-        scale = max(np.abs(p).max(), max(abs(in_p0), abs(in_p1)) if live else 0.0,
-                    abs(p_out) if out_kind == sc.BC_PRESSURE else 0.0)
-        atol = rtol * max(scale, 1.0)
-    rest_tol = rest_tol * atol
+        atol = auto
+    rest_tol = rest_tol * min(atol, auto)  # see the kernel's _rest_tolerance
     if rest_tol > 0:
         bvals = []
-        if in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0):
+        if live:
             bvals += [in_p0, in_p1]
         if out_kind == sc.BC_PRESSURE:
             bvals += [p_out]
         vals = np.concatenate([p, bvals])
         if vals.max() - vals.min() <= rest_tol:
-            state[4], state[5] = in_p1, in_kind
+            state[sc.ST_LAST_INLET], state[sc.ST_LAST_KIND] = in_p1, in_kind
             return sc.OK
     slope = (in_p1 - in_p0) / span
     bc_at = lambda tt: _BC(in_kind, in_p0 + slope * tt, g_in, out_kind, p_out)  # noqa: E731
     t = 0.0  # time since t0 (see the kernel)
     h = h_fixed if h_fixed > 0 else (state[0] if state[0] > 0 else 1e-3 * span)
     jump = 0.0  # boundary-pressure jump at the start of the call (see the kernel)
-    live = in_kind == sc.BC_PRESSURE or (in_kind == sc.BC_VALVE and g_in > 0)
     if live and h_fixed <= 0:
         jump = abs(in_p0 - state[4]) if state[5] == in_kind else abs(in_p0 - p[0])
         if jump > atol and state[3] > 0:
@@ -212,16 +226,26 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
     tol = (sc.NEWTON_TOL * ch.pa, sc.NEWTON_TOL) if h_fixed > 0 else (sc.NEWTON_KAPPA * atol, sc.NEWTON_KAPPA * rtol)
     first = True
     h_min = 16.0 * np.finfo(float).eps * span  # steps below this vanish in t
-    inflow = state[1]
     m_n = cell_gas
     p_old = p1_old = None  # start and stage-1 pressures of the last accepted step (this call)
     h_old, n_acc = 0.0, 0
     memo = [0.0, 1.0]  # the last Newton contraction seen in this call, and from where
+    attempts = 0
+    rs[sc.RS_REASON], rs[sc.RS_WORST_FLOOR], rs[sc.RS_ATOL] = sc.REJ_NONE, np.inf, atol
+
+    def stop(code):
+        rs[sc.RS_T], rs[sc.RS_ATTEMPTS] = t, attempts
+        return code
+
     while t < span:
+        if attempts >= max_steps:
+            return stop(sc.FAILED_TOO_MANY_STEPS)
+        attempts += 1
         last = False
         h_unclipped = h
         if t + h >= span - 1e-12 * span:
             h, last = span - t, True
+        rs[sc.RS_H_TRIED] = h
         c = sc.GAMMA * h
         bnd = [p.min(), p.max()]  # the step's maximum-principle range
         if live:
@@ -235,38 +259,58 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
         r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters, box, *tol, memo)
         r2 = None
         if r1 is not None:
-            p_1, f_1, fin_1, fout_1, _ = r1
+            p_1, f_1, fin_1, fout_1, din_1, dout_1, _ = r1
             guess = p + (p_1 - p) / sc.GAMMA
             if not ch.valid(guess):
                 guess = p_1.copy()
             r2 = _newton(ch, guess, m_n + sc.B1 * h * f_1, c, bc_at(t + h), counters, box, *tol, memo)
         if r2 is None:
             counters[sc.N_REJECTED] += 1
+            rs[sc.RS_REASON] = sc.REJ_NEWTON
             h *= sc.NEWTON_FAIL_SHRINK
             if h < h_min:
-                return sc.FAILED_STEP_TOO_SMALL
+                return stop(sc.FAILED_STEP_TOO_SMALL)
             continue
-        p_2, f_2, fin_2, fout_2, ab = r2
+        p_2, f_2, fin_2, fout_2, din_2, dout_2, ab = r2
         err = 0.0
         if h_fixed <= 0:
             est = solve_banded((1, 1), ab, sc.ERR_CONST * h * (f_2 - f_1))
             _, cap = ch.mass(p_2)  # weigh cells by gas capacity (see the kernel)
             err = float(np.max(np.abs(est) * (cap / cap.max()) / (atol + rtol * np.abs(p_2))))
         over = max(0.0, float(np.max(min(bnd) - p_2)), float(np.max(p_2 - max(bnd))))
+        low = float(p_2.min())
+        if not low > floor:  # never at or below the floor, whatever the slack (see the kernel)
+            counters[sc.N_REJECTED] += 1
+            rs[sc.RS_REASON] = sc.REJ_FLOOR
+            rs[sc.RS_WORST_FLOOR] = min(rs[sc.RS_WORST_FLOOR], low)
+            h *= sc.NEWTON_FAIL_SHRINK
+            if h_fixed > 0 or h < h_min:
+                return stop(sc.FAILED_BELOW_FLOOR)
+            continue
         if h_fixed <= 0 and over > mp_slack * atol:
             err = max(err, 2.0)
+            rs[sc.RS_REASON] = sc.REJ_MAX_PRINCIPLE
+        elif h_fixed <= 0 and not err <= 1.0:
+            rs[sc.RS_REASON] = sc.REJ_ERROR
         if h_fixed <= 0 and not err <= 1.0:
             counters[sc.N_REJECTED] += 1
             h *= max(sc.FAC_MIN, sc.SAFETY * err ** (-sc.ORDER_EXP))
             if h < h_min:
-                return sc.FAILED_STEP_TOO_SMALL
+                return stop(sc.FAILED_STEP_TOO_SMALL)
             continue
         counters[sc.N_STEPS] += 1
         state[2] = max(state[2], over)
-        inflow += h * (sc.B1 * (fin_1 - fout_1) + sc.B2 * (fin_2 - fout_2))
+        net_1 = (fin_1 - fout_1) + (din_1 - dout_1)  # see the kernel
+        net_2 = (fin_2 - fout_2) + (din_2 - dout_2)
+        state[sc.ST_INFLOW], state[sc.ST_INFLOW_LO] = _dd_add(
+            state[sc.ST_INFLOW], state[sc.ST_INFLOW_LO], h * (sc.B1 * net_1 + sc.B2 * net_2))
         p_old, p1_old, h_old, n_acc = p.copy(), p_1, h, n_acc + 1
         p[:] = p_2
-        m_n += h * (sc.B1 * f_1 + sc.B2 * f_2)
+        x = h * (sc.B1 * f_1 + sc.B2 * f_2)  # compensated (Neumaier, see the kernel)
+        s = m_n + x
+        bp = s - m_n
+        cell_lo += (m_n - (s - bp)) + (x - bp)
+        m_n[:] = s
         t = span if last else t + h
         if h_fixed <= 0:
             fac = sc.FAC_MAX if err == 0 else min(sc.FAC_MAX, max(sc.FAC_MIN, sc.SAFETY * err ** (-sc.ORDER_EXP)))
@@ -277,6 +321,5 @@ def advance_one(p, cell_gas, widths, laws, same_law, p_atm, mu, in_kind, in_p0, 
                 state[0] = max(h_unclipped, h * fac)
             else:
                 h *= fac
-    state[1] = inflow
-    state[4], state[5] = in_p1, in_kind
-    return sc.OK
+    state[sc.ST_LAST_INLET], state[sc.ST_LAST_KIND] = in_p1, in_kind
+    return stop(sc.OK)

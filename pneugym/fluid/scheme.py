@@ -95,7 +95,35 @@ BC_SEALED = 2     # no flux
 
 # status codes returned per channel
 OK = 0
-FAILED_STEP_TOO_SMALL = 1
+FAILED_STEP_TOO_SMALL = 1   # the step fell below the time resolution of the interval
+FAILED_TOO_MANY_STEPS = 2   # more than max_steps step attempts in one call
+FAILED_BELOW_FLOOR = 3      # no step small enough keeps every cell above the floor
+IN_PROGRESS = 4             # (kernel) the chunk of steps ran out: call again to go on
+NOT_STARTED = -1            # (stepper) set before a call; the kernel's first chunk clears it
+
+# why the last step attempt of a channel was rejected (kept for SolverError messages)
+REJ_NONE, REJ_NEWTON, REJ_ERROR, REJ_MAX_PRINCIPLE, REJ_FLOOR = range(5)
+
+#: Step attempts (accepted + rejected) one channel may take in one ``advance`` call by
+#: default (FluidStepper(max_steps=...)): far above any control step's few to few thousand,
+#: and about a minute of work on the largest grids, so that a setting that would take
+#: forever (fixed_step=1e-300, an atol of 1e-300 Pa on a stiff channel) fails with a message.
+MAX_STEPS_PER_CALL = 1_000_000
+#: The compiled kernel returns to Python (where Ctrl-C is seen) after about this many
+#: cell-steps per channel, max(CHUNK_MIN_STEPS, CHUNK_CELL_STEPS // cells) step attempts
+#: (~0.05-0.2 s of work), and goes on where it stopped: the same numbers, bit for bit.
+CHUNK_CELL_STEPS = 1 << 21
+CHUNK_MIN_STEPS = 64
+
+# columns of the per-channel resume record of a call in progress (kernel and reference)
+(RS_PHASE, RS_T, RS_H, RS_H_OLD, RS_N_ACC, RS_MEMO0, RS_MEMO1, RS_FIRST, RS_JUMP, RS_ATOL,
+ RS_ATTEMPTS, RS_REASON, RS_H_TRIED, RS_WORST_FLOOR) = range(14)
+N_RESUME = 14
+
+# columns of the per-channel integrator memory kept between calls (FluidStepper._state)
+(ST_H_LAST, ST_INFLOW, ST_OVERSHOOT, ST_JUMP_CONST, ST_LAST_INLET, ST_LAST_KIND,
+ ST_INFLOW_LO) = range(7)
+N_STATE = 7
 
 # work counters, columns of the counters array
 N_STEPS, N_REJECTED, N_NEWTON, N_JACOBIANS, N_FLUXES = range(5)

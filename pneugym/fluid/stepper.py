@@ -26,6 +26,7 @@ discrete maximum principle then keeps every cell above both.
 
 from __future__ import annotations
 
+import math
 import os
 
 from dataclasses import dataclass
@@ -36,13 +37,21 @@ import numpy as np
 from pneugym.errors import ParameterError, SolverError, check_choice, check_positive, check_range
 from pneugym.fluid import scheme as sc
 from pneugym.fluid._kernel import (advance_batch, advance_batch_parallel, all_at_rest,
-                                   all_finite_above, end_pressures, first_failure, rest_mask)
+                                   all_finite_above, end_pressures, restore_state, rest_mask,
+                                   save_state, settle)
 from pneugym.fluid.geometry import Grid
 from pneugym.fluid.laws import CellLaws
 
 INLET_KINDS = {"pressure": sc.BC_PRESSURE, "valve": sc.BC_VALVE, "sealed": sc.BC_SEALED}
 OUTLET_KINDS = {"pressure": sc.BC_PRESSURE, "sealed": sc.BC_SEALED}
 BACKENDS = ("auto", "numba", "reference")
+
+#: A given atol must lie in [ATOL_MIN_REL, ATOL_MAX_REL] times each channel's p_atm
+#: (docs/solver-limits.md): above, the tolerance is as large as the pressures a channel
+#: can hold below ambient and the solution means nothing; below, it is under the
+#: round-off of the absolute pressure.
+ATOL_MIN_REL = 1e-12
+ATOL_MAX_REL = 1e-2
 
 #: Batches at least this large run their channels on several cores by default.
 PARALLEL_MIN_BATCH = 4
@@ -111,13 +120,20 @@ class FluidStepper:
     parallel : spread the channels over the machine's cores (numba threads); default: when
         the batch has at least :data:`PARALLEL_MIN_BATCH` channels and there are 2+ cores.
         Channels are independent, so the results do not depend on it.
+    max_steps : step attempts (accepted + rejected) one channel may take in one
+        :meth:`advance` call (default :data:`~pneugym.fluid.scheme.MAX_STEPS_PER_CALL`,
+        10^6); past it the call raises SolverError (and with ``fixed_step``, a call whose
+        interval needs more steps is refused up front with a ParameterError). Long calls
+        return to Python between chunks of steps, so Ctrl-C interrupts them; the stepper
+        is then left as it was before the call. See docs/solver-limits.md.
     """
 
     def __init__(self, grids: Grid | Sequence[Grid], gas: Gas | Sequence[Gas] = Gas(), *,
                  rtol: float = 1e-4, atol: float | None = None, backend: str = "auto",
                  fixed_step: float | None = None, initial_pressure=0.0,
                  max_principle_slack: float = 1.0, rest_tolerance: float = 1e-3,
-                 parallel: bool | None = None):
+                 parallel: bool | None = None,
+                 max_steps: int = sc.MAX_STEPS_PER_CALL):
         grids = [grids] if isinstance(grids, Grid) else list(grids)
         if not grids:
             raise ParameterError("grids must hold at least one Grid")
@@ -178,25 +194,57 @@ class FluidStepper:
         self._cell_gas = np.stack([g.cell_gas(self._p[k], self.p_atm[k]) for k, g in enumerate(grids)])
         self.t = 0.0
         # per-channel integrator memory, see _kernel._advance_one: h_last, inflow,
-        # worst max-principle excursion, jump step constant, last inlet pressure and kind
-        self._state = np.zeros((b, 6))
-        self._state[:, 5] = -1.0
+        # worst max-principle excursion, jump step constant, last inlet pressure and kind,
+        # inflow (low part of the double-double)
+        self._state = np.zeros((b, sc.N_STATE))
+        self._state[:, sc.ST_LAST_KIND] = -1.0
         self.counters = np.zeros((b, len(sc.COUNTER_NAMES)), dtype=np.int64)
         self.in_kind = np.full(b, sc.BC_PRESSURE, dtype=np.int64)
         self.in_p = np.zeros(b)
         self.out_kind = np.full(b, sc.BC_SEALED, dtype=np.int64)
         self.out_p = np.zeros(b)
-        self._mass0 = self.mass()
+        # the low parts of the cell gas (compensated sums, see _kernel._advance_one), and the
+        # kernel's scratch (_kernel.save_state)
+        self._buf = np.zeros((6, b, self.n_cells))
+        self._cell_lo = self._buf[0]
+        self._mass0 = np.array([math.fsum(row) for row in self._cell_gas])
         self._status = np.zeros(b, dtype=np.int64)
         self._rest_out = np.zeros(b, dtype=np.bool_)
         self._auto_atol = np.zeros(b)
         self._g_kernel = np.zeros(b)  # valve conductance (m^3) as the kernel reads it (0 = none)
+        self._init_limits(atol, max_steps)
+
+    def _init_limits(self, atol, max_steps) -> None:
+        """Step bounds, the atol range, the cells' floor and the kernel's scratch (issue 15)."""
+        from pneugym.errors import check_int
+
+        b, m = self.batch_size, self.n_cells
+        self.max_steps = check_int("max_steps", max_steps, 1, 10**12)
+        if self.atol is not None:
+            lo, hi = ATOL_MIN_REL * self.p_atm, ATOL_MAX_REL * self.p_atm
+            bad = ~((self.atol >= lo) & (self.atol <= hi))
+            if bad.any():
+                k = int(np.flatnonzero(bad)[0])
+                raise ParameterError(
+                    f"atol must be in [{lo[k]:g}, {hi[k]:g}] Pa ({ATOL_MIN_REL:g} to "
+                    f"{ATOL_MAX_REL:g} of p_atm = {self.p_atm[k]:g} Pa), got {atol!r}; leave "
+                    f"atol=None for rtol times the pressure scale of each interval")
+        # no accepted step leaves a cell at or below this (Pa gauge): -p_atm, or the
+        # collapse pressure of the softest tube (the boundary values stay above p_floor)
+        self.cell_floor = np.maximum(-self.p_atm, self.collapse)
+        # step attempts per channel between returns to Python (Ctrl-C): ~2e6 cell-steps
+        self._chunk = max(sc.CHUNK_MIN_STEPS, sc.CHUNK_CELL_STEPS // m)
+        # resume records of a call in progress (see scheme.RS_*) and the saved integrator
+        # memory, in one array (_kernel.save_state)
+        self._aux = np.zeros((b, sc.N_RESUME + sc.N_STATE))
+        self._resume = self._aux[:, :sc.N_RESUME]
 
     @property
     def inflow(self) -> np.ndarray:
         """Cumulative net inflow of gas through the boundaries of each channel since it was
-        made, Pa m^3 (shape (B,); a read-only view of the integrator's record)."""
-        view = self._state[:, 1]
+        made, Pa m^3 (shape (B,); a read-only view of the integrator's record). The record is
+        a compensated (double-double) sum; this is its correctly rounded value."""
+        view = self._state[:, sc.ST_INFLOW]
         view.flags.writeable = False
         return view
 
@@ -334,42 +382,163 @@ class FluidStepper:
         # atol <= 0 tells the kernel to use rtol times each channel's pressure scale
         atol = self._auto_atol if self.atol is None else self.atol
         t0, t1 = self.t, self.t + float(dt)
+        if self.fixed_step and (t1 - t0) > self.max_steps * self.fixed_step:
+            self._refuse_fixed_step(t1 - t0)
         status = self._status
-        if self.backend == "numba":  # the kernel puts every channel back if one fails
-            kernel = advance_batch_parallel if self.parallel else advance_batch
-            failed = kernel(self._p, self._cell_gas, self._h, self._A, self._S, self._R, self._T,
-                            self._same, self.p_atm, self.mu, self.in_kind, p_start, p_end,
-                            self._g_kernel, self.out_kind, self.out_p, t0, t1, self.rtol, atol,
-                            self.fixed_step, self.max_principle_slack, self.rest_tolerance,
-                            self._state, self.counters, status)
-        else:
-            failed = self._advance_reference(p_start, p_end, t0, t1, atol)
-        if failed >= 0:
-            raise SolverError(
-                f"channel {failed}: the step size fell below the time resolution between t={t0:g} s "
-                f"and t={t1:g} s (Newton did not converge or the error test kept failing); "
-                f"every channel is left as it was before this call. Loosen rtol, shorten dt or "
-                f"check the inputs.")
-        if p_end is not p_start:
-            self.in_p = p_end.copy()
-        self.t = t1
+        status[0] = sc.NOT_STARTED  # the first chunk keeps the state to put back (_roll_back)
+        try:
+            if self.backend == "numba":  # the kernel puts every channel back if one fails
+                kernel = advance_batch_parallel if self.parallel else advance_batch
+                failed = kernel(self._p, self._cell_gas, self._h, self._A, self._S, self._R,
+                                self._T, self._same, self.p_atm, self.mu, self.cell_floor,
+                                self.in_kind, p_start, p_end, self._g_kernel, self.out_kind,
+                                self.out_p, t0, t1, self.rtol, atol, self.fixed_step,
+                                self.max_principle_slack, self.rest_tolerance, self.max_steps,
+                                self._chunk, self._state, self.counters, status, self._buf,
+                                self._aux)
+                while failed == -2:  # a chunk ran out: back in Python (Ctrl-C), then on
+                    failed = kernel(self._p, self._cell_gas, self._h, self._A, self._S, self._R,
+                                    self._T, self._same, self.p_atm, self.mu, self.cell_floor,
+                                    self.in_kind, p_start, p_end, self._g_kernel, self.out_kind,
+                                    self.out_p, t0, t1, self.rtol, atol, self.fixed_step,
+                                    self.max_principle_slack, self.rest_tolerance,
+                                    self.max_steps, self._chunk, self._state, self.counters,
+                                    status, self._buf, self._aux)
+            else:
+                failed = self._advance_reference(p_start, p_end, t0, t1, atol)
+            if failed >= 0:
+                raise self._solver_error(failed, t0, t1, p_start, p_end, atol)
+            if p_end is not p_start:
+                self.in_p = p_end.copy()
+            self.t = t1  # the commit: from here on the call has happened
+        except SolverError:
+            raise
+        except BaseException:  # KeyboardInterrupt (between chunks) or anything unforeseen
+            if self.t != t1:
+                self._roll_back(p_start)
+            raise
         return self
+
+    def _roll_back(self, p_start) -> None:
+        """Put every channel back as it was before the call in progress (if it had begun)."""
+        self.in_p = p_start
+        if self._status[0] != sc.NOT_STARTED:
+            restore_state(self._p, self._cell_gas, self._state, self._buf, self._aux)
+        self._status.fill(sc.OK)
+
+    def _refuse_fixed_step(self, span) -> None:
+        n = span / self.fixed_step
+        raise ParameterError(
+            f"fixed_step={self.fixed_step:g} s would take {n:.3g} steps over this interval of "
+            f"{span:g} s, more than max_steps={self.max_steps:,}: for this interval use "
+            f"fixed_step >= {span / self.max_steps:.6g} s (or raise max_steps, or advance "
+            f"over shorter intervals)")
+
+    def _solver_error(self, k, t0, t1, p_start, p_end, atol) -> SolverError:
+        """The SolverError of channel k's failure: where, why, the numbers that drove it and
+        what would help (issue 15 item 8)."""
+        rs = self._resume[k]
+        code = int(self._status[k])
+        t_reached = t0 + float(rs[sc.RS_T])
+        h_tried = float(rs[sc.RS_H_TRIED])
+        span = t1 - t0
+        h_min = 16.0 * np.finfo(float).eps * span
+        attempts = int(rs[sc.RS_ATTEMPTS])
+        where = (f"channel {k}: the solve from t={t0:g} s to t={t1:g} s stopped at t={t_reached:.9g} s "
+                 f"after {attempts:,} step attempts (last step tried {h_tried:.3g} s)")
+        reason = int(rs[sc.RS_REASON])
+        if code == sc.FAILED_TOO_MANY_STEPS:
+            why = (f"it needed more than max_steps={self.max_steps:,} steps in one call")
+        elif code == sc.FAILED_BELOW_FLOOR:
+            worst = float(rs[sc.RS_WORST_FLOOR])
+            name = ("-p_atm (zero absolute pressure)" if self.cell_floor[k] == -self.p_atm[k]
+                    else "the collapse pressure -E w / r of the channel's softest tube")
+            why = (f"no step kept every cell above the floor {self.cell_floor[k]:.6g} Pa gauge, "
+                   f"{name} (a step left a cell at {worst:.6g} Pa)")
+        else:
+            what = {sc.REJ_NEWTON: "Newton did not converge",
+                    sc.REJ_ERROR: "the error test kept failing",
+                    sc.REJ_MAX_PRINCIPLE: "steps overshot the range of the boundary values",
+                    sc.REJ_FLOOR: "steps took a cell below the floor"}.get(reason, "steps kept failing")
+            why = (f"the step size fell below the time resolution of the interval "
+                   f"({h_min:.3g} s) ({what})")
+        drive = self._drive_description(k, p_start, p_end, atol, h_min)
+        help_ = ["smaller inlet steps or a ramp (advance(dt, inlet_pressure_end=...))",
+                 "a larger rtol", "a shorter dt"]
+        if code == sc.FAILED_TOO_MANY_STEPS:
+            help_ = [f"a larger max_steps (now {self.max_steps:,})", "a larger rtol or atol"
+                     if self.atol is not None else "a larger rtol", "a shorter dt"]
+        elif code == sc.FAILED_BELOW_FLOOR:
+            help_ = ["boundary pressures further above the floor", "a stiffer tube (larger E w / r)",
+                     "a ramp instead of a jump", "a smaller rtol"]
+        return SolverError(
+            f"{where}: {why}. {drive} Every channel is left as it was before this call "
+            f"(t={t0:g} s). What may help: {', '.join(help_)}.")
+
+    def _drive_description(self, k, p_start, p_end, atol, h_min) -> str:
+        """The inputs that set the channel's hardest time scale, in words and numbers."""
+        g, gas = self.grids[k], self.gases[k]
+        kinds = {v: n for n, v in INLET_KINDS.items()}
+        kind = kinds.get(int(self.in_kind[k]), "?")
+        p_in = float(p_start[k])
+        last = float(self._state[k, sc.ST_LAST_INLET])
+        same = int(self._state[k, sc.ST_LAST_KIND]) == int(self.in_kind[k])
+        ref = last if same else float(self._p[k, 0])
+        parts = []
+        if kind == "sealed":
+            parts.append("inlet sealed")
+        else:
+            what = "held at" if kind == "pressure" else "a valve to a reservoir at"
+            ramp = "" if p_end[k] == p_start[k] else f", ramping to {float(p_end[k]):.6g} Pa"
+            parts.append(f"inlet {what} {p_in:.6g} Pa gauge{ramp} (a jump of {p_in - ref:.3g} Pa "
+                         f"from {'the last setting' if same else 'the first cell'}, {ref:.6g} Pa)")
+        if self.out_kind[k] == sc.BC_PRESSURE:
+            parts.append(f"far end held at {float(self.out_p[k]):.6g} Pa")
+        # the fastest relaxation: the first cell's capacity over its inlet half-face
+        # conductance, at the cell's pressure and at the inlet's (a tube that balloons at a
+        # high inlet pressure relaxes far faster)
+        taus = []
+        pressures = [float(self._p[k, 0])] + ([p_in] if kind != "sealed" else [])
+        for q in pressures:
+            try:
+                q1 = np.array([q])
+                cap = float(g.cell_capacity(q1, gas.p_atm)[0])
+                kk = float(np.ravel(g.laws.take(np.array([0])).permeability(q1)[0])[0])
+                taus.append(cap * gas.viscosity * 0.5 * float(g.widths[0]) / (kk * (q + gas.p_atm)))
+            except Exception:  # noqa: BLE001 -- user laws without these read-outs
+                pass
+        tau_s = " to ".join(f"{x:.3g} s" for x in taus) if taus else "(unknown)"
+        tol = float(atol[k]) if atol[k] > 0 else float(self._resume[k, sc.RS_ATOL])
+        parts.append(f"on a channel of {g.n_cells} cells over {g.length:g} m (first cell "
+                     f"{float(g.widths[0]):.3g} m) whose first cell relaxes in {tau_s} (its gas "
+                     f"capacity times viscosity times half its width over permeability times "
+                     f"absolute pressure), gas viscosity {gas.viscosity:.3g} Pa s, p_atm "
+                     f"{gas.p_atm:.6g} Pa; rtol {float(self.rtol[k]):g}, atol {tol:.3g} Pa")
+        text = "Driven by: " + "; ".join(parts) + "."
+        if taus and min(taus) < 1e-3 * h_min:
+            text += (f" A relaxation time of {min(taus):.3g} s is far below the time resolution "
+                     f"of the interval ({h_min:.3g} s, 16 eps of dt): check the viscosity, the "
+                     f"cell sizes and the inlet pressure (the tube's permeability there).")
+        if kind != "sealed" and abs(p_in - ref) > 10.0 * gas.p_atm:
+            text += (f" The inlet jump is {abs(p_in - ref) / gas.p_atm:.3g} p_atm at once.")
+        return text
 
     def _advance_reference(self, p_start, p_end, t0, t1, atol) -> int:
         """The numpy twin of the kernel call: -1, or the first failed channel (then every
         channel is put back as it was)."""
         from pneugym.fluid._reference import advance_one
 
-        saved = self._p.copy(), self._cell_gas.copy(), self._state.copy()
         status = self._status
+        save_state(self._p, self._cell_gas, self._state, status, self._buf, self._aux)
         for k, g in enumerate(self.grids):
             status[k] = advance_one(
-                self._p[k], self._cell_gas[k], g.widths, g.laws, g.same_law, self.p_atm[k], self.mu[k],
-                self.in_kind[k], p_start[k], p_end[k], self._g_kernel[k], self.out_kind[k],
-                self.out_p[k], t0, t1, self.rtol[k], atol[k], self.fixed_step,
-                self.max_principle_slack, self.rest_tolerance, self._state[k],
-                self.counters[k])
-        return int(first_failure(status, self._p, self._cell_gas, self._state, *saved))
+                self._p[k], self._cell_gas[k], self._cell_lo[k], g.widths, g.laws, g.same_law,
+                self.p_atm[k], self.mu[k], self.cell_floor[k], self.in_kind[k], p_start[k],
+                p_end[k], self._g_kernel[k], self.out_kind[k], self.out_p[k], t0, t1,
+                self.rtol[k], atol[k], self.fixed_step, self.max_principle_slack,
+                self.rest_tolerance, self.max_steps, self._state[k], self.counters[k],
+                self._resume[k])
+        return int(settle(status, self._p, self._cell_gas, self._state, self._buf, self._aux))
 
     def at_rest(self, inlet_pressure_end=None) -> np.ndarray:
         """(B,) True where :meth:`advance` would leave the channel untouched: its gas is
@@ -392,8 +561,9 @@ class FluidStepper:
     # --- read-outs ---------------------------------------------------------------------
     def mass(self) -> np.ndarray:
         """Gas in each channel, (p + p_atm) * volume summed over cells, Pa m^3 (shape (B,)):
-        the conserved state, which the stepper updates with the same fluxes as the inflow."""
-        return self._cell_gas.sum(axis=1)
+        the conserved state, which the stepper updates with the same fluxes as the inflow
+        (each cell's gas is carried as a compensated sum, hi + lo)."""
+        return self._cell_gas.sum(axis=1) + self._cell_lo.sum(axis=1)
 
     def gas_consistency_error(self) -> np.ndarray:
         """(B,) largest difference over the cells, Pa, between a cell's pressure and the
@@ -413,9 +583,23 @@ class FluidStepper:
     def mass_balance_error(self) -> np.ndarray:
         """(mass - initial mass - cumulative inflow) / max(initial mass, mass): zero up to
         round-off. (Relative to the larger of the two: a soft tube filled from rest can hold
-        hundreds of times its initial gas, and round-off scales with what it holds.)"""
+        hundreds of times its initial gas, and round-off scales with what it holds.)
+
+        Exactly what it measures (docs/solver-limits.md): the carried gas of the cells (their
+        compensated sums) minus the gas at the start minus the time integral of the net
+        boundary flux of every accepted stage (a double-double), each summed exactly
+        (math.fsum). So the sums lose nothing; what remains is the rounding of each step's
+        flux arithmetic (F_in - F_out against the cells' face differences), about 1e-16 of
+        the gas that passes per step, and in through-flow not even that (the fluxes nearly
+        cancel exactly). It does not see the Newton tolerance: the pressures hold the carried
+        gas to that, see :meth:`gas_consistency_error`."""
         m = self.mass()
-        return (m - self._mass0 - self.inflow) / np.maximum(self._mass0, m)
+        out = np.empty(self.batch_size)
+        for k in range(self.batch_size):
+            imbalance = math.fsum([*self._cell_gas[k], *self._cell_lo[k], -self._mass0[k],
+                                   -self._state[k, sc.ST_INFLOW], -self._state[k, sc.ST_INFLOW_LO]])
+            out[k] = imbalance / max(self._mass0[k], m[k])
+        return out
 
     def probe_pressure(self) -> np.ndarray:
         """Gauge pressure at each grid's probe points (bladder centres), Pa, shape (B, N)."""

@@ -240,3 +240,63 @@ def test_bug14_end_point_derivatives_of_a_long_wave_face_near_collapse():
                       rtol=1e-3, conductance=3.0095034706138066e-12, ramp=True)
     result = run_case(case)
     assert result.violations == [] and result.gas_gap_rel <= 0.2, result.violations
+
+
+# --- issue 15 (numerics robustness), found on 9a2ff9e; more in tests/fluid/test_solver_bounds.py
+# and tests/fluid/test_mass_balance_long.py
+
+
+def test_bug15_tiny_fixed_step_never_returns():
+    # FluidStepper(grid, fixed_step=1e-300).advance(0.05) looped forever in compiled code
+    # (steps below the time resolution, no bound, Ctrl-C not seen); now refused up front.
+    st = FluidStepper(BladderActuator().grid(), fixed_step=1e-300)
+    st.set_inlet("pressure", 1e5)  # (at rest the call was skipped and returned)
+    with pytest.raises(ParameterError, match="fixed_step"):
+        st.advance(0.05)
+
+
+def test_bug15_through_flow_mass_balance_drifts():
+    # Inlet 1 bar, far end held at 0, 1 mm channels: -4.5e-10 after 2,048 control steps,
+    # growing linearly (the linearised Newton correction of the inlet flux, ~1e-8 on
+    # ~9e4 Pa m^3/s, was rounded away every step). Now 8e-18.
+    st = FluidStepper(BladderActuator(r_channel=1e-3).grid())
+    st.set_inlet("pressure", 1e5)
+    st.set_outlet("pressure", 0.0)
+    for _ in range(2048):
+        st.advance(0.05)
+    assert abs(st.mass_balance_error()[0]) <= 1e-14, st.mass_balance_error()
+
+
+def test_bug15_large_atol_swallows_an_inlet_jump():
+    # atol=1e8 with 1 bar at the inlet took 0 steps and left the pressure at 0 for 10 s
+    # (the rest test's tolerance rest_tolerance * atol hid the jump). atol is now bounded
+    # (1e-12 .. 1e-2 of p_atm) and the rest test uses at most rtol times the pressures.
+    with pytest.raises(ParameterError, match="atol must be in"):
+        FluidStepper(BladderActuator().grid(), atol=1e8)
+    st = FluidStepper(BladderActuator().grid(), atol=1e3, rest_tolerance=1.0)
+    st.set_inlet("pressure", 500.0)
+    st.advance(10.0)
+    assert st.p.min() > 450.0
+
+
+@pytest.mark.parametrize("backend", ["numba", "reference"])
+def test_bug15_cell_below_the_collapse_pressure(backend):
+    # BladderActuator(youngs=1e-3): hold -4.5e-6 Pa, then a valve to 2 bar -> a cell at
+    # -6.8e-5 Pa, below the -5e-6 Pa collapse pressure (the max-principle slack, 20 Pa,
+    # was wider than the floor). Such steps are now retried smaller.
+    st = FluidStepper(BladderActuator(youngs=1e-3).grid(), backend=backend)
+    st.set_inlet("pressure", -4.5e-6)
+    st.advance(0.25)
+    st.set_inlet("valve", 2e5)
+    st.advance(0.05)
+    assert st.p.min() > -5e-6, st.p.min()
+
+
+def test_bug15_solver_error_names_no_input():
+    # A 1000-bar inlet step raised "the step size fell below the time resolution ... check
+    # the inputs", naming no input. Now the message says where, why, the numbers that drove
+    # it and what would help.
+    st = FluidStepper(BladderActuator().grid())
+    st.set_inlet("pressure", 1e8)
+    with pytest.raises(SolverError, match=r"(?s)inlet held at 1e\+08 Pa.*relaxes in.*p_atm.*What may help"):
+        st.advance(0.05)
