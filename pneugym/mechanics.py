@@ -6,7 +6,7 @@ Eq. 19 of the paper, with theta_0 = 0 at the fixed base::
 
 p_n is the gauge pressure of bladder n (Pa), theta_n - theta_{n-1} the *relative* angle of
 joint n (rad) and c the compliance (rad/Pa).  The paper prints c = 3e-5 "Pa^-1, meaning 3 deg
-per bar"; only 3e-5 deg/Pa = 5.24e-7 rad/Pa is consistent (ERRATA item 5), and that is the
+per bar"; only 3e-5 deg/Pa = 5.24e-7 rad/Pa is consistent (docs/model.md C5), and that is the
 default here.  The higher-order terms are the extension the paper suggests after Fig. 10.
 
 Sign convention
@@ -35,7 +35,7 @@ from scipy.integrate import cumulative_simpson, simpson
 from pneugym.errors import ParameterError, check_finite, check_int, check_positive
 
 PA_PER_BAR = 1.0e5
-DEFAULT_COMPLIANCE_DEG_PER_BAR = 3.0  # the paper's c: 3 deg per bar per bladder (ERRATA 5)
+DEFAULT_COMPLIANCE_DEG_PER_BAR = 3.0  # the paper's c: 3 deg per bar per bladder (docs/model.md C5)
 DEFAULT_COMPLIANCE_RAD_PER_PA = float(np.deg2rad(DEFAULT_COMPLIANCE_DEG_PER_BAR)) / PA_PER_BAR
 
 

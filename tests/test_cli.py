@@ -36,13 +36,20 @@ def test_simulate_writes_the_documented_json(tmp_path):
 
 def test_simulate_defaults_match_the_dataclasses():
     """The CLI's documented defaults are the paper's Fig. 4 values held by the dataclasses."""
-    from pneugym.cli import build_parser
+    from types import SimpleNamespace
 
-    args = build_parser().parse_args(["simulate"])
+    from pneugym.cli import build_parser
+    from pneugym.commands._options import ACTUATOR_DEFAULTS, actuator_and_gas
+
+    # the flags default to None (so --config/--set can fill them); --help quotes these values
+    args = SimpleNamespace(**ACTUATOR_DEFAULTS)
     a, g = BladderActuator(), Gas()
-    assert (args.length, args.bladders, args.r_channel, args.r_bladder) == (a.length, a.n_bladders, a.r_channel, a.r_bladder)
+    assert (args.length, args.bladders) == (a.length, a.n_bladders)
+    assert (args.r_channel, args.r_bladder) == (a.r_channel, a.r_bladder)
     assert (args.wall, args.youngs) == (a.w_channel, a.youngs) and a.w_channel == a.w_bladder
     assert (args.viscosity, args.p_atm) == (g.viscosity, g.p_atm)
+    # and what a run without flags builds is exactly the dataclasses' defaults
+    assert actuator_and_gas(build_parser().parse_args(["simulate"])) == (a, g)
 
 
 @pytest.mark.parametrize("argv,word", [
@@ -181,7 +188,7 @@ def test_simulate_refuses_a_bad_output_before_running(tmp_path, capsys, no_simul
 
 
 def test_prepare_output_creates_folders_and_probes(tmp_path):
-    from pneugym.commands._output import prepare_output
+    from pneugym.outputs import prepare_output
 
     p = prepare_output(tmp_path / "x" / "y" / "r.json", "--json")
     assert p.parent.is_dir() and list(p.parent.iterdir()) == []  # the probe is gone
@@ -197,7 +204,7 @@ def test_prepare_output_creates_folders_and_probes(tmp_path):
 def test_atomic_write_leaves_the_old_file_when_the_write_fails(tmp_path):
     import errno
 
-    from pneugym.commands._output import atomic_output
+    from pneugym.outputs import atomic_output
 
     target = tmp_path / "r.json"
     target.write_text("old")
@@ -211,7 +218,7 @@ def test_atomic_write_leaves_the_old_file_when_the_write_fails(tmp_path):
 def test_an_os_error_while_writing_is_one_line_naming_the_path(tmp_path, monkeypatch, capsys):
     import errno
 
-    import pneugym.commands._output as out
+    import pneugym.outputs as out
 
     def full_disk(path, text):
         raise OSError(errno.ENOSPC, "No space left on device", str(path))

@@ -109,3 +109,22 @@ def test_evaluate_checks_its_outputs_before_the_episodes(tmp_path):
                           capture_output=True, text=True, timeout=300)
     assert proc.returncode == 2 and "is a file, not a folder" in proc.stderr
     assert "return" not in proc.stdout  # no episode ran
+
+
+def test_simulate_takes_a_config_file_and_flags_win(tmp_path):
+    """Precedence: Fig. 4 defaults < --config < --set < an explicit flag."""
+    js = tmp_path / "s.json"
+    assert main(["simulate", "--times", "0.05", "--config", str(_six_bladders(tmp_path)),
+                 "--set", "actuator.youngs=6e6", "--set", "gas.viscosity=2e-5", "--r-bladder", "9e-4",
+                 "--json", str(js)]) == 0
+    act = json.loads(js.read_text())["settings"]["actuator"]
+    assert (act["n_bladders"], act["youngs"], act["r_bladder"]) == (6, 6e6, 9e-4)
+    assert json.loads(js.read_text())["settings"]["gas"]["viscosity"] == 2e-5
+
+
+def test_experiment_valve_takes_a_config_file(tmp_path):
+    out = tmp_path / "v"
+    assert main(["experiment", "valve", "--schedule", "open:0.1", "--no-plots", "--out", str(out),
+                 "--config", str(_six_bladders(tmp_path)), "--wall", "6e-6"]) == 0
+    cfg = json.loads((out / "valve.json").read_text())["config"]
+    assert cfg["bladders"] == 6 and cfg["youngs"] == 5e6 and cfg["wall"] == 6e-6

@@ -20,7 +20,7 @@ from pneugym.mechanics import (
 rng = np.random.default_rng(1234)
 
 
-# -- compliance units (ERRATA 5) -------------------------------------------------------------
+# -- compliance units (docs/model.md C5) -------------------------------------------------------------
 def test_default_compliance_is_3_degrees_per_bar_errata_5():
     assert DEFAULT_COMPLIANCE_RAD_PER_PA == pytest.approx(5.235987756e-7, rel=1e-9)
     assert compliance_to_deg_per_bar(DEFAULT_COMPLIANCE_RAD_PER_PA) == pytest.approx(3.0)

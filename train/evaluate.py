@@ -121,7 +121,7 @@ def plot(all_records: dict, path, band: float, title: str) -> None:
     for ax in (ax1, ax2, ax3):
         ax.grid(alpha=0.3)
     fig.suptitle(title)
-    from pneugym.commands._output import atomic_output
+    from pneugym.outputs import atomic_output
 
     with atomic_output(Path(path)) as tmp:
         fig.savefig(tmp, dpi=100)
@@ -163,7 +163,7 @@ def evaluate(args) -> int:
     if args.env is not None:
         check_env_id(args.env)
     settings = env_settings(args)
-    from pneugym.commands._output import check_suffix, prepare_output
+    from pneugym.outputs import check_suffix, prepare_output
 
     if args.json is not None:  # outputs are checked before the episodes run
         prepare_output(args.json, "--json")
@@ -200,7 +200,7 @@ def evaluate(args) -> int:
               f"final dist mean {summary['final_distance_mean']:.4f} median "
               f"{summary['final_distance_median']:.4f} L  [{summary['wall_s']:.0f} s]", flush=True)
     if args.json:
-        from pneugym.commands._output import write_text
+        from pneugym.outputs import write_text
 
         write_text(args.json, json.dumps(out, indent=1, allow_nan=False, default=_jsonable))
     if args.plot:

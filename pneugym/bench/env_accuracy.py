@@ -94,9 +94,8 @@ def run_stream(grid, gas, rtol: float, inlet: np.ndarray, period_s: float):
 def measure_accuracy(size: str = "quick", *, config=None, progress: bool = True) -> dict:
     """Error against cost of the reach tasks' fluid settings; see the module docstring."""
     from pneugym.envs.config import PneuConfig
-    from pneugym.fluid.geometry import default_longwave_cells
-
     from pneugym.errors import ParameterError
+    from pneugym.fluid.geometry import default_longwave_cells
 
     cfg = config if config is not None else PneuConfig()
     if not isinstance(cfg, PneuConfig):

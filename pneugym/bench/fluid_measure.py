@@ -388,12 +388,12 @@ def _rerun_headlines(results, cfg: Size, gas, progress: bool) -> dict:
         srt, prt = detail["stepper_rtol"], detail["best_scipy_rtol"]
         if key.startswith("control"):
             st_fn = (loop.make(srt), loop.stepper_loop)
-            sc_fn = (lambda peer=peer, m=method, j=jac, r=prt:
-                     loop.scipy_loop(peer, m, j, r, np.inf))
+            def sc_fn(peer=peer, m=method, j=jac, r=prt):
+                return loop.scipy_loop(peer, m, j, r, np.inf)
         else:
             st_fn = (_stepper_factory(g, gas, prob, srt), lambda st: _stepper_single(st, prob, times))
-            sc_fn = (lambda peer=peer, m=method, j=jac, r=prt:
-                     _scipy_single(peer, prob, times, m, j, r, np.inf))
+            def sc_fn(peer=peer, m=method, j=jac, r=prt):
+                return _scipy_single(peer, prob, times, m, j, r, np.inf)
         jobs.append((key, detail, st_fn, sc_fn))
     out = {"rounds": cfg.headline_rounds, "repeats_per_round": cfg.repeats,
            "fig4_default_settings": {"rtol": 1e-4, "grid": prob.grid_label(prob.default),

@@ -11,7 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 OUTPUT_TIMES = (0.25, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0)
-P_IN = 1.0e5            # Pa gauge, the Fig. 4 inlet step (ERRATA 4)
+P_IN = 1.0e5            # Pa gauge, the Fig. 4 inlet step (docs/model.md C4)
 ERROR_TARGET = 1e-4     # of p_in
 CONTROL_DT = 0.025      # s
 TARGETS = {

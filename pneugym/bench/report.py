@@ -12,7 +12,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Iterable, Sequence
 
-from pneugym.commands._output import atomic_output
+from pneugym.outputs import atomic_output
 
 
 def markdown_table(header: Sequence, rows: Iterable[Sequence]) -> str:

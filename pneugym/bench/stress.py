@@ -763,7 +763,7 @@ def run(args) -> int:
 
     max_cells = check_int("max-cells", args.max_cells, 10)
     max_work = check_int("max-work", args.max_work, 1)
-    from pneugym.commands._output import prepare_output, write_text
+    from pneugym.outputs import prepare_output, write_text
 
     # check the output files before hours of work, not after
     json_path = None if args.json is None else prepare_output(args.json, "--json")

@@ -22,8 +22,7 @@ import mujoco
 import numpy as np
 
 import pneugym
-from pneugym.errors import (ParameterError, check_choice, check_finite, check_int,
-                            check_nonnegative, check_positive)
+from pneugym.errors import ParameterError, check_choice, check_finite, check_int, check_nonnegative, check_positive
 
 MODES = ("kinematic", "dynamic")
 TEMPLATE_NAME = "chain.xml"
@@ -196,18 +195,18 @@ def build_spec(config: ChainConfig) -> mujoco.MjSpec:
     spec.stat.extent = 2.0 * length
     spec.stat.center = base_pos
 
-    l, r = config.link_length_m, config.link_radius_m
+    link_len, r = config.link_length_m, config.link_radius_m
     bladder_class = spec.find_default("bladder")
     parent = base
     for i in range(config.n_links):
-        body = parent.add_body(name=f"link{i}", pos=[0.0 if i == 0 else l, 0.0, 0.0])
+        body = parent.add_body(name=f"link{i}", pos=[0.0 if i == 0 else link_len, 0.0, 0.0])
         body.add_joint(name=f"joint{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0.0, -1.0, 0.0],
                        damping=config.damping_nms_per_rad, armature=config.armature_kgm2)
         body.add_geom(bladder_class, name=f"bladder{i}", type=mujoco.mjtGeom.mjGEOM_CAPSULE,
-                      fromto=[0.0, 0.0, 0.0, l, 0.0, 0.0], size=[r, 0.0, 0.0],
+                      fromto=[0.0, 0.0, 0.0, link_len, 0.0, 0.0], size=[r, 0.0, 0.0],
                       mass=config.link_mass_kg)
         parent = body
-    parent.add_site(name="tip", pos=[l, 0.0, 0.0], size=[0.3 * r, 0.0, 0.0],
+    parent.add_site(name="tip", pos=[link_len, 0.0, 0.0], size=[0.3 * r, 0.0, 0.0],
                     rgba=[1.0, 1.0, 1.0, 0.0])
 
     # Fixed cameras sized from the chain length alone.  "side": every pose the chain can

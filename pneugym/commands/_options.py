@@ -14,33 +14,72 @@ ACTUATOR_DEFAULTS = dict(length=0.10, bladders=10, r_channel=50e-6, r_bladder=1e
 COMPILE_NOTICE_AFTER_S = 1.0
 
 
+#: actuator flag (argparse dest) -> BladderActuator field; --wall sets both walls
+ACTUATOR_FLAGS = {"length": "length", "bladders": "n_bladders", "r_channel": "r_channel",
+                  "r_bladder": "r_bladder", "channel_fraction": "channel_fraction", "youngs": "youngs",
+                  "wall": ("w_channel", "w_bladder"), "wall_channel": "w_channel",
+                  "wall_bladder": "w_bladder"}
+#: gas flag -> Gas field
+GAS_FLAGS = {"viscosity": "viscosity", "p_atm": "p_atm"}
+
+
 def add_actuator_options(p, wall_help="wall thickness of channels and bladders, m (default 5e-6)"):
-    """--model, --bladders, --length, --r-channel, --r-bladder, --wall, --wall-channel,
-    --wall-bladder, --channel-fraction, --youngs, --viscosity, --p-atm."""
+    """--model, the actuator and gas flags, --config FILE and --set KEY=VALUE.
+
+    The flags default to None: a given flag wins over ``--set``, which wins over the
+    ``--config`` file, which wins over the Fig. 4 defaults (:func:`actuator_and_gas`)."""
     d = ACTUATOR_DEFAULTS
-    p.add_argument("--model", default="resolved", help="resolved (Eq. 11/17) or longwave (Eq. 20); default resolved")
-    p.add_argument("--bladders", type=int, default=d["bladders"], help="number of bladders N (default 10)")
-    p.add_argument("--length", type=float, default=d["length"], help="actuator length L, m (default 0.1)")
-    p.add_argument("--r-channel", type=float, default=d["r_channel"], help="connecting-channel radius r_1, m (default 50e-6)")
-    p.add_argument("--r-bladder", type=float, default=d["r_bladder"], help="bladder radius r_2, m (default 1e-3)")
-    p.add_argument("--wall", type=float, default=d["wall"], help=wall_help)
+    p.add_argument("--model", default="resolved",
+                   help="resolved (Eq. 11/17) or longwave (Eq. 20); default resolved")
+    p.add_argument("--bladders", type=int, default=None,
+                   help=f"number of bladders N (default {d['bladders']})")
+    p.add_argument("--length", type=float, default=None,
+                   help=f"actuator length L, m (default {d['length']:g})")
+    p.add_argument("--r-channel", type=float, default=None,
+                   help=f"connecting-channel radius r_1, m (default {d['r_channel']:g})")
+    p.add_argument("--r-bladder", type=float, default=None,
+                   help=f"bladder radius r_2, m (default {d['r_bladder']:g})")
+    p.add_argument("--wall", type=float, default=None, help=wall_help)
     p.add_argument("--wall-channel", type=float, default=None,
                    help="wall thickness of the connecting channels w_1, m (default: --wall)")
     p.add_argument("--wall-bladder", type=float, default=None,
                    help="wall thickness of the bladders w_2, m (default: --wall)")
-    p.add_argument("--channel-fraction", type=float, default=d["channel_fraction"],
+    p.add_argument("--channel-fraction", type=float, default=None,
                    help="length of a connecting channel over the cell length, l_1 / (L/N), in (0, 1) "
-                        "(default 0.5)")
-    p.add_argument("--youngs", type=float, default=d["youngs"], help="Young's modulus E, Pa (default 10e6)")
-    p.add_argument("--viscosity", type=float, default=d["viscosity"], help="gas viscosity mu, Pa s (default 18.5e-6)")
-    p.add_argument("--p-atm", type=float, default=d["p_atm"], help="atmospheric pressure, Pa absolute (default 1e5)")
+                        f"(default {d['channel_fraction']:g})")
+    p.add_argument("--youngs", type=float, default=None,
+                   help=f"Young's modulus E, Pa (default {d['youngs']:g})")
+    p.add_argument("--viscosity", type=float, default=None,
+                   help=f"gas viscosity mu, Pa s (default {d['viscosity']:g})")
+    p.add_argument("--p-atm", type=float, default=None,
+                   help=f"atmospheric pressure, Pa absolute (default {d['p_atm']:g})")
+    add_config_options(p)
+
+
+def actuator_and_gas(args):
+    """(BladderActuator, Gas) of ``--config``, ``--set`` and the flags given (in rising order
+    of precedence); whatever none of them sets keeps its Fig. 4 default."""
+    from pneugym.settings import actuator_from_dict, gas_from_dict
+
+    settings = cli_settings(args)
+    tables = {"actuator": dict(settings.get("actuator", {})), "gas": dict(settings.get("gas", {}))}
+    for section, flags in (("actuator", ACTUATOR_FLAGS), ("gas", GAS_FLAGS)):
+        for flag, fields in flags.items():  # --wall before --wall-channel/--wall-bladder
+            value = getattr(args, flag)
+            if value is not None:
+                for name in (fields,) if isinstance(fields, str) else fields:
+                    tables[section][name] = value
+    return (actuator_from_dict(tables["actuator"], "--config/--set/flags"),
+            gas_from_dict(tables["gas"], "--config/--set/flags"))
 
 
 def add_grid_options(p):
     """--cells-per-channel, --cells-per-bladder, --longwave-cells, --backend."""
-    p.add_argument("--cells-per-channel", type=int, default=4, help="resolved model: cells per connecting channel (default 4)")
+    p.add_argument("--cells-per-channel", type=int, default=4,
+                   help="resolved model: cells per connecting channel (default 4)")
     p.add_argument("--cells-per-bladder", type=int, default=1, help="resolved model: cells per bladder (default 1)")
-    p.add_argument("--longwave-cells", type=int, default=None, help="long-wave model: number of cells (default max(40, 4N))")
+    p.add_argument("--longwave-cells", type=int, default=None,
+                   help="long-wave model: number of cells (default max(40, 4N))")
     p.add_argument("--backend", default="auto", help="auto, numba or reference (default auto)")
 
 
@@ -60,12 +99,6 @@ def cli_settings(args) -> dict:
     from pneugym.settings import settings_from_cli
 
     return settings_from_cli(args.config_file, args.set_items)
-
-
-def walls(args) -> tuple[float, float]:
-    """(channel wall, bladder wall), m: --wall-channel / --wall-bladder where given, else --wall."""
-    return (args.wall if args.wall_channel is None else args.wall_channel,
-            args.wall if args.wall_bladder is None else args.wall_bladder)
 
 
 def warm_up_solver(backend: str) -> None:

@@ -78,7 +78,7 @@ def _run_stress(args) -> int:
 
 def _outputs(args) -> dict:
     """{kind: Path} of the files this benchmark will write, checked before it runs."""
-    from pneugym.commands._output import check_suffix, prepare_output
+    from pneugym.outputs import check_suffix, prepare_output
 
     outs = {"json": prepare_output(args.json, "--json")}
     if not args.no_plot:
@@ -90,7 +90,7 @@ def _outputs(args) -> dict:
 
 def _finish(results, summary_text, outs, module) -> int:
     from pneugym.bench._timing import write_json
-    from pneugym.commands._output import atomic_output, write_text
+    from pneugym.outputs import atomic_output, write_text
 
     with atomic_output(outs["json"]) as tmp:
         write_json(tmp, results)

@@ -6,8 +6,8 @@
 The code lives in :mod:`pneugym.experiments`; this module only parses arguments.
 """
 
+from pneugym.commands._options import ACTUATOR_DEFAULTS, actuator_and_gas, add_actuator_options, add_grid_options
 from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR
-from pneugym.commands._options import ACTUATOR_DEFAULTS, add_actuator_options, add_grid_options
 
 NAME = "experiment"
 HELP = "valve-timing experiments (valve) and parallel, resumable parameter sweeps (sweep)"
@@ -112,10 +112,8 @@ def _config(args):
     kw = {}
     if args.conductance is not None:
         kw["conductance_m3"] = args.conductance
-    return ValveConfig.from_params(length=args.length, bladders=args.bladders, r_channel=args.r_channel,
-                                   r_bladder=args.r_bladder, wall=args.wall, wall_channel=args.wall_channel,
-                                   wall_bladder=args.wall_bladder, channel_fraction=args.channel_fraction,
-                                   youngs=args.youngs, viscosity=args.viscosity, p_atm=args.p_atm,
+    actuator, gas = actuator_and_gas(args)
+    return ValveConfig(actuator=actuator, gas=gas).with_params(
                                    model=args.model, supply_pa=args.supply,
                                    compliance_deg_per_bar=args.compliance, dt_out=args.dt_out, rtol=args.rtol,
                                    cells_per_channel=args.cells_per_channel,
@@ -135,8 +133,8 @@ def _size(text):
 
 def _run_valve(args) -> int:
     from pneugym.commands._options import warm_up_solver
-    from pneugym.commands._output import check_suffix, prepare_output
     from pneugym.experiments.valve import check_sampling, render_video, run_valve
+    from pneugym.outputs import check_suffix, prepare_output
     from pneugym.video import VIDEO_SUFFIXES
 
     sched, cfg = _schedule(args), _config(args)
@@ -165,10 +163,9 @@ def _run_valve(args) -> int:
 
 def _run_sweep(args) -> int:
     from pneugym.commands._options import warm_up_solver
-    from pneugym.commands._output import prepare_output
     from pneugym.errors import ParameterError
-    from pneugym.experiments.sweep import (check_metric, grid_points, parse_values, run_sweep,
-                                           write_summary)
+    from pneugym.experiments.sweep import check_metric, grid_points, parse_values, run_sweep, write_summary
+    from pneugym.outputs import prepare_output
 
     axes = [(args.param, parse_values(args.param, args.values))]
     if (args.param2 is None) != (args.values2 is None):

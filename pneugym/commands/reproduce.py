@@ -18,9 +18,9 @@ def add_arguments(parser) -> None:
 
 
 def run(args) -> int:
-    from pneugym.commands._output import prepare_output
     from pneugym.errors import ParameterError
     from pneugym.experiments.reproduce import FIGURES, headline, reproduce
+    from pneugym.outputs import prepare_output
 
     figs = FIGURES if args.figure == "all" else (args.figure,)
     for fig in figs:

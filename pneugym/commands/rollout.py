@@ -69,8 +69,7 @@ def run(args) -> int:
     import pneugym.envs  # noqa: F401  (registers the ids)
     from pneugym.envs.policies import make_policy, policy_env
     from pneugym.errors import ParameterError, check_int
-
-    from pneugym.commands._output import check_suffix, prepare_output
+    from pneugym.outputs import check_suffix, prepare_output
 
     # Outputs are checked (folders made, writability probed) before the episode runs.
     if args.video is not None:
@@ -137,7 +136,7 @@ def _run_episode(env, policy, seed, video_path):
         for _ in frames():
             pass
     else:
-        from pneugym.commands._output import atomic_output
+        from pneugym.outputs import atomic_output
         from pneugym.video import write_video
 
         with atomic_output(video_path) as tmp:
@@ -206,7 +205,7 @@ def _plot(record, path, config) -> None:
     ax3.set_yscale("log" if np.all(dist > 0) else "linear")
     ax3.grid(alpha=0.3, which="both")
     fig.suptitle(f"return {np.sum(record['rewards']):.3f}, final distance {dist[-1]:.3g} mm")
-    from pneugym.commands._output import atomic_output
+    from pneugym.outputs import atomic_output
 
     with atomic_output(Path(path)) as tmp:
         fig.savefig(tmp, dpi=110)

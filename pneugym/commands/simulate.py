@@ -15,7 +15,8 @@ def add_arguments(p):
                    help="plot pressure profiles and bladder pressures against time here (PNG)")
     p.add_argument("--times", default="0.1,0.25,0.5,1,2,3,4,5", help="output times, s, comma list")
     add_actuator_options(p)
-    p.add_argument("--p-in", type=float, default=1e5, help="inlet gauge pressure after the step at t=0, Pa (default 1e5)")
+    p.add_argument("--p-in", type=float, default=1e5,
+                   help="inlet gauge pressure after the step at t=0, Pa (default 1e5)")
     p.add_argument("--outlet", default="sealed", help="far end: 'sealed' or a gauge pressure in Pa (default sealed)")
     p.add_argument("--rtol", type=float, default=1e-4, help="relative tolerance per step (default 1e-4)")
     add_grid_options(p)
@@ -24,21 +25,15 @@ def add_arguments(p):
 def run(args) -> int:
     import json
 
-    from pneugym.commands._options import walls, warm_up_solver
-    from pneugym.commands._output import check_suffix, prepare_output, write_text
-    from pneugym.fluid.geometry import BladderActuator
+    from pneugym.commands._options import actuator_and_gas, warm_up_solver
     from pneugym.fluid.simulate import parse_times, simulate
-    from pneugym.fluid.stepper import Gas
+    from pneugym.outputs import check_suffix, prepare_output, write_text
 
     outputs = {opt: prepare_output(getattr(args, opt), f"--{opt}")
                for opt in ("json", "csv", "plot") if getattr(args, opt) is not None}
     if "plot" in outputs:
         check_suffix(outputs["plot"], "--plot")
-    w_channel, w_bladder = walls(args)
-    act = BladderActuator(length=args.length, n_bladders=args.bladders, r_channel=args.r_channel,
-                          r_bladder=args.r_bladder, w_channel=w_channel, w_bladder=w_bladder,
-                          youngs=args.youngs, channel_fraction=args.channel_fraction)
-    gas = Gas(viscosity=args.viscosity, p_atm=args.p_atm)
+    act, gas = actuator_and_gas(args)
     times = parse_times(args.times)
     warm_up_solver(args.backend)
     res = simulate(act, model=args.model, gas=gas, times=times, p_in=args.p_in,
@@ -79,7 +74,7 @@ def plot(res, path) -> None:
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    from pneugym.commands._output import atomic_output
+    from pneugym.outputs import atomic_output
 
     fig = Figure(figsize=(10.0, 3.8))
     FigureCanvasAgg(fig)

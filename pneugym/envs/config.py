@@ -14,10 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneugym import DEFAULT_EPISODE_STEPS  # noqa: F401 - 6 s at 0.05 s, the registered limit
-from pneugym import settings
-from pneugym.errors import (ParameterError, check_choice, check_int, check_nonnegative,
-                            check_positive, check_range)
+from pneugym import (
+    DEFAULT_EPISODE_STEPS,  # noqa: F401 - 6 s at 0.05 s, the registered limit
+    settings,
+)
+from pneugym.errors import ParameterError, check_choice, check_int, check_nonnegative, check_positive, check_range
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, Gas
 from pneugym.mechanics import DEFAULT_COMPLIANCE_RAD_PER_PA
 
@@ -44,7 +45,7 @@ RANDOMIZE_RANGES = {"pi_e": (0.03, 1e2), "pi_p": (1e-2, 1e2), "viscosity": (1e-2
 #: Names of the domain-randomisation factors, in the order of ``info["domain_factors"]``.
 DOMAIN_FACTORS = ("pi_e", "pi_p", "viscosity", "compliance")
 
-DEFAULT_P_MAX_PA = 1.0e5          # 1 bar gauge: the paper's Fig. 4 inlet step (ERRATA 4)
+DEFAULT_P_MAX_PA = 1.0e5          # 1 bar gauge: the paper's Fig. 4 inlet step (docs/model.md C4)
 DEFAULT_CONTROL_PERIOD_S = 0.05   # 20 Hz; see the environments' docstrings for why
 
 
@@ -94,7 +95,7 @@ class PneuConfig:
         numpy; MuJoCo only for frames); dynamic: a MuJoCo chain with position actuators
         follows those angles with inertia (one MuJoCo model per environment).
     compliance_rad_per_pa : float > 0
-        c of Eq. 19, rad per Pa of bladder gauge pressure (default 3 deg/bar, ERRATA 5).
+        c of Eq. 19, rad per Pa of bladder gauge pressure (default 3 deg/bar, docs/model.md C5).
         c is a property of the bending layer, given, not derived: by default it does not
         change with the wall's Young's modulus or thickness (``actuator.youngs``,
         ``w_bladder``), which change only the flow (the bladders' swelling and so the
@@ -218,7 +219,7 @@ class PneuConfig:
                 f"(MAX_TOTAL_BEND_RAD), got {bend:.3g} rad (N = {self.n_bladders}, c = "
                 f"{self.largest_compliance():.3g} rad/Pa at most with compliance_scaling and "
                 f"randomize_compliance, p_max = {self.p_max_pa:g} Pa)")
-        # The collapse limit (ERRATA 9) can only rise toward 0 with a softer wall; the
+        # The collapse limit (docs/model.md C9) can only rise toward 0 with a softer wall; the
         # lowest boundary pressure used is 0 (vent), so every Young's factor > 0 is safe.
         # A randomised p_atm must stay positive: ensured by the (0, high] check above.
         if self.mechanics == "dynamic":

@@ -385,8 +385,8 @@ class ValveReachEnv(PneuReachEnv):
 
     G = `valve_conductance_m3` (default: a 1 mm long, 0.3 mm radius restriction, fast next to
     the actuator's own channels). The valve starts closed. Anything but an integer 0, 1 or
-    2 (a Python or numpy integer; not a float, not even 1.0) raises ValueError. Observation 5 is the gauge pressure in the inlet's first cell (a
-    port sensor), / p_max. `regulator_lag_s` must be 0.
+    2 (a Python or numpy integer; not a float, not even 1.0) raises ValueError. Observation 5
+    is the gauge pressure in the inlet's first cell (a port sensor), / p_max. `regulator_lag_s` must be 0.
     """ + _COMMON_DOC
 
     task = "valve"

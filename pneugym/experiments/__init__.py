@@ -10,7 +10,7 @@ Builds on :mod:`pneugym.fluid` and :mod:`pneugym.mechanics`; imports MuJoCo only
 a video, and matplotlib only to plot.
 """
 
-from pneugym.experiments.schedule import DEFAULT_SCHEDULE, Phase, Schedule, VALVE_STATES
+from pneugym.experiments.schedule import DEFAULT_SCHEDULE, VALVE_STATES, Phase, Schedule
 from pneugym.experiments.valve import ValveConfig, ValveResult, run_valve
 
 __all__ = ["DEFAULT_SCHEDULE", "Phase", "Schedule", "VALVE_STATES", "ValveConfig", "ValveResult",

@@ -31,7 +31,6 @@ from pathlib import Path
 import numpy as np
 
 from pneugym.bench.report import figure, pyplot, save_figure
-from pneugym.commands._output import write_text
 from pneugym.errors import ParameterError, check_choice
 from pneugym.experiments._physics import beam_shape, p_in_for_pi_P, youngs_for_pi_E
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
@@ -43,6 +42,7 @@ from pneugym.mechanics import (
     compliance_from_deg_per_bar,
     d_tip,
 )
+from pneugym.outputs import write_text
 
 FIGURES = ("fig4", "fig5", "fig7", "fig8", "fig10", "fig11")
 
@@ -51,7 +51,7 @@ FIG4_TIMES = (0.1, 0.25, 0.5, 1.0, 2.0, 3.0, 4.0, 5.0)
 FIG4_TIMES_QUICK = (0.5, 2.0, 5.0)
 FIG4_BLADDERS = (10, 30)
 FIG4_MODELS = ("resolved", "longwave")
-FIG4_P_IN = 1e5     # 1 bar gauge step (ERRATA 4)
+FIG4_P_IN = 1e5     # 1 bar gauge step (docs/model.md C4)
 FIG4_RTOL = 1e-6
 
 #: Per-bladder bend at the inlet pressure for the dimensionless Figs. 7 and 8: θ* = c p_in
@@ -213,12 +213,11 @@ def fig5(quick: bool = False) -> dict:
         xr, yr, hr = tips[(n, "resolved")]
         xl, yl, hl = tips[(n, "longwave")]
         dist = np.hypot(xl - xr, yl - yr)
+        steady_heading = n * compliance_from_deg_per_bar(DEFAULT_COMPLIANCE_DEG_PER_BAR) * FIG4_P_IN
         comp[f"N{n}"] = {"max_tip_distance_m": float(dist.max()),
                          "max_tip_distance_over_L": float(dist.max() / BladderActuator().length),
                          "max_heading_diff_deg": float(np.degrees(np.max(np.abs(hl - hr)))),
-                         "max_heading_diff_over_steady": float(np.max(np.abs(hl - hr))
-                                                               / (n * compliance_from_deg_per_bar(DEFAULT_COMPLIANCE_DEG_PER_BAR)
-                                                                  * FIG4_P_IN))}
+                         "max_heading_diff_over_steady": float(np.max(np.abs(hl - hr)) / steady_heading)}
     out["comparison"] = comp
     out["actuation_delay_s"], out["far_bladder_rise_s"] = _actuation_delays(quick)
     out["actuation_delay_definition"] = ("time for the tip deflection y to reach 90 % of its steady "
@@ -355,7 +354,7 @@ def fig7(quick: bool = False) -> dict:
            "paper": "Fig. 7: beam displacement for gas (dashed) and incompressible fluid (solid), "
                     "25 bladders, (Π_E, Π_P) = (1, 0.01) and (1000, 0.01); compressible flow "
                     "creates larger deflections.",
-           "definition": {"P": "steady Eq. 33 (ERRATA 2 orientation), P(0) = 1, P(1) = 0; "
+           "definition": {"P": "steady Eq. 33 (docs/model.md C2 orientation), P(0) = 1, P(1) = 0; "
                                "incompressible: Π_P -> ∞",
                           "chain": f"Mechanics({FIG7_BLADDERS} links of length 1/{FIG7_BLADDERS}), "
                                    f"relative bend θ* P_n per bladder (Eq. 19/31), "
@@ -598,7 +597,7 @@ def fig11(quick: bool = False) -> dict:
                      "constants η_f ≈ 0.34, 0.32, 0.58, 0.99 (Eq. 40).",
             "similarity": "Q = P^n = f(η), η = X T^(-1/2); (f^m)'' + η f' / (2C) = 0, f(0) = 1 (Eq. 38)",
             "rescaling": "viscous-compressible at time T Π_E^2 (C = 1/16); linearized at time "
-                         "T Π_P Π_E^2 (C = 1/8) (ERRATA 8)",
+                         "T Π_P Π_E^2 (C = 1/8) (docs/model.md C8)",
             "linear_front_level": LINEAR_FRONT_LEVEL,
             "regimes": regimes}
 

@@ -61,10 +61,10 @@ from typing import Callable, Sequence
 import numpy as np
 
 from pneugym.bench.report import figure, save_figure
-from pneugym.commands._output import write_text
 from pneugym.errors import ParameterError, PneugymError, check_int
 from pneugym.experiments.schedule import Schedule
 from pneugym.experiments.valve import CONFIG_PARAMETERS, METRICS, ValveConfig, run_valve
+from pneugym.outputs import write_text
 
 SCHEDULE_PARAMETERS = ("open_time", "hold_time", "vent_time", "repeat")
 GROUP_PARAMETERS = ("pi_E", "pi_P")
@@ -733,7 +733,8 @@ def plot_sweep(report: SweepReport, metric: str, path) -> Path:
         pts.sort(key=lambda xy: xy[0] if not isinstance(xy[0], str) else 0)
         x, y = zip(*pts)
         xs_all += [v for v in x if not isinstance(v, str)]
-        ax.plot(x, y, "o-", ms=4, label=None if p2 is None else f"{p2} = {g:g}" if not isinstance(g, str) else f"{p2} = {g}")
+        label = None if p2 is None else f"{p2} = {g}" if isinstance(g, str) else f"{p2} = {g:g}"
+        ax.plot(x, y, "o-", ms=4, label=label)
     if xs_all and min(xs_all) > 0 and max(xs_all) / min(xs_all) > 20:
         from matplotlib.ticker import NullFormatter
 

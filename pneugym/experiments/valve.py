@@ -35,7 +35,6 @@ from pathlib import Path
 import numpy as np
 
 from pneugym.bench.report import figure, save_figure
-from pneugym.commands._output import atomic_output, write_text
 from pneugym.errors import (
     ParameterError,
     check_choice,
@@ -53,6 +52,7 @@ from pneugym.mechanics import (
     Mechanics,
     compliance_from_deg_per_bar,
 )
+from pneugym.outputs import atomic_output, write_text
 
 #: The valve states' colours in the plots (open, hold, vent).
 STATE_COLORS = {"open": "#2ca02c", "hold": "#9e9e9e", "vent": "#d62728"}
@@ -97,7 +97,7 @@ class ValveConfig:
     ``gas``: viscosity and p_atm (:class:`~pneugym.fluid.Gas`); both default to the paper's
     Fig. 4. Model: ``model`` "resolved" (Eq. 11/17) or "longwave" (Eq. 20), with its grid
     options. Valve: ``supply_pa`` (Pa gauge), ``conductance_m3`` (m^3; ``inf`` = ideal valve).
-    Mechanics: ``compliance_deg_per_bar`` (relative bend per bladder, Eq. 19; ERRATA 5).
+    Mechanics: ``compliance_deg_per_bar`` (relative bend per bladder, Eq. 19; docs/model.md C5).
     Output: ``dt_out`` (s). Solver: ``rtol``, ``backend``.
 
     :meth:`from_params` and :meth:`with_params` take the flat names of :data:`FLAT_PARAMETERS`

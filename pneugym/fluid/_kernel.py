@@ -19,12 +19,63 @@ import numpy as np
 from numba import njit, prange
 
 from pneugym.fluid.scheme import (
-    B1, B2, BC_PRESSURE, BC_SEALED, BC_VALVE, ERR_CONST, FAC_MAX, FAC_MIN, FAILED_BELOW_FLOOR, FAILED_STEP_TOO_SMALL,
-    FAILED_TOO_MANY_STEPS, GAMMA, GL_W, GL_X, IN_PROGRESS, N_FLUXES, N_JACOBIANS, N_NEWTON, N_REJECTED, N_STEPS,
-    NEWTON_FAIL_SHRINK, NEWTON_KAPPA, NEWTON_LINEAR_ACCEPT, NEWTON_MAX_ITER, NEWTON_TOL, NOT_STARTED, OK, ORDER_EXP,
-    REJ_ERROR, REJ_FLOOR, REJ_MAX_PRINCIPLE, REJ_NEWTON, REJ_NONE, ROUNDOFF_FLOOR, RS_ATOL, RS_ATTEMPTS, RS_FIRST, RS_H,
-    RS_H_OLD, RS_H_TRIED, RS_JUMP, N_RESUME, RS_MEMO0, RS_MEMO1, RS_N_ACC, RS_PHASE, RS_REASON, RS_T, RS_WORST_FLOOR, SAFETY,
-    ST_H_LAST, ST_INFLOW, ST_INFLOW_LO, ST_JUMP_CONST, ST_LAST_INLET, ST_LAST_KIND, ST_OVERSHOOT, predictor_weights,
+    B1,
+    B2,
+    BC_PRESSURE,
+    BC_VALVE,
+    ERR_CONST,
+    FAC_MAX,
+    FAC_MIN,
+    FAILED_BELOW_FLOOR,
+    FAILED_STEP_TOO_SMALL,
+    FAILED_TOO_MANY_STEPS,
+    GAMMA,
+    GL_W,
+    GL_X,
+    IN_PROGRESS,
+    N_FLUXES,
+    N_JACOBIANS,
+    N_NEWTON,
+    N_REJECTED,
+    N_RESUME,
+    N_STEPS,
+    NEWTON_FAIL_SHRINK,
+    NEWTON_KAPPA,
+    NEWTON_LINEAR_ACCEPT,
+    NEWTON_MAX_ITER,
+    NEWTON_TOL,
+    NOT_STARTED,
+    OK,
+    ORDER_EXP,
+    REJ_ERROR,
+    REJ_FLOOR,
+    REJ_MAX_PRINCIPLE,
+    REJ_NEWTON,
+    REJ_NONE,
+    ROUNDOFF_FLOOR,
+    RS_ATOL,
+    RS_ATTEMPTS,
+    RS_FIRST,
+    RS_H,
+    RS_H_OLD,
+    RS_H_TRIED,
+    RS_JUMP,
+    RS_MEMO0,
+    RS_MEMO1,
+    RS_N_ACC,
+    RS_PHASE,
+    RS_REASON,
+    RS_T,
+    RS_WORST_FLOOR,
+    SAFETY,
+    ST_H_LAST,
+    ST_INFLOW,
+    ST_INFLOW_LO,
+    ST_JUMP_CONST,
+    ST_LAST_INLET,
+    ST_LAST_KIND,
+    ST_OVERSHOOT,
+    predictor_weights,
 )
 
 _X0, _X1, _X2 = GL_X
@@ -871,7 +922,8 @@ def advance_batch_parallel(p, cm, h, A, S, R, T, same, pa, mu, floor, in_kind, i
 def warm_up() -> None:
     """Compile (or load from the cache) the kernel on a 2-cell channel, so that a timed run
     measures the solver and not numba."""
-    from pneugym.fluid.scheme import N_STATE, NOT_STARTED as _ns
+    from pneugym.fluid.scheme import N_STATE
+    from pneugym.fluid.scheme import NOT_STARTED as _ns
 
     b, m = 1, 2
     one = np.ones((b, m, 1))

@@ -2,14 +2,14 @@
 
 This module owns:
 
-* the steady profile of Eq. 32-33 (with ERRATA 2 orientation), compressible
+* the steady profile of Eq. 32-33 (with docs/model.md C2 orientation), compressible
   (:func:`steady_profile`, :func:`steady_G`) and incompressible
   (:func:`incompressible_steady_profile`);
 * the self-similar solutions of the porous-medium limits Eq. 35-39: the similarity ODE
   Eq. 38 (:func:`similarity_profile`, :func:`front_eta`), its linear error-function case
   (:func:`erf_profile`, :func:`front_eta_threshold`), and an independent direct solution
   of the PDE Eq. 35 (:func:`pme_front_pde`);
-* :data:`PAPER_FRONT_CONSTANTS`, the paper's front constants next to ours (ERRATA 8).
+* :data:`PAPER_FRONT_CONSTANTS`, the paper's front constants next to ours (docs/model.md C8).
 
 Everything is dimensionless: X = x_s / l_s in [0, 1], P = p / p_in, T = t / t*
 (:mod:`pneugym.fluid.dimensionless`).
@@ -26,8 +26,8 @@ cells, dT = 5e-4 T and 1e-3 T, Richardson-extrapolated in dT::
 
 The two methods agree to 1e-6 (and converge onto each other, at second order in the
 grid); the paper's values are rounded read-offs 1-3 % high for two regimes. The
-viscous-compressible C = Π_E^2/16 is taken at the rescaled time T Π_E^2 (C = 1/16, ERRATA
-8). The front is where Q = P^n vanishes, the same place as P. In the linearized limit
+viscous-compressible C = Π_E^2/16 is taken at the rescaled time T Π_E^2 (C = 1/16, docs/model.md
+C8). The front is where Q = P^n vanishes, the same place as P. In the linearized limit
 f = erfc(eta / (2 sqrt C)) has no front, so 0.99 needs a threshold the paper does not
 state, and with the paper's C = Π_P Π_E^3 / (8 (2Π_P + Π_E)) none works for all Π. With
 the Π-free rescaling C = 1/8 (the analogue of C = 1/16 above) f = 0.048 (about 5 %) at
@@ -46,8 +46,15 @@ from scipy.linalg import solve_banded
 from scipy.optimize import brentq
 from scipy.special import erfc, erfcinv
 
-from pneugym.errors import (ParameterError, SolverError, check_choice, check_finite, check_int,
-                            check_positive, check_range)
+from pneugym.errors import (
+    ParameterError,
+    SolverError,
+    check_choice,
+    check_finite,
+    check_int,
+    check_positive,
+    check_range,
+)
 from pneugym.fluid.dimensionless import porous_medium_limit
 
 # --------------------------------------------------------------------------------------
@@ -97,7 +104,7 @@ def _check_ends(P_in, P_out, pi_E, pi_P):
 def steady_profile(X, pi_E, pi_P, P_in=1.0, P_out=0.0):
     """Steady compressible profile P(X) of Eq. 32 with P(0) = P_in, P(1) = P_out (Eq. 33).
 
-    Solves G(P(X)) = G(P_in) - [G(P_in) - G(P_out)] X (ERRATA 2: the printed Eq. 33 has X
+    Solves G(P(X)) = G(P_in) - [G(P_in) - G(P_out)] X (docs/model.md C2: the printed Eq. 33 has X
     and 1-X swapped) by a vectorised Newton iteration safeguarded by bisection, to about
     1e-14 in P. X in [0, 1]; P_in, P_out > max(-Π_P, -Π_E); all dimensionless.
     """
@@ -260,7 +267,7 @@ def similarity_profile(C, m, n, eta, variable="Q"):
 def front_eta_threshold(C, m, n, threshold, variable="Q"):
     """eta at which the similarity profile drops to ``threshold`` in (0, 1) (dimensionless).
 
-    The finite-front substitute for the linear case (ERRATA 8): for m = n = 1,
+    The finite-front substitute for the linear case (docs/model.md C8): for m = n = 1,
     eta = 2 sqrt(C) erfcinv(threshold). ``variable`` ("Q" or "P") says which of Q = P^n
     and P the threshold applies to.
     """
@@ -286,7 +293,7 @@ class PDEFront(NamedTuple):
 
 
 def pme_front_pde(C, m, n, T_end=1.0, cells=400, growth=0.003):
-    """Front constant of Eq. 35-36 from a direct solution of the PDE (second method, ERRATA 8).
+    """Front constant of Eq. 35-36 from a direct solution of the PDE (second method, docs/model.md C8).
 
     Solves Q_T = C (Q^m)_XX on 0 <= X <= L with Q(0, T) = 1, Q(L, T) = 0, Q(X, 0) = 0,
     L = 4 sqrt(C T_end) (doubled until the front stays clear of it): second-order finite
@@ -387,7 +394,7 @@ def _pme_run(C, m, T_end, cells, growth, length):
 
 
 # --------------------------------------------------------------------------------------
-# The paper's front constants against ours (ERRATA 8)
+# The paper's front constants against ours (docs/model.md C8)
 # --------------------------------------------------------------------------------------
 
 

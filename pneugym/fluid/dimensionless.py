@@ -3,10 +3,10 @@
 This module owns the paper's Eq. 28-30 and the porous-medium limits of Eq. 35:
 
 * :func:`pi_P`, :func:`pi_E` -- the two governing groups of Eq. 29;
-* :func:`time_scale`, :func:`front_position` -- the scales of Eq. 28 (ERRATA 6) and the
-  dimensional front of Eq. 40 (ERRATA 7);
+* :func:`time_scale`, :func:`front_position` -- the scales of Eq. 28 (docs/model.md C6) and the
+  dimensional front of Eq. 40 (docs/model.md C7);
 * :func:`storage`, :func:`mobility` -- the two coefficients of the dimensionless PDE
-  Eq. 30 with the corrected left side (ERRATA 1)::
+  Eq. 30 with the corrected left side (docs/model.md C1)::
 
       storage(P) dP/dT = d/dX [ mobility(P) dP/dX ];
 
@@ -22,8 +22,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-from pneugym.errors import (ParameterError, check_choice, check_finite, check_nonnegative,
-                            check_positive)
+from pneugym.errors import ParameterError, check_choice, check_finite, check_nonnegative, check_positive
 
 #: Names of the four asymptotic regimes (Fig. 11 a-d), in the paper's order.
 REGIMES = ("viscous-elastic-compressible", "viscous-elastic", "viscous-compressible", "linearized")
@@ -62,7 +61,7 @@ def _check_path(l_path, l_cell):
 
 
 def time_scale(mu, pi_E, l_s, p_in, r_c, l_path, l_cell):
-    """Time scale t* (s) of Eq. 28 as corrected by ERRATA 6, T = t / t*::
+    """Time scale t* (s) of Eq. 28 as corrected by docs/model.md C6, T = t / t*::
 
         t* = mu Π_E^2 l_s^2 / (p_in r_c^2) * (l_cell / l_path)^2
 
@@ -83,7 +82,7 @@ def time_scale(mu, pi_E, l_s, p_in, r_c, l_path, l_cell):
 
 
 def front_position(eta_f, t, p_in, mu, pi_E, r_c, l_path, l_cell):
-    """Dimensional pressure-front position x_front (m) at time t (s): Eq. 40 with ERRATA 7::
+    """Dimensional pressure-front position x_front (m) at time t (s): Eq. 40 with docs/model.md C7::
 
         x_front = eta_f sqrt(p_in / mu) (r_c / Π_E) (l_path / l_cell) t^(1/2)
 
@@ -112,7 +111,7 @@ def _check_P(P, pi_E, pi_P):
 
 
 def storage(P, pi_E, pi_P):
-    """Left-side coefficient of Eq. 30 (corrected, ERRATA 1): (P+Π_E)(3P+2Π_P+Π_E).
+    """Left-side coefficient of Eq. 30 (corrected, docs/model.md C1): (P+Π_E)(3P+2Π_P+Π_E).
 
     Derivation. With Eq. 26 (one radius r_c, wall w), p = p_in P, and Π_E = E w/(p_in r_c)::
 

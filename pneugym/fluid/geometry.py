@@ -17,7 +17,7 @@ or the bladder-volume / channel-resistance form of Eq. 25 (``"dominant"``).
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable, Sequence
+from typing import Callable
 
 import numpy as np
 from numba import njit
@@ -338,7 +338,7 @@ class BladderActuator:
         return (i + self.channel_fraction + 0.5 * (1.0 - self.channel_fraction)) * self.cell_length
 
     def collapse_pressure(self) -> float:
-        """Gauge pressure (Pa) at which the softest tube collapses (ERRATA item 9)."""
+        """Gauge pressure (Pa) at which the softest tube collapses (docs/model.md C9)."""
         s = max(shell_compliance(self.r_channel, self.w_channel, self.youngs),
                 shell_compliance(self.r_bladder, self.w_bladder, self.youngs))
         return -1.0 / float(s)

@@ -17,7 +17,7 @@ permeabilities)::
 The paper's q_1 is negative (flux against the gradient); pneugym uses K = -q_1 > 0 and
 writes the flux as -(K/mu) dp/dx. Pressures are gauge, in Pa.
 
-Under suction the thin-shell radius reaches zero at p = -1/s = -E w / r (ERRATA item 9):
+Under suction the thin-shell radius reaches zero at p = -1/s = -E w / r (docs/model.md C9):
 pneugym refuses any boundary pressure at or below that limit (see
 :func:`collapse_pressure`), and the discrete maximum principle keeps the interior above it.
 """

@@ -20,7 +20,7 @@ Boundary conditions, per channel, switchable between any two calls to :meth:`adv
 * far end ``"sealed"`` (default) or ``"pressure"``.
 
 Every boundary pressure must be above -p_atm (absolute pressure positive) and above the
-thin-shell collapse pressure -E w / r of every tube (ERRATA item 9); the scheme's
+thin-shell collapse pressure -E w / r of every tube (docs/model.md C9); the scheme's
 discrete maximum principle then keeps every cell above both. Every boundary and initial
 pressure must also be at most :data:`~pneugym.fluid.laws.MAX_GAUGE_PRESSURE_PA` (10 kbar),
 which keeps the gas content and the permeabilities finite. The accepted range of every
@@ -30,20 +30,24 @@ input is listed in docs/inputs.md.
 from __future__ import annotations
 
 import math
-
 from dataclasses import dataclass
 from typing import Sequence
 
 import numpy as np
-
 from numba import njit
 
-from pneugym.errors import (ParameterError, SolverError, check_choice, check_finite, check_positive,
-                            check_range, show)
+from pneugym.errors import ParameterError, SolverError, check_choice, check_finite, check_positive, check_range, show
 from pneugym.fluid import scheme as sc
-from pneugym.fluid._kernel import (advance_batch, advance_batch_parallel, all_at_rest,
-                                   end_pressures, restore_state,
-                                   rest_mask, save_state, settle)
+from pneugym.fluid._kernel import (
+    advance_batch,
+    advance_batch_parallel,
+    all_at_rest,
+    end_pressures,
+    rest_mask,
+    restore_state,
+    save_state,
+    settle,
+)
 from pneugym.fluid.geometry import Grid
 from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA, CellLaws
 
@@ -231,7 +235,8 @@ class FluidStepper:
         elif p0.ndim == 1 and b == 1 and p0.size == self.n_cells:
             p0 = p0[None, :]                      # one channel's cell pressures
         if p0.ndim > 2 or not all(s in (1, t) for s, t in zip(p0.shape[::-1], (self.n_cells, b))):
-            raise ParameterError(f"initial_pressure must be a scalar, shape ({b},) or ({b}, {self.n_cells}), got {p0.shape}")
+            raise ParameterError(f"initial_pressure must be a scalar, shape ({b},) or ({b}, {self.n_cells}), "
+                                 f"got {p0.shape}")
         p0 = np.broadcast_to(p0, (b, self.n_cells))
         self._check_pressure("initial_pressure", p0)
         self._p = np.array(p0, dtype=float)
@@ -306,7 +311,7 @@ class FluidStepper:
         """Raise unless the pressures ``p`` (Pa gauge floats; one per channel of ``idx``, or
         one per cell of each) are finite, at most MAX_GAUGE_PRESSURE_PA and above each
         channel's floor: -p_atm (absolute pressure positive) and the thin-shell collapse
-        pressure -E w / r (ERRATA item 9)."""
+        pressure -E w / r (docs/model.md C9)."""
         if _all_within(p.ravel(), self._floor_max, MAX_GAUGE_PRESSURE_PA):
             return  # within every channel's range (compiled: the hot paths)
         if not np.all(np.isfinite(p)):
@@ -320,7 +325,7 @@ class FluidStepper:
         if np.any(bad):
             raise ParameterError(
                 f"{name} must be > {float(np.max(floor[bad])):g} Pa gauge (absolute pressure "
-                f"positive and above the thin-shell collapse pressure -E w / r, ERRATA item 9), "
+                f"positive and above the thin-shell collapse pressure -E w / r, docs/model.md C9), "
                 f"got {float(np.min(p[bad])):g}")
 
     def _channels(self, channels):

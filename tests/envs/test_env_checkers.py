@@ -2,10 +2,9 @@
 
 import gymnasium as gym
 import pytest
+from _envtools import BEND, VALVE
 from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
-
-from _envtools import BEND, VALVE
 
 CONFIGS = [
     (BEND, {}),

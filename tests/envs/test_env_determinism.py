@@ -3,8 +3,8 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from _envtools import BEND, IDS, VALVE, rollout, sample_actions
+
 from pneugym.mechanics import Mechanics
 
 DR = {"randomize_pi_e": (0.5, 2.0), "randomize_pi_p": (0.8, 1.25),

@@ -3,8 +3,8 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from _envtools import BEND, VALVE
+
 from pneugym.envs import BendReachEnv, PneuConfig, ValveReachEnv
 from pneugym.errors import ParameterError
 

@@ -12,12 +12,11 @@ from pathlib import Path
 import gymnasium as gym
 import numpy as np
 import pytest
+from _envtools import BEND, IDS, VALVE
 from gymnasium.vector import AutoresetMode
 
 import pneugym.envs
-from _envtools import BEND, IDS, VALVE
-from pneugym.envs import (BendReachEnv, BendReachVectorEnv, PneuConfig, ValveReachEnv,
-                          ValveReachVectorEnv)
+from pneugym.envs import BendReachEnv, BendReachVectorEnv, PneuConfig, ValveReachEnv, ValveReachVectorEnv
 from pneugym.envs.config import DEFAULT_EPISODE_STEPS
 
 ROOT = Path(__file__).resolve().parents[2]

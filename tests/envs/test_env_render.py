@@ -3,8 +3,8 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from _envtools import BEND, SMALL_FRAMES, VALVE
+
 from pneugym.envs import BendReachEnv, DisplayError, ValveReachEnv
 from pneugym.envs.core import project_to_pixels
 

@@ -4,8 +4,8 @@ import re
 
 import gymnasium as gym
 import pytest
-
 from _envtools import BEND, VALVE
+
 from pneugym.cli import main
 
 

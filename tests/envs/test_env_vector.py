@@ -3,8 +3,8 @@
 import gymnasium as gym
 import numpy as np
 import pytest
-
 from _envtools import BEND, VALVE, sample_actions
+
 from pneugym.envs.vector import BendReachVectorEnv
 from pneugym.fluid import FluidStepper
 

@@ -71,7 +71,7 @@ def test_fig7_keys_and_claims(quick_out):
         nx = len(c["X"])
         assert len(c["P_compressible"]) == len(c["P_incompressible"]) == nx
         assert np.array(c["chain_compressible"]).shape == (26, 2)  # 25 bladders
-        assert c["P_compressible"][0] == 1.0 and c["P_compressible"][-1] == 0.0  # ERRATA 2
+        assert c["P_compressible"][0] == 1.0 and c["P_compressible"][-1] == 0.0  # docs/model.md C2
         assert c["compressible_bends_more"] and c["delta_D_tip_percent"] > 0
     # the stiffer channel shows the larger compressibility effect (paper, Fig. 7 text)
     assert d["PiE1000_PiP0.01"]["delta_D_tip_percent"] > d["PiE1_PiP0.01"]["delta_D_tip_percent"]
@@ -130,7 +130,7 @@ def test_fig11_front_constants_from_ode_and_pde_agree_to_three_digits():
     assert got["viscous-elastic-compressible"]["eta_front_similarity"] == 0.330
     assert got["viscous-elastic"]["eta_front_similarity"] == 0.321
     assert got["viscous-compressible"]["eta_front_similarity"] == 0.571
-    lin = got["linearized"]  # erfc: the 5 % level with C = 1/8 (ERRATA 8)
+    lin = got["linearized"]  # erfc: the 5 % level with C = 1/8 (docs/model.md C8)
     assert lin["eta_front_similarity"] == 0.980
     assert (lin["C"], lin["m"], lin["n"]) == (0.125, 1.0, 1.0)
 

@@ -12,8 +12,15 @@ import pytest
 from pneugym.cli import main
 from pneugym.errors import ParameterError
 from pneugym.experiments import Schedule, ValveConfig
-from pneugym.experiments.sweep import (ResultStore, grid_points, parse_values, point_key,
-                                       ray_available, run_point, run_sweep)
+from pneugym.experiments.sweep import (
+    ResultStore,
+    grid_points,
+    parse_values,
+    point_key,
+    ray_available,
+    run_point,
+    run_sweep,
+)
 
 CFG = ValveConfig.from_params(bladders=4, dt_out=0.02)
 SCHED = Schedule.parse("open:0.3,hold:0.3")

@@ -121,7 +121,7 @@ def test_longwave_model_runs_and_conserves():
 def test_pi_groups_and_with_params():
     cfg = ValveConfig()
     assert cfg.pi_E == pytest.approx(0.5) and cfg.pi_E_channel == pytest.approx(10.0)
-    assert cfg.pi_P == pytest.approx(1.0)  # ERRATA 4
+    assert cfg.pi_P == pytest.approx(1.0)  # docs/model.md C4
     c2 = cfg.with_params(pi_E=4.0, pi_P=0.5)
     assert c2.pi_E == pytest.approx(4.0) and c2.pi_P == pytest.approx(0.5)
     assert c2.supply_pa == cfg.supply_pa

@@ -8,9 +8,17 @@ from scipy.optimize import brentq
 from scipy.special import erfc
 
 from pneugym.errors import ParameterError
-from pneugym.fluid.analytic import (PAPER_FRONT_CONSTANTS, erf_profile, front_eta,
-                                    front_eta_threshold, incompressible_steady_profile,
-                                    pme_front_pde, similarity_profile, steady_G, steady_profile)
+from pneugym.fluid.analytic import (
+    PAPER_FRONT_CONSTANTS,
+    erf_profile,
+    front_eta,
+    front_eta_threshold,
+    incompressible_steady_profile,
+    pme_front_pde,
+    similarity_profile,
+    steady_G,
+    steady_profile,
+)
 from pneugym.fluid.dimensionless import REGIMES, mobility, porous_medium_limit
 
 # (Π_E, Π_P): FEM case, Fig. 7 a/b, Fig. 4 bladders and channels, deep small-Π corner.
@@ -49,7 +57,7 @@ def test_eq33_boundary_values_and_errata2_orientation(pe, pp):
     assert P[0] == 1.0 and P[-1] == 0.0  # P(0) = 1, P(1) = 0
     assert np.all(np.diff(P) < 0)
     G = lambda p: steady_G(p, pe, pp)  # noqa: E731
-    # ERRATA 2: the profile obeys Eq. 33 with X replaced by 1 - X, not the printed form.
+    # docs/model.md C2: the profile obeys Eq. 33 with X replaced by 1 - X, not the printed form.
     lhs = (G(1.0) - G(0.0)) * X
     np.testing.assert_allclose(G(P) - G(0.0), (G(1.0) - G(0.0)) * (1 - X), rtol=1e-9,
                                atol=1e-12 * abs(G(1.0) - G(0.0)))
@@ -163,7 +171,7 @@ def test_front_threshold():
         front_eta_threshold(1 / 48, 2, 3, 0.125), rel=1e-12)
 
 
-# --- Eq. 35 by a direct PDE solution (ERRATA 8, second method) ---------------------------
+# --- Eq. 35 by a direct PDE solution (docs/model.md C8, second method) ---------------------------
 
 
 @pytest.mark.parametrize("C, m, tol", [(1 / 48, 2.0, 1e-3), (1 / 40, 2.5, 1e-3),
@@ -184,7 +192,7 @@ def test_eq35_pde_front_scales_as_sqrt_T():
     assert b.eta_f == pytest.approx(a.eta_f, rel=1e-9)
 
 
-# --- Eq. 40 front constants against the paper (ERRATA 8) ---------------------------------
+# --- Eq. 40 front constants against the paper (docs/model.md C8) ---------------------------------
 
 
 def test_paper_front_constants_table():

@@ -9,10 +9,19 @@ from hypothesis import strategies as st
 
 from pneugym.errors import ParameterError
 from pneugym.fluid import dimensionless as dl
-from pneugym.fluid.dimensionless import (REGIMES, front_position, mobility, pi_E, pi_P,
-                                         porous_medium_limit, regime, storage, time_scale)
+from pneugym.fluid.dimensionless import (
+    REGIMES,
+    front_position,
+    mobility,
+    pi_E,
+    pi_P,
+    porous_medium_limit,
+    regime,
+    storage,
+    time_scale,
+)
 
-# --- Eq. 29: the paper's stated numbers (ERRATA 4 and the FEM check) -------------------
+# --- Eq. 29: the paper's stated numbers (docs/model.md C4 and the FEM check) -------------------
 
 
 def test_eq29_fig4_and_fem_groups():
@@ -30,7 +39,7 @@ def test_eq29_broadcasts():
     np.testing.assert_allclose(out, [10.0, 5.0])
 
 
-# --- Eq. 28 (ERRATA 6) and Eq. 40 (ERRATA 7) -------------------------------------------
+# --- Eq. 28 (docs/model.md C6) and Eq. 40 (docs/model.md C7) -------------------------------------------
 
 ARGS = dict(mu=18.5e-6, pi_E=10.0, l_s=0.1, p_in=1e5, r_c=50e-6, l_path=1.3e-2, l_cell=1e-2)
 
@@ -48,7 +57,7 @@ def test_eq40_front_position_matches_X_front_times_l_s():
     a = ARGS
     eta_f, t = 0.33, np.array([0.0, 0.5, 4.0])
     x = front_position(eta_f, t, a["p_in"], a["mu"], a["pi_E"], a["r_c"], a["l_path"], a["l_cell"])
-    for l_s in (0.01, 0.1, 3.0):  # l_s cancels (ERRATA 7: printed r_c/l_s is wrong)
+    for l_s in (0.01, 0.1, 3.0):  # l_s cancels (docs/model.md C7: printed r_c/l_s is wrong)
         ts = time_scale(**{**a, "l_s": l_s})
         np.testing.assert_allclose(x, l_s * eta_f * np.sqrt(t / ts), rtol=1e-13)
     # The printed Eq. 40 (extra 1/l_s) would disagree with X_front l_s unless l_s = 1 m.
@@ -62,11 +71,11 @@ def test_path_shorter_than_cell_is_rejected():
         time_scale(**{**ARGS, "l_path": 0.5e-2})
 
 
-# --- Eq. 30 (ERRATA 1): storage and mobility --------------------------------------------
+# --- Eq. 30 (docs/model.md C1): storage and mobility --------------------------------------------
 
 
 def _printed_storage(P, pi_E, pi_P):
-    """The printed left side of Eq. 30 (the ERRATA 1 slip)."""
+    """The printed left side of Eq. 30 (the docs/model.md C1 slip)."""
     return (P + pi_P) * (3.0 * P + 2.0 * pi_P + pi_E)
 
 
@@ -124,7 +133,7 @@ def test_eq35_limits_follow_from_eq30_power_laws(name):
 
 @pytest.mark.parametrize("name", ["viscous-elastic", "viscous-compressible", "linearized"])
 def test_printed_eq30_left_side_misses_the_paper_limits(name):
-    # ERRATA 1: with the printed first factor (P+Π_P) the fitted (C, m, n) stay far from the
+    # docs/model.md C1: with the printed first factor (P+Π_P) the fitted (C, m, n) stay far from the
     # paper's. (Deep in the viscous-elastic-compressible regime both factors tend to P.)
     assert _limit_error(_printed_storage, name, 1e-5) > 0.3
 

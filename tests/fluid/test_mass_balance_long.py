@@ -13,8 +13,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pneugym.fluid import BladderActuator, FluidStepper, Gas
-from pneugym.fluid import _kernel, _reference
+from pneugym.fluid import BladderActuator, FluidStepper, Gas, _kernel, _reference
 
 
 def _through_flow(backend="numba"):

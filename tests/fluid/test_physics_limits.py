@@ -1,6 +1,6 @@
 """The stepper against the paper's analytic results.
 
-* steady state of Eq. 30 (Eq. 32-33, ERRATA item 2 orientation) from time stepping;
+* steady state of Eq. 30 (Eq. 32-33, docs/model.md C2 orientation) from time stepping;
 * the small-deformation limit (Eq. 35 with m = n = 1): an error-function profile;
 * resolved (Eq. 17) vs long-wave (Eq. 20): closer for 30 bladders than for 10 (Fig. 4);
 * the Fig. 4 run itself: delay of order seconds, monotone pressures, uniform end state.
@@ -42,7 +42,7 @@ def test_steady_state_matches_eq33(pi_E, pi_P):
 
 
 def test_steady_state_printed_orientation_would_fail():
-    """ERRATA item 2: the printed Eq. 33 (X_s not 1 - X_s) is far from the stepper's state."""
+    """docs/model.md C2: the printed Eq. 33 (X_s not 1 - X_s) is far from the stepper's state."""
     grid, gas, _ = _uniform_tube(1.0, 0.01)
     X = grid.centres / grid.length
     exact = steady_profile(X, 1.0, 0.01)

@@ -4,10 +4,10 @@ import numpy as np
 import pytest
 
 from pneugym.errors import ParameterError
-from pneugym.fluid import scheme as sc
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
-from pneugym.fluid.laws import CellLaws, UserLaws, shell_area, shell_permeability
+from pneugym.fluid import scheme as sc
 from pneugym.fluid.geometry import Grid
+from pneugym.fluid.laws import CellLaws, UserLaws, shell_area, shell_permeability
 
 ACT = BladderActuator()
 
@@ -217,15 +217,18 @@ def test_thin_shell_laws_eq13_eq16():
     """Eq. 12/13/16: r(p) = r(1 + p r/(E w)); a = pi r(p)^2; K = (pi/8) r(p)^4."""
     r, w, E, p = 1e-3, 5e-6, 10e6, 1e5
     rp = r * (1 + p * r / (E * w))
-    assert rp == pytest.approx(3 * r)  # ERRATA item 4: the Fig. 4 bladders triple at 1 bar
+    assert rp == pytest.approx(3 * r)  # docs/model.md C4: the Fig. 4 bladders triple at 1 bar
     laws = CellLaws.single_tube(r, w, E)
     a, da = laws.area(np.array([p]))
     k, dk = laws.permeability(np.array([p]))
     assert a[0] == pytest.approx(np.pi * rp**2)
     assert k[0] == pytest.approx(np.pi / 8 * rp**4)
     eps = 1.0
-    assert da[0] == pytest.approx((laws.area(np.array([p + eps]))[0][0] - laws.area(np.array([p - eps]))[0][0]) / (2 * eps), rel=1e-6)
-    assert dk[0] == pytest.approx((laws.permeability(np.array([p + eps]))[0][0] - laws.permeability(np.array([p - eps]))[0][0]) / (2 * eps), rel=1e-6)
+    def central(law):
+        return (law(np.array([p + eps]))[0][0] - law(np.array([p - eps]))[0][0]) / (2 * eps)
+
+    assert da[0] == pytest.approx(central(laws.area), rel=1e-6)
+    assert dk[0] == pytest.approx(central(laws.permeability), rel=1e-6)
 
 
 def test_longwave_averages_eq22_eq23():
@@ -318,7 +321,7 @@ def test_bad_gas_and_settings_are_rejected():
 
 
 def test_suction_past_collapse_is_a_clear_error():
-    """ERRATA item 9: the Fig. 4 bladders collapse at -E w / r = -0.5 bar gauge; any boundary
+    """docs/model.md C9: the Fig. 4 bladders collapse at -E w / r = -0.5 bar gauge; any boundary
     pressure at or below that (or below -p_atm) is refused with the limit in the message."""
     s = FluidStepper(ACT.grid())
     assert ACT.collapse_pressure() == pytest.approx(-0.5e5)

@@ -15,12 +15,10 @@ from fractions import Fraction
 import numpy as np
 import pytest
 
-from pneugym.errors import (ParameterError, check_finite, check_int, check_nonnegative, check_positive,
-                            check_range)
+from pneugym.errors import ParameterError, check_finite, check_int, check_nonnegative, check_positive, check_range
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, Grid, Segment
 from pneugym.fluid.dimensionless import porous_medium_limit
-from pneugym.fluid.laws import (MAX_GAUGE_PRESSURE_PA, RADIUS_RANGE_M, WALL_RANGE_M, YOUNGS_RANGE_PA,
-                                CellLaws)
+from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA, RADIUS_RANGE_M, WALL_RANGE_M, YOUNGS_RANGE_PA, CellLaws
 
 CHECKS = [check_finite, check_positive, check_nonnegative, check_range]
 

@@ -30,10 +30,10 @@ import dataclasses
 import functools
 
 import pytest
+from _stress_strategies import VALVE_ACTIONS, stress_cases, stress_settings
 from hypothesis import given
 from hypothesis import strategies as st
 
-from _stress_strategies import VALVE_ACTIONS, stress_cases, stress_settings
 from pneugym.bench.stress import StressCase, run_case
 from pneugym.fluid import scheme as sc
 

@@ -1,7 +1,7 @@
 """Invalid parameters are rejected when they are given, with a ParameterError naming them.
 
 Zero / negative / non-finite geometry, modulus, viscosity and atmosphere; boundary and
-initial pressures at or below max(-p_atm, -E w / r) (ERRATA 9: a clear error); bad time
+initial pressures at or below max(-p_atm, -E w / r) (docs/model.md C9: a clear error); bad time
 steps and tolerances. (Known gaps are in test_known_bugs.py: bugs 4-7 and 9.)
 """
 
@@ -12,10 +12,10 @@ import re
 
 import numpy as np
 import pytest
+from _stress_strategies import stress_settings
 from hypothesis import given
 from hypothesis import strategies as st
 
-from _stress_strategies import stress_settings
 from pneugym.errors import ParameterError
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
 
@@ -83,7 +83,7 @@ def _floor(act: BladderActuator, gas: Gas) -> float:
     return max(-gas.p_atm, act.collapse_pressure())
 
 
-# Fig. 4 bladders collapse at -0.5 bar (ERRATA 9); a 0.3 bar atmosphere floors at -0.3 bar.
+# Fig. 4 bladders collapse at -0.5 bar (docs/model.md C9); a 0.3 bar atmosphere floors at -0.3 bar.
 CONFIGS = [(BladderActuator(), Gas()), (BladderActuator(), Gas(p_atm=3e4)),
            (BladderActuator(youngs=1e9), Gas())]
 
