@@ -25,7 +25,7 @@ if not _os.environ.get("DISPLAY") and not _os.environ.get("WAYLAND_DISPLAY"):
 
 from pneugym.errors import ParameterError, PneugymError, SolverError  # noqa: E402
 
-__version__ = "0.1.0"
+__version__ = "0.2.0"
 
 #: Steps per episode of the registered ids: 6 s at the default 0.05 s control period.
 DEFAULT_EPISODE_STEPS = 120
