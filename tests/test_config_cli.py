@@ -4,6 +4,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -128,3 +129,24 @@ def test_experiment_valve_takes_a_config_file(tmp_path):
                  "--config", str(_six_bladders(tmp_path)), "--wall", "6e-6"]) == 0
     cfg = json.loads((out / "valve.json").read_text())["config"]
     assert cfg["bladders"] == 6 and cfg["youngs"] == 5e6 and cfg["wall"] == 6e-6
+
+
+@pytest.mark.parametrize("item, words", [
+    ("max_wall_s=abc", "max_wall_s must be a number >= 0 or null"),
+    ("total_timesteps=1.5", "total_timesteps must be an integer >= 1"),
+    ("num_envs=True", "num_envs must be an integer >= 1"),
+])
+def test_train_config_numbers_are_checked_naming_the_key(tmp_path, item, words):
+    """A --set value of the wrong type is refused at load time, not deep inside training."""
+    sys.path.insert(0, str(ROOT / "train"))
+    try:
+        from train import load_config
+    finally:
+        sys.path.pop(0)
+    from pneugym.errors import ParameterError
+
+    cfg_path = tmp_path / "c.json"
+    cfg_path.write_text("{}")
+    with pytest.raises(ParameterError, match=re.escape(words)):
+        load_config(cfg_path, [item])
+    assert load_config(cfg_path, ["max_wall_s=null"])["max_wall_s"] is None

@@ -96,6 +96,29 @@ def _read_config_file(path: Path) -> dict:
     return data
 
 
+#: numeric config keys: (lowest allowed, None allowed)
+NUMBERS = {"num_envs": (1, False), "seed": (0, False), "total_timesteps": (1, False),
+           "max_wall_s": (0, True), "checkpoint_freq": (0, False), "eval_freq": (0, False),
+           "eval_episodes": (1, False), "eval_seed": (0, False), "max_episode_steps": (1, True)}
+
+
+def _check_numbers(cfg) -> None:
+    """ParameterError naming the key unless each numeric key holds a number in its range
+    (a string such as "null" from a --set would otherwise fail deep inside training)."""
+    for key, (low, nullable) in NUMBERS.items():
+        value = cfg[key]
+        if value is None and nullable:
+            continue
+        integral = key != "max_wall_s"
+        ok = (isinstance(value, (int, float)) and not isinstance(value, bool)
+              and (not integral or float(value).is_integer()) and value >= low)
+        if not ok:
+            kind = "an integer" if integral else "a number"
+            raise ParameterError(f"{key} must be {kind} >= {low}{' or null' if nullable else ''}, "
+                                 f"got {value!r}")
+        cfg[key] = int(value) if integral else float(value)
+
+
 def load_config(path, overrides=()) -> dict:
     """The config in ``path`` (JSON/TOML) over DEFAULTS, with ``KEY=VALUE`` overrides, checked."""
     path = Path(path)
@@ -106,7 +129,7 @@ def load_config(path, overrides=()) -> dict:
     cfg = {**DEFAULTS, **data}
     import ast
 
-    from pneugym.settings import SECTIONS, make_kwargs, merge_make_kwargs, settings_from_cli
+    from pneugym.settings import SECTIONS, make_kwargs, merge_make_kwargs, parse_value, settings_from_cli
 
     env_items = [item for item in overrides if item.partition("=")[0].partition(".")[0] in SECTIONS]
     for item in overrides:
@@ -118,7 +141,8 @@ def load_config(path, overrides=()) -> dict:
         try:
             cfg[key] = ast.literal_eval(text)
         except (ValueError, SyntaxError):
-            cfg[key] = text
+            cfg[key] = parse_value(text)  # JSON/TOML literals (null, true, ...), else the text
+    _check_numbers(cfg)
     if cfg["keep"] not in ("last", "best"):
         raise ParameterError(f"keep must be last or best, got {cfg['keep']!r}")
     if cfg["algo"] not in ALGOS:
