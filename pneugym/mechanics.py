@@ -30,7 +30,7 @@ from typing import Callable
 
 import numpy as np
 from numba import njit
-from scipy.integrate import cumulative_simpson, simpson
+from scipy.integrate import cumulative_simpson, cumulative_trapezoid, simpson
 
 from pneugym.errors import ParameterError, check_finite, check_int, check_positive
 
@@ -261,6 +261,20 @@ def d_tip(pressure, total_compliance_rad_per_pa: float, *, n_quad: int = 4097) -
     def density(values):
         return kappa * values
     return _d_tip(pressure, density, n_quad)
+
+
+def beam_shape(P, X, kappa):
+    """The continuous beam of Eq. 34 through samples P(X): ``(x(X), y(X))`` in beam lengths.
+
+    Theta(X) = kappa int_0^X P dX', x = int_0^X cos Theta, y = int_0^X sin Theta, by the
+    trapezoidal rule on the nodes X (in [0, 1], increasing); kappa (rad) is the tip heading at
+    uniform P = 1 (N theta*). The shape of the beam whose tip offset is :func:`d_tip`
+    (y(1) -> D_tip as the nodes refine). Sign as in this module: positive P bends toward +y.
+    """
+    X = np.asarray(X, float)
+    theta = float(kappa) * cumulative_trapezoid(np.asarray(P, float), X, initial=0.0)
+    return (cumulative_trapezoid(np.cos(theta), X, initial=0.0),
+            cumulative_trapezoid(np.sin(theta), X, initial=0.0))
 
 
 def _d_tip(pressure, density: Callable[[np.ndarray], np.ndarray], n_quad) -> float:

@@ -12,6 +12,7 @@ from pneugym.mechanics import (
     DEFAULT_COMPLIANCE_RAD_PER_PA,
     PA_PER_BAR,
     Mechanics,
+    beam_shape,
     compliance_from_deg_per_bar,
     compliance_to_deg_per_bar,
     d_tip,
@@ -167,6 +168,28 @@ def test_mechanics_d_tip_uses_n_times_c_and_the_nonlinear_law():
                                                 rel=1e-12)
     nonlinear = Mechanics(20, 0.005, higher_order=(1e-12,))
     assert nonlinear.d_tip(profile) > mech.d_tip(profile)
+
+
+def test_eq34_beam_shape_is_a_circular_arc_at_uniform_pressure():
+    X = np.linspace(0.0, 1.0, 2001)
+    kappa = 1.3  # rad: tip heading at P = 1
+    x, y = beam_shape(np.ones_like(X), X, kappa)
+    np.testing.assert_allclose(x, np.sin(kappa * X) / kappa, atol=1e-6)
+    np.testing.assert_allclose(y, (1.0 - np.cos(kappa * X)) / kappa, atol=1e-6)
+    x0, y0 = beam_shape(np.zeros(5), np.linspace(0, 1, 5), kappa)
+    np.testing.assert_array_equal(y0, 0.0)
+    np.testing.assert_allclose(x0, np.linspace(0, 1, 5))
+
+
+def test_eq34_beam_shape_ends_at_d_tip_and_bends_toward_plus_y():
+    X = np.linspace(0.0, 1.0, 4001)
+    P = 1.0 - X  # P = p / p_in falling along the beam
+    kappa = 0.8
+    x, y = beam_shape(P, X, kappa)
+    assert y[-1] > 0 and np.all(np.diff(x) > 0)
+    assert y[-1] == pytest.approx(d_tip(lambda s: 1.0 - s, kappa), rel=1e-6)
+    _, y_neg = beam_shape(-P, X, kappa)
+    np.testing.assert_allclose(y_neg, -y)
 
 
 def test_eq34_discrete_chain_converges_first_order():

@@ -72,6 +72,7 @@ what it holds: the mass balance over a long run (issue 15).
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import math
 import time
@@ -81,7 +82,10 @@ from typing import Sequence
 import numpy as np
 
 from pneugym.errors import ParameterError, SolverError
+from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
 from pneugym.fluid import scheme as sc
+from pneugym.fluid.dimensionless import p_atm_for_pi_P, youngs_for_pi_E
+from pneugym.fluid.valve import set_valve
 
 MODELS = ("resolved", "longwave", "uniform")
 BACKENDS = ("numba", "reference")
@@ -95,10 +99,11 @@ NEWTON_PER_ATTEMPT_LIMIT = 2 * sc.NEWTON_MAX_ITER
 #: Round-off allowance of the max-principle check, as a fraction of max|p| + p_atm.
 ROUNDOFF = 1e-9
 
-# Fixed geometry (Fig. 4 actuator; a uniform tube of the connecting-channel size).
-LENGTH = 0.10
-R_CHANNEL, R_BLADDER, WALL = 50e-6, 1e-3, 5e-6
-VISCOSITY = 18.5e-6
+#: Fixed geometry and gas: the Fig. 4 actuator and air (the fluid layer's defaults); the
+#: uniform tube has the connecting channels' radius and wall.
+FIG4 = BladderActuator()
+AIR = Gas()
+R_CHANNEL = FIG4.r_channel
 
 
 @dataclass(frozen=True)
@@ -155,19 +160,18 @@ class StressCase:
 
 def youngs_modulus(case: StressCase) -> float:
     """E = Π_E p_in r_ref / w_ref for the softest tube (module docstring)."""
-    r_ref = case.r_channel if case.model == "uniform" else R_BLADDER
-    return case.pi_E * case.p_in * r_ref / WALL
+    if case.model == "uniform":
+        return youngs_for_pi_E(case.pi_E, case.p_in, case.r_channel, FIG4.w_channel)
+    return youngs_for_pi_E(case.pi_E, case.p_in, FIG4.r_bladder, FIG4.w_bladder)
 
 
 def build_grid(case: StressCase):
     """The grid of a case (cell count as close to ``case.cells`` as the model allows)."""
-    from pneugym.fluid import BladderActuator, SegmentedChannel
-
     E = youngs_modulus(case)
     if case.model == "uniform":
-        return SegmentedChannel.uniform(LENGTH, case.r_channel, WALL, E, max(1, case.cells)).grid()
-    act = BladderActuator(length=LENGTH, n_bladders=case.n_bladders, r_channel=case.r_channel,
-                          r_bladder=R_BLADDER, w_channel=WALL, w_bladder=WALL, youngs=E)
+        return SegmentedChannel.uniform(FIG4.length, case.r_channel, FIG4.w_channel, E,
+                                        max(1, case.cells)).grid()
+    act = dataclasses.replace(FIG4, n_bladders=case.n_bladders, r_channel=case.r_channel, youngs=E)
     if case.model == "longwave":
         return act.grid("longwave", longwave_cells=max(2, case.cells))
     per = max(2, round(case.cells / case.n_bladders))
@@ -176,10 +180,9 @@ def build_grid(case: StressCase):
 
 
 def build_stepper(case: StressCase, *, max_principle_slack: float = 1.0):
-    from pneugym.fluid import FluidStepper, Gas
-
+    """The FluidStepper of a case (its grid, air at p_atm = Π_P p_in, its far end held or sealed)."""
     grid = build_grid(case)
-    gas = Gas(viscosity=VISCOSITY, p_atm=case.pi_P * case.p_in)
+    gas = dataclasses.replace(AIR, p_atm=p_atm_for_pi_P(case.pi_P, case.p_in))
     st = FluidStepper(grid, gas, rtol=case.rtol, backend=case.backend,
                       initial_pressure=case.initial * case.p_in,
                       max_principle_slack=max_principle_slack)
@@ -227,18 +230,15 @@ class CaseResult:
             self.violations.append({"step": step, "invariant": name, "detail": detail})
 
 
+#: The valve actions of a schedule as states of the three-way valve (pneugym.fluid.valve).
+_VALVE_STATE = {"supply": "open", "sealed": "hold", "vent": "vent"}
+
+
 def apply_action(st, case: StressCase, action) -> float | None:
     """Set the inlet for one control step; returns the ramp end pressure (Pa) or None."""
     kind, value = action
-    g = case.conductance
-    if kind == "sealed":
-        st.set_inlet("sealed")
-        return None
-    if kind == "supply":
-        st.set_inlet("valve", pressure=case.p_in, conductance=g)
-        return None
-    if kind == "vent":
-        st.set_inlet("valve", pressure=0.0, conductance=g)
+    if kind in _VALVE_STATE:
+        set_valve(st, _VALVE_STATE[kind], case.p_in, case.conductance)
         return None
     # suction: a fraction ``value`` of |floor| above the stepper's own floor (which keeps a
     # 1e-9 relative margin from max(-p_atm, collapse))

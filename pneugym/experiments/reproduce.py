@@ -32,13 +32,13 @@ import numpy as np
 
 from pneugym.bench.report import figure, pyplot, save_figure
 from pneugym.errors import ParameterError, check_choice
-from pneugym.experiments._physics import beam_shape, p_in_for_pi_P, youngs_for_pi_E
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
 from pneugym.fluid import analytic as an
 from pneugym.fluid import dimensionless as dl
 from pneugym.mechanics import (
     DEFAULT_COMPLIANCE_DEG_PER_BAR,
     Mechanics,
+    beam_shape,
     compliance_from_deg_per_bar,
     d_tip,
 )
@@ -311,8 +311,8 @@ def steady_cross_check(pi_E: float, pi_P: float, cells: int = 100, rtol: float =
     """
     ch = CROSS_CHECK_CHANNEL
     p_atm, r, w, L = ch["p_atm"], ch["radius"], ch["wall"], ch["length"]
-    p_in = p_in_for_pi_P(pi_P, p_atm)
-    E = youngs_for_pi_E(pi_E, p_in, r, w)
+    p_in = dl.p_in_for_pi_P(pi_P, p_atm)
+    E = dl.youngs_for_pi_E(pi_E, p_in, r, w)
     grid = SegmentedChannel.uniform(L, r, w, E, cells=cells).grid()
     gas = Gas(p_atm=p_atm)
     st = FluidStepper(grid, gas, rtol=rtol)
@@ -542,9 +542,7 @@ def heat_front_pde(C: float, level: float, T_end: float = 1.0, cells: int = 800,
     Euler first). Linear interpolation of the level crossing. Returns X_level / sqrt(T_end)
     (and, with ``profile``, the nodes and Q at T_end). Dimensionless.
     """
-    # TODO(lead): make analytic._pme_run public (it is the BDF2 solver of pme_front_pde; at
-    # m = 1 its Newton iteration is one linear solve per step).
-    X, Q = an._pme_run(C, 1.0, T_end, cells, growth, 8.0 * math.sqrt(C * T_end))
+    X, Q = an.pme_solve(C, 1.0, T_end, cells, growth, 8.0 * math.sqrt(C * T_end))
     i = int(np.flatnonzero(Q < level)[0])
     x = X[i - 1] + (X[i] - X[i - 1]) * (Q[i - 1] - level) / (Q[i - 1] - Q[i])
     eta = float(x / math.sqrt(T_end))

@@ -31,7 +31,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pneugym.errors import ParameterError, check_int
-from pneugym.experiments._physics import VALVE_STATES
+from pneugym.fluid.valve import VALVE_STATES
 
 END = "end"
 ALIASES = {"open": "open", "supply": "open", "hold": "hold", "seal": "hold", "sealed": "hold",

@@ -42,11 +42,12 @@ from pneugym.errors import (
     check_positive,
     check_range,
 )
-from pneugym.experiments._physics import p_atm_for_pi_P, set_valve, youngs_for_pi_E
 from pneugym.experiments.schedule import Schedule
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, FluidStepper, Gas
+from pneugym.fluid.dimensionless import p_atm_for_pi_P, youngs_for_pi_E
 from pneugym.fluid.geometry import LONGWAVE_FORMS, MODELS
 from pneugym.fluid.simulate import MAX_OUTPUT_VALUES, check_cell_count
+from pneugym.fluid.valve import set_valve
 from pneugym.mechanics import (
     DEFAULT_COMPLIANCE_DEG_PER_BAR,
     Mechanics,

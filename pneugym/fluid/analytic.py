@@ -8,7 +8,7 @@ This module owns:
 * the self-similar solutions of the porous-medium limits Eq. 35-39: the similarity ODE
   Eq. 38 (:func:`similarity_profile`, :func:`front_eta`), its linear error-function case
   (:func:`erf_profile`, :func:`front_eta_threshold`), and an independent direct solution
-  of the PDE Eq. 35 (:func:`pme_front_pde`);
+  of the PDE Eq. 35 (:func:`pme_front_pde`, on the BDF2 solver :func:`pme_solve`);
 * :data:`PAPER_FRONT_CONSTANTS`, the paper's front constants next to ours (docs/model.md C8).
 
 Everything is dimensionless: X = x_s / l_s in [0, 1], P = p / p_in, T = t / t*
@@ -315,7 +315,7 @@ def pme_front_pde(C, m, n, T_end=1.0, cells=400, growth=0.003):
     growth = float(check_range("growth", growth, 0.0, 0.5, low_open=True))
     length = 4.0 * math.sqrt(C * T_end)
     for _ in range(8):
-        X, Q = _pme_run(C, m, T_end, cells, growth, length)
+        X, Q = pme_solve(C, m, T_end, cells, growth, length)
         v = Q ** (m - 1.0)
         x_front = _front_from_v(X, v, length / cells)
         if x_front < 0.75 * length:
@@ -341,8 +341,20 @@ def _front_from_v(X, v, h):
     return float(roots[np.argmin(np.abs(roots - guess))])
 
 
-def _pme_run(C, m, T_end, cells, growth, length):
-    """BDF2 solution of Q_T = C (Q^m)_XX, Q(0)=1, Q(L)=0; returns nodes and final Q."""
+def pme_solve(C, m, T_end, cells, growth, length):
+    """Direct solution of Q_T = C (Q^m)_XX (Eq. 35) on 0 <= X <= ``length``: ``(X, Q(T_end))``.
+
+    Q(0, T) = 1, Q(L, T) = 0, Q(X, 0) = 0; second-order differences on ``cells`` uniform
+    cells (X: the ``cells + 1`` nodes), variable-step BDF2 with steps growing as
+    dT = ``growth`` T from T0 = min(0.1 h^2 / C, 1e-3 T_end) (backward Euler first), Newton
+    on each step (one linear solve at m = 1). The solver behind :func:`pme_front_pde`; m >= 1.
+    Dimensionless.
+    """
+    C, m, _ = _check_pme(C, m, 1.0)
+    T_end = float(check_positive("T_end", T_end))
+    cells = check_int("cells", cells, 20)
+    growth = float(check_range("growth", growth, 0.0, 0.5, low_open=True))
+    length = float(check_positive("length", length))
     h = length / cells
     X = np.linspace(0.0, length, cells + 1)
     k_over = C / (h * h)
@@ -373,7 +385,7 @@ def _pme_run(C, m, T_end, cells, growth, length):
             Q = Q - dQ
             if np.max(np.abs(dQ)) < 1e-13:
                 return Q
-        raise SolverError("pme_front_pde: Newton did not converge")  # pragma: no cover
+        raise SolverError("pme_solve: Newton did not converge")  # pragma: no cover
 
     # First step: backward Euler from Q = 0 at T = 0 to T0.
     Q_cur = newton(Q_cur, Q_prev, 1.0, T0)
@@ -391,6 +403,10 @@ def _pme_run(C, m, T_end, cells, growth, length):
         T += dt
         dt_old = dt
     return X, np.concatenate([[1.0], np.maximum(Q_cur, 0.0), [0.0]])
+
+
+#: The former private name of :func:`pme_solve`.
+_pme_run = pme_solve
 
 
 # --------------------------------------------------------------------------------------
@@ -437,6 +453,7 @@ __all__ = [
     "front_eta_threshold",
     "incompressible_steady_profile",
     "pme_front_pde",
+    "pme_solve",
     "similarity_profile",
     "steady_G",
     "steady_profile",

@@ -2,7 +2,9 @@
 
 This module owns the paper's Eq. 28-30 and the porous-medium limits of Eq. 35:
 
-* :func:`pi_P`, :func:`pi_E` -- the two governing groups of Eq. 29;
+* :func:`pi_P`, :func:`pi_E` -- the two governing groups of Eq. 29, and their inverses
+  :func:`youngs_for_pi_E`, :func:`p_atm_for_pi_P`, :func:`p_in_for_pi_P` (the physical
+  parameters that give chosen groups);
 * :func:`time_scale`, :func:`front_position` -- the scales of Eq. 28 (docs/model.md C6) and the
   dimensional front of Eq. 40 (docs/model.md C7);
 * :func:`storage`, :func:`mobility` -- the two coefficients of the dimensionless PDE
@@ -48,6 +50,25 @@ def pi_E(E, w, p_in, r):
     p_in = check_positive("p_in", p_in, "Pa")
     r = check_positive("r", r, "m")
     return E * w / (p_in * r)
+
+
+def youngs_for_pi_E(pi_E, p_in, r, w):
+    """Young's modulus E (Pa) that gives Π_E = E w / (p_in r) (Eq. 29): E = Π_E p_in r / w.
+
+    p_in in Pa (gauge), tube radius r and wall w in m; Π_E dimensionless. Inverse of :func:`pi_E`.
+    """
+    return (check_positive("pi_E", pi_E) * check_positive("p_in", p_in, "Pa")
+            * check_positive("r", r, "m") / check_positive("w", w, "m"))
+
+
+def p_atm_for_pi_P(pi_P, p_in):
+    """Atmospheric pressure p_atm (Pa absolute) that gives Π_P = p_atm / p_in (Eq. 29): Π_P p_in."""
+    return check_positive("pi_P", pi_P) * check_positive("p_in", p_in, "Pa")
+
+
+def p_in_for_pi_P(pi_P, p_atm):
+    """Inlet pressure p_in (Pa gauge) that gives Π_P = p_atm / p_in (Eq. 29): p_atm / Π_P."""
+    return check_positive("p_atm", p_atm, "Pa") / check_positive("pi_P", pi_P)
 
 
 def _check_path(l_path, l_cell):
@@ -221,10 +242,13 @@ __all__ = [
     "REGIMES",
     "front_position",
     "mobility",
+    "p_atm_for_pi_P",
+    "p_in_for_pi_P",
     "pi_E",
     "pi_P",
     "porous_medium_limit",
     "regime",
     "storage",
     "time_scale",
+    "youngs_for_pi_E",
 ]

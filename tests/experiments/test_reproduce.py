@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from pneugym.cli import main
+from pneugym.errors import ParameterError
 from pneugym.experiments import reproduce as rp
 from pneugym.fluid import analytic as an
 
@@ -147,3 +148,18 @@ def test_docs_figures_are_small():
         pytest.skip("docs/fig*.png not generated")
     for png in pngs:
         assert png.stat().st_size < 200_000, png.name
+
+
+def test_heat_front_uses_the_public_pme_solver_which_matches_erfc_at_m1():
+    """Fig. 11's linear front runs on analytic.pme_solve (the old private name is an alias)."""
+    from scipy.special import erfc
+
+    assert an._pme_run is an.pme_solve
+    C, T = 0.125, 1.0
+    X, Q = an.pme_solve(C, 1.0, T, 200, 0.01, 8.0 * math.sqrt(C * T))
+    np.testing.assert_allclose(Q, erfc(X / (2.0 * math.sqrt(C * T))), atol=2e-3)
+    eta, X2, Q2 = rp.heat_front_pde(C, 0.05, cells=200, growth=0.01, profile=True)
+    np.testing.assert_array_equal(Q2, Q)
+    assert eta == pytest.approx(2.0 * math.sqrt(C) * 1.3859, rel=5e-3)  # erfc(1.3859) = 0.05
+    with pytest.raises(ParameterError, match="cells"):
+        an.pme_solve(C, 1.0, T, 5, 0.01, 1.0)

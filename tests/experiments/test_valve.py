@@ -238,10 +238,11 @@ def test_channel_fraction_and_separate_walls(tmp_path, capsys):
 def test_one_actuator_description_and_one_pi_mapping():
     """ValveConfig holds BladderActuator and Gas (their defaults are its defaults); the flat
     names map onto them; the Π inverses and the valve mapping are the shared ones."""
-    from pneugym.experiments._physics import p_atm_for_pi_P, p_in_for_pi_P, valve_inlet, youngs_for_pi_E
     from pneugym.experiments.valve import CONFIG_PARAMETERS
     from pneugym.fluid import BladderActuator, Gas
     from pneugym.fluid import dimensionless as dl
+    from pneugym.fluid.dimensionless import p_atm_for_pi_P, p_in_for_pi_P, youngs_for_pi_E
+    from pneugym.fluid.valve import valve_inlet
 
     cfg = ValveConfig()
     assert cfg.actuator == BladderActuator() and cfg.gas == Gas()

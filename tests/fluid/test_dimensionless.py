@@ -13,12 +13,15 @@ from pneugym.fluid.dimensionless import (
     REGIMES,
     front_position,
     mobility,
+    p_atm_for_pi_P,
+    p_in_for_pi_P,
     pi_E,
     pi_P,
     porous_medium_limit,
     regime,
     storage,
     time_scale,
+    youngs_for_pi_E,
 )
 
 # --- Eq. 29: the paper's stated numbers (docs/model.md C4 and the FEM check) -------------------
@@ -42,6 +45,28 @@ def test_eq29_broadcasts():
 # --- Eq. 28 (docs/model.md C6) and Eq. 40 (docs/model.md C7) -------------------------------------------
 
 ARGS = dict(mu=18.5e-6, pi_E=10.0, l_s=0.1, p_in=1e5, r_c=50e-6, l_path=1.3e-2, l_cell=1e-2)
+
+
+def test_eq29_inverses_give_back_the_groups():
+    # Fig. 4 bladders: Π_E = 0.5 at 1 bar, r = 1 mm, w = 5 um <=> E = 10 MPa; Π_P = 1 <=> p_atm = p_in.
+    assert youngs_for_pi_E(0.5, 1e5, 1e-3, 5e-6) == pytest.approx(10e6)
+    assert p_atm_for_pi_P(1.0, 1e5) == pytest.approx(1e5)
+    assert p_in_for_pi_P(0.1, 1.01e5) == pytest.approx(1.01e6)  # the FEM check's 1.01 MPa
+    for pe, pp, p_in in [(1e-2, 1e3, 1e3), (2.0, 0.3, 2e5), (1e4, 1e-2, 1e6)]:
+        assert pi_E(youngs_for_pi_E(pe, p_in, 50e-6, 5e-6), 5e-6, p_in, 50e-6) == pytest.approx(pe)
+        assert pi_P(p_atm_for_pi_P(pp, p_in), p_in) == pytest.approx(pp)
+        assert pi_P(1e5, p_in_for_pi_P(pp, 1e5)) == pytest.approx(pp)
+
+
+@pytest.mark.parametrize("call, name", [
+    (lambda: youngs_for_pi_E(0.0, 1e5, 1e-3, 5e-6), "pi_E"),
+    (lambda: youngs_for_pi_E(1.0, 1e5, 1e-3, -1.0), "w"),
+    (lambda: p_atm_for_pi_P(1.0, float("nan")), "p_in"),
+    (lambda: p_in_for_pi_P(-1.0, 1e5), "pi_P"),
+])
+def test_eq29_inverses_reject_bad_parameters_naming_them(call, name):
+    with pytest.raises(ParameterError, match=name):
+        call()
 
 
 def test_eq28_time_scale_is_inverse_of_printed_T():
