@@ -1,6 +1,7 @@
 """The report kit of the benchmarks and experiments: markdown tables and matplotlib figures.
 
 * :func:`markdown_table` -- a GitHub markdown table from a header and rows;
+* :func:`text_table` -- the same as aligned plain text (for a terminal);
 * :func:`pyplot` -- matplotlib.pyplot on the Agg backend (no display needed);
 * :func:`figure` -- a new figure and its axes (``plt.subplots``);
 * :func:`save_figure` -- write a figure atomically (an interrupted or failed save leaves no
@@ -16,11 +17,21 @@ from pneugym.outputs import atomic_output
 
 
 def markdown_table(header: Sequence, rows: Iterable[Sequence]) -> str:
-    """``| a | b |`` lines: the header, the ``|---|`` rule and one line per row (cells by str)."""
+    """``| a | b |`` lines: the header, the ``|---|`` rule and one line per row (cells by str;
+    a ``|`` inside a cell is escaped, so ``|x|`` stays one cell)."""
     def line(cells):
-        return "| " + " | ".join(str(c) for c in cells) + " |"
+        return "| " + " | ".join(str(c).replace("|", "\\|") for c in cells) + " |"
 
     return "\n".join([line(header), "|" + "---|" * len(header)] + [line(r) for r in rows])
+
+
+def text_table(header: Sequence, rows: Iterable[Sequence]) -> str:
+    """Aligned plain-text table: the first column left-justified, the others right-justified,
+    two spaces apart (cells by str)."""
+    table = [[str(c) for c in header]] + [[str(c) for c in r] for r in rows]
+    widths = [max(len(r[i]) for r in table) for i in range(len(table[0]))]
+    return "\n".join("  ".join(c.rjust(widths[i]) if i else c.ljust(widths[i]) for i, c in enumerate(r))
+                     for r in table)
 
 
 def pyplot():
@@ -53,4 +64,4 @@ def save_figure(fig, path, *, dpi: float = 100, tight: bool = False) -> Path:
     return path
 
 
-__all__ = ["figure", "markdown_table", "pyplot", "save_figure"]
+__all__ = ["figure", "markdown_table", "pyplot", "save_figure", "text_table"]

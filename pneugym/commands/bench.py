@@ -2,13 +2,11 @@
 peer (scipy's solve_ivp, Gymnasium's MuJoCo envs) in the same run on the same problem.
 
 The work lives in :mod:`pneugym.bench.fluid`, :mod:`pneugym.bench.env` and
-:mod:`pneugym.bench.stress` (each importable); this module only parses arguments.
+:mod:`pneugym.bench.stress` (each importable); this module only parses arguments (the
+stress options are :mod:`pneugym.commands._bench_stress`'s).
 """
 
 from __future__ import annotations
-
-import argparse
-import sys
 
 NAME = "bench"
 HELP = "benchmarks: fluid stepper vs scipy, env steps/s vs Gymnasium MuJoCo envs, stress runs"
@@ -48,32 +46,15 @@ def add_arguments(parser) -> None:
                         "envs' fluid error against its cost (both models, tolerances, grids).")
     _common(en, "env")
     en.set_defaults(_bench=_run_env)
-    # every option (and --help) goes to the stress module's own parser, built in run, so
-    # that pneugym.bench.stress (numba, the fluid layer) is imported only when it runs:
-    # no help action here, and "+" as the only prefix so "--x" arrives as a plain word
-    st = sub.add_parser("stress", add_help=False, prefix_chars="+", help="stress runs (pneugym.bench.stress; "
-                        "'pneugym bench stress --help' for its options)",
-                        description="Stress runs; options are those of pneugym.bench.stress.")
-    st.add_argument("stress_args", nargs="*", help=argparse.SUPPRESS)
-    st.set_defaults(_bench=_run_stress)
+    from pneugym.commands import _bench_stress as stress
+
+    st = sub.add_parser("stress", help=stress.HELP, description=stress.DESCRIPTION)
+    stress.add_arguments(st)
+    st.set_defaults(_bench=stress.run)
 
 
 def run(args) -> int:
     return int(args._bench(args) or 0)
-
-
-def _run_stress(args) -> int:
-    """Delegate to pneugym.bench.stress (another module's options and behaviour)."""
-    try:
-        from pneugym.bench import stress
-    except ImportError as exc:
-        print("pneugym bench stress: the stress benchmark is not available: pneugym.bench.stress "
-              f"could not be imported ({exc}).", file=sys.stderr)
-        return 1
-    parser = argparse.ArgumentParser(prog="pneugym bench stress", allow_abbrev=False,
-                                     description=(stress.__doc__ or "").strip().split("\n")[0] or None)
-    stress.add_arguments(parser)
-    return int(stress.run(parser.parse_args(args.stress_args)) or 0)
 
 
 def _outputs(args) -> dict:

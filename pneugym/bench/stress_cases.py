@@ -1,0 +1,304 @@
+"""Stress cases of the fluid stepper and the environments (the *measure* layer's inputs).
+
+A :class:`StressCase` is one random actuator, gas, grid, control step and inlet schedule
+(the parameter mapping of Eq. 29 is in :mod:`pneugym.bench.stress`); :func:`random_case`,
+:func:`long_case` and :func:`through_flow_case` draw or build them, :func:`build_stepper` and
+:func:`apply_action` turn one into a FluidStepper and its inlet, step by step.
+:data:`ENV_SCENARIOS` and :func:`adversarial_actions` are the environment scenarios.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+
+from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
+from pneugym.fluid import scheme as sc
+from pneugym.fluid.dimensionless import p_atm_for_pi_P, youngs_for_pi_E
+from pneugym.fluid.valve import set_valve
+
+MODELS = ("resolved", "longwave", "uniform")
+BACKENDS = ("numba", "reference")
+#: Inlet actions of a schedule: (kind, value) pairs. ``value`` is P = p / p_in for
+#: "pressure" and for the valve reservoir; "supply" and "vent" are valves to p_in and 0.
+INLET_ACTIONS = ("pressure", "supply", "vent", "sealed", "suction")
+
+#: Fixed geometry and gas: the Fig. 4 actuator and air (the fluid layer's defaults); the
+#: uniform tube has the connecting channels' radius and wall.
+FIG4 = BladderActuator()
+AIR = Gas()
+R_CHANNEL = FIG4.r_channel
+
+
+@dataclass(frozen=True)
+class StressCase:
+    """One stress case; ``schedule`` holds one inlet action per control step.
+
+    Each action is ``(kind, value)``: ``("pressure", P)`` holds the inlet at P * p_in
+    (``"suction"``: at ``P_floor * (1 - value)``, i.e. a fraction ``value`` above the
+    floor), ``("supply", _)`` / ``("vent", _)`` open the valve to p_in / atmosphere,
+    ``("sealed", _)`` closes it. ``ramp`` makes pressure actions ramp linearly to their
+    value over the step (``advance(dt, inlet_pressure_end=...)``) instead of jumping.
+    """
+
+    model: str = "resolved"
+    n_bladders: int = 10
+    cells: int = 50
+    pi_E: float = 0.5
+    pi_P: float = 1.0
+    p_in: float = 1e5
+    dt: float = 0.1
+    schedule: tuple = (("pressure", 1.0),)
+    outlet: tuple = ("sealed", 0.0)
+    backend: str = "numba"
+    rtol: float = 1e-4
+    conductance: float | None = None
+    ramp: bool = False
+    initial: float = 0.0  # uniform initial gauge pressure / p_in (above the floor)
+    #: radius of the connecting channels (the uniform tube's radius), m; the through-flow
+    #: case widens it to 1 mm, so the gas passing per step is 10^4 times what the channel holds
+    r_channel: float = R_CHANNEL
+
+    @property
+    def n_steps(self) -> int:
+        return len(self.schedule)
+
+    @property
+    def p_floor_rel(self) -> float:
+        """Lowest allowed boundary pressure divided by p_in: max(-Π_P, -Π_E)."""
+        return max(-self.pi_P, -self.pi_E)
+
+    def label(self) -> str:
+        return (f"{self.model}/{self.backend} N={self.n_bladders} cells={self.cells} "
+                f"Pi_E={self.pi_E:.3g} Pi_P={self.pi_P:.3g} p_in={self.p_in:.3g} Pa "
+                f"dt={self.dt:.3g} s steps={self.n_steps} rtol={self.rtol:g}")
+
+    def summary(self) -> dict:
+        d = asdict(self)
+        d.pop("schedule")
+        kinds = [a[0] for a in self.schedule]
+        d["n_steps"] = self.n_steps
+        d["schedule_kinds"] = {k: kinds.count(k) for k in INLET_ACTIONS if k in kinds}
+        return d
+
+
+def youngs_modulus(case: StressCase) -> float:
+    """E = Π_E p_in r_ref / w_ref for the softest tube (module docstring)."""
+    if case.model == "uniform":
+        return youngs_for_pi_E(case.pi_E, case.p_in, case.r_channel, FIG4.w_channel)
+    return youngs_for_pi_E(case.pi_E, case.p_in, FIG4.r_bladder, FIG4.w_bladder)
+
+
+def build_grid(case: StressCase):
+    """The grid of a case (cell count as close to ``case.cells`` as the model allows)."""
+    E = youngs_modulus(case)
+    if case.model == "uniform":
+        return SegmentedChannel.uniform(FIG4.length, case.r_channel, FIG4.w_channel, E,
+                                        max(1, case.cells)).grid()
+    act = dataclasses.replace(FIG4, n_bladders=case.n_bladders, r_channel=case.r_channel, youngs=E)
+    if case.model == "longwave":
+        return act.grid("longwave", longwave_cells=max(2, case.cells))
+    per = max(2, round(case.cells / case.n_bladders))
+    cpc = max(1, math.ceil(0.75 * per))
+    return act.grid("resolved", cells_per_channel=cpc, cells_per_bladder=max(1, per - cpc))
+
+
+def build_stepper(case: StressCase, *, max_principle_slack: float = 1.0):
+    """The FluidStepper of a case (its grid, air at p_atm = Π_P p_in, its far end held or sealed)."""
+    grid = build_grid(case)
+    gas = dataclasses.replace(AIR, p_atm=p_atm_for_pi_P(case.pi_P, case.p_in))
+    st = FluidStepper(grid, gas, rtol=case.rtol, backend=case.backend,
+                      initial_pressure=case.initial * case.p_in,
+                      max_principle_slack=max_principle_slack)
+    kind, value = case.outlet
+    if kind == "pressure":
+        st.set_outlet("pressure", pressure=_outlet_pressure(case, value))
+    return st
+
+
+def _outlet_pressure(case: StressCase, value: float) -> float:
+    return max(value, case.p_floor_rel * 0.5) * case.p_in
+
+#: The valve actions of a schedule as states of the three-way valve (pneugym.fluid.valve).
+_VALVE_STATE = {"supply": "open", "sealed": "hold", "vent": "vent"}
+
+
+def apply_action(st, case: StressCase, action) -> float | None:
+    """Set the inlet for one control step; returns the ramp end pressure (Pa) or None."""
+    kind, value = action
+    if kind in _VALVE_STATE:
+        set_valve(st, _VALVE_STATE[kind], case.p_in, case.conductance)
+        return None
+    # suction: a fraction ``value`` of |floor| above the stepper's own floor (which keeps a
+    # 1e-9 relative margin from max(-p_atm, collapse))
+    p = float(st.p_floor[0]) * (1.0 - value) if kind == "suction" else value * case.p_in
+    if case.ramp and st.in_kind[0] == sc.BC_PRESSURE:
+        return p
+    st.set_inlet("pressure", pressure=p)
+    return None
+
+# --- random cases (the command; the tests build cases with hypothesis) --------------------
+
+def _log_uniform(rng, lo, hi):
+    return float(math.exp(rng.uniform(math.log(lo), math.log(hi))))
+
+
+def random_schedule(rng, n_steps: int, style: str | None = None) -> tuple:
+    """One inlet action per step. Styles: random switching, alternating extremes, suction."""
+    style = style or rng.choice(["random", "alternate", "suction", "steps"])
+    if style == "blocks":  # random actions held for 1..200 steps (long runs)
+        out = []
+        while len(out) < n_steps:
+            out += [random_schedule(rng, 1, "random")[0]] * int(rng.integers(1, 201))
+        return tuple(out[:n_steps])
+    out = []
+    for k in range(n_steps):
+        if style == "alternate":
+            out.append(("pressure", 1.0) if k % 2 == 0 else ("suction", 1e-6))
+        elif style == "suction":
+            out.append(("suction", float(10 ** rng.uniform(-9, 0))) if rng.random() < 0.7
+                       else ("pressure", float(rng.uniform(0, 1))))
+        elif style == "steps":
+            out.append(("pressure", 1.0 if (k // max(1, n_steps // 4)) % 2 == 0 else 0.0))
+        else:
+            kind = INLET_ACTIONS[rng.integers(len(INLET_ACTIONS))]
+            if kind == "pressure":
+                val = float(rng.choice([0.0, 1.0, rng.uniform(0, 1)]))
+            elif kind == "suction":
+                val = float(10 ** rng.uniform(-9, 0))
+            else:
+                val = 0.0
+            out.append((kind, val))
+    return tuple(out)
+
+
+def random_case(rng, n_steps: int, *, max_cells: int = 2000, reference: bool | None = None
+                ) -> StressCase:
+    """A case drawn over the whole parameter space of issue 8 (see the module docstring)."""
+    model = MODELS[rng.integers(len(MODELS))]
+    n_b = int(round(_log_uniform(rng, 1, 100)))
+    cells = int(round(_log_uniform(rng, 10, max_cells)))
+    if model == "resolved":
+        cells = max(cells, 2 * n_b)
+    if reference is None:
+        reference = cells <= 60 and rng.random() < 0.3
+    if reference:  # the numpy reference costs ~1 ms per step: keep its cases small
+        cells = min(cells, 60)
+        n_b = max(1, min(n_b, cells // 2))
+    outlet = ("sealed", 0.0) if rng.random() < 0.7 else ("pressure", float(rng.uniform(-0.5, 1)))
+    g = None if rng.random() < 0.5 else _log_uniform(rng, 1e-16, 1e-9)
+    pi_E, pi_P = _log_uniform(rng, 1e-2, 1e4), _log_uniform(rng, 1e-2, 1e3)
+    # at rest, partly filled, or partly evacuated (a fraction of the floor max(-Π_P, -Π_E))
+    initial = float(rng.choice([0.0, 0.0, rng.uniform(0, 1),
+                                rng.uniform(0, 0.999) * max(-pi_P, -pi_E)]))
+    return StressCase(
+        model=model, n_bladders=n_b, cells=cells, pi_E=pi_E, pi_P=pi_P,
+        p_in=_log_uniform(rng, 1e3, 1e6), dt=_log_uniform(rng, 1e-5, 10.0),
+        schedule=random_schedule(rng, n_steps), outlet=outlet,
+        backend="reference" if reference else "numba",
+        rtol=float(rng.choice([1e-3, 1e-4] if reference else [1e-3, 1e-4, 1e-6])), conductance=g,
+        ramp=bool(rng.random() < 0.25), initial=initial,
+    )
+
+
+def long_case(rng, n_steps: int) -> StressCase:
+    """A small, fast case for a long run: long-wave or uniform tube, 10-20 cells, random
+    inlet actions held for 1-200 control steps of 1e-4..1e-2 s."""
+    model = "longwave" if rng.random() < 0.5 else "uniform"
+    return StressCase(model=model, n_bladders=10, cells=int(rng.integers(10, 21)),
+                      pi_E=_log_uniform(rng, 1e-1, 1e3), pi_P=_log_uniform(rng, 1e-1, 1e2),
+                      p_in=_log_uniform(rng, 1e4, 1e6), dt=_log_uniform(rng, 1e-4, 1e-2),
+                      schedule=random_schedule(rng, n_steps, "blocks"), backend="numba",
+                      rtol=1e-3)
+
+
+def through_flow_case(n_steps: int, backend: str = "numba") -> StressCase:
+    """Gas flowing through the Fig. 4 actuator with 1 mm connecting channels (issue 15 item
+    4): inlet held at 1 bar, far end held at 0, ``n_steps`` control steps of 50 ms. About
+    10^4 times the gas in the channel passes it every control step, so a bookkeeping sum
+    that loses digits shows as a mass-balance drift growing with the steps (it reached
+    4.4e-9 after 2e4 steps before the compensated sums and the separate linearised
+    boundary corrections)."""
+    return StressCase(model="resolved", n_bladders=10, cells=50, pi_E=0.5, pi_P=1.0, p_in=1e5,
+                      dt=0.05, schedule=(("pressure", 1.0),) * n_steps,
+                      outlet=("pressure", 0.0), backend=backend, rtol=1e-4,
+                      r_channel=1e-3)
+
+
+# --- environments -----------------------------------------------------------------------
+
+ENV_IDS = ("PneuGym/BendReach-v0", "PneuGym/ValveReach-v0")
+SOFT_RANDOM = dict(randomize_pi_e=(0.05, 20.0), randomize_pi_p=(0.05, 20.0),
+                   randomize_viscosity=(0.2, 5.0), randomize_compliance=(0.5, 2.0))
+#: (env id, action style, settings): each env under random, alternating-extreme,
+#: out-of-range and held-supply actions, over default, long-wave, 10 bar, lagged-regulator,
+#: long- and short-period and domain-randomised configurations.
+ENV_SCENARIOS = (
+    ("PneuGym/BendReach-v0", "random", {}),
+    ("PneuGym/BendReach-v0", "alternate", {"p_max_pa": 1e6, "fluid_model": "longwave"}),
+    ("PneuGym/BendReach-v0", "out_of_range", {"regulator_lag_s": 0.02, **SOFT_RANDOM}),
+    ("PneuGym/BendReach-v0", "alternate", {"control_period_s": 1.0, "p_max_pa": 5e5,
+                                           "randomize_pi_e": (0.05, 1.0)}),
+    ("PneuGym/ValveReach-v0", "random", {}),
+    ("PneuGym/ValveReach-v0", "alternate", {"p_max_pa": 1e6, **SOFT_RANDOM}),
+    ("PneuGym/ValveReach-v0", "hold_supply", {"fluid_model": "longwave", "control_period_s": 1e-3}),
+    ("PneuGym/ValveReach-v0", "random", {"control_period_s": 0.5, "p_max_pa": 1e6,
+                                         "randomize_pi_e": (0.05, 1.0)}),
+)
+
+
+def scenario_label(k: int) -> str:
+    env_id, style, _ = ENV_SCENARIOS[k]
+    return f"E{k} {env_id.split('/')[-1]} {style}"
+
+
+def scenario_settings(k: int) -> str:
+    return ", ".join(f"{a}={b}" for a, b in ENV_SCENARIOS[k][2].items()) or "defaults"
+
+
+def adversarial_actions(space, rng, n: int, style: str):
+    """Actions for an env's action space: random, alternating extremes, out of range (Box:
+    beyond [-1, 1] by up to 1e30, which the env clips), or the supply held open."""
+    import gymnasium as gym
+
+    out = []
+    discrete = isinstance(space, gym.spaces.Discrete)
+    for k in range(n):
+        if discrete:
+            if style == "alternate":
+                a = space.start + (0 if k % 2 == 0 else space.n - 1)
+            elif style == "hold_supply":
+                a = space.start if k % 50 else space.start + 1
+            else:
+                a = int(space.sample())
+            out.append(int(a))
+            continue
+        lo, hi = space.low, space.high
+        if style == "alternate":
+            a = lo if k % 2 == 0 else hi
+        elif style == "out_of_range":
+            a = np.where(rng.random(space.shape) < 0.5, lo - 10.0 ** rng.uniform(-3, 3),
+                         hi + 10.0 ** rng.uniform(-3, 3))
+            if k % 7 == 0:  # huge but finite in float32
+                a = np.full(space.shape, 1e30 if k % 14 else -1e30)
+        elif style == "hold_supply":
+            a = hi
+        else:
+            a = rng.uniform(lo, hi)
+        out.append(np.asarray(a, dtype=space.dtype))
+    return out
+
+
+def bad_actions(space):
+    """Actions the env must refuse with ValueError (non-finite; out of range for Discrete)."""
+    import gymnasium as gym
+
+    if isinstance(space, gym.spaces.Discrete):
+        return [space.start + space.n, space.start - 1, 0.5, float("nan"), "supply"]
+    return [np.full(space.shape, np.nan, dtype=space.dtype),
+            np.full(space.shape, np.inf, dtype=space.dtype),
+            np.full(space.shape, -np.inf, dtype=space.dtype)]
+

@@ -1,0 +1,168 @@
+"""The stress runs' analysis and report: per-group worst values, tables, the markdown report.
+
+:func:`summarize` (analyse) reduces the :class:`~pneugym.bench.stress_measure.CaseResult` and
+:class:`~pneugym.bench.stress_measure.EnvResult` lists to JSON-ready rows; :func:`format_table`
+and :func:`markdown_report` (report) print them with the report kit
+(:mod:`pneugym.bench.report`).
+"""
+
+from __future__ import annotations
+
+from typing import Sequence
+
+from pneugym.bench.report import markdown_table, text_table
+from pneugym.bench.stress_cases import ENV_SCENARIOS, scenario_settings
+from pneugym.bench.stress_measure import CaseResult, EnvResult
+from pneugym.testing.stepper_checks import GAS_CONSISTENCY_LIMIT, MASS_BALANCE_LIMIT, NEWTON_PER_ATTEMPT_LIMIT
+
+#: Every invariant a case can violate: the stepper's laws (pneugym.testing.LAWS), then the
+#: run's own (exception, solver_error, valid_case: see stress_measure.run_case).
+INVARIANT_NAMES = ("finite", "floor", "max_principle", "mass_balance", "mass_balance_handled",
+                   "gas_consistency", "newton", "exception", "solver_error", "valid_case")
+COLUMNS = ("group", "cases", "control steps", "cases violating", "worst |mass balance|",
+           "worst imbalance / gas handled", "worst gas gap (x tol)", "worst Newton it. / attempt",
+           "worst excursion (x tol)", "worst excursion (Pa)", "rejected / accepted steps",
+           "SolverErrors", "other exceptions", "stopped by --max-work")
+
+
+def summarize(results: Sequence[CaseResult], env_results: Sequence[EnvResult] = ()) -> dict:
+    """Rows per group plus a total, per-invariant counts, and every violation (JSON-ready)."""
+    groups: dict[str, list] = {}
+    for r in results:
+        groups.setdefault(r.group, []).append(r)
+    rows = []
+    for name in sorted(groups) + ["total"]:
+        rs = list(results) if name == "total" else groups[name]
+        if not rs:
+            continue
+        rows.append({
+            "group": name, "cases": len(rs), "control_steps": sum(r.steps_run for r in rs),
+            "cases_violating": sum(bool(r.violations) for r in rs),
+            "worst_mass_balance": max(r.mass_balance for r in rs),
+            "worst_mass_balance_handled": max(r.mass_balance_handled for r in rs),
+            "worst_gas_gap_rel": max(r.gas_gap_rel for r in rs),
+            "worst_newton_per_attempt": max(r.newton_per_step for r in rs),
+            "worst_newton_per_accepted": max(r.newton_per_accepted for r in rs),
+            "worst_excursion_rel": max(r.excursion_rel for r in rs),
+            "worst_excursion_pa": max(r.excursion_pa for r in rs),
+            "worst_stepper_overshoot_pa": max(r.stepper_overshoot_pa for r in rs),
+            "rejected": sum(r.rejected for r in rs), "accepted": sum(r.steps for r in rs),
+            "solver_errors": sum(r.solver_error is not None for r in rs),
+            "exceptions": sum(r.exception is not None for r in rs),
+            "truncated": sum(r.truncated for r in rs),
+            "seconds": sum(r.seconds for r in rs),
+        })
+    by_invariant = {name: sum(any(v["invariant"] == name for v in r.violations) for r in results)
+                    for name in INVARIANT_NAMES}
+    envs = [{"env": e.label, "steps": e.steps_run, "episodes": e.episodes,
+             "violations": len(e.violations), "bad_actions_rejected": e.bad_rejected,
+             "seconds": e.seconds} for e in env_results]
+    bad = [{"case": r.label, **v} for r in results for v in r.violations[:3]]
+    bad += [{"case": e.label, **v} for e in env_results for v in e.violations[:3]]
+    errors = [{"case": r.label, "message": r.solver_error} for r in results if r.solver_error]
+    return {"rows": rows, "cases_by_invariant": by_invariant, "envs": envs,
+            "violations": bad, "solver_errors": errors}
+
+
+def _fmt_row(r: dict) -> list[str]:
+    return [r["group"], str(r["cases"]), str(r["control_steps"]), str(r["cases_violating"]),
+            f"{r['worst_mass_balance']:.1e}", f"{r['worst_mass_balance_handled']:.1e}",
+            f"{r['worst_gas_gap_rel']:.1e}",
+            f"{r['worst_newton_per_attempt']:.2f}", f"{r['worst_excursion_rel']:.1e}",
+            f"{r['worst_excursion_pa']:.1e}", f"{r['rejected']} / {r['accepted']}",
+            str(r["solver_errors"]), str(r["exceptions"]), str(r["truncated"])]
+
+
+def _env_rows(summary):
+    rows = [["env scenario", "steps", "episodes", "violations",
+             "refused actions (ValueError)", "s"]]
+    return rows + [[e["env"], str(e["steps"]), str(e["episodes"]), str(e["violations"]),
+                    str(e["bad_actions_rejected"]), f"{e['seconds']:.1f}"] for e in summary["envs"]]
+
+
+def format_table(summary: dict, markdown: bool = False, *, details: bool = True) -> str:
+    """The summary's tables (fluid groups, cases per invariant, environments) and the first
+    violations, as aligned text or (``markdown``) markdown."""
+    out = [_table([list(COLUMNS)] + [_fmt_row(r) for r in summary["rows"]], markdown)]
+    counts = summary["cases_by_invariant"]
+    out.append(_table([["invariant", "cases violating"]]
+                      + [[k, str(v)] for k, v in counts.items()], markdown))
+    if summary["envs"]:
+        out.append(_table(_env_rows(summary), markdown))
+    if details and summary["violations"]:
+        out.append("Violations (first 3 per case, first 25 shown):\n" + "\n".join(
+            f"- {v['case']} step {v['step']}: {v['invariant']}: {v['detail']}"
+            for v in summary["violations"][:25]))
+    return "\n\n".join(out)
+
+
+def _table(rows, markdown: bool) -> str:
+    """``rows[0]`` is the header: a markdown table or aligned text (the report kit)."""
+    return (markdown_table if markdown else text_table)(rows[0], rows[1:])
+
+
+def markdown_report(summary: dict) -> str:
+    """The markdown report (docs/stress.md): the command, the tables, the definitions (the
+    parameter mapping and invariants of :mod:`pneugym.bench.stress`)."""
+    from pneugym.bench import stress
+
+    doc = (stress.__doc__ or "").split("Parameter mapping", 1)[1]
+    parts = [
+        "# Numerical stability stress results\n",
+        f"Measured with `{summary['command']}` ({summary['seconds']:.0f} s, code "
+        f"{summary.get('code', 'unknown')}). Written by the "
+        "command (`--markdown`); rerun it to refresh. Every case and action stream is drawn "
+        "from the seed, so the run is reproducible.\n",
+        "## Fluid stepper\n",
+        _table([list(COLUMNS)] + [_fmt_row(r) for r in summary["rows"]], True) + "\n",
+        "Groups are model/backend for the random cases (`uniform` is a straight tube, "
+        "`SegmentedChannel.uniform`); *long runs* are 1e5-step cases; *through-flow* is "
+        "the last long run when there are two or more: gas held at 1 bar flowing through the "
+        "Fig. 4 actuator with 1 mm channels to a far end held at 0 (`through_flow_case`), "
+        "10^4 times its content passing every control step. *cases violating*: "
+        "cases with at least one failed invariant check; *worst |mass balance|*: largest "
+        "|mass_balance_error()| = |mass - initial - inflow| / max(initial, current mass) after any control "
+        f"step (limit {MASS_BALANCE_LIMIT:g}); *imbalance / gas handled*: the same imbalance "
+        "over the largest gas content so far plus the gross net inflow; *gas gap*: "
+        "largest gas_consistency_error() over rtol x the pressure scale (limit "
+        f"{GAS_CONSISTENCY_LIMIT:g}); *Newton it. / "
+        "attempt*: largest Newton iterations per internal step attempt within one control "
+        f"step (two stages; limit {NEWTON_PER_ATTEMPT_LIMIT}); *excursion*: largest distance "
+        "of any cell beyond the range of the initial state and every boundary value so far, "
+        "as a multiple of the tolerance below and in Pa; *rejected / accepted*: internal "
+        "steps; *other exceptions*: anything but SolverError out of `advance`.\n",
+        _table([["invariant", "cases violating"]]
+               + [[k, str(v)] for k, v in summary["cases_by_invariant"].items()], True) + "\n",
+    ]
+    if summary["envs"]:
+        parts += ["## Environments\n", _table(_env_rows(summary), True) + "\n",
+                  "Settings of each scenario (`gym.make(id, **settings)`); every 500 steps the "
+                  "env is also offered NaN/inf actions (Box) or -1, 3, 0.5, NaN, 'supply' "
+                  "(Discrete), each of which must raise ValueError and leave the env usable:\n",
+                  "\n".join(f"- E{k}: {scenario_settings(k)}" for k in range(len(ENV_SCENARIOS)))
+                  + "\n"]
+    if summary["violations"]:
+        parts += ["## Violations (first 3 per case, first 60)\n", "\n".join(
+            f"- {v['case']} step {v['step']}: {v['invariant']}: {v['detail']}"
+            for v in summary["violations"][:60]) + "\n"]
+    if summary["solver_errors"]:
+        parts += ["## SolverErrors\n", "\n".join(f"- {e['case']}: {e['message']}"
+                                                 for e in summary["solver_errors"][:40]) + "\n"]
+    parts += ["## Reading the mass balance\n",
+              "The stepper carries each cell's gas, not its pressure, as the conserved state "
+              "and updates it with the same stage fluxes that enter the cumulative inflow, so "
+              "`|mass balance|` is round-off of those additions. (Up to commit 3e777cb the gas "
+              "was recomputed from the pressures after every step, and the Newton residual "
+              "left in the stiff channel cells added up to 1.1e-7 in soft tubes and with "
+              "through-flow.) Since issue 15 the cell gas and the inflow are compensated "
+              "(double-double) sums, and a Newton update accepted on linearised fluxes hands "
+              "its boundary corrections on apart from the boundary fluxes (added to an inlet "
+              "flux 10^4 times the channel's gas they were rounded away: a drift of 4.4e-9 "
+              "after 2e4 through-flow steps, 6e-4 in an 810-bar fill against a held far "
+              "end); docs/solver-limits.md says exactly what the figure measures. "
+              "*gas gap* is what the pressures owe the carried gas, "
+              "`gas_consistency_error()` as a multiple of the tolerance: round-off of the stiff "
+              "face fluxes, which does not add up over steps. Minimal reproducers of the bugs "
+              "these runs found are in `tests/stress/test_known_bugs.py`.\n",
+              "## Parameter mapping and invariants\n", "Parameter mapping" + doc]
+    return "\n".join(parts)
