@@ -13,16 +13,44 @@ from typing import Sequence
 from pneugym.bench.report import markdown_table, text_table
 from pneugym.bench.stress_cases import ENV_SCENARIOS, scenario_settings
 from pneugym.bench.stress_measure import CaseResult, EnvResult
-from pneugym.testing.stepper_checks import GAS_CONSISTENCY_LIMIT, MASS_BALANCE_LIMIT, NEWTON_PER_ATTEMPT_LIMIT
+from pneugym.testing.stepper_checks import GAS_CONSISTENCY_LIMIT, LAWS, MASS_BALANCE_LIMIT, NEWTON_PER_ATTEMPT_LIMIT
 
 #: Every invariant a case can violate: the stepper's laws (pneugym.testing.LAWS), then the
 #: run's own (exception, solver_error, valid_case: see stress_measure.run_case).
-INVARIANT_NAMES = ("finite", "floor", "max_principle", "mass_balance", "mass_balance_handled",
-                   "gas_consistency", "newton", "exception", "solver_error", "valid_case")
+INVARIANT_NAMES = tuple(LAWS) + ("exception", "solver_error", "valid_case")
 COLUMNS = ("group", "cases", "control steps", "cases violating", "worst |mass balance|",
            "worst imbalance / gas handled", "worst gas gap (x tol)", "worst Newton it. / attempt",
            "worst excursion (x tol)", "worst excursion (Pa)", "rejected / accepted steps",
            "SolverErrors", "other exceptions", "stopped by --max-work")
+
+#: The section of docs/stress.md on checking a user's own stepper (pneugym.testing).
+CHECKING_YOUR_STEPPER = """## Checking your own stepper
+
+The invariants below are a public checker, `pneugym.testing.check_stepper` (shaped like
+Stable-Baselines3's `check_env`: one small check per law, each with a message naming it).
+Take a snapshot before a step, advance, and check:
+
+```python
+from pneugym.testing import GasLedger, StepperSnapshot, check_stepper
+
+ledger = GasLedger.start(stepper)            # optional: mass balance over the gas handled
+for p in inlet_pressures:
+    stepper.set_inlet("pressure", pressure=p)
+    before = StepperSnapshot.take(stepper)
+    stepper.advance(dt)
+    check_stepper(stepper, before, ledger=ledger)   # raises InvariantError naming each law
+```
+
+The laws (`pneugym.testing.LAWS`): `finite`; `floor` (absolute pressure positive, above the
+collapse pressure, docs/model.md C9); `max_principle` (no cell beyond the range of the state
+before the step and the boundary values that drove it, or `bounds=(lo, hi)`, plus the
+tolerance below); `mass_balance` (<= 1e-10 of the gas); `mass_balance_handled` (with a
+ledger); `gas_consistency`; `newton` (iterations per attempt, one jacobian per iteration,
+counters never decrease). `raise_on_violation=False` returns the `StepCheck` (violations and
+worst values) instead; `laws=[...]` checks a subset; batched steppers are checked per channel
+and a message names the channel. This page's runs call the same function after every control
+step, against the range since the start of the case.
+"""
 
 
 def summarize(results: Sequence[CaseResult], env_results: Sequence[EnvResult] = ()) -> dict:
@@ -148,7 +176,7 @@ def markdown_report(summary: dict) -> str:
     if summary["solver_errors"]:
         parts += ["## SolverErrors\n", "\n".join(f"- {e['case']}: {e['message']}"
                                                  for e in summary["solver_errors"][:40]) + "\n"]
-    parts += ["## Reading the mass balance\n",
+    parts += [CHECKING_YOUR_STEPPER, "## Reading the mass balance\n",
               "The stepper carries each cell's gas, not its pressure, as the conserved state "
               "and updates it with the same stage fluxes that enter the cumulative inflow, so "
               "`|mass balance|` is round-off of those additions. (Up to commit 3e777cb the gas "

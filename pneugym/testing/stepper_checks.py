@@ -100,6 +100,7 @@ class GasLedger:
     largest content, gross net inflow; :func:`check_stepper` updates it on every check."""
 
     initial: np.ndarray
+    start_inflow: np.ndarray
     largest: np.ndarray
     gross: np.ndarray
     last_inflow: np.ndarray
@@ -107,14 +108,16 @@ class GasLedger:
     @classmethod
     def start(cls, stepper) -> GasLedger:
         m = np.array(stepper.mass(), dtype=float)
-        return cls(m, m.copy(), np.zeros_like(m), np.array(stepper.inflow, dtype=float))
+        q = np.array(stepper.inflow, dtype=float)
+        return cls(m, q, m.copy(), np.zeros_like(m), q.copy())
 
     def record(self, mass: np.ndarray, inflow: np.ndarray) -> np.ndarray:
-        """Add the step's gas; returns |mass - initial - inflow| / gas handled, per channel."""
+        """Add the step's gas (``inflow``: the stepper's cumulative inflow); returns
+        |mass - initial - inflow since the start| / gas handled, per channel."""
         self.largest = np.maximum(self.largest, mass)
         self.gross = self.gross + np.abs(inflow - self.last_inflow)
         self.last_inflow = np.array(inflow, dtype=float)
-        return np.abs(mass - self.initial - inflow) / (self.largest + self.gross)
+        return np.abs(mass - self.initial - (inflow - self.start_inflow)) / (self.largest + self.gross)
 
 
 def boundary_pressures(stepper, ramp_end=None) -> list[np.ndarray]:

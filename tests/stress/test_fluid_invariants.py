@@ -1,6 +1,7 @@
 """Property tests of the fluid stepper over the issue-8 parameter space (pneugym.bench.stress).
 
-Each example is one :class:`StressCase`; :func:`run_case` checks after every control step:
+Each example is one :class:`StressCase`; :func:`run_case` checks after every control step
+(the first seven with :func:`pneugym.testing.check_stepper`):
 
 * ``finite``: pressures, mass and inflow finite;
 * ``floor``: p + p_atm > 0 and p above the thin-shell collapse pressure;
@@ -36,9 +37,9 @@ from hypothesis import strategies as st
 
 from pneugym.bench.stress import StressCase, run_case
 from pneugym.fluid import scheme as sc
+from pneugym.testing import LAWS
 
-INVARIANTS = ("finite", "floor", "max_principle", "mass_balance", "mass_balance_handled",
-              "gas_consistency", "newton", "exception", "solver_error", "valid_case")
+INVARIANTS = tuple(LAWS) + ("exception", "solver_error", "valid_case")
 #: Internal step attempts after which a case stops early (keeps the folder < 90 s).
 WORK_CAP = 3000
 by_invariant = pytest.mark.parametrize("invariant", INVARIANTS)
