@@ -201,16 +201,6 @@ def write_json(path, data: dict) -> None:
         json.dump(jsonable(data), fh, indent=1, allow_nan=False)
 
 
-def pyplot():
-    """matplotlib.pyplot on the Agg backend (no display needed)."""
-    import matplotlib
-
-    matplotlib.use("Agg", force=True)
-    import matplotlib.pyplot as plt
-
-    return plt
-
-
 def progress(iterable, *, desc: str, enabled: bool = True, total: int | None = None):
     """A tqdm bar on stderr (a plain iterator when disabled)."""
     if not enabled:

@@ -47,6 +47,7 @@ import numpy as np
 
 from pneugym.bench import _timing as tm
 from pneugym.bench.env_accuracy import accuracy_markdown, measure_accuracy
+from pneugym.bench.report import figure, markdown_table, save_figure
 
 PNEU_IDS = ("PneuGym/BendReach-v0", "PneuGym/ValveReach-v0")
 PEER_IDS = ("Reacher-v5", "InvertedPendulum-v5")
@@ -304,12 +305,11 @@ def threads_markdown(th: dict) -> list[str]:
            f"kernel serial (`fluid_parallel=False`, the default) against numba-parallel "
            f"({th['numba_threads']} threads, `{th['threading_layer']}` layer, "
            f"{th['cpu_count']} cores), with busy-loop processes beside it:", "",
-           "| busy processes | serial env-steps/s | parallel env-steps/s | parallel / serial "
-           "| load average (1, 5, 15 min) |", "|---|---|---|---|---|"]
-    for r in th["rows"]:
-        out.append(f"| {r['busy_processes']} | {r['serial_env_steps_per_s']:,.0f} | "
-                   f"{r['parallel_env_steps_per_s']:,.0f} | {r['parallel_over_serial']:.2f} | "
-                   f"{r['load_average']} |")
+           markdown_table(("busy processes", "serial env-steps/s", "parallel env-steps/s", "parallel / serial",
+                           "load average (1, 5, 15 min)"),
+                          [(r["busy_processes"], f"{r['serial_env_steps_per_s']:,.0f}",
+                            f"{r['parallel_env_steps_per_s']:,.0f}", f"{r['parallel_over_serial']:.2f}",
+                            r["load_average"]) for r in th["rows"]])]
     return out
 
 
@@ -413,9 +413,8 @@ def _headline(res) -> dict:
 def plot(res: dict, path) -> None:
     """Single-env steps/s, vector env-steps/s against B, cost against bladders, memory and
     (when measured) the env fluid's error against its cost."""
-    plt = tm.pyplot()
     acc = res.get("accuracy")
-    fig, ax = plt.subplots(1, 5 if acc else 4, figsize=(21 if acc else 16, 3.8))
+    fig, ax = figure(1, 5 if acc else 4, figsize=(21 if acc else 16, 3.8))
     colors = {"PneuGym/BendReach-v0": "tab:red", "PneuGym/ValveReach-v0": "tab:purple",
               "Reacher-v5": "tab:blue", "InvertedPendulum-v5": "tab:green"}
     names = [r["env_id"] for r in res["single"]]
@@ -479,9 +478,7 @@ def plot(res: dict, path) -> None:
             a.xaxis.set_minor_formatter(NullFormatter())
     fig.suptitle(f"PneuGym envs vs Gymnasium MuJoCo envs (load avg "
                  f"{res['machine'].get('load_average_1_5_15min')})", fontsize=10)
-    fig.tight_layout()
-    fig.savefig(path, dpi=72)
-    plt.close(fig)
+    save_figure(fig, path, dpi=72, tight=True)
 
 
 def _plot_accuracy(ax, acc: dict) -> None:
@@ -532,49 +529,50 @@ def summary(res: dict) -> str:
     return "\n".join(lines)
 
 
+def _int_keys(table: dict):
+    """``(name, {int(B): value})`` pairs: the B keys are strings after a JSON round trip."""
+    return [(name, {int(k): x for k, x in v.items()}) for name, v in table.items()]
+
+
 def markdown(res: dict) -> str:
     """The tables of docs/benchmarks.md (env part), from a results dict."""
     m = res["machine"]
     out = [f"Measured {m.get('time_utc')} on {m.get('cpu')} ({m.get('cpu_count')} cores), "
            f"load average {m.get('load_average_1_5_15min')} at the start and "
            f"{m.get('load_average_at_end')} at the end; size `{res['size']}`.", "",
-           "| env (gymnasium.make, random actions, resets included) | steps/s | us/step |", "|---|---|---|"]
-    for r in res["single"]:
-        out.append(f"| {r['env_id']} | {r['steps_per_s']:,.0f} | {r['us_per_step']:.0f} |")
+           markdown_table(("env (gymnasium.make, random actions, resets included)", "steps/s", "us/step"),
+                          [(r["env_id"], f"{r['steps_per_s']:,.0f}", f"{r['us_per_step']:.0f}")
+                           for r in res["single"]])]
     bs = sorted({r["num_envs"] for r in res["vector"]})
     out += ["", "Vector envs, env-steps/s (PneuGym: batched `vector_entry_point`; "
             "Gymnasium: `SyncVectorEnv`):", "",
-            "| env | " + " | ".join(f"B={b}" for b in bs) + " |", "|---|" + "---|" * len(bs)]
-    vec = res["headline"]["vector_env_steps_per_s"]
-    for env_id, v in vec.items():
-        v = {int(k): x for k, x in v.items()}  # keys are strings after a JSON round trip
-        out.append(f"| {env_id} | " + " | ".join(f"{v[b]:,.0f}" if b in v else "-" for b in bs) + " |")
+            markdown_table(("env",) + tuple(f"B={b}" for b in bs),
+                           [(env_id,) + tuple(f"{v[b]:,.0f}" if b in v else "-" for b in bs)
+                            for env_id, v in _int_keys(res["headline"]["vector_env_steps_per_s"])])]
     out += ["", "BendReach-v0 cost per step against bladders (fluid work per 50 ms step, random "
             "actions):", "",
-            "| N | model | cells | us/step | internal steps | rejected | Newton iterations |",
-            "|---|---|---|---|---|---|---|"]
-    for r in res["bladders"]:
-        w = r["fluid_work_per_step"]
-        out.append(f"| {r['n_bladders']} | {r['model']} | {r['cells']} | {r['us_per_step']:.0f} | "
-                   f"{w['steps']:.1f} | {w['rejected_steps']:.2f} | {w['newton_iterations']:.1f} |")
+            markdown_table(("N", "model", "cells", "us/step", "internal steps", "rejected", "Newton iterations"),
+                           [(r["n_bladders"], r["model"], r["cells"], f"{r['us_per_step']:.0f}",
+                             f"{w['steps']:.1f}", f"{w['rejected_steps']:.2f}", f"{w['newton_iterations']:.1f}")
+                            for r in res["bladders"] for w in [r["fluid_work_per_step"]]])]
     sl = res.get("bladders_loglog_slope", {})
     if sl:
         out += ["", "Log-log slope of us/step against cells: " + ", ".join(
             f"{k} {v['us_per_step_vs_cells']:.2f}" for k, v in sl.items())]
-    out += ["", "| env | tracemalloc peak (MiB) | RSS growth, fresh process (MiB) |", "|---|---|---|"]
+    rows = []
     for r in res["memory"]:
         name = r["env_id"] + (f" (vector, B={r['num_envs']})" if "num_envs" in r else "")
         rss = r.get("rss", {}).get("env_rss_growth_mib")
-        out.append(f"| {name} | {r['tracemalloc_peak_mib']:.2f} | {'-' if rss is None else f'{rss:.1f}'} |")
+        rows.append((name, f"{r['tracemalloc_peak_mib']:.2f}", "-" if rss is None else f"{rss:.1f}"))
+    out += ["", markdown_table(("env", "tracemalloc peak (MiB)", "RSS growth, fresh process (MiB)"), rows)]
     if res.get("threads"):
         out += threads_markdown(res["threads"])
     p = res["profile"]
     out += ["", f"cProfile of {p['steps']} BendReach-v0 steps ({p['profiled_us_per_step']:.0f} us/step "
             "under the profiler), top by own time:", "",
-            "| function | calls | own us/step | cumulative us/step |", "|---|---|---|---|"]
-    for t in p["top_by_tottime"][:10]:
-        out.append(f"| `{t['function']}` | {t['ncalls']} | {t['tottime_us_per_step']:.1f} | "
-                   f"{t['cumtime_us_per_step']:.1f} |")
+            markdown_table(("function", "calls", "own us/step", "cumulative us/step"),
+                           [(f"`{t['function']}`", t["ncalls"], f"{t['tottime_us_per_step']:.1f}",
+                             f"{t['cumtime_us_per_step']:.1f}") for t in p["top_by_tottime"][:10]])]
     if res.get("accuracy"):
         out += accuracy_markdown(res["accuracy"])
     return "\n".join(out)

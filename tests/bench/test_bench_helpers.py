@@ -101,3 +101,12 @@ def test_report_kit_tables_and_figures(tmp_path):
     path = save_figure(fig, tmp_path / "f.png", dpi=50, tight=True)
     assert path.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
     assert [p.name for p in tmp_path.iterdir()] == ["f.png"]  # no temporary file left
+
+
+def test_report_kit_escapes_pipes_and_aligns_text():
+    from pneugym.bench.report import markdown_table, text_table
+
+    assert markdown_table(("worst |mass balance|",), [("|x|",)]).splitlines() == [
+        "| worst \\|mass balance\\| |", "|---|", "| \\|x\\| |"]
+    assert text_table(("group", "n"), [("long runs", 3), ("total", 120)]).splitlines() == [
+        "group        n", "long runs    3", "total      120"]
