@@ -46,6 +46,7 @@ from pneugym.experiments.schedule import Schedule
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, FluidStepper, Gas
 from pneugym.fluid.dimensionless import p_atm_for_pi_P, youngs_for_pi_E
 from pneugym.fluid.geometry import LONGWAVE_FORMS, MODELS
+from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA
 from pneugym.fluid.simulate import MAX_OUTPUT_VALUES, check_cell_count
 from pneugym.fluid.valve import set_valve
 from pneugym.mechanics import (
@@ -128,7 +129,8 @@ class ValveConfig:
             raise ParameterError(f"gas must be a Gas, got {type(self.gas).__name__}")
         check_choice("model", self.model, MODELS)
         check_choice("longwave_form", self.longwave_form, LONGWAVE_FORMS)
-        set_(self, "supply_pa", check_positive("supply_pa", self.supply_pa, "Pa gauge"))
+        set_(self, "supply_pa", check_range("supply_pa", self.supply_pa, 0.0, MAX_GAUGE_PRESSURE_PA,
+                                            low_open=True, unit="Pa gauge", scalar=True))
         g = self.conductance_m3
         if isinstance(g, str) and g.strip().lower() in ("ideal", "inf"):
             g = math.inf
@@ -140,9 +142,9 @@ class ValveConfig:
             raise ParameterError(f"conductance_m3 must be > 0 m^3 (or 'ideal'), got {g!r}")
         set_(self, "conductance_m3", g)
         set_(self, "compliance_deg_per_bar",
-             check_positive("compliance_deg_per_bar", self.compliance_deg_per_bar, "deg/bar"))
-        set_(self, "dt_out", check_positive("dt_out", self.dt_out, "s"))
-        set_(self, "rtol", check_range("rtol", self.rtol, 1e-12, 1.0))
+             check_positive("compliance_deg_per_bar", self.compliance_deg_per_bar, "deg/bar", scalar=True))
+        set_(self, "dt_out", check_positive("dt_out", self.dt_out, "s", scalar=True))
+        set_(self, "rtol", check_range("rtol", self.rtol, 1e-12, 1.0, scalar=True))
         set_(self, "cells_per_channel", check_int("cells_per_channel", self.cells_per_channel, 1))
         set_(self, "cells_per_bladder", check_int("cells_per_bladder", self.cells_per_bladder, 1))
         if self.longwave_cells is not None:

@@ -259,3 +259,18 @@ def test_one_actuator_description_and_one_pi_mapping():
     assert valve_inlet("open", 1e5, math.inf) == ("pressure", {"pressure": 1e5})
     with pytest.raises(ParameterError, match="valve state"):
         valve_inlet("ajar", 1e5, 1e-12)
+
+
+@pytest.mark.parametrize("field, value, words", [
+    ("supply_pa", [1e5], "supply_pa must be a single number"),
+    ("supply_pa", 1e300, "supply_pa must be in (0, 1e+09] Pa gauge"),
+    ("rtol", [1e-4], "rtol must be a single number"),
+    ("dt_out", "0.01", "dt_out must be a real number"),
+])
+def test_valve_config_scalars_are_converted_or_refused(field, value, words):
+    """Issue 15.9: a checked value is stored converted, or refused naming the field."""
+    from pneugym.errors import ParameterError
+
+    with pytest.raises(ParameterError) as info:
+        ValveConfig(**{field: value})
+    assert words in str(info.value), str(info.value)
