@@ -54,11 +54,21 @@ VECNORMALIZE_SUFFIX = ".vecnormalize.json"
 
 
 def _task_of(env):
+    """The task (a ReachTask) and the config of a reach environment."""
+    from pneugym.envs.tasks import ReachTask
+
     unwrapped = env.unwrapped
     task = getattr(unwrapped, "task", None)
-    if task not in ("bend", "valve"):
+    if not isinstance(task, ReachTask):
         raise ParameterError(f"scripted policies need a PneuGym reach environment, got {unwrapped!r}")
     return task, unwrapped.config
+
+
+def _regulated(task) -> bool:
+    """Whether the task commands the inlet pressure (BendReach) rather than a valve."""
+    from pneugym.envs.tasks import BendTask
+
+    return isinstance(task, BendTask)
 
 
 class RandomPolicy:
@@ -77,6 +87,7 @@ class ConstantPolicy:
 
     def __init__(self, env):
         self.task, self.config = _task_of(env)
+        self.regulated = _regulated(self.task)
 
     def reset(self, seed=None):
         pass
@@ -92,7 +103,7 @@ class ConstantPolicy:
 
     def __call__(self, obs, info):
         target = info["target_pressure_pa"]
-        if self.task == "bend":
+        if self.regulated:
             return self._bend(target)
         return self._valve_to(target, info)
 
@@ -109,7 +120,7 @@ class BangBangPolicy(ConstantPolicy):
         self.switched = getattr(self, "switched", False) or (
             info["gas_mass_pa_m3"] >= info["target_gas_mass_pa_m3"])
         filling = not self.switched
-        if self.task == "bend":
+        if self.regulated:
             return self._bend(self.config.p_max_pa if filling else info["target_pressure_pa"])
         return 0 if filling else 1
 
@@ -119,7 +130,7 @@ class PIDPolicy(ConstantPolicy):
 
     def __init__(self, env, gains=None):
         super().__init__(env)
-        kp, ki, kd = PID_GAINS[self.task] if gains is None else gains
+        kp, ki, kd = PID_GAINS[self.task.name] if gains is None else gains
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
         self.dt = self.config.control_period_s
         self.reset()
@@ -153,7 +164,7 @@ class PIDPolicy(ConstantPolicy):
         return 0 if v > VALVE_BAND else (2 if v < -VALVE_BAND else 1)
 
     def __call__(self, obs, info):
-        if self.task == "bend":
+        if self.regulated:
             return self._bend(self.set_point(info) * self.config.p_max_pa)
         return self.valve_action(info)
 

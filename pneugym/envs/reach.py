@@ -1,14 +1,14 @@
 """The single-actuator reach tasks: ``PneuGym/BendReach-v0`` and ``PneuGym/ValveReach-v0``.
 
 Each environment is a thin Gymnasium shell around a one-channel
-:class:`~pneugym.envs.core.ReachCore`; :mod:`pneugym.envs.vector` wraps the same core with B
-channels. ``step`` reads as: check the action, advance the core, observe, reward, info.
+:class:`~pneugym.envs.core.ReachCore` of its task (``task_class``, :mod:`pneugym.envs.tasks`);
+:mod:`pneugym.envs.vector` wraps the same core with B channels. ``step`` reads as: the task
+checks the action, the core advances, observe, reward, info.
 """
 
 from __future__ import annotations
 
 import copy
-import math
 from typing import Any
 
 import gymnasium as gym
@@ -18,6 +18,7 @@ from gymnasium import spaces, utils
 from pneugym.envs.config import PneuConfig, make_config
 from pneugym.envs.core import ReachCore
 from pneugym.envs.rendering import HumanViewer, check_render_mode
+from pneugym.envs.tasks import BendTask, ReachTask, ValveTask
 from pneugym.errors import ParameterError
 
 
@@ -25,33 +26,6 @@ def render_fps(control_period_s: float):
     """Frames per second of one frame per control period (an int when it is whole)."""
     fps = 1.0 / control_period_s
     return int(round(fps)) if abs(fps - round(fps)) < 1e-9 * fps else fps
-
-
-# -- action checks (shared with the vector environments) --------------------------------------
-def check_box_actions(actions, batch: int | None) -> np.ndarray:
-    """BendReach actions -> float (B, 1); ValueError naming the action if not finite.
-
-    ``batch=None`` checks one action (shape (1,) or a scalar). Values outside [-1, 1] are
-    allowed here and clipped by the task.
-    """
-    if (batch is None and type(actions) is np.ndarray and actions.shape == (1,)
-            and actions.dtype.kind == "f" and math.isfinite(actions[0])):
-        return actions.astype(float).reshape(1, 1)  # the common case, e.g. Box.sample()
-    want = (1,) if batch is None else (batch, 1)
-    try:
-        a = np.asarray(actions, dtype=float)
-    except (TypeError, ValueError):
-        raise ParameterError(f"action must be numbers of shape {want}, got {actions!r}") from None
-    if batch is None and a.shape == ():
-        a = a.reshape(1)
-    if a.shape != want:
-        raise ParameterError(f"action must have shape {want}, got shape {a.shape}")
-    if not np.all(np.isfinite(a)):
-        raise ParameterError(f"action must be finite, got {actions!r}")
-    return a.reshape(-1, 1)
-
-
-_INTEGER_TYPES = (int, np.int64, np.int32)
 
 
 def check_seed(seed) -> int | None:
@@ -64,40 +38,22 @@ def check_seed(seed) -> int | None:
     return int(seed)
 
 
-def check_discrete_actions(actions, batch: int | None, n: int = 3) -> np.ndarray:
-    """ValveReach actions -> int (B,); ValueError naming the action unless each is an
-    integer 0..n-1 (Python or numpy integers; floats such as 1.0 or array([1.]) are refused,
-    as ``Discrete.contains`` refuses them)."""
-    if batch is None and type(actions) in _INTEGER_TYPES and 0 <= actions < n:
-        return np.array([actions], dtype=np.int64)  # the common case, e.g. Discrete.sample()
-    want = () if batch is None else (batch,)
-    a = np.asarray(actions)
-    if batch is None and a.shape == (1,):
-        a = a.reshape(())
-    where = '' if batch is None else f' for each of {batch} environments'
-    if a.shape != want or a.dtype.kind not in "iu":
-        kind = f" (got dtype {a.dtype})" if a.shape == want and a.dtype.kind == "f" else ""
-        raise ParameterError(f"action must be an integer in 0..{n - 1}{where}, got {actions!r}{kind}")
-    if not np.all((a >= 0) & (a < n)):
-        raise ParameterError(f"action must be an integer in 0..{n - 1}{where}, got {actions!r}")
-    return a.astype(np.int64).reshape(-1)
-
-
 class PneuReachEnv(gym.Env, utils.EzPickle):
     """Common machinery of the reach tasks (see :class:`BendReachEnv`, :class:`ValveReachEnv`)."""
 
     metadata: dict[str, Any] = {"render_modes": ["human", "rgb_array"], "render_fps": 20}
-    task = ""
+    #: The task (a :class:`~pneugym.envs.tasks.ReachTask` subclass) of this environment.
+    task_class: type[ReachTask]
 
     def __init__(self, config: PneuConfig | None = None, render_mode: str | None = None,
                  config_file=None, **settings):
         utils.EzPickle.__init__(self, config, render_mode, config_file, **settings)
         self.config = make_config(config, config_file, **settings)
         self.render_mode = check_render_mode(render_mode)
-        self._core = ReachCore(self.config, self.task, 1)
+        self._core = ReachCore(self.config, self.task_class, 1)
         low, high = self._core.observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.action_space = self._make_action_space()
+        self.action_space = self._core.task.action_space()
         self.metadata = {**type(self).metadata, "render_fps": render_fps(self.config.control_period_s)}
         self._viewer = HumanViewer(self.metadata["render_fps"]) if render_mode == "human" else None
         self._needs_reset = True
@@ -114,15 +70,15 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
         self._needs_reset = False
         if self.render_mode == "human":
             self.render()
-        return self._core.observations()[0], self._core.info(0)
+        return self._core.observation(0), self._core.info(0)
 
     def step(self, action):
         if self._needs_reset:
             raise gym.error.ResetNeeded("call reset() before step()")
-        commands = self._core.task.commands(self._check_action(action))
-        r_dist, r_gas = self._core.step(commands)
-        obs = self._core.observations()[0]
-        info = self._core.info(0)
+        core = self._core
+        r_dist, r_gas = core.step(core.task.check_action(action, None))
+        obs = core.observation(0)
+        info = core.info(0)
         info["reward_distance"] = r_dist.item(0)
         info["reward_gas"] = r_gas.item(0)
         reward = info["reward_distance"] + info["reward_gas"]
@@ -182,6 +138,11 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
 
     # -- extras ---------------------------------------------------------------------------------
     @property
+    def task(self) -> ReachTask:
+        """The task (actuator, sensors, rewards) of this environment."""
+        return self._core.task
+
+    @property
     def core(self) -> ReachCore:
         """The simulation (fluid stepper, mechanics, targets) behind this environment."""
         return self._core
@@ -190,12 +151,6 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
     def skipped_solves(self) -> int:
         """Control periods in which the solver call was skipped (all gas at rest)."""
         return self._core.skipped_solves
-
-    def _make_action_space(self):  # pragma: no cover - overridden
-        raise NotImplementedError
-
-    def _check_action(self, action):  # pragma: no cover - overridden
-        raise NotImplementedError
 
 
 _COMMON_DOC = r"""
@@ -354,13 +309,7 @@ class BendReachEnv(PneuReachEnv):
     inlet-pressure ramp). Observation 5 is the regulator output p / p_max.
     """ + _COMMON_DOC
 
-    task = "bend"
-
-    def _make_action_space(self):
-        return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-
-    def _check_action(self, action):
-        return check_box_actions(action, None)
+    task_class = BendTask
 
 
 class ValveReachEnv(PneuReachEnv):
@@ -389,10 +338,4 @@ class ValveReachEnv(PneuReachEnv):
     is the gauge pressure in the inlet's first cell (a port sensor), / p_max. `regulator_lag_s` must be 0.
     """ + _COMMON_DOC
 
-    task = "valve"
-
-    def _make_action_space(self):
-        return spaces.Discrete(3)
-
-    def _check_action(self, action):
-        return check_discrete_actions(action, None)
+    task_class = ValveTask

@@ -1,9 +1,9 @@
-"""``render_mode`` checks and the on-screen viewer of ``render_mode="human"``.
+"""Rendering of the reach tasks: frames, the target ring, ``render_mode`` checks, the viewer.
 
-Frames (``"rgb_array"``) come from :meth:`pneugym.envs.core.ReachCore.render` and need no
-display (MuJoCo's EGL backend). A window needs one: :func:`require_display` says so with a
-clear error *before* anything touches GLFW, which would otherwise abort the process on a
-headless machine.
+Frames (``"rgb_array"``) come from :class:`Frames` (the MuJoCo chain coloured by pressure,
+the target projected into the camera) and need no display (MuJoCo's EGL backend). A
+window needs one: :func:`require_display` says so with a clear error *before* anything
+touches GLFW, which would otherwise abort the process on a headless machine.
 """
 
 from __future__ import annotations
@@ -11,6 +11,8 @@ from __future__ import annotations
 import os
 import sys
 import time
+
+import numpy as np
 
 from pneugym.errors import ParameterError, PneugymError
 
@@ -84,3 +86,82 @@ class HumanViewer:
         if viewer is not None:  # pragma: no cover - needs a display
             viewer.close()
 
+
+
+class Frames:
+    """The frames of B channels: the MuJoCo chain of a channel, posed and coloured by its
+    bladder pressures, with the target drawn as a red ring.
+
+    Dynamic mode shows each channel's own chain (the physics'). Kinematic mode poses one
+    scene shared by all channels, made on the first request (so no MuJoCo model exists
+    until a frame is asked for).
+    """
+
+    def __init__(self, config, physics, task):
+        self.config, self.physics, self.task = config, physics, task
+        self.view = None  # kinematic mode's scene, made lazily
+
+    def scene_for(self, k: int):
+        """The MuJoCo chain showing channel ``k``."""
+        cfg, ph = self.config, self.physics
+        if ph.scenes is not None:
+            scene = ph.scenes[k]
+        else:
+            if self.view is None:
+                from pneugym.chain import ChainScene
+
+                n = ph.n_bladders
+                self.view = ChainScene(n_links=n, link_length_m=cfg.length_m / n)
+            scene = self.view
+            scene.set_pose(ph.mechs[k].joint_angles(ph.bladder_p[k]))
+        scene.set_pressure_colors(ph.bladder_p[k], cfg.p_max_pa)
+        return scene
+
+    def render(self, k: int) -> np.ndarray:
+        """uint8 (H, W, 3) frame of channel ``k``: links coloured by pressure, target marked."""
+        cfg = self.config
+        frame = self.scene_for(k).render(cfg.render_width, cfg.render_height, camera=cfg.camera)
+        return draw_target(frame, self.task.target[k], cfg.length_m, cfg.camera)
+
+    @property
+    def has_renderer(self) -> bool:
+        scenes = self.physics.scenes if self.physics.scenes is not None else [self.view]
+        return any(s is not None and s.has_renderer for s in scenes)
+
+    def close(self) -> None:
+        for s in (self.physics.scenes or []) + [self.view]:
+            if s is not None:
+                s.close()
+        self.view = None
+
+
+def project_to_pixels(xy, length_m: float, camera: str, width: int, height: int):
+    """Chain-plane point (m, relative to the base) -> (column, row) in a frame of ``camera``.
+
+    Both fixed cameras look along the chain plane's normal, so the projection is affine:
+    the camera's view centre maps to the image centre and its half-height to height / 2.
+    """
+    from pneugym.chain import builder as b
+
+    if camera == "bend":
+        centre = np.array(b.BEND_VIEW_CENTER) * length_m
+        half = b.BEND_VIEW_HALF * length_m
+    else:
+        centre, half = np.zeros(2), b.CAMERA_MARGIN * length_m
+    px_per_m = 0.5 * height / half
+    col = 0.5 * width + (xy[0] - centre[0]) * px_per_m
+    row = 0.5 * height - (xy[1] - centre[1]) * px_per_m
+    return col, row
+
+
+def draw_target(frame: np.ndarray, target_m, length_m: float, camera: str) -> np.ndarray:
+    """``frame`` with a red ring at the target (a copy; the scene has no target body)."""
+    h, w = frame.shape[:2]
+    col, row = project_to_pixels(target_m, length_m, camera, w, h)
+    radius = max(3.0, 0.02 * min(h, w))
+    rr, cc = np.ogrid[:h, :w]
+    dist = np.hypot(rr + 0.5 - row, cc + 0.5 - col)
+    ring = np.abs(dist - radius) <= max(1.0, radius / 5)
+    out = frame.copy()
+    out[ring] = (220, 30, 30)
+    return out

@@ -26,11 +26,10 @@ from gymnasium.vector.utils import batch_space
 
 from pneugym.envs.config import DEFAULT_EPISODE_STEPS, PneuConfig, make_config
 from pneugym.envs.core import ReachCore
-from pneugym.envs.reach import check_box_actions, check_discrete_actions, check_seed, render_fps
+from pneugym.envs.reach import check_seed, render_fps
 from pneugym.envs.rendering import check_render_mode
+from pneugym.envs.tasks import REWARD_KEYS, BendTask, ReachTask, ValveTask
 from pneugym.errors import ParameterError, check_int
-
-REWARD_KEYS = ("reward_distance", "reward_gas")
 
 
 def _masked(info: dict, mask: np.ndarray) -> dict:
@@ -53,7 +52,8 @@ class PneuReachVectorEnv(VectorEnv):
 
     metadata: dict[str, Any] = {"render_modes": ["rgb_array"], "render_fps": 20,
                                 "autoreset_mode": AutoresetMode.NEXT_STEP}
-    task = ""
+    #: The task (a :class:`~pneugym.envs.tasks.ReachTask` subclass) of every channel.
+    task_class: type[ReachTask]
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = DEFAULT_EPISODE_STEPS,
                  render_mode: str | None = None, config: PneuConfig | None = None,
@@ -63,11 +63,10 @@ class PneuReachVectorEnv(VectorEnv):
                                   else check_int("max_episode_steps", max_episode_steps, low=1))
         self.config = make_config(config, config_file, **settings)
         self.render_mode = check_render_mode(render_mode, ("rgb_array",))
-        self._core = ReachCore(self.config, self.task, self.num_envs)
+        self._core = ReachCore(self.config, self.task_class, self.num_envs)
         low, high = self._core.observation_bounds()
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.single_action_space = (spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
-                                    if self.task == "bend" else spaces.Discrete(3))
+        self.single_action_space = self._core.task.action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self.metadata = {**type(self).metadata,
@@ -85,6 +84,11 @@ class PneuReachVectorEnv(VectorEnv):
     @property
     def core(self) -> ReachCore:
         return self._core
+
+    @property
+    def task(self) -> ReachTask:
+        """The task (actuator, sensors, rewards) of the B channels."""
+        return self._core.task
 
     @property
     def skipped_solves(self) -> int:
@@ -126,10 +130,7 @@ class PneuReachVectorEnv(VectorEnv):
         if self._needs_reset:
             raise gym.error.ResetNeeded("call reset() before step()")
         b, core = self.num_envs, self._core
-        if self.task == "bend":
-            commands = core.task.commands(check_box_actions(actions, b))
-        else:
-            commands = core.task.commands(check_discrete_actions(actions, b))
+        commands = core.task.check_action(actions, b)
         done = self._prev_done
         if done.any():  # next-step autoreset: these return their reset observation
             idx = np.flatnonzero(done)
@@ -202,10 +203,10 @@ class PneuReachVectorEnv(VectorEnv):
 class BendReachVectorEnv(PneuReachVectorEnv):
     """B :class:`~pneugym.envs.reach.BendReachEnv` in one batch (see :class:`PneuReachVectorEnv`)."""
 
-    task = "bend"
+    task_class = BendTask
 
 
 class ValveReachVectorEnv(PneuReachVectorEnv):
     """B :class:`~pneugym.envs.reach.ValveReachEnv` in one batch (see :class:`PneuReachVectorEnv`)."""
 
-    task = "valve"
+    task_class = ValveTask

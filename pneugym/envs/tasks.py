@@ -1,0 +1,279 @@
+"""The reach tasks: what an action does, what is sensed, what is rewarded.
+
+A task (as in dm_control's ``suite``) acts on a :class:`~pneugym.envs.physics.PneuPhysics`
+before the physics steps and reads it after: :class:`ReachTask` holds what every reach task
+shares -- the episode's target (the steady tip of a uniform pressure), the reward terms, the
+observation layout and the ``info`` keys (:data:`INFO_KEYS`) -- and a subclass adds its
+actuator: its ``action_space``, :meth:`~ReachTask.check_action`, the command -> inlet
+boundary condition of :meth:`~ReachTask.apply` and its inlet sensor. :class:`BendTask` is
+a pressure regulator, :class:`ValveTask` a three-way valve. The single and the vector
+environments take the task class (``task_class``); adding a task adds a class.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from gymnasium import spaces
+from numba import njit
+
+from pneugym.envs.config import OBSERVATION_SETS, PneuConfig, sample_domain
+from pneugym.errors import ParameterError
+
+#: Most ramps per control period used to follow the regulator lag (see BendTask).
+MAX_REGULATOR_RAMPS = 8
+#: Bounds of normalised pressures in the observation (they stay in [0, 1] physically).
+PRESSURE_OBS_BOUNDS = (-0.5, 1.5)
+#: Bounds of tip / target coordinates in actuator lengths (|tip| <= L for a chain of length L).
+POSITION_OBS_BOUND = 1.1
+#: The ``info`` of every reset and step, in this order (the manual's Info section), then
+#: after a step the reward terms :data:`REWARD_KEYS`.
+INFO_KEYS = ("time_s", "tip_m", "tip_heading_rad", "target_m", "target_pressure_pa", "distance",
+             "inlet_pressure_pa", "end_pressure_pa", "bladder_pressure_pa", "gas_mass_pa_m3",
+             "target_gas_mass_pa_m3", "domain_factors", "fluid_work")
+REWARD_KEYS = ("reward_distance", "reward_gas")
+#: The task's per-channel arrays that :meth:`ReachTask.get_state` snapshots.
+STATE_ARRAYS = ("target_pressure", "target", "mass_target", "distance", "inlet", "end")
+
+
+class ReachTask:
+    """Reach a target with the tip of B actuators (the shared part; see the module docstring).
+
+    Per-channel arrays (B leading), written in place only: ``target_pressure`` (u * p_max,
+    Pa), ``target`` (x, y, m), ``mass_target`` (gas at the target's uniform pressure,
+    Pa m^3), ``distance`` (tip to target, in lengths L), ``inlet`` and ``end`` (the inlet
+    sensor and the far-end pressure, Pa), ``reward_distance``, ``reward_gas`` (of the last
+    step).
+    """
+
+    #: The name in ``get_state`` and in the scripted policies' gain tables.
+    name = ""
+
+    def __init__(self, config: PneuConfig, batch_size: int):
+        self.config = config
+        b, n = int(batch_size), config.n_bladders
+        self.target_pressure = np.zeros(b)
+        self.target = np.zeros((b, 2))
+        self.mass_target = np.zeros(b)
+        self.distance = np.zeros(b)
+        self.inlet = np.zeros(b)
+        self.end = np.zeros(b)
+        self.reward_distance = np.zeros(b)
+        self.reward_gas = np.zeros(b)
+        self.sensors = OBSERVATION_SETS.index(config.observation)  # 0 none, 1 end, 2 all
+        self.observation_size = 6 + (0, 1, n)[self.sensors]
+        # The heading bound of the observation: the largest bend the pressures can make.
+        c_hi = config.largest_compliance()
+        self.heading_bound = max(math.pi, 1.5 * n * c_hi * config.p_max_pa * PRESSURE_OBS_BOUNDS[1])
+        self.bounds = self._make_bounds()
+
+    # -- the actuator (a subclass's) ------------------------------------------------------
+    def action_space(self) -> spaces.Space:  # pragma: no cover - overridden
+        """The space of one channel's action."""
+        raise NotImplementedError
+
+    def check_action(self, actions, batch: int | None):  # pragma: no cover - overridden
+        """Actions (one, ``batch=None``, or B) -> the task's command array; ParameterError
+        naming the action if it is not one."""
+        raise NotImplementedError
+
+    def initial_inlet(self, stepper, channels) -> None:  # pragma: no cover - overridden
+        """The inlet condition of a channel at rest, set at reset."""
+        raise NotImplementedError
+
+    def apply(self, physics, commands: np.ndarray, active) -> None:  # pragma: no cover
+        """Set the inlets from ``commands`` and advance ``physics`` one control period
+        (``active`` None: every channel; else the others keep a resting inlet)."""
+        raise NotImplementedError
+
+    def inlet_sensor(self, stepper) -> np.ndarray:  # pragma: no cover - overridden
+        """(B,) observation 5 in Pa: what the task's inlet sensor reads (a view is fine)."""
+        raise NotImplementedError
+
+    # -- the episode ----------------------------------------------------------------------
+    def initialize_episode(self, physics, idx, rngs) -> None:
+        """Draw the episodes of channels ``idx`` from ``rngs`` (one each) and start them.
+
+        Per channel: u ~ U(target_pressure_range) first, then the domain factors (only if
+        the config randomises), so a seed gives the same target pressure with or without
+        randomisation. The target is the steady tip of the uniform pressure u * p_max.
+        """
+        cfg = self.config
+        lo, hi = cfg.target_pressure_range
+        for k, rng in zip(idx, rngs):
+            u = float(rng.uniform(lo, hi))
+            physics.set_domain(k, sample_domain(cfg, rng))
+            self.target_pressure[k] = u * cfg.p_max_pa
+            tx, ty, _ = physics.mechs[k].steady_tip(self.target_pressure[k])
+            self.target[k] = (tx, ty)
+            self.mass_target[k] = physics.uniform_mass(k, self.target_pressure[k])
+        physics.restart(idx)
+        self.initial_inlet(physics.stepper, idx)
+
+    def _make_bounds(self):
+        """(low, high) float32 bounds of one observation (see the environments' manual)."""
+        size = self.observation_size
+        high = np.full(size, PRESSURE_OBS_BOUNDS[1])
+        low = np.full(size, PRESSURE_OBS_BOUNDS[0])
+        low[[0, 1, 3, 4]], high[[0, 1, 3, 4]] = -POSITION_OBS_BOUND, POSITION_OBS_BOUND
+        low[2], high[2] = -self.heading_bound, self.heading_bound
+        low, high = low.astype(np.float32), high.astype(np.float32)
+        if not (np.isfinite(low).all() and np.isfinite(high).all()):  # the config bounds c and p_max
+            raise AssertionError(f"non-finite observation bounds {low}, {high}")  # pragma: no cover
+        return low, high
+
+    def get_state(self) -> dict:
+        return {name: getattr(self, name).copy() for name in STATE_ARRAYS}
+
+    def set_state(self, state: dict) -> None:
+        for name in STATE_ARRAYS:
+            np.copyto(getattr(self, name), state[name])
+
+
+class BendTask(ReachTask):
+    """BendReach: a pressure regulator sets the inlet pressure, the far end is sealed.
+
+    Action a in [-1, 1] -> command p_cmd = (a + 1) / 2 * p_max (Pa gauge). With
+    ``regulator_lag_s`` tau = 0 the inlet holds p_cmd over the control period (zero-order
+    hold). With tau > 0 the regulator output follows dp/dt = (p_cmd - p) / tau exactly at
+    the ends of n = min(8, ceil(dt / tau)) equal sub-intervals, and linearly (the stepper's
+    ``inlet_pressure_end`` ramp) within each. Its sensor is the regulator output.
+    """
+
+    name = "bend"
+
+    def action_space(self) -> spaces.Box:
+        return spaces.Box(-1.0, 1.0, shape=(1,), dtype=np.float32)
+
+    def check_action(self, actions, batch: int | None) -> np.ndarray:
+        """(B,) pressure commands (Pa) of checked actions (clipped to [-1, 1])."""
+        return _regulator_commands(check_box_actions(actions, batch), 0.5 * self.config.p_max_pa)
+
+    def initial_inlet(self, stepper, channels) -> None:
+        stepper.set_inlet("pressure", pressure=0.0, channels=channels)
+
+    def inlet_sensor(self, stepper) -> np.ndarray:
+        return stepper.in_p  # the regulator output at the inlet face
+
+    def apply(self, physics, p_cmd: np.ndarray, active) -> None:
+        st, dt, tau = physics.stepper, self.config.control_period_s, self.config.regulator_lag_s
+        every = active is None
+        if not every:
+            p_cmd = np.where(active, p_cmd, st.in_p)  # resetting channels keep their inlet
+        if tau == 0.0:
+            if every:
+                st.set_inlet("pressure", pressure=p_cmd)
+            else:
+                st.set_inlet("pressure", pressure=p_cmd[active], channels=np.flatnonzero(active))
+            physics.advance(dt)
+            return
+        n = min(MAX_REGULATOR_RAMPS, max(1, math.ceil(dt / tau - 1e-9)))
+        h = dt / n
+        decay = math.exp(-h / tau)
+        for _ in range(n):
+            physics.advance(h, p_cmd + (physics.stepper.in_p - p_cmd) * decay)
+
+
+class ValveTask(ReachTask):
+    """ValveReach: a three-way valve at the inlet, the far end is sealed.
+
+    0 = supply (valve open to a reservoir at p_max through the conductance G), 1 = hold
+    (inlet sealed), 2 = vent (valve open to the atmosphere, 0 Pa gauge, through G). Its
+    sensor is a port sensor in the inlet's first cell.
+    """
+
+    name = "valve"
+    SUPPLY, HOLD, VENT = 0, 1, 2
+
+    def __init__(self, config: PneuConfig, batch_size: int):
+        if config.regulator_lag_s != 0.0:
+            raise ParameterError("regulator_lag_s applies to BendReach only (ValveReach has a "
+                                 f"valve, not a regulator); got {config.regulator_lag_s:g} s")
+        super().__init__(config, batch_size)
+
+    def action_space(self) -> spaces.Discrete:
+        return spaces.Discrete(3)
+
+    def check_action(self, actions, batch: int | None) -> np.ndarray:
+        """(B,) int64 valve settings of checked actions."""
+        return check_discrete_actions(actions, batch)
+
+    def initial_inlet(self, stepper, channels) -> None:
+        stepper.set_inlet("sealed", channels=channels)
+
+    def inlet_sensor(self, stepper) -> np.ndarray:
+        return stepper.p[:, 0]
+
+    def apply(self, physics, actions: np.ndarray, active) -> None:
+        st, cfg = physics.stepper, self.config
+        act = actions if active is None else np.where(active, actions, self.HOLD)
+        first = int(act[0])
+        if act.shape[0] == 1 or (act == first).all():  # one setting for the batch (always, for a single env)
+            kind = "sealed" if first == self.HOLD else "valve"
+            pressure = cfg.p_max_pa if first == self.SUPPLY else 0.0
+            st.set_inlet(kind, pressure=pressure, conductance=cfg.valve_conductance_m3)
+        else:
+            kinds = np.where(act == self.HOLD, "sealed", "valve").tolist()
+            pressure = np.where(act == self.SUPPLY, cfg.p_max_pa, 0.0)
+            st.set_inlet(kinds, pressure=pressure, conductance=cfg.valve_conductance_m3)
+        physics.advance(cfg.control_period_s)
+
+
+#: The tasks by name (``get_state`` records the name).
+TASKS = {cls.name: cls for cls in (BendTask, ValveTask)}
+
+
+# -- action checks ------------------------------------------------------------------------------
+def check_box_actions(actions, batch: int | None) -> np.ndarray:
+    """BendReach actions -> float (B, 1); ValueError naming the action if not finite.
+
+    ``batch=None`` checks one action (shape (1,) or a scalar). Values outside [-1, 1] are
+    allowed here and clipped by the task.
+    """
+    if (batch is None and type(actions) is np.ndarray and actions.shape == (1,)
+            and actions.dtype.kind == "f" and math.isfinite(actions[0])):
+        return actions.astype(float).reshape(1, 1)  # the common case, e.g. Box.sample()
+    want = (1,) if batch is None else (batch, 1)
+    try:
+        a = np.asarray(actions, dtype=float)
+    except (TypeError, ValueError):
+        raise ParameterError(f"action must be numbers of shape {want}, got {actions!r}") from None
+    if batch is None and a.shape == ():
+        a = a.reshape(1)
+    if a.shape != want:
+        raise ParameterError(f"action must have shape {want}, got shape {a.shape}")
+    if not np.all(np.isfinite(a)):
+        raise ParameterError(f"action must be finite, got {actions!r}")
+    return a.reshape(-1, 1)
+
+
+_INTEGER_TYPES = (int, np.int64, np.int32)
+
+
+def check_discrete_actions(actions, batch: int | None, n: int = 3) -> np.ndarray:
+    """ValveReach actions -> int (B,); ValueError naming the action unless each is an
+    integer 0..n-1 (Python or numpy integers; floats such as 1.0 or array([1.]) are refused,
+    as ``Discrete.contains`` refuses them)."""
+    if batch is None and type(actions) in _INTEGER_TYPES and 0 <= actions < n:
+        return np.array([actions], dtype=np.int64)  # the common case, e.g. Discrete.sample()
+    want = () if batch is None else (batch,)
+    a = np.asarray(actions)
+    if batch is None and a.shape == (1,):
+        a = a.reshape(())
+    where = '' if batch is None else f' for each of {batch} environments'
+    if a.shape != want or a.dtype.kind not in "iu":
+        kind = f" (got dtype {a.dtype})" if a.shape == want and a.dtype.kind == "f" else ""
+        raise ParameterError(f"action must be an integer in 0..{n - 1}{where}, got {actions!r}{kind}")
+    if not np.all((a >= 0) & (a < n)):
+        raise ParameterError(f"action must be an integer in 0..{n - 1}{where}, got {actions!r}")
+    return a.astype(np.int64).reshape(-1)
+
+
+@njit(cache=True)
+def _regulator_commands(actions, half_p_max):
+    """(B, 1) actions in [-1, 1] (clipped) -> (B,) regulator commands (a + 1) p_max / 2, Pa."""
+    out = np.empty(actions.shape[0])
+    for b in range(actions.shape[0]):
+        out[b] = (min(max(actions[b, 0], -1.0), 1.0) + 1.0) * half_p_max
+    return out
