@@ -56,14 +56,12 @@ class ReachCore:
                 _poststep.DISTANCE_WEIGHT, _poststep.GAS_WEIGHT, _poststep.SENSORS]] = (
             cfg.control_period_s, cfg.length_m, cfg.p_max_pa, ph.base_mech.link_length_m,
             cfg.distance_weight, cfg.gas_weight, t.sensors)
-        return _poststep.PostStepArrays(
-            work=ph.work, seen_work=ph.seen_work, inflow=ph.inflow, last_inflow=ph.last_inflow,
-            seen_inflow=ph.seen_inflow, gas=ph.gas, mass_rest=ph.mass_rest,
-            mass_full=ph.mass_full, elapsed=ph.elapsed, compliance=ph.compliance,
-            bladder_p=ph.bladder_p, tip=ph.tip, probe_left=g.probe_left,
-            probe_right=g.probe_right, probe_weight=g.probe_weight, target=t.target,
-            distance=t.distance, inlet=t.inlet, end=t.end, reward_distance=t.reward_distance,
-            reward_gas=t.reward_gas, obs=np.zeros((self.batch_size, t.observation_size), np.float32),
+        return _poststep.bundle(
+            counts=ph.counts, channel=ph.channel, bladder_p=ph.bladder_p, tip=ph.tip,
+            probe_cells=np.stack([g.probe_left, g.probe_right]).astype(np.int64),
+            probe_weight=np.array(g.probe_weight, dtype=float),
+            task_channel=t.channel, target=t.target,
+            obs=np.zeros((self.batch_size, t.observation_size), np.float32),
             bounds=np.stack(t.bounds).astype(float), params=params)
 
     def _make_info_fields(self) -> tuple:

@@ -27,8 +27,12 @@ from pneugym.mechanics import Mechanics, linear_tip_poses
 
 WORK_NAMES = _sc.COUNTER_NAMES
 #: The per-channel arrays of a PneuPhysics that :meth:`PneuPhysics.get_state` snapshots.
-STATE_ARRAYS = ("factors", "compliance", "mass_rest", "mass_full", "inflow", "last_inflow",
-                "gas", "work", "elapsed", "tip", "bladder_p", "seen_work", "seen_inflow")
+STATE_ARRAYS = ("factors", "channel", "counts", "tip", "bladder_p")
+#: The per-channel scalars of a PneuPhysics, the rows of its ``channel`` array (each
+#: attribute of that name is its row): in one array, the compiled post-step takes them as one.
+CHANNEL_ROWS = ("inflow", "last_inflow", "seen_inflow", "gas", "mass_rest", "mass_full",
+                "elapsed", "compliance")
+INFLOW, LAST_INFLOW, SEEN_INFLOW, GAS, MASS_REST, MASS_FULL, ELAPSED, COMPLIANCE = range(8)
 _INLET_KINDS = {_sc.BC_PRESSURE: "pressure", _sc.BC_VALVE: "valve", _sc.BC_SEALED: "sealed"}
 
 
@@ -47,7 +51,9 @@ class PneuPhysics:
     the actuator, mass_rest + inflow, Pa m^3), ``work`` (the solver's counters this
     episode), ``elapsed`` (episode time, s), ``bladder_p`` (Pa gauge), ``tip`` (x, y in m,
     heading in rad). These arrays are made once and only ever written in place, so the
-    compiled post-step (:mod:`pneugym.envs._poststep`) can hold them from reset to reset.
+    compiled post-step (:mod:`pneugym.envs._poststep`) can hold them from reset to reset;
+    the (B,) ones are the rows of one array, ``channel`` (:data:`CHANNEL_ROWS`), and
+    ``work`` and ``seen_work`` those of ``counts``, so that it holds few arrays.
     """
 
     def __init__(self, config: PneuConfig, batch_size: int):
@@ -62,18 +68,17 @@ class PneuPhysics:
         self.gases = [config.gas] * b
         self.mechs = [self.base_mech] * b
         self.factors = np.ones((b, len(DOMAIN_FACTORS)))
-        self.compliance = np.full(b, config.compliance)
-        self.mass_rest = np.zeros(b)
-        self.mass_full = np.ones(b)
-        self.inflow = np.zeros(b)
-        self.last_inflow = np.zeros(b)
-        self.gas = np.zeros(b)
-        self.work = np.zeros((b, len(WORK_NAMES)), dtype=np.int64)
-        self.elapsed = np.zeros(b)
+        self.channel = np.zeros((len(CHANNEL_ROWS), b))
+        for row, name in enumerate(CHANNEL_ROWS):
+            setattr(self, name, self.channel[row])
+        self.compliance[:] = config.compliance
+        self.mass_full[:] = 1.0
+        # the solver's counters this episode, and the stepper's at the end of the last step
+        # (seen_inflow likewise): counts[0] is work, counts[1] seen_work
+        self.counts = np.zeros((2, b, len(WORK_NAMES)), dtype=np.int64)
+        self.work, self.seen_work = self.counts
         self.tip = np.zeros((b, 3))
         self.bladder_p = np.zeros((b, n))
-        self.seen_work = np.zeros_like(self.work)  # the stepper's counters and inflow at the
-        self.seen_inflow = np.zeros(b)             # end of the last step (or its making)
         self.skipped_solves = 0                    # advance calls skipped: all was at rest
         self.stepper: FluidStepper | None = None
         self.scenes = None                         # dynamic mode: one MuJoCo chain per channel

@@ -33,8 +33,13 @@ INFO_KEYS = ("time_s", "tip_m", "tip_heading_rad", "target_m", "target_pressure_
              "inlet_pressure_pa", "end_pressure_pa", "bladder_pressure_pa", "gas_mass_pa_m3",
              "target_gas_mass_pa_m3", "domain_factors", "fluid_work")
 REWARD_KEYS = ("reward_distance", "reward_gas")
+#: The per-channel scalars of a task, the rows of its ``channel`` array (each attribute of
+#: that name is its row): in one array, the compiled post-step takes them as one.
+CHANNEL_ROWS = ("target_pressure", "mass_target", "distance", "inlet", "end", "reward_distance",
+                "reward_gas")
+TARGET_PRESSURE, MASS_TARGET, DISTANCE, INLET, END, REWARD_DISTANCE, REWARD_GAS = range(7)
 #: The task's per-channel arrays that :meth:`ReachTask.get_state` snapshots.
-STATE_ARRAYS = ("target_pressure", "target", "mass_target", "distance", "inlet", "end")
+STATE_ARRAYS = ("channel", "target")
 
 
 class ReachTask:
@@ -44,7 +49,7 @@ class ReachTask:
     Pa), ``target`` (x, y, m), ``mass_target`` (gas at the target's uniform pressure,
     Pa m^3), ``distance`` (tip to target, in lengths L), ``inlet`` and ``end`` (the inlet
     sensor and the far-end pressure, Pa), ``reward_distance``, ``reward_gas`` (of the last
-    step).
+    step); the (B,) ones are the rows of one array, ``channel`` (:data:`CHANNEL_ROWS`).
     """
 
     #: The name in ``get_state`` and in the scripted policies' gain tables.
@@ -53,14 +58,10 @@ class ReachTask:
     def __init__(self, config: PneuConfig, batch_size: int):
         self.config = config
         b, n = int(batch_size), config.n_bladders
-        self.target_pressure = np.zeros(b)
+        self.channel = np.zeros((len(CHANNEL_ROWS), b))
+        for row, name in enumerate(CHANNEL_ROWS):
+            setattr(self, name, self.channel[row])
         self.target = np.zeros((b, 2))
-        self.mass_target = np.zeros(b)
-        self.distance = np.zeros(b)
-        self.inlet = np.zeros(b)
-        self.end = np.zeros(b)
-        self.reward_distance = np.zeros(b)
-        self.reward_gas = np.zeros(b)
         self.sensors = OBSERVATION_SETS.index(config.observation)  # 0 none, 1 end, 2 all
         self.observation_size = 6 + (0, 1, n)[self.sensors]
         # The heading bound of the observation: the largest bend the pressures can make.
