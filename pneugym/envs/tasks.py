@@ -20,6 +20,8 @@ from numba import njit
 
 from pneugym.envs.config import OBSERVATION_SETS, PneuConfig, sample_domain
 from pneugym.errors import ParameterError
+from pneugym.fluid import valve
+from pneugym.fluid.valve import set_valves
 
 #: Most ramps per control period used to follow the regulator lag (see BendTask).
 MAX_REGULATOR_RAMPS = 8
@@ -185,7 +187,7 @@ class ValveTask(ReachTask):
     """
 
     name = "valve"
-    SUPPLY, HOLD, VENT = 0, 1, 2
+    SUPPLY, HOLD, VENT = valve.OPEN, valve.HOLD, valve.VENT  # the fluid layer's valve positions
 
     def __init__(self, config: PneuConfig, batch_size: int):
         if config.regulator_lag_s != 0.0:
@@ -209,15 +211,7 @@ class ValveTask(ReachTask):
     def apply(self, physics, actions: np.ndarray, active) -> None:
         st, cfg = physics.stepper, self.config
         act = actions if active is None else np.where(active, actions, self.HOLD)
-        first = int(act[0])
-        if act.shape[0] == 1 or (act == first).all():  # one setting for the batch (always, for a single env)
-            kind = "sealed" if first == self.HOLD else "valve"
-            pressure = cfg.p_max_pa if first == self.SUPPLY else 0.0
-            st.set_inlet(kind, pressure=pressure, conductance=cfg.valve_conductance_m3)
-        else:
-            kinds = np.where(act == self.HOLD, "sealed", "valve").tolist()
-            pressure = np.where(act == self.SUPPLY, cfg.p_max_pa, 0.0)
-            st.set_inlet(kinds, pressure=pressure, conductance=cfg.valve_conductance_m3)
+        set_valves(st, act, cfg.p_max_pa, cfg.valve_conductance_m3)
         physics.advance(cfg.control_period_s)
 
 

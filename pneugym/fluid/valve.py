@@ -15,10 +15,14 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 from pneugym.errors import ParameterError
 
 #: The valve states, in the order of the ValveReach actions 0, 1, 2.
 VALVE_STATES = ("open", "hold", "vent")
+#: Their positions (indices into VALVE_STATES), as an action or a schedule gives them.
+OPEN, HOLD, VENT = range(3)
 
 
 def valve_inlet(state: str, supply_pa: float, conductance_m3: float | None) -> tuple[str, dict]:
@@ -44,4 +48,21 @@ def set_valve(stepper, state: str, supply_pa: float, conductance_m3: float | Non
     stepper.set_inlet(kind, **kw)
 
 
-__all__ = ["VALVE_STATES", "set_valve", "valve_inlet"]
+def set_valves(stepper, positions, supply_pa: float, conductance_m3: float) -> None:
+    """Put each channel's inlet at its valve position (OPEN, HOLD or VENT; int array (B,)),
+    with one supply pressure (Pa gauge) and one finite conductance (m^3) for all channels.
+
+    The batched form of :func:`set_valve` for the environments' control step: a batch whose
+    channels share one position takes the stepper's one-setting fast path."""
+    first = int(positions[0])
+    if positions.shape[0] == 1 or (positions == first).all():
+        kind = "sealed" if first == HOLD else "valve"
+        pressure = supply_pa if first == OPEN else 0.0
+        stepper.set_inlet(kind, pressure=pressure, conductance=conductance_m3)
+    else:
+        kinds = np.where(positions == HOLD, "sealed", "valve").tolist()
+        pressure = np.where(positions == OPEN, supply_pa, 0.0)
+        stepper.set_inlet(kinds, pressure=pressure, conductance=conductance_m3)
+
+
+__all__ = ["HOLD", "OPEN", "VALVE_STATES", "VENT", "set_valve", "set_valves", "valve_inlet"]
