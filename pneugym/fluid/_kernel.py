@@ -435,8 +435,28 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
             d_out = df_out * dx[m - 1]
             f[m - 1] -= d_out
             _mass(p, h, A, S, pa, mval, dm)
-            return True, f_in, f_out, d_in, d_out
+            # the gas carried on, psi + c f, must still hold the new pressures to the
+            # tolerance: the contraction taken from the last solve can be far off (a mass
+            # law that bends near collapse), so check the gap m(p) - psi - c f, which costs
+            # no flux evaluation; if it is too wide, iterate on from here (issue 18)
+            if _residual_norm(mval, psi, c, f, gross, dm, p, tol_abs, tol_rel) <= 1.0:
+                return True, f_in, f_out, d_in, d_out
     return False, 0.0, 0.0, 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _residual_norm(mval, psi, c, f, gross, dm, p, tol_abs, tol_rel):
+    """Largest |m_i - psi_i - c f_i| over its tolerance dm_i (tol_abs + tol_rel |p_i|) plus
+    its round-off floor (see :func:`_newton`); inf for a NaN."""
+    norm = 0.0
+    for i in range(p.shape[0]):
+        r = mval[i] - psi[i] - c * f[i]
+        floor = ROUNDOFF_FLOOR * (mval[i] + abs(psi[i]) + c * gross[i])
+        v = abs(r) / (dm[i] * (tol_abs + tol_rel * abs(p[i])) + floor)
+        if not v <= 1e300:
+            return np.inf
+        norm = max(norm, v)
+    return norm
 
 
 @njit(cache=True, error_model="numpy")

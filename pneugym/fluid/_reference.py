@@ -170,7 +170,13 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
             f[0] += df_in * dx[0]
             f[-1] -= df_out * dx[-1]
             # the boundary corrections apart from the (large) boundary fluxes: see the kernel
-            return p, f, f_in, f_out, df_in * dx[0], df_out * dx[-1], ab
+            mval, dm = ch.mass(p)
+            with np.errstate(all="ignore"):
+                gap = float(np.max(np.abs(mval - psi - c * f)
+                                   / (dm * (tol_abs + tol_rel * np.abs(p))
+                                      + sc.ROUNDOFF_FLOOR * (mval + np.abs(psi) + c * gross))))
+            if gap <= 1.0:  # the carried gas holds the new pressures (else iterate on)
+                return p, f, f_in, f_out, df_in * dx[0], df_out * dx[-1], ab
     return None
 
 

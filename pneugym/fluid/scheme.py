@@ -53,7 +53,10 @@ NEWTON_KAPPA = 0.05
 # same call -- consecutive stages have nearly the same Newton matrix -- times
 # max(1, norm / the residual it was observed from), as Newton's quadratic convergence
 # says), theta * norm in units of the tolerance above, is below this; the update is then taken with the fluxes
-# linearised about the last evaluation, so the gas stays conserved either way.
+# linearised about the last evaluation, so the gas stays conserved either way -- provided
+# the gas it carries on, psi + c f, holds the new pressures to the tolerance above (checked
+# at no flux evaluation; else Newton iterates on: the contraction of the last solve can be
+# far off where the mass law bends, near collapse).
 NEWTON_LINEAR_ACCEPT = 1.0
 NEWTON_TOL = 1e-12
 ROUNDOFF_FLOOR = 16 * 2.220446049250313e-16

@@ -301,3 +301,25 @@ def test_bug15_solver_error_names_no_input():
     st.set_inlet("pressure", 1e8)
     with pytest.raises(SolverError, match=r"(?s)inlet held at 1e\+08 Pa.*relaxes in.*p_atm.*What may help"):
         st.advance(0.05)
+
+
+# --- issue 18, found on 71544c9 by tests/stress/test_fluid_invariants.py
+
+
+@pytest.mark.parametrize("backend", ["numba", "reference"])
+def test_bug16_linearised_newton_acceptance_near_collapse_leaves_the_gas_gap_open(backend):
+    # Suction to 1e-3 of the range above the collapse pressure of a long-wave channel
+    # (p_atm ~ 940 p_in, so the mass law bends hard near collapse): Newton accepted a stage
+    # after one correction on the contraction the previous solve had seen, with the fluxes
+    # linearised, and the carried gas then held pressures 206 Pa away (0.347 of the
+    # tolerance, limit 0.2; 9.8 times Newton's own tolerance). The acceptance now checks
+    # the gap m(p) - psi - c f at the new pressures (no flux evaluation) and iterates on
+    # when it is too wide: 0.04.
+    from pneugym.bench.stress import StressCase, run_case
+
+    case = StressCase(model="longwave", n_bladders=100, cells=28, pi_E=1.0, pi_P=938.6258442263694,
+                      p_in=594129.2261363876, dt=1.0, schedule=(("pressure", 0.0), ("suction", 0.001)),
+                      outlet=("sealed", 0.0), backend=backend, rtol=0.001,
+                      conductance=1.2033100489244367e-13, ramp=True, initial=-0.045835989451842966)
+    result = run_case(case)
+    assert result.violations == [] and result.gas_gap_rel <= 0.2, (result.violations, result.gas_gap_rel)
