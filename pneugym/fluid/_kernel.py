@@ -1,11 +1,13 @@
 """Compiled (numba) kernel: advance a batch of channels over one interval.
 
-This is the fast path of :class:`pneugym.fluid.stepper.FluidStepper`. It implements
-exactly the scheme of :mod:`pneugym.fluid.scheme` on the finite volumes of
-:mod:`pneugym.fluid.geometry`, one channel after another, each with its own adaptive step
-sequence, so a batched call gives bit-for-bit the results of one-by-one calls. The readable
-numpy twin is :mod:`pneugym.fluid._reference`; ``tests/fluid/test_stepper.py::test_kernel_agrees_with_reference``
-checks that they agree.
+This is the fast path of :class:`pneugym.fluid.stepper.FluidStepper`: the transcription of
+the readable specification :mod:`pneugym.fluid._reference` (which explains the scheme, the
+step controller and the conserved gas), with the controller's decisions taken by the same
+compiled functions of :mod:`pneugym.fluid.scheme`. One channel after another, each with its
+own adaptive step sequence, so a batched call gives bit-for-bit the results of one-by-one
+calls. Arguments come in the named parts of :mod:`pneugym.fluid._structures`.
+``tests/fluid/test_stepper.py::test_kernel_agrees_with_reference`` and
+``tests/fluid/test_kernel_stages.py`` check kernel against reference.
 
 Conventions: gauge pressure p (Pa), flux F in (p + p_atm) * m^3/s, positive toward +x;
 ``f[i] = F[i-1/2] - F[i+1/2]`` is the rate of change of the cell mass (p + p_atm) a h.
@@ -14,18 +16,28 @@ Conventions: gauge pressure p (Pa), flux F in (p + p_atm) * m^3/s, positive towa
 from __future__ import annotations
 
 import math
+import types
 
 import numpy as np
 from numba import njit, prange
 
+from pneugym.fluid._structures import (
+    N_SCRATCH,
+    Boundaries,
+    Channel,
+    Face,
+    Laws,
+    Memory,
+    Scratch,
+    Settings,
+    new_memory,
+)
 from pneugym.fluid.scheme import (
     B1,
     B2,
     BC_PRESSURE,
     BC_VALVE,
     ERR_CONST,
-    FAC_MAX,
-    FAC_MIN,
     FAILED_BELOW_FLOOR,
     FAILED_STEP_TOO_SMALL,
     FAILED_TOO_MANY_STEPS,
@@ -39,14 +51,12 @@ from pneugym.fluid.scheme import (
     N_REJECTED,
     N_RESUME,
     N_STEPS,
+    NEWTON_CONVERGED,
     NEWTON_FAIL_SHRINK,
-    NEWTON_KAPPA,
-    NEWTON_LINEAR_ACCEPT,
+    NEWTON_FAILED,
     NEWTON_MAX_ITER,
-    NEWTON_TOL,
     NOT_STARTED,
     OK,
-    ORDER_EXP,
     REJ_ERROR,
     REJ_FLOOR,
     REJ_MAX_PRINCIPLE,
@@ -67,7 +77,6 @@ from pneugym.fluid.scheme import (
     RS_REASON,
     RS_T,
     RS_WORST_FLOOR,
-    SAFETY,
     ST_H_LAST,
     ST_INFLOW,
     ST_INFLOW_LO,
@@ -75,7 +84,16 @@ from pneugym.fluid.scheme import (
     ST_LAST_INLET,
     ST_LAST_KIND,
     ST_OVERSHOOT,
+    accepted_step_factor,
+    inlet_jump,
+    jump_constant,
+    jump_limited_step,
+    linear_accept,
+    newton_contraction,
+    newton_tolerances,
+    newton_verdict,
     predictor_weights,
+    rejected_step_factor,
 )
 
 _X0, _X1, _X2 = GL_X
@@ -342,24 +360,20 @@ def _valid(p, S, T, pa):
 
 
 @njit(cache=True, error_model="numpy")
-def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kind, p_out,
-            f, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx, cp, dq, counters, p_lo, p_hi,
-            tol_abs, tol_rel, memo):
-    """Solve m(p) - c f(p) = psi for p (in place). Returns (converged, F_in, F_out, dF_in,
-    dF_out): the boundary fluxes are F_in + dF_in and F_out + dF_out (the d's are the
-    linearised corrections of an accepted update, else 0; kept apart, see below).
-
-    Converged when every cell's residual, in pressure units |r_i| / (dm_i/dp), is below
-    ``tol_abs + tol_rel |p_i|`` (plus its round-off floor): the gas the step hands on,
-    psi + c f(p), then differs from m(p) by no more than that, cell by cell. On return,
-    f holds the fluxes and (lo, di, up) the Newton matrix at the solution.
-    Iterates are kept inside [p_lo, p_hi] (a margin around the step's maximum-principle
-    range): a damped Newton that cannot fly off from a near-collapse state."""
+def _newton(p, psi, c, f, ch, bc, w, counters, p_lo, p_hi, tol_abs, tol_rel, memo):
+    """Solve m(p) - c f(p) = psi for p in place, iterates kept inside [p_lo, p_hi]; ``f``
+    receives the stage's fluxes, ``ch`` is the channel's laws (a Channel), ``bc`` the
+    stage's boundary values (a Face), ``w`` the Scratch. Returns (converged, F_in, F_out,
+    dF_in, dF_out); on return (lo, di, up) of ``w`` hold the Newton matrix. The algorithm
+    and why: :func:`pneugym.fluid._reference._newton`, of which this is the transcription."""
+    h, A, S, R, T, same, pa, mu = ch
+    dfa, dfb, gross, gc, mval, dm = w.dfa, w.dfb, w.gross, w.gc, w.mval, w.dm
+    lo, di, up, rhs, dx, cp, dq = w.lo, w.di, w.up, w.rhs, w.dx, w.cp, w.dq
     m = p.shape[0]
     prev = 0.0
     for it in range(NEWTON_MAX_ITER + 1):
-        f_in, df_in, f_out, df_out = _fluxes(p, h, A, S, R, T, same, pa, mu, in_kind, p_in,
-                                             g_in, out_kind, p_out, f, dfa, dfb, gross, gc, True)
+        f_in, df_in, f_out, df_out = _fluxes(p, h, A, S, R, T, same, pa, mu, bc.in_kind, bc.p_in,
+                                             bc.g_in, bc.out_kind, bc.p_out, f, dfa, dfb, gross, gc, True)
         _mass(p, h, A, S, pa, mval, dm)
         counters[N_FLUXES] += 1
         norm = 0.0
@@ -367,41 +381,22 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
         for i in range(m):  # residual and its norm (no branches: the loop vectorises)
             r = mval[i] - psi[i] - c * f[i]
             rhs[i] = -r
-            # round-off of the residual: its terms are as large as m, psi and c |F|
             floor = ROUNDOFF_FLOOR * (mval[i] + abs(psi[i]) + c * gross[i])
             v = abs(r) / (dm[i] * (tol_abs + tol_rel * abs(p[i])) + floor)
             finite = finite and v <= 1e300  # False for NaN or inf
             norm = max(norm, v)
         if not finite:
             return False, 0.0, 0.0, 0.0, 0.0
-        # Newton matrix dm/dp - c df/dp; d f_i / d p_i = dF_{i-1/2}/dp_i - dF_{i+1/2}/dp_i
-        lo[0] = 0.0
-        up[m - 1] = 0.0
-        if m == 1:
-            di[0] = dm[0]
-        else:
-            up[0] = c * dfb[0]
-            di[0] = dm[0] - c * (0.0 - dfa[0])
-            for i in range(1, m - 1):
-                lo[i] = -c * dfa[i - 1]
-                up[i] = c * dfb[i]
-                di[i] = dm[i] - c * (dfb[i - 1] - dfa[i])
-            lo[m - 1] = -c * dfa[m - 2]
-            di[m - 1] = dm[m - 1] - c * dfb[m - 2]
-        di[0] -= c * df_in
-        di[m - 1] += c * df_out
-        # at least one correction: a predictor inside the tolerance is not a solution (the
-        # relaxation below the tolerance would stall, and a settled channel never reach rest)
-        if it > 0:  # observed contraction of the residual, and from where, for the next solve
+        _newton_matrix(dm, dfa, dfb, df_in, df_out, c, lo, di, up)
+        if it > 0:
             memo[0] = norm / prev
             memo[1] = prev
-        if norm <= 1.0 and it > 0:
+        verdict = newton_verdict(it, norm, prev)
+        if verdict == NEWTON_CONVERGED:
             return True, f_in, f_out, 0.0, 0.0
-        if it == NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
-            return False, 0.0, 0.0, 0.0, 0.0  # out of iterations, or the residual stopped shrinking
-        # the contraction seen so far, or (first correction) the last solve's, scaled up as
-        # Newton's quadratic error model says when this residual is the larger
-        theta = norm / prev if it > 0 else memo[0] * max(1.0, norm / memo[1])
+        if verdict == NEWTON_FAILED:
+            return False, 0.0, 0.0, 0.0, 0.0
+        theta = newton_contraction(it, norm, prev, memo[0], memo[1])
         prev = norm
         _thomas(lo, di, up, rhs, dx, cp, dq)
         counters[N_NEWTON] += 1
@@ -418,30 +413,41 @@ def _newton(p, psi, c, h, A, S, R, T, same, pa, mu, in_kind, p_in, g_in, out_kin
             if not _valid_at(S, T, i, q, pa):
                 return False, 0.0, 0.0, 0.0, 0.0
             p[i] = q
-        if theta > 0.0 and not clipped and theta * norm <= NEWTON_LINEAR_ACCEPT:
-            # the residual left after this update, at the observed contraction, is inside
-            # the tolerance: accept without evaluating, with the fluxes linearised about the
-            # last evaluation (face by face, so they still telescope; the carried gas
-            # psi + c f then equals m(p) to second order in the update)
-            for k in range(m - 1):
+        if linear_accept(theta, clipped, norm):
+            for k in range(m - 1):  # the fluxes linearised face by face (they telescope)
                 d = dfa[k] * dx[k] + dfb[k] * dx[k + 1]
                 f[k] -= d
                 f[k + 1] += d
-            # the boundary corrections come back apart from the boundary fluxes: through
-            # a wide channel F_in ~ F_out >> the gas in it, and F_in + d would round d away
-            # at the scale of F_in (the mass balance drifted by that every step, issue 15)
-            d_in = df_in * dx[0]
+            d_in = df_in * dx[0]  # the boundary corrections, apart from the boundary fluxes
             f[0] += d_in
             d_out = df_out * dx[m - 1]
             f[m - 1] -= d_out
             _mass(p, h, A, S, pa, mval, dm)
-            # the gas carried on, psi + c f, must still hold the new pressures to the
-            # tolerance: the contraction taken from the last solve can be far off (a mass
-            # law that bends near collapse), so check the gap m(p) - psi - c f, which costs
-            # no flux evaluation; if it is too wide, iterate on from here (issue 18)
             if _residual_norm(mval, psi, c, f, gross, dm, p, tol_abs, tol_rel) <= 1.0:
                 return True, f_in, f_out, d_in, d_out
     return False, 0.0, 0.0, 0.0, 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def _newton_matrix(dm, dfa, dfb, df_in, df_out, c, lo, di, up):
+    """The tridiagonal Newton matrix dm/dp - c df/dp into (lo, di, up), from the cells'
+    capacities ``dm`` and the face derivatives (see _reference._Channel.newton_matrix)."""
+    m = dm.shape[0]
+    lo[0] = 0.0
+    up[m - 1] = 0.0
+    if m == 1:
+        di[0] = dm[0]
+    else:
+        up[0] = c * dfb[0]
+        di[0] = dm[0] - c * (0.0 - dfa[0])
+        for i in range(1, m - 1):
+            lo[i] = -c * dfa[i - 1]
+            up[i] = c * dfb[i]
+            di[i] = dm[i] - c * (dfb[i - 1] - dfa[i])
+        lo[m - 1] = -c * dfa[m - 2]
+        di[m - 1] = dm[m - 1] - c * dfb[m - 2]
+    di[0] -= c * df_in
+    di[m - 1] += c * df_out
 
 
 @njit(cache=True, error_model="numpy")
@@ -542,55 +548,26 @@ def _dd_add(hi, lo, x):
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, in_p1, g_in,
-                 out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, max_steps,
-                 chunk, state, counters, rs, p_old, p1_old):
-    """Advance one channel from t0 to t1 in place, at most ``chunk`` step attempts at a time.
+def _advance_one(p, cm, cl, ch, floor, bnd, ctl, t0, t1, state, counters, rs, p_old, p1_old):
+    """Advance one channel from t0 to t1 in place, at most ``ctl.chunk`` step attempts at a
+    time: the transcription of :func:`pneugym.fluid._reference.advance_one`, which explains
+    the scheme, the step controller and the conserved gas ``cm`` + ``cl``.
 
-    ``cm`` holds the gas of each cell, (p + p_atm) a h in Pa m^3: the conserved state, as a
-    compensated sum with ``cl`` (cm + cl: cl collects the rounding error of every update,
-    Kahan-Babuska-Neumaier). It is updated with the stages' fluxes, the same numbers that
-    enter the inflow (state[ST_INFLOW] + state[ST_INFLOW_LO], a renormalised double-double),
-    so the channel's gas minus its inflow stays constant to round-off of the flux
-    arithmetic, not of the sums; ``p`` solves m(p) = cm to the Newton tolerance,
-    an error that does not add up over steps (it would if cm were recomputed from p after
-    each step).
-
-    Returns OK (the channel reached t1), IN_PROGRESS (``chunk`` attempts ran out: call again
-    with the same arguments to go on; ``rs`` and ``p_old``, ``p1_old`` carry everything the
-    step loop needs, so the result is the same bit for bit as one uninterrupted call) or a
-    failure code: FAILED_STEP_TOO_SMALL, FAILED_BELOW_FLOOR (the step fell below the time
-    resolution, the last rejection for a cell at or below ``floor``), FAILED_TOO_MANY_STEPS
-    (``max_steps`` attempts in this call). ``rs`` (see scheme.RS_*) then says where and why.
-
-    state = [h_last, inflow, worst max-principle excursion, jump step constant,
-             last inlet pressure, last inlet kind, inflow (low part)] (kept between calls).
+    ``ch`` (Channel) and ``floor`` are the channel's laws, ``bnd`` its row of Boundaries
+    (scalars), ``ctl`` its Controls, ``state`` its integrator memory (columns scheme.ST_*),
+    ``rs`` its resume record (scheme.RS_*) and ``p_old``, ``p1_old`` the predictor history.
+    Returns OK, IN_PROGRESS (the chunk ran out: call again with the same arguments to go on,
+    bit for bit as one uninterrupted call) or a failure code (``rs`` says where and why).
     """
+    h, A, S, R, T, same, pa, mu = ch
+    in_kind, in_p0, in_p1, g_in, out_kind, p_out = bnd
+    rtol, atol, h_fixed, mp_slack, rest_tol, max_steps, chunk = ctl
     m = p.shape[0]
-    f_1 = np.empty(m)
-    f_2 = np.empty(m)
-    dfa = np.empty(max(m - 1, 1))
-    dfb = np.empty(max(m - 1, 1))
-    gross = np.empty(m)
-    gc = np.empty(m)
+    w = _scratch(np.empty((N_SCRATCH, m)))
+    f_1, f_2, dm, psi, p_1, p_2 = w.f_1, w.f_2, w.dm, w.psi, w.p_1, w.p_2
+    lo, di, up, rhs, cp, dq, est = w.lo, w.di, w.up, w.rhs, w.cp, w.dq, w.est
     m_n = cm  # the gas at the start of the step (updated in place when a step is accepted)
-    mval = np.empty(m)
-    dm = np.empty(m)
-    psi = np.empty(m)
-    p_1 = np.empty(m)
-    p_2 = np.empty(m)
-    lo = np.empty(m)
-    di = np.empty(m)
-    up = np.empty(m)
-    rhs = np.empty(m)
-    dx = np.empty(m)
-    cp = np.empty(m)
-    dq = np.empty(m)
-    est = np.empty(m)
-    # p_old, p1_old: start and stage-1 pressures of the last accepted step (in this call),
-    # for the stage-1 predictor (kept by the caller, so a chunked call goes on unchanged)
-    memo = np.empty(2)  # the last Newton contraction seen in this call and the residual it
-    #                     was seen from (contraction 0: none yet)
+    memo = np.empty(2)  # the last Newton contraction seen in this call, and from where
 
     span = t1 - t0
     live = in_kind == BC_PRESSURE or (in_kind == BC_VALVE and g_in > 0.0)
@@ -606,20 +583,15 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
         if rest_tol > 0.0 and _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, rest):
             state[ST_LAST_INLET] = in_p1
             state[ST_LAST_KIND] = in_kind
-            return OK  # gas at rest and boundaries agree: nothing moves, skip the solve
+            return OK
         hstep = h_fixed if h_fixed > 0.0 else state[ST_H_LAST]
         if not hstep > 0.0:
             hstep = 1e-3 * span
-        # A jump of the boundary pressure at the start of the call starts a fast inlet
-        # transient; the step that suits it scales as sqrt(atol / jump) (second-order error
-        # estimate), with a constant learned from the previous jump (state[3]).
-        jump = 0.0
+        jump = inlet_jump(live, h_fixed, state[ST_LAST_KIND], in_kind, state[ST_LAST_INLET], in_p0, p[0])
         if live and h_fixed <= 0.0:
-            jump = abs(in_p0 - state[ST_LAST_INLET]) if state[ST_LAST_KIND] == in_kind else abs(in_p0 - p[0])
-            if jump > atol and state[ST_JUMP_CONST] > 0.0:
-                hstep = min(hstep, state[ST_JUMP_CONST] * math.sqrt(atol / jump))
+            hstep = jump_limited_step(hstep, jump, atol, state[ST_JUMP_CONST])
         rs[RS_PHASE] = 1.0
-        rs[RS_T] = 0.0  # time since t0: the step floor then depends on the interval, not the clock
+        rs[RS_T] = 0.0
         rs[RS_H] = hstep
         rs[RS_H_OLD] = 0.0
         rs[RS_N_ACC] = 0.0
@@ -635,22 +607,15 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
     t = rs[RS_T]
     hstep = rs[RS_H]
     h_old = rs[RS_H_OLD]
-    n_acc = int(rs[RS_N_ACC])  # steps accepted in this call
+    n_acc = int(rs[RS_N_ACC])
     memo[0] = rs[RS_MEMO0]
     memo[1] = rs[RS_MEMO1]
     first = rs[RS_FIRST] != 0.0
     jump = rs[RS_JUMP]
     atol = rs[RS_ATOL]
     attempts = int(rs[RS_ATTEMPTS])
-    # Newton's tolerance: a fraction of the step's error tolerance, or (fixed steps, for
-    # convergence studies) near round-off
-    if h_fixed > 0.0:
-        tol_abs = NEWTON_TOL * pa
-        tol_rel = NEWTON_TOL
-    else:
-        tol_abs = NEWTON_KAPPA * atol
-        tol_rel = NEWTON_KAPPA * rtol
-    h_min = 16.0 * 2.220446049250313e-16 * span  # steps below this vanish in t
+    tol_abs, tol_rel = newton_tolerances(h_fixed, atol, rtol, pa)
+    h_min = 16.0 * 2.220446049250313e-16 * span
     slope_in = (in_p1 - in_p0) / span
     budget = chunk
     status = OK
@@ -670,7 +635,7 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
             last = True
         rs[RS_H_TRIED] = hstep
         c = GAMMA * hstep
-        # Newton's box: the range of the state and of this step's boundary values, widened
+        # Newton's box
         lo_n = p[0]
         hi_n = p[0]
         for i in range(m):
@@ -685,8 +650,7 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
         wide = 0.25 * (hi_n - lo_n) + atol
         lo_n -= wide
         hi_n += wide
-        # stage 1 (backward-Euler-like, to t + GAMMA h), predictor from the last accepted
-        # step: see scheme.predictor_weights
+        # stage 1, predictor from the last accepted step
         mode, l0, l1, l2 = predictor_weights(n_acc, jump > atol, h_old, c)
         for i in range(m):
             psi[i] = m_n[i]
@@ -700,11 +664,10 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
             for i in range(m):
                 p_1[i] = p[i]
         ok, fin_1, fout_1, din_1, dout_1 = _newton(
-            p_1, psi, c, h, A, S, R, T, same, pa, mu, in_kind, in_p0 + slope_in * (t + c), g_in,
-            out_kind, p_out, f_1, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx, cp, dq,
+            p_1, psi, c, f_1, ch, Face(in_kind, in_p0 + slope_in * (t + c), g_in, out_kind, p_out), w,
             counters, lo_n, hi_n, tol_abs, tol_rel, memo)
         if ok:
-            # stage 2 (to t + h), predictor extrapolated from p and p_1
+            # stage 2, predictor extrapolated from p and p_1
             for i in range(m):
                 psi[i] = m_n[i] + B1 * hstep * f_1[i]
                 p_2[i] = p[i] + (p_1[i] - p[i]) / GAMMA
@@ -712,9 +675,8 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
                 for i in range(m):
                     p_2[i] = p_1[i]
             ok, fin_2, fout_2, din_2, dout_2 = _newton(
-                p_2, psi, c, h, A, S, R, T, same, pa, mu, in_kind, in_p0 + slope_in * (t + hstep),
-                g_in, out_kind, p_out, f_2, dfa, dfb, gross, gc, mval, dm, lo, di, up, rhs, dx,
-                cp, dq, counters, lo_n, hi_n, tol_abs, tol_rel, memo)
+                p_2, psi, c, f_2, ch, Face(in_kind, in_p0 + slope_in * (t + hstep), g_in, out_kind, p_out),
+                w, counters, lo_n, hi_n, tol_abs, tol_rel, memo)
         if not ok:
             counters[N_REJECTED] += 1
             rs[RS_REASON] = REJ_NEWTON
@@ -727,22 +689,8 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
         err = 0.0
         over = 0.0
         if h_fixed <= 0.0:
-            # error estimate, filtered through the stage-2 Newton matrix (lo, di, up)
-            for i in range(m):
-                rhs[i] = ERR_CONST * hstep * (f_2[i] - f_1[i])
-            _thomas(lo, di, up, rhs, est, cp, dq)
-            # weigh each cell by its share of gas capacity dm/dp: the tolerance is on the
-            # gas content, so the tiny channel cells (quasi-static, slaved to their
-            # neighbours) do not force steps down to their 1e-8 s relaxation time
-            cmax = 0.0
-            for i in range(m):
-                cmax = max(cmax, dm[i])
-            for i in range(m):
-                e = abs(est[i]) * (dm[i] / cmax) / (atol + rtol * abs(p_2[i]))
-                if e > err:
-                    err = e
-        # discrete maximum principle: the new state stays within the range of the old one
-        # and of this step's boundary values (beyond a slack tied to the tolerance) ...
+            err = _error_estimate(f_1, f_2, p_2, dm, hstep, atol, rtol, lo, di, up, rhs, est, cp, dq)
+        # discrete maximum principle
         lo_b = p[0]
         hi_b = p[0]
         for i in range(m):
@@ -760,8 +708,6 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
         for i in range(m):
             over = max(over, lo_b - p_2[i], p_2[i] - hi_b)
             low = min(low, p_2[i])
-        # ... and the slack never takes a cell to or below the floor (-p_atm, or the
-        # collapse pressure of the channel's softest tube): such a step is retried smaller
         if not low > floor:
             counters[N_REJECTED] += 1
             rs[RS_REASON] = REJ_FLOOR
@@ -772,14 +718,14 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
                 break
             continue
         if h_fixed <= 0.0 and over > mp_slack * atol:
-            err = max(err, 2.0)  # treat as an error-test failure
+            err = max(err, 2.0)
             rs[RS_REASON] = REJ_MAX_PRINCIPLE
         elif h_fixed <= 0.0 and not (err <= 1.0):
             rs[RS_REASON] = REJ_ERROR
 
         if h_fixed <= 0.0 and not (err <= 1.0):
             counters[N_REJECTED] += 1
-            hstep *= max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)) if err < 1e300 else FAC_MIN
+            hstep *= rejected_step_factor(err)
             if hstep < h_min:
                 status = FAILED_STEP_TOO_SMALL
                 break
@@ -789,8 +735,6 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
         counters[N_STEPS] += 1
         if over > state[ST_OVERSHOOT]:
             state[ST_OVERSHOOT] = over
-        # the net boundary inflow of each stage, F_in - F_out (exact where they nearly
-        # cancel, as in a through-flow) plus the linearised corrections (small)
         net_1 = (fin_1 - fout_1) + (din_1 - dout_1)
         net_2 = (fin_2 - fout_2) + (din_2 - dout_2)
         state[ST_INFLOW], state[ST_INFLOW_LO] = _dd_add(
@@ -799,8 +743,7 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
             p_old[i] = p[i]
             p1_old[i] = p_1[i]
             p[i] = p_2[i]
-            # compensated (Neumaier): the rounding error of each update goes to cl[i]
-            x = hstep * (B1 * f_1[i] + B2 * f_2[i])
+            x = hstep * (B1 * f_1[i] + B2 * f_2[i])  # compensated (Neumaier)
             s_ = m_n[i] + x
             bp = s_ - m_n[i]
             cl[i] += (m_n[i] - (s_ - bp)) + (x - bp)
@@ -809,9 +752,9 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
         n_acc += 1
         t = span if last else t + hstep
         if h_fixed <= 0.0:
-            fac = FAC_MAX if err == 0.0 else min(FAC_MAX, max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)))
+            fac = accepted_step_factor(err)
             if first and jump > atol and not last:
-                state[ST_JUMP_CONST] = hstep * min(fac, 2.0) * math.sqrt(jump / atol)
+                state[ST_JUMP_CONST] = jump_constant(hstep, fac, jump, atol)
             first = False
             if last:
                 state[ST_H_LAST] = max(h_unclipped, hstep * fac)
@@ -832,6 +775,26 @@ def _advance_one(p, cm, cl, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, 
         state[ST_LAST_INLET] = in_p1
         state[ST_LAST_KIND] = in_kind
     return status
+
+
+@njit(cache=True, error_model="numpy")
+def _error_estimate(f_1, f_2, p_2, dm, hstep, atol, rtol, lo, di, up, rhs, est, cp, dq):
+    """The local error in tolerances: ERR_CONST h (f_2 - f_1) filtered through the stage-2
+    Newton matrix (lo, di, up) into ``est`` (Pa), each cell weighed by its share of gas
+    capacity dm/dp (see :func:`pneugym.fluid._reference.error_estimate`)."""
+    m = f_1.shape[0]
+    for i in range(m):
+        rhs[i] = ERR_CONST * hstep * (f_2[i] - f_1[i])
+    _thomas(lo, di, up, rhs, est, cp, dq)
+    cmax = 0.0
+    for i in range(m):
+        cmax = max(cmax, dm[i])
+    err = 0.0
+    for i in range(m):
+        e = abs(est[i]) * (dm[i] / cmax) / (atol + rtol * abs(p_2[i]))
+        if e > err:
+            err = e
+    return err
 
 
 @njit(cache=True, error_model="numpy")
@@ -896,61 +859,81 @@ def settle(status, p, cm, state, buf, aux):
     return -1
 
 
-@njit(cache=True, error_model="numpy")
-def advance_batch(p, cm, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, in_p1, g_in,
-                  out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol, max_steps,
-                  chunk, state, counters, status, buf, aux):
-    """Advance every channel b of the batch from t0 to t1 (arrays indexed [b, ...]), at most
-    ``chunk`` step attempts per channel per call (``buf``, ``aux``: see :func:`save_state`).
+def _advance_batch(p, cm, laws, bounds, settings, memory, t0, t1):
+    """Advance every channel b of the batch from t0 to t1, at most ``settings.chunk`` step
+    attempts per channel per call. ``p`` (B, m) Pa and ``cm`` (B, m) Pa m^3 are the state;
+    ``laws``, ``bounds``, ``settings``, ``memory``: :mod:`pneugym.fluid._structures` (as plain
+    tuples or namedtuples).
 
-    The caller sets status[0] to NOT_STARTED before the first call of an interval and calls
-    again while this returns -2 (a channel is still in progress: the chunk ran out), so a
-    long interval returns to Python between chunks (KeyboardInterrupt gets through; the
+    The caller sets memory.status[0] to NOT_STARTED before the first call of an interval and
+    calls again while this returns -2 (a channel is still in progress: the chunk ran out), so
+    a long interval returns to Python between chunks (KeyboardInterrupt gets through; the
     caller then puts the state back with :func:`restore_state`). Returns -1 when every
     channel reached t1, or the first channel that failed (status[b] a failure code); then
-    no channel has moved (the work counters keep the attempt)."""
+    no channel has moved (the work counters keep the attempt).
+
+    One source, compiled twice: :func:`advance_batch` (serial) and
+    :func:`advance_batch_parallel` (channels over the cores; prange is range when serial).
+    Channels are independent, so both give the same results bit for bit.
+    """
+    state, counters, status, buf, aux = memory
     save_state(p, cm, state, status, buf, aux)
-    for b in range(p.shape[0]):
+    for b in prange(p.shape[0]):  # (only arrays and calls in the body: parfors stay simple)
         if status[b] == IN_PROGRESS:
-            status[b] = _advance_one(p[b], cm[b], buf[0, b], h[b], A[b], S[b], R[b], T[b],
-                                     same[b], pa[b], mu[b], floor[b], in_kind[b], in_p0[b],
-                                     in_p1[b], g_in[b], out_kind[b], p_out[b], t0, t1, rtol[b],
-                                     atol[b], h_fixed, mp_slack, rest_tol, max_steps, chunk,
-                                     state[b], counters[b], aux[b, :N_RESUME], buf[1, b],
-                                     buf[2, b])
+            status[b] = _advance_channel(b, p, cm, laws, bounds, settings, memory, t0, t1)
     return settle(status, p, cm, state, buf, aux)
 
 
-@njit(cache=True, error_model="numpy", parallel=True)
-def advance_batch_parallel(p, cm, h, A, S, R, T, same, pa, mu, floor, in_kind, in_p0, in_p1,
-                           g_in, out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack,
-                           rest_tol, max_steps, chunk, state, counters, status, buf, aux):
-    """:func:`advance_batch` with the channels spread over the machine's cores (numba
-    prange). Channels are independent, so the results are the same bit for bit."""
-    save_state(p, cm, state, status, buf, aux)
-    for b in prange(p.shape[0]):
-        if status[b] == IN_PROGRESS:
-            status[b] = _advance_one(p[b], cm[b], buf[0, b], h[b], A[b], S[b], R[b], T[b],
-                                     same[b], pa[b], mu[b], floor[b], in_kind[b], in_p0[b],
-                                     in_p1[b], g_in[b], out_kind[b], p_out[b], t0, t1, rtol[b],
-                                     atol[b], h_fixed, mp_slack, rest_tol, max_steps, chunk,
-                                     state[b], counters[b], aux[b, :N_RESUME], buf[1, b],
-                                     buf[2, b])
-    return settle(status, p, cm, state, buf, aux)
+@njit(cache=True, error_model="numpy")
+def _advance_channel(b, p, cm, laws, bounds, settings, memory, t0, t1):
+    """Channel b of :func:`advance_batch`: its slices of the named parts, then _advance_one."""
+    lw = Laws(*laws)
+    bd = Boundaries(*bounds)
+    st = Settings(*settings)
+    mem = Memory(*memory)
+    return _advance_one(
+        p[b], cm[b], mem.buf[0, b],
+        Channel(lw.h[b], lw.A[b], lw.S[b], lw.R[b], lw.T[b], lw.same[b], lw.pa[b], lw.mu[b]), lw.floor[b],
+        (bd.in_kind[b], bd.in_p0[b], bd.in_p1[b], bd.g_in[b], bd.out_kind[b], bd.p_out[b]),
+        (st.rtol[b], st.atol[b], st.h_fixed, st.mp_slack, st.rest_tol, st.max_steps, st.chunk),
+        t0, t1, mem.state[b], mem.counters[b], mem.aux[b, :N_RESUME], mem.buf[1, b], mem.buf[2, b])
+
+
+def _compiled_as(fn, name, **options):
+    """``fn`` compiled under its own ``name`` (numba's cache files are named after the
+    function, so the serial and the parallel build of one source must not share one)."""
+    twin = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
+    twin.__qualname__ = name
+    twin.__doc__ = fn.__doc__
+    return njit(cache=True, error_model="numpy", **options)(twin)
+
+
+advance_batch = _compiled_as(_advance_batch, "advance_batch")
+advance_batch_parallel = _compiled_as(_advance_batch, "advance_batch_parallel", parallel=True)
+
+
+@njit(cache=True, inline="always")
+def _scratch(work):
+    """The named rows of one channel's scratch (N_SCRATCH, m)."""
+    return Scratch(work[0], work[1], work[2], work[3], work[4], work[5], work[6], work[7], work[8],
+                   work[9], work[10], work[11], work[12], work[13], work[14], work[15], work[16],
+                   work[17], work[18])
 
 
 def warm_up() -> None:
     """Compile (or load from the cache) the kernel on a 2-cell channel, so that a timed run
     measures the solver and not numba."""
-    from pneugym.fluid.scheme import N_STATE
-    from pneugym.fluid.scheme import NOT_STARTED as _ns
+    from pneugym.fluid.scheme import N_RESUME as _nr
 
     b, m = 1, 2
     one = np.ones((b, m, 1))
-    advance_batch(np.zeros((b, m)), np.full((b, m), 1e5), np.ones((b, m)), one, one * 1e-7, one,
-                  one * 1e-7, np.ones((b, 1), dtype=np.bool_), np.ones(b) * 1e5,
-                  np.ones(b) * 1e-5, np.full(b, -1e5), np.zeros(b, dtype=np.int64), np.ones(b),
-                  np.ones(b), np.zeros(b), np.full(b, 2, dtype=np.int64), np.zeros(b), 0.0, 1e-3,
-                  np.full(b, 1e-3), np.zeros(b), 0.0, 1.0, 1e-3, 1000, 1000, np.zeros((b, N_STATE)),
-                  np.zeros((b, 5), dtype=np.int64), np.full(b, _ns, dtype=np.int64),
-                  np.zeros((6, b, m)), np.zeros((b, N_RESUME + N_STATE)))
+    laws = Laws(np.ones((b, m)), one, one * 1e-7, one, one * 1e-7, np.ones((b, 1), dtype=np.bool_),
+                np.full(b, 1e5), np.full(b, 1e-5), np.full(b, -1e5))
+    bounds = Boundaries(np.zeros(b, dtype=np.int64), np.ones(b), np.ones(b), np.zeros(b),
+                        np.full(b, 2, dtype=np.int64), np.zeros(b))
+    settings = Settings(np.full(b, 1e-3), np.zeros(b), 0.0, 1.0, 1e-3, 1000, 1000)
+    memory = new_memory(b, m)
+    memory.status[:] = NOT_STARTED
+    assert memory.aux.shape[1] > _nr
+    advance_batch(np.zeros((b, m)), np.full((b, m), 1e5), tuple(laws), tuple(bounds), tuple(settings),
+                  tuple(memory), 0.0, 1e-3)

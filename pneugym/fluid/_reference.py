@@ -1,9 +1,12 @@
-"""Readable numpy reference of the stepper: one channel, same scheme as the kernel.
+"""The readable specification of the stepper: one channel, the scheme of :mod:`pneugym.fluid.scheme`.
 
-Slower than :mod:`pneugym.fluid._kernel` (per-call numpy overhead) but written as
-vectorised physics, and it accepts any laws object with ``area(p)``, ``permeability(p)``
-and ``take(idx)`` -- so user-supplied laws a(x, p), q_1(x, p) (Eq. 11) run here.
-``tests/fluid/test_stepper.py::test_kernel_agrees_with_reference`` checks that both paths agree.
+This module says what the stepper does and why; :mod:`pneugym.fluid._kernel` is its fast
+(numba) transcription, and both take the step controller's decisions with the same
+compiled functions of :mod:`pneugym.fluid.scheme` (one definition). Slower than the
+kernel (per-call numpy overhead) but written as vectorised physics, and it accepts any
+laws object with ``area(p)``, ``permeability(p)`` and ``take(idx)`` -- so user-supplied laws
+a(x, p), q_1(x, p) (Eq. 11) run here. ``tests/fluid/test_stepper.py::test_kernel_agrees_with_reference``
+and ``tests/fluid/test_kernel_stages.py`` check that both agree.
 """
 
 from __future__ import annotations
@@ -122,10 +125,22 @@ class _BC:
 
 
 def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
-    """Damped Newton for m(p) - c f(p) = psi, iterates kept inside ``box``; converged when
-    every cell's residual in pressure units is below tol_abs + tol_rel |p| (see the kernel).
-    ``memo``: the last contraction observed in this call (0 before any) and the residual it
-    was observed from, updated."""
+    """Damped Newton for m(p) - c f(p) = psi; returns (p, f, F_in, F_out, dF_in, dF_out, ab)
+    or None (failed). The boundary fluxes are F_in + dF_in and F_out + dF_out: the d's are
+    the linearised corrections of an update accepted without evaluating (else 0), kept
+    apart because through a wide channel F_in ~ F_out >> the gas in it, and F_in + d would
+    round d away at the scale of F_in (the mass balance drifted by that every step, issue 15).
+
+    Converged (after at least one correction: a predictor inside the tolerance is not a
+    solution -- the relaxation below the tolerance would stall, and a settled channel never
+    reach rest) when every cell's residual in pressure units, |r_i| / (dm_i/dp), is below
+    ``tol_abs + tol_rel |p_i|`` plus its round-off floor (its terms are as large as m, psi
+    and c |F|): the gas the step hands on, psi + c f(p), then differs from m(p) by no more
+    than that, cell by cell. Iterates are kept inside ``box`` (a margin around the step's
+    maximum-principle range): a damped Newton that cannot fly off from a near-collapse
+    state. ``memo``: the last contraction observed in this call (0 before any) and the
+    residual it was observed from, updated (consecutive stages have nearly the same Newton
+    matrix, so the next solve's first correction uses it: scheme.newton_contraction)."""
     prev = 0.0
     for it in range(sc.NEWTON_MAX_ITER + 1):
         with np.errstate(all="ignore"):  # a diverging iterate is caught below, not raised
@@ -140,12 +155,12 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
         ab = ch.newton_matrix(dm, c, jac)
         if it > 0:  # observed contraction of the residual, and from where
             memo[0], memo[1] = norm / prev, prev
-        if norm <= 1.0 and it > 0:  # at least one correction (see the kernel)
+        verdict = sc.newton_verdict(it, norm, prev)
+        if verdict == sc.NEWTON_CONVERGED:
             return p, f, f_in, f_out, 0.0, 0.0, ab
-        if it == sc.NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
+        if verdict == sc.NEWTON_FAILED:  # out of iterations, or the residual stopped shrinking
             return None
-        # (first correction: the last solve's, scaled by the quadratic model; see the kernel)
-        theta = norm / prev if it > 0 else memo[0] * max(1.0, norm / memo[1])
+        theta = sc.newton_contraction(it, norm, prev, memo[0], memo[1])
         prev = norm
         try:
             with np.errstate(all="ignore"):
@@ -161,15 +176,21 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
         p = q
         if not ch.valid(p):
             return None
-        if theta > 0 and not clipped and theta * norm <= sc.NEWTON_LINEAR_ACCEPT:
-            # accept with the fluxes linearised face by face about the last evaluation
+        if sc.linear_accept(theta, clipped, norm):
+            # the residual left after this update, at the expected contraction, is inside
+            # the tolerance: accept without evaluating, with the fluxes linearised about the
+            # last evaluation, face by face, so they still telescope (the carried gas
+            # psi + c f then equals m(p) to second order in the update)
             da, db, df_in, df_out = jac
             d = da * dx[:-1] + db * dx[1:]
             f[:-1] -= d  # (f is this iteration's own array)
             f[1:] += d
             f[0] += df_in * dx[0]
             f[-1] -= df_out * dx[-1]
-            # the boundary corrections apart from the (large) boundary fluxes: see the kernel
+            # ... provided the carried gas holds the new pressures to the tolerance: the
+            # contraction of the last solve can be far off where the mass law bends (near
+            # collapse), so check m(p) - psi - c f, which costs no flux evaluation, and
+            # iterate on from here when it is too wide (issue 18)
             mval, dm = ch.mass(p)
             with np.errstate(all="ignore"):
                 gap = float(np.max(np.abs(mval - psi - c * f)
@@ -181,7 +202,9 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
 
 
 def _dd_add(hi, lo, x):
-    """(hi + lo) + x as a renormalised double-double (TwoSum twice; see the kernel's)."""
+    """(hi + lo) + x as a renormalised double-double (hi, lo), |lo| <= ulp(hi) / 2: Knuth's
+    TwoSum twice, exact in IEEE arithmetic. hi is then the correctly rounded running sum: a
+    long sum of small increments into a large total loses nothing."""
     s = hi + x
     bp = s - hi
     e = (hi - (s - bp)) + (x - bp)
@@ -194,10 +217,21 @@ def _dd_add(hi, lo, x):
 def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, in_kind, in_p0,
                 in_p1, g_in, out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol,
                 max_steps, state, counters, rs):
-    """Advance one channel from t0 to t1 in place; same contract as the kernel's
-    (``cell_gas`` + ``cell_lo``, the conserved gas of each cell as a compensated sum, is
-    updated with the stage fluxes; ``rs`` receives where and why a failed call stopped).
-    Python code, so Ctrl-C interrupts it anywhere; there are no chunks."""
+    """Advance one channel from t0 to t1 in place (the specification of the kernel's
+    ``_advance_one``). Python code, so Ctrl-C interrupts it anywhere; there are no chunks.
+
+    ``cell_gas`` holds the gas of each cell, (p + p_atm) a h in Pa m^3: the conserved state,
+    as a compensated sum with ``cell_lo`` (Kahan-Babuska-Neumaier: cell_lo collects the
+    rounding error of every update). It is updated with the stages' fluxes, the same numbers
+    that enter the inflow (state[ST_INFLOW] + state[ST_INFLOW_LO], a double-double), so the
+    channel's gas minus its inflow stays constant to round-off of the flux arithmetic, not of
+    the sums; ``p`` solves m(p) = cell_gas to the Newton tolerance, an error that does not add
+    up over steps (it would if the gas were recomputed from p after each step).
+
+    Returns OK or a failure code: FAILED_STEP_TOO_SMALL, FAILED_BELOW_FLOOR (the step fell
+    below the time resolution, the last rejection for a cell at or below ``floor``),
+    FAILED_TOO_MANY_STEPS (``max_steps`` attempts in this call); ``rs`` (scheme.RS_*) then
+    says where and why. ``state`` (columns scheme.ST_*) is the memory kept between calls."""
     ch = _Channel(widths, laws, same_law, p_atm, mu)
     span = t1 - t0
     if span <= 0:
@@ -208,7 +242,9 @@ def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, 
     auto = rtol * max(np.abs(p).max(), bscale, 1.0)
     if atol <= 0:  # automatic: rtol times the pressure scale of this interval
         atol = auto
-    rest_tol = rest_tol * min(atol, auto)  # see the kernel's _rest_tolerance
+    # the rest test's tolerance: rest_tol times the smaller of atol and the automatic one,
+    # so a given atol, however large, cannot hide a boundary jump
+    rest_tol = rest_tol * min(atol, auto)
     if rest_tol > 0:
         bvals = []
         if live:
@@ -218,18 +254,20 @@ def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, 
         vals = np.concatenate([p, bvals])
         if vals.max() - vals.min() <= rest_tol:
             state[sc.ST_LAST_INLET], state[sc.ST_LAST_KIND] = in_p1, in_kind
-            return sc.OK
+            return sc.OK  # gas at rest and boundaries agree: nothing moves, skip the solve
     slope = (in_p1 - in_p0) / span
     bc_at = lambda tt: _BC(in_kind, in_p0 + slope * tt, g_in, out_kind, p_out)  # noqa: E731
-    t = 0.0  # time since t0 (see the kernel)
-    h = h_fixed if h_fixed > 0 else (state[0] if state[0] > 0 else 1e-3 * span)
-    jump = 0.0  # boundary-pressure jump at the start of the call (see the kernel)
+    t = 0.0  # time since t0: the step floor then depends on the interval, not the clock
+    h = h_fixed if h_fixed > 0 else (state[sc.ST_H_LAST] if state[sc.ST_H_LAST] > 0 else 1e-3 * span)
+    # A jump of the boundary pressure at the start of the call starts a fast inlet
+    # transient; the step that suits it scales as sqrt(atol / jump) (second-order error
+    # estimate), with a constant learned from the previous jump.
+    jump = sc.inlet_jump(live, h_fixed, state[sc.ST_LAST_KIND], in_kind, state[sc.ST_LAST_INLET], in_p0, p[0])
     if live and h_fixed <= 0:
-        jump = abs(in_p0 - state[4]) if state[5] == in_kind else abs(in_p0 - p[0])
-        if jump > atol and state[3] > 0:
-            h = min(h, state[3] * np.sqrt(atol / jump))
-    # Newton's tolerance (see the kernel)
-    tol = (sc.NEWTON_TOL * ch.pa, sc.NEWTON_TOL) if h_fixed > 0 else (sc.NEWTON_KAPPA * atol, sc.NEWTON_KAPPA * rtol)
+        h = sc.jump_limited_step(h, jump, atol, state[sc.ST_JUMP_CONST])
+    # Newton's tolerance: a fraction of the step's error tolerance, or (fixed steps, for
+    # convergence studies) near round-off
+    tol = sc.newton_tolerances(h_fixed, atol, rtol, ch.pa)
     first = True
     h_min = 16.0 * np.finfo(float).eps * span  # steps below this vanish in t
     m_n = cell_gas
@@ -260,7 +298,9 @@ def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, 
             bnd += [p_out]
         wide = 0.25 * (max(bnd) - min(bnd)) + atol
         box = (min(bnd) - wide, max(bnd) + wide)
-        mode, l0, l1, l2 = sc.predictor_weights(n_acc, jump > atol, h_old, c)  # see the kernel
+        # stage 1 (backward-Euler-like, to t + GAMMA h), predictor from the last accepted
+        # step (scheme.predictor_weights); stage 2 (to t + h) extrapolated from p and p_1
+        mode, l0, l1, l2 = sc.predictor_weights(n_acc, jump > atol, h_old, c)
         guess = p.copy() if mode == 0 else p + l2 * (p - p_old) if mode == 1 else l0 * p_old + l1 * p1_old + l2 * p
         r1 = _newton(ch, guess if ch.valid(guess) else p.copy(), m_n, c, bc_at(t + c), counters, box, *tol, memo)
         r2 = None
@@ -281,11 +321,19 @@ def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, 
         err = 0.0
         if h_fixed <= 0:
             est = solve_banded((1, 1), ab, sc.ERR_CONST * h * (f_2 - f_1))
-            _, cap = ch.mass(p_2)  # weigh cells by gas capacity (see the kernel)
+            # error estimate, filtered through the stage-2 Newton matrix; each cell weighed
+            # by its share of gas capacity dm/dp: the tolerance is on the gas content, so the
+            # tiny channel cells (quasi-static, slaved to their neighbours) do not force
+            # steps down to their 1e-8 s relaxation time
+            _, cap = ch.mass(p_2)
             err = float(np.max(np.abs(est) * (cap / cap.max()) / (atol + rtol * np.abs(p_2))))
         over = max(0.0, float(np.max(min(bnd) - p_2)), float(np.max(p_2 - max(bnd))))
         low = float(p_2.min())
-        if not low > floor:  # never at or below the floor, whatever the slack (see the kernel)
+        # discrete maximum principle: the new state stays within the range of the old one
+        # and of this step's boundary values (beyond a slack tied to the tolerance) -- and
+        # the slack never takes a cell to or below the floor (-p_atm, or the collapse
+        # pressure of the channel's softest tube): such a step is retried smaller
+        if not low > floor:
             counters[sc.N_REJECTED] += 1
             rs[sc.RS_REASON] = sc.REJ_FLOOR
             rs[sc.RS_WORST_FLOOR] = min(rs[sc.RS_WORST_FLOOR], low)
@@ -300,31 +348,33 @@ def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, 
             rs[sc.RS_REASON] = sc.REJ_ERROR
         if h_fixed <= 0 and not err <= 1.0:
             counters[sc.N_REJECTED] += 1
-            h *= max(sc.FAC_MIN, sc.SAFETY * err ** (-sc.ORDER_EXP))
+            h *= sc.rejected_step_factor(err)
             if h < h_min:
                 return stop(sc.FAILED_STEP_TOO_SMALL)
             continue
         counters[sc.N_STEPS] += 1
-        state[2] = max(state[2], over)
-        net_1 = (fin_1 - fout_1) + (din_1 - dout_1)  # see the kernel
+        state[sc.ST_OVERSHOOT] = max(state[sc.ST_OVERSHOOT], over)
+        # the net boundary inflow of each stage, F_in - F_out (exact where they nearly
+        # cancel, as in a through-flow) plus the linearised corrections (small)
+        net_1 = (fin_1 - fout_1) + (din_1 - dout_1)
         net_2 = (fin_2 - fout_2) + (din_2 - dout_2)
         state[sc.ST_INFLOW], state[sc.ST_INFLOW_LO] = _dd_add(
             state[sc.ST_INFLOW], state[sc.ST_INFLOW_LO], h * (sc.B1 * net_1 + sc.B2 * net_2))
         p_old, p1_old, h_old, n_acc = p.copy(), p_1, h, n_acc + 1
         p[:] = p_2
-        x = h * (sc.B1 * f_1 + sc.B2 * f_2)  # compensated (Neumaier, see the kernel)
+        x = h * (sc.B1 * f_1 + sc.B2 * f_2)  # compensated: the rounding error goes to cell_lo
         s = m_n + x
         bp = s - m_n
         cell_lo += (m_n - (s - bp)) + (x - bp)
         m_n[:] = s
         t = span if last else t + h
         if h_fixed <= 0:
-            fac = sc.FAC_MAX if err == 0 else min(sc.FAC_MAX, max(sc.FAC_MIN, sc.SAFETY * err ** (-sc.ORDER_EXP)))
-            if first and jump > atol and not last:
-                state[3] = h * min(fac, 2.0) * np.sqrt(jump / atol)
+            fac = sc.accepted_step_factor(float(err))
+            if first and jump > atol and not last:  # learn the jump's step constant
+                state[sc.ST_JUMP_CONST] = sc.jump_constant(h, fac, jump, atol)
             first = False
-            if last:
-                state[0] = max(h_unclipped, h * fac)
+            if last:  # the next call starts from the step this one would have taken
+                state[sc.ST_H_LAST] = max(h_unclipped, h * fac)
             else:
                 h *= fac
     state[sc.ST_LAST_INLET], state[sc.ST_LAST_KIND] = in_p1, in_kind

@@ -136,3 +136,93 @@ COUNTER_NAMES = ("steps", "rejected_steps", "newton_iterations", "jacobians", "f
 # does not notice when a constant or function above (predictor_weights is compiled into it)
 # changes. After editing this file, delete that
 # cache; tests/fluid/test_stepper.py::test_kernel_agrees_with_reference catches a stale one.
+
+
+# --- the step controller's decisions, shared by the kernel and the reference ------------
+# (compiled; the reference calls them from Python, so both run one definition. The
+# reference, pneugym.fluid._reference, explains how they fit together.)
+
+NEWTON_GO_ON, NEWTON_CONVERGED, NEWTON_FAILED = 0, 1, -1
+
+
+@njit(cache=True)
+def newton_tolerances(h_fixed, atol, rtol, p_atm):
+    """(tol_abs Pa, tol_rel) of Newton's stopping test: NEWTON_KAPPA of the step's error
+    tolerance, or with fixed steps (no error tolerance) NEWTON_TOL of |p| + p_atm."""
+    if h_fixed > 0.0:
+        return NEWTON_TOL * p_atm, NEWTON_TOL
+    return NEWTON_KAPPA * atol, NEWTON_KAPPA * rtol
+
+
+@njit(cache=True)
+def newton_verdict(it, norm, prev):
+    """After evaluating the residual of iteration ``it`` (``norm`` in tolerances, ``prev``
+    the last one's): converged (at least one correction made), failed (out of iterations,
+    or the residual stopped shrinking after two corrections) or go on."""
+    if norm <= 1.0 and it > 0:
+        return NEWTON_CONVERGED
+    if it == NEWTON_MAX_ITER or (it >= 2 and norm >= prev):
+        return NEWTON_FAILED
+    return NEWTON_GO_ON
+
+
+@njit(cache=True)
+def newton_contraction(it, norm, prev, memo_theta, memo_norm):
+    """The contraction expected of the next correction: the one seen so far in this solve,
+    or (first correction) the last solve's ``memo_theta``, scaled up by norm / memo_norm
+    (the residual it was seen from) when this one is larger, as Newton's quadratic
+    convergence says."""
+    if it > 0:
+        return norm / prev
+    return memo_theta * max(1.0, norm / memo_norm)
+
+
+@njit(cache=True)
+def linear_accept(theta, clipped, norm):
+    """Take the correction just made without evaluating the fluxes again: the residual it
+    leaves at contraction ``theta`` is inside the tolerance (and no iterate was clipped)."""
+    return theta > 0.0 and not clipped and theta * norm <= NEWTON_LINEAR_ACCEPT
+
+
+@njit(cache=True)
+def accepted_step_factor(err):
+    """Factor of the next step after an accepted one with error ``err`` (in tolerances)."""
+    if err == 0.0:
+        return FAC_MAX
+    return min(FAC_MAX, max(FAC_MIN, SAFETY * err ** (-ORDER_EXP)))
+
+
+@njit(cache=True)
+def rejected_step_factor(err):
+    """Factor of the retried step after an error test failed with ``err`` > 1 (inf, NaN:
+    the smallest)."""
+    if err < 1e300:
+        return max(FAC_MIN, SAFETY * err ** (-ORDER_EXP))
+    return FAC_MIN
+
+
+@njit(cache=True)
+def inlet_jump(live, h_fixed, last_kind, in_kind, last_inlet, in_p0, p_first):
+    """Jump of the inlet pressure at the start of a call, Pa: from the last call's end value
+    (same inlet kind) or from the first cell's pressure; 0 for a closed inlet or fixed steps."""
+    if not live or h_fixed > 0.0:
+        return 0.0
+    if last_kind == in_kind:
+        return abs(in_p0 - last_inlet)
+    return abs(in_p0 - p_first)
+
+
+@njit(cache=True)
+def jump_limited_step(h, jump, atol, jump_const):
+    """The first step after an inlet jump: at most jump_const sqrt(atol / jump) (the step of
+    a second-order error estimate on the transient, constant learned at the last jump)."""
+    if jump > atol and jump_const > 0.0:
+        return min(h, jump_const * math.sqrt(atol / jump))
+    return h
+
+
+@njit(cache=True)
+def jump_constant(h, fac, jump, atol):
+    """The constant of :func:`jump_limited_step` learned from the first accepted step ``h``
+    after a jump (and its step factor ``fac``, at most 2)."""
+    return h * min(fac, 2.0) * math.sqrt(jump / atol)

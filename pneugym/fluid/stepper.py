@@ -48,6 +48,7 @@ from pneugym.fluid._kernel import (
     save_state,
     settle,
 )
+from pneugym.fluid._structures import build_laws, new_memory
 from pneugym.fluid.geometry import Grid
 from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA, CellLaws
 
@@ -219,15 +220,9 @@ class FluidStepper:
         # -E w / r from letting the exact limit through)
         self.p_floor = np.maximum(-self.p_atm, self.collapse) * (1.0 - 1e-9)
         self._floor_max = float(self.p_floor.max())
-        if backend == "numba":
-            J = max(g.laws.area_coef.shape[1] for g in grids)
-            pad = lambda a: np.pad(a, ((0, 0), (0, J - a.shape[1])))  # noqa: E731
-            self._A = np.stack([pad(g.laws.area_coef) for g in grids])
-            self._S = np.stack([pad(g.laws.area_comp) for g in grids])
-            self._R = np.stack([pad(g.laws.res_coef) for g in grids])
-            self._T = np.stack([pad(g.laws.res_comp) for g in grids])
-            self._h = np.stack([g.widths for g in grids]).astype(float)
-            self._same = np.stack([g.same_law if g.n_cells > 1 else np.ones(1, bool) for g in grids])
+        if backend == "numba":  # the kernel's laws (_structures.Laws, the floor set below)
+            laws = build_laws(grids, self.p_atm, self.mu, None)
+            self._h, self._A, self._S, self._R, self._T, self._same = laws[:6]
 
         p0 = np.asarray(check_finite("initial_pressure", initial_pressure))
         if p0.ndim == 1 and p0.size == b:
@@ -243,22 +238,19 @@ class FluidStepper:
         # the conserved state: gas per cell, Pa m^3 (p solves m(p) = _cell_gas, see _kernel)
         self._cell_gas = np.stack([g.cell_gas(self._p[k], self.p_atm[k]) for k, g in enumerate(grids)])
         self.t = 0.0
-        # per-channel integrator memory, see _kernel._advance_one: h_last, inflow,
-        # worst max-principle excursion, jump step constant, last inlet pressure and kind,
-        # inflow (low part of the double-double)
-        self._state = np.zeros((b, sc.N_STATE))
-        self._state[:, sc.ST_LAST_KIND] = -1.0
-        self.counters = np.zeros((b, len(sc.COUNTER_NAMES)), dtype=np.int64)
+        # the kernel's memory (_structures.Memory): per-channel integrator memory (columns
+        # scheme.ST_*: h_last, inflow, worst max-principle excursion, jump step constant,
+        # last inlet pressure and kind, inflow low part), work counters, status, the low
+        # parts of the cell gas (compensated sums) with the kernel's history and saved
+        # state (_kernel.save_state), and the resume records (scheme.RS_*)
+        memory = new_memory(b, self.n_cells)
+        self._state, self.counters, self._status, self._buf, self._aux = memory
         self.in_kind = np.full(b, sc.BC_PRESSURE, dtype=np.int64)
         self.in_p = np.zeros(b)
         self.out_kind = np.full(b, sc.BC_SEALED, dtype=np.int64)
         self.out_p = np.zeros(b)
-        # the low parts of the cell gas (compensated sums, see _kernel._advance_one), and the
-        # kernel's scratch (_kernel.save_state)
-        self._buf = np.zeros((6, b, self.n_cells))
         self._cell_lo = self._buf[0]
         self._mass0 = np.array([math.fsum(row) for row in self._cell_gas])
-        self._status = np.zeros(b, dtype=np.int64)
         self._rest_out = np.zeros(b, dtype=np.bool_)
         self._auto_atol = np.zeros(b)
         self._g_kernel = np.zeros(b)  # valve conductance (m^3) as the kernel reads it (0 = none)
@@ -268,7 +260,7 @@ class FluidStepper:
         """Step bounds, the atol range, the cells' floor and the kernel's scratch (issue 15)."""
         from pneugym.errors import check_int
 
-        b, m = self.batch_size, self.n_cells
+        m = self.n_cells
         self.max_steps = check_int("max_steps", max_steps, 1, 10**12)
         if self.atol is not None:
             lo, hi = ATOL_MIN_REL * self.p_atm, ATOL_MAX_REL * self.p_atm
@@ -284,10 +276,7 @@ class FluidStepper:
         self.cell_floor = np.maximum(-self.p_atm, self.collapse)
         # step attempts per channel between returns to Python (Ctrl-C): ~2e6 cell-steps
         self._chunk = max(sc.CHUNK_MIN_STEPS, sc.CHUNK_CELL_STEPS // m)
-        # resume records of a call in progress (see scheme.RS_*) and the saved integrator
-        # memory, in one array (_kernel.save_state)
-        self._aux = np.zeros((b, sc.N_RESUME + sc.N_STATE))
-        self._resume = self._aux[:, :sc.N_RESUME]
+        self._resume = self._aux[:, :sc.N_RESUME]  # resume records of a call in progress
 
     @property
     def inflow(self) -> np.ndarray:
@@ -454,21 +443,18 @@ class FluidStepper:
         try:
             if self.backend == "numba":  # the kernel puts every channel back if one fails
                 kernel = advance_batch_parallel if self.parallel else advance_batch
-                failed = kernel(self._p, self._cell_gas, self._h, self._A, self._S, self._R,
-                                self._T, self._same, self.p_atm, self.mu, self.cell_floor,
-                                self.in_kind, p_start, p_end, self._g_kernel, self.out_kind,
-                                self.out_p, t0, t1, self.rtol, atol, self.fixed_step,
-                                self.max_principle_slack, self.rest_tolerance, self.max_steps,
-                                self._chunk, self._state, self.counters, status, self._buf,
-                                self._aux)
+                # the named parts of _structures, as plain tuples (cheaper to dispatch);
+                # built per call from the attributes, so a copy of the stepper whose arrays
+                # were replaced (envs.core._copy_stepper) advances its own
+                laws = (self._h, self._A, self._S, self._R, self._T, self._same, self.p_atm, self.mu,
+                        self.cell_floor)
+                bounds = (self.in_kind, p_start, p_end, self._g_kernel, self.out_kind, self.out_p)
+                settings = (self.rtol, atol, self.fixed_step, self.max_principle_slack,
+                            self.rest_tolerance, self.max_steps, self._chunk)
+                memory = (self._state, self.counters, status, self._buf, self._aux)
+                failed = kernel(self._p, self._cell_gas, laws, bounds, settings, memory, t0, t1)
                 while failed == -2:  # a chunk ran out: back in Python (Ctrl-C), then on
-                    failed = kernel(self._p, self._cell_gas, self._h, self._A, self._S, self._R,
-                                    self._T, self._same, self.p_atm, self.mu, self.cell_floor,
-                                    self.in_kind, p_start, p_end, self._g_kernel, self.out_kind,
-                                    self.out_p, t0, t1, self.rtol, atol, self.fixed_step,
-                                    self.max_principle_slack, self.rest_tolerance,
-                                    self.max_steps, self._chunk, self._state, self.counters,
-                                    status, self._buf, self._aux)
+                    failed = kernel(self._p, self._cell_gas, laws, bounds, settings, memory, t0, t1)
             else:
                 failed = self._advance_reference(p_start, p_end, t0, t1, atol)
             if failed >= 0:
