@@ -201,6 +201,15 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
     return None
 
 
+def error_estimate(ab, f_1, f_2, p_2, cap, h, atol, rtol):
+    """The step's local error in tolerances: ERR_CONST h (f_2 - f_1), the difference to the
+    embedded first-order solution, mapped to pressure through the stage-2 Newton matrix
+    ``ab`` (banded; Shampine's filtering for stiff problems), each cell weighed by its share
+    ``cap / cap.max()`` of the gas capacity dm/dp (see advance_one)."""
+    est = solve_banded((1, 1), ab, sc.ERR_CONST * h * (f_2 - f_1))
+    return float(np.max(np.abs(est) * (cap / cap.max()) / (atol + rtol * np.abs(p_2))))
+
+
 def _dd_add(hi, lo, x):
     """(hi + lo) + x as a renormalised double-double (hi, lo), |lo| <= ulp(hi) / 2: Knuth's
     TwoSum twice, exact in IEEE arithmetic. hi is then the correctly rounded running sum: a
@@ -320,13 +329,11 @@ def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, 
         p_2, f_2, fin_2, fout_2, din_2, dout_2, ab = r2
         err = 0.0
         if h_fixed <= 0:
-            est = solve_banded((1, 1), ab, sc.ERR_CONST * h * (f_2 - f_1))
             # error estimate, filtered through the stage-2 Newton matrix; each cell weighed
             # by its share of gas capacity dm/dp: the tolerance is on the gas content, so the
             # tiny channel cells (quasi-static, slaved to their neighbours) do not force
             # steps down to their 1e-8 s relaxation time
-            _, cap = ch.mass(p_2)
-            err = float(np.max(np.abs(est) * (cap / cap.max()) / (atol + rtol * np.abs(p_2))))
+            err = error_estimate(ab, f_1, f_2, p_2, ch.mass(p_2)[1], h, atol, rtol)
         over = max(0.0, float(np.max(min(bnd) - p_2)), float(np.max(p_2 - max(bnd))))
         low = float(p_2.min())
         # discrete maximum principle: the new state stays within the range of the old one
