@@ -24,10 +24,14 @@ CASES = {
     "bend-lag-end-dr": (BEND, {"regulator_lag_s": 0.02, "observation": "end", **DR}),
     "valve-longwave-none-dr": (VALVE, {"fluid_model": "longwave", "observation": "none", **DR}),
 }
-GOLDEN = {  # recorded on 71544c9 (x86-64, numba 0.68)
+# Recorded on 71544c9 (x86-64, numba 0.68); "valve" re-recorded after the Newton fix of
+# known bug 16 (a linearised acceptance could leave the gas gap open), which moved this run
+# by at most 4.5e-7 in the observations and 2.8e-8 in the rewards: far below the solver's
+# accuracy, so the id keeps its version (CHANGELOG.md, version policy).
+GOLDEN = {
     "bend": "07c201c26b8013580265aa405fccc8cb69c72ec7e6ddac4a70475f1f476b5923",
     "bend-lag-end-dr": "7291b52c36136721cbb2eac430e7f6b40f9fb95e0f7ada1947419eee0d7b903f",
-    "valve": "90bed7d581b05ec2d3c021d04bdefa5b5c9d9525e4a2d6b99b9756503db44e2b",
+    "valve": "e8de6d16342525dce6a339fd6a400e6cb697b59e3226d94e606a6febce4d5db4",
     "valve-longwave-none-dr": "358555f2b154894ee8e60a1726f9cececb53ea6f3e9dc351564e7ff61a2cec19",
 }
 
