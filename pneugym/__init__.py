@@ -36,6 +36,8 @@ ENV_IDS = {
                              "pneugym.envs.vector:BendReachVectorEnv"),
     "PneuGym/ValveReach-v0": ("pneugym.envs.reach:ValveReachEnv",
                               "pneugym.envs.vector:ValveReachVectorEnv"),
+    "PneuGym/ArmReach-v0": ("pneugym.envs.arm:ArmReachEnv",
+                            "pneugym.envs.arm:ArmReachVectorEnv"),
 }
 
 

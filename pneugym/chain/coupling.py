@@ -192,7 +192,14 @@ class JointCoupling:
 
     def set_pressures(self, bladder_p) -> None:
         """Set the targets from (B, N) bladder pressures (Pa): the next :meth:`advance` goes there."""
-        self._targets[:] = self.joint_angles(bladder_p)
+        self.set_targets(self.joint_angles(bladder_p))
+
+    def set_targets(self, angles) -> None:
+        """Set the coupled joints' targets directly (rad, channels in order)."""
+        arr = np.asarray(check_finite("angles", angles), dtype=float)
+        if arr.shape != self._targets.shape:
+            raise ParameterError(f"angles must have shape {self._targets.shape} (rad), got {arr.shape}")
+        self._targets[:] = arr
         if self._act is not None:
             self.data.ctrl[self._act] = self._targets
 
