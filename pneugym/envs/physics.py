@@ -14,7 +14,6 @@ inlet condition, the target, the rewards and the observation are the task's
 
 from __future__ import annotations
 
-import copy
 import dataclasses
 
 import numpy as np
@@ -251,10 +250,5 @@ class PneuPhysics:
 
 
 def _copy_stepper(stepper: FluidStepper) -> FluidStepper:
-    """A copy of ``stepper`` whose arrays are its own (its grids and gases are immutable and
-    shared): it advances exactly as the original would, bit for bit."""
-    out = copy.copy(stepper)
-    for name, value in vars(stepper).items():
-        if isinstance(value, np.ndarray):
-            setattr(out, name, value.copy())
-    return out
+    """A copy of ``stepper`` that advances exactly as the original would, bit for bit."""
+    return stepper.copy()

@@ -29,6 +29,7 @@ input is listed in docs/inputs.md.
 
 from __future__ import annotations
 
+import copy
 import math
 from dataclasses import dataclass
 from typing import Sequence
@@ -278,6 +279,22 @@ class FluidStepper:
         self._chunk = max(sc.CHUNK_MIN_STEPS, sc.CHUNK_CELL_STEPS // m)
         self._resume = self._aux[:, :sc.N_RESUME]  # resume records of a call in progress
 
+    def copy(self) -> "FluidStepper":
+        """An independent copy that advances exactly as this stepper would, bit for bit.
+
+        Its arrays are its own (grids and gases are immutable and shared), and the views
+        into them (the compensated gas terms, the resume records) point into its own."""
+        out = copy.copy(self)
+        for name, value in vars(self).items():
+            if isinstance(value, np.ndarray):
+                setattr(out, name, value.copy())
+        out._cell_lo = out._buf[0]
+        out._resume = out._aux[:, :sc.N_RESUME]
+        return out
+
+    def __deepcopy__(self, memo) -> "FluidStepper":
+        return self.copy()
+
     @property
     def inflow(self) -> np.ndarray:
         """Cumulative net inflow of gas through the boundaries of each channel since it was
@@ -444,8 +461,8 @@ class FluidStepper:
             if self.backend == "numba":  # the kernel puts every channel back if one fails
                 kernel = advance_batch_parallel if self.parallel else advance_batch
                 # the named parts of _structures, as plain tuples (cheaper to dispatch);
-                # built per call from the attributes, so a copy of the stepper whose arrays
-                # were replaced (envs.core._copy_stepper) advances its own
+                # built per call from the attributes, so a copy of the stepper (copy())
+                # advances its own arrays
                 laws = (self._h, self._A, self._S, self._R, self._T, self._same, self.p_atm, self.mu,
                         self.cell_floor)
                 bounds = (self.in_kind, p_start, p_end, self._g_kernel, self.out_kind, self.out_p)

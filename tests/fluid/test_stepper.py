@@ -425,3 +425,23 @@ def test_compiled_probe_equals_numpy_probe(model):
     p = np.random.default_rng(0).uniform(0.0, 1e5, size=(3, g.n_cells))
     out = np.empty((3, g.probe_left.size))
     np.testing.assert_array_equal(g.probe_into(p, out), g.probe(p))
+
+
+def test_a_copy_advances_as_the_original_and_keeps_its_own_views():
+    """FluidStepper.copy: the copy's compensated gas terms and resume records are views into
+    its own memory (a field-by-field copy left them pointing at stale arrays, so mass() and
+    mass_balance_error() of a copy read old values)."""
+    import copy
+
+    st = FluidStepper([BladderActuator().grid()] * 2)
+    st.set_inlet("valve", 1e5)
+    st.advance(0.05)
+    twin = st.copy()
+    assert copy.deepcopy(st)._buf is not st._buf
+    assert np.shares_memory(twin._cell_lo, twin._buf) and not np.shares_memory(twin._buf, st._buf)
+    assert np.shares_memory(twin._resume, twin._aux)
+    for s in (st, twin):
+        s.set_inlet("pressure", 7e4)
+        s.advance(0.2)
+    assert np.array_equal(twin.p, st.p) and np.array_equal(twin.mass(), st.mass())
+    assert np.array_equal(twin.mass_balance_error(), st.mass_balance_error())
