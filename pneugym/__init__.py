@@ -36,7 +36,10 @@ ENV_IDS = {
                              "pneugym.envs.vector:BendReachVectorEnv"),
     "PneuGym/ValveReach-v0": ("pneugym.envs.reach:ValveReachEnv",
                               "pneugym.envs.vector:ValveReachVectorEnv"),
+    "PneuGym/Track-v0": ("pneugym.envs.track:TrackEnv", "pneugym.envs.track:TrackVectorEnv"),
 }
+#: Steps per episode of the ids that differ from :data:`DEFAULT_EPISODE_STEPS` (Track: 8 s).
+EPISODE_STEPS = {"PneuGym/Track-v0": 160}
 
 
 def register_envs() -> None:
@@ -46,7 +49,7 @@ def register_envs() -> None:
     for env_id, (entry, vector_entry) in ENV_IDS.items():
         if env_id not in registry:  # importing twice (or reloading) must not warn
             register(id=env_id, entry_point=entry, vector_entry_point=vector_entry,
-                     max_episode_steps=DEFAULT_EPISODE_STEPS)
+                     max_episode_steps=EPISODE_STEPS.get(env_id, DEFAULT_EPISODE_STEPS))
 
 
 register_envs()

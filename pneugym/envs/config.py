@@ -24,7 +24,8 @@ from pneugym.mechanics import DEFAULT_COMPLIANCE_RAD_PER_PA
 
 FLUID_MODELS = ("resolved", "longwave")
 MECHANICS_MODES = ("kinematic", "dynamic")
-OBSERVATION_SETS = ("none", "end", "all")
+#: "tip" and "supply" are Track's (no pressure sensor in the actuator; see TrackEnv).
+OBSERVATION_SETS = ("none", "end", "all", "tip", "supply")
 CAMERAS = ("bend", "side")
 COMPLIANCE_SCALINGS = ("fixed", "inverse_stiffness")
 
@@ -104,8 +105,10 @@ class PneuConfig:
         "fixed" (default): c as given. "inverse_stiffness": c is the compliance of the
         Fig. 4 wall and scales as c E0 w0 / (E w) with the actuator's wall (E0 w0 = 10 MPa
         x 5 um; E = ``youngs``, w = ``w_bladder``), and with each episode's randomised E.
-    observation : "none" | "end" | "all"
-        Pressure sensors in the observation: none, the far end only, or every bladder.
+    observation : "none" | "end" | "all" | "tip" | "supply"
+        Pressure sensors in the observation: none, the far end only, or every bladder;
+        Track also takes "tip" (no pressure at all) and "supply" (the supply pressure and
+        the inlet flow only).
     p_max_pa : float in [1e2, 1e6]
         Top of the inlet pressure range (Pa gauge): action +1 of BendReach, the supply of
         ValveReach, and the normaliser of every pressure in the observation. At most 10 bar:
@@ -128,6 +131,11 @@ class PneuConfig:
         and the bladder compliance (c -> s c). Default (1, 1) each: no randomisation.
         Allowed (``RANDOMIZE_RANGES``, where the solver is tested at every corner): Pi_E
         factors in [0.03, 100], the others in [0.01, 100].
+    frame_stack : int in [1, 64]
+        Track: the observation is the last ``frame_stack`` frames, oldest first (1 = the
+        current one only); the reach tasks take 1 (use Gymnasium's FrameStackObservation).
+    target_period_range_s : (low, high), s
+        Track: the periods of the target signal's sinusoids are drawn log-uniformly in it.
     fluid_parallel : bool
         Spread the batch's channels over numba threads in each solver call (vector
         environments). Default False: serial, because the threaded loop falls far behind
@@ -160,6 +168,8 @@ class PneuConfig:
     randomize_pi_p: tuple[float, float] = (1.0, 1.0)
     randomize_viscosity: tuple[float, float] = (1.0, 1.0)
     randomize_compliance: tuple[float, float] = (1.0, 1.0)
+    frame_stack: int = 1
+    target_period_range_s: tuple[float, float] = (0.5, 3.0)
     fluid_parallel: bool = False
     render_width: int = 480
     render_height: int = 480
@@ -203,6 +213,10 @@ class PneuConfig:
             field = f"randomize_{name}"
             set_(self, field, _pair(field, getattr(self, field), *RANDOMIZE_RANGES[name],
                                     low_open=False))
+        set_(self, "frame_stack", check_int("frame_stack", self.frame_stack, 1, 64))
+        set_(self, "target_period_range_s",
+             _pair("target_period_range_s", self.target_period_range_s, 1e-2, 1e3, low_open=False,
+                   unit="s"))
         if not isinstance(self.fluid_parallel, (bool, np.bool_)):
             raise ParameterError(f"fluid_parallel must be true or false, got {self.fluid_parallel!r}")
         set_(self, "fluid_parallel", bool(self.fluid_parallel))

@@ -61,8 +61,8 @@ class ReachCore:
             probe_cells=np.stack([g.probe_left, g.probe_right]).astype(np.int64),
             probe_weight=np.array(g.probe_weight, dtype=float),
             task_channel=t.channel, target=t.target,
-            obs=np.zeros((self.batch_size, t.observation_size), np.float32),
-            bounds=np.stack(t.bounds).astype(float), params=params)
+            obs=np.zeros((self.batch_size, t.post_step_size), np.float32),
+            bounds=np.stack(t.post_step_bounds).astype(float), params=params)
 
     def _make_info_fields(self) -> tuple:
         """(key, array, how to read it) for each of :data:`~pneugym.envs.tasks.INFO_KEYS`."""
@@ -109,7 +109,8 @@ class ReachCore:
         st = ph.stepper
         if not _poststep.post_step(self._arrays, st.p, st.counters, st.inflow,
                                    self.task.inlet_sensor(st), st.end_pressure(), active,
-                                   account, readout):
+                                   account, readout) or not self.task.finish_observation(
+                                       self._arrays, ph, active, account):
             raise FloatingPointError(f"non-finite observation (tip {ph.tip}, bladder pressures "
                                      f"{ph.bladder_p}): the fluid state is corrupt")
 
@@ -145,11 +146,11 @@ class ReachCore:
     # -- read-outs ----------------------------------------------------------------------------
     def observations(self) -> np.ndarray:
         """(B, size) float32 observations (layout in the environments' docstrings)."""
-        return self._arrays.obs.copy()
+        return self.task.observation_array(self._arrays).copy()
 
     def observation(self, k: int) -> np.ndarray:
         """Channel ``k``'s observation, (size,) float32."""
-        return self._arrays.obs[k].copy()
+        return self.task.observation_array(self._arrays)[k].copy()
 
     def observation_bounds(self):
         """(low, high) float32 bounds of one observation (see the environments' docstrings)."""

@@ -256,6 +256,8 @@ _COMMON_DOC = r"""
     | `randomize_pi_p`        | (float, float)   | `(1, 1)`       | factor range on Pi_P (scales p_atm)              |
     | `randomize_viscosity`   | (float, float)   | `(1, 1)`       | factor range on mu                               |
     | `randomize_compliance`  | (float, float)   | `(1, 1)`       | factor range on c                                |
+    | `frame_stack`           | int              | `1`            | Track only (1 here: FrameStackObservation)       |
+    | `target_period_range_s` | (float, float)   | `(0.5, 3.0)`   | Track only: target signal periods (s)            |
     | `fluid_parallel`        | bool             | `False`        | numba threads over a batch's channels            |
     | `render_width`, `render_height` | int      | `480`, `480`   | frame size (px)                                  |
     | `camera`                | str              | `"bend"`       | `"bend"` or `"side"`                             |

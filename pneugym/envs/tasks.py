@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
-from pneugym.envs.config import OBSERVATION_SETS, PneuConfig, sample_domain
+from pneugym.envs.config import PneuConfig, sample_domain
 from pneugym.errors import ParameterError
 from pneugym.fluid import valve
 from pneugym.fluid.valve import set_valves
@@ -40,6 +40,8 @@ REWARD_KEYS = ("reward_distance", "reward_gas")
 CHANNEL_ROWS = ("target_pressure", "mass_target", "distance", "inlet", "end", "reward_distance",
                 "reward_gas")
 TARGET_PRESSURE, MASS_TARGET, DISTANCE, INLET, END, REWARD_DISTANCE, REWARD_GAS = range(7)
+#: The compiled post-step's ``SENSORS`` for each ``observation`` it writes itself.
+POST_STEP_SENSORS = {"none": 0, "end": 1, "all": 2}
 #: The task's per-channel arrays that :meth:`ReachTask.get_state` snapshots.
 STATE_ARRAYS = ("channel", "target")
 
@@ -56,6 +58,11 @@ class ReachTask:
 
     #: The name in ``get_state`` and in the scripted policies' gain tables.
     name = ""
+    #: The ``observation`` settings the task accepts (a subclass may accept more, with its
+    #: own observation, see :meth:`finish_observation`).
+    observation_sets = ("none", "end", "all")
+    #: Whether the task stacks observations (``frame_stack`` > 1).
+    stacks_frames = False
 
     def __init__(self, config: PneuConfig, batch_size: int):
         self.config = config
@@ -64,12 +71,22 @@ class ReachTask:
         for row, name in enumerate(CHANNEL_ROWS):
             setattr(self, name, self.channel[row])
         self.target = np.zeros((b, 2))
-        self.sensors = OBSERVATION_SETS.index(config.observation)  # 0 none, 1 end, 2 all
+        if config.observation not in self.observation_sets:
+            raise ParameterError(f"observation must be one of {', '.join(self.observation_sets)} "
+                                 f"for this task, got {config.observation!r}")
+        if config.frame_stack != 1 and not self.stacks_frames:
+            raise ParameterError(f"frame_stack must be 1 for this task (use Gymnasium's "
+                                 f"FrameStackObservation), got {config.frame_stack}")
+        # the compiled post-step's sensors: 0 none, 1 end, 2 all (others: the task's own)
+        self.sensors = POST_STEP_SENSORS.get(config.observation, 0)
         self.observation_size = 6 + (0, 1, n)[self.sensors]
         # The heading bound of the observation: the largest bend the pressures can make.
         c_hi = config.largest_compliance()
         self.heading_bound = max(math.pi, 1.5 * n * c_hi * config.p_max_pa * PRESSURE_OBS_BOUNDS[1])
         self.bounds = self._make_bounds()
+        # what the compiled post-step writes; a task with its own observation (a subclass)
+        # keeps these and replaces observation_size and bounds with its own
+        self.post_step_size, self.post_step_bounds = self.observation_size, self.bounds
 
     # -- the actuator (a subclass's) ------------------------------------------------------
     def action_space(self) -> spaces.Space:  # pragma: no cover - overridden
@@ -93,6 +110,16 @@ class ReachTask:
     def inlet_sensor(self, stepper) -> np.ndarray:  # pragma: no cover - overridden
         """(B,) observation 5 in Pa: what the task's inlet sensor reads (a view is fine)."""
         raise NotImplementedError
+
+    # -- the observation (a subclass with its own observation overrides these) -------------
+    def finish_observation(self, arrays, physics, active, stepped: bool) -> bool:
+        """After the compiled post-step (``arrays``, a PostStepArrays): build the task's own
+        observation of the ``active`` channels; False if an entry is not finite."""
+        return True
+
+    def observation_array(self, arrays) -> np.ndarray:
+        """(B, observation_size) float32: the live observation (the caller copies it)."""
+        return arrays.obs
 
     # -- the episode ----------------------------------------------------------------------
     def initialize_episode(self, physics, idx, rngs) -> None:

@@ -102,7 +102,7 @@ def test_import_pneugym_alone_registers_the_ids_cheaply():
         "print(type(env.unwrapped).__name__, env.spec.max_episode_steps)\n")
     assert out.returncode == 0, out.stderr
     ids, heavy, made = out.stdout.splitlines()
-    assert ids == str(sorted(IDS))
+    assert ids == str(sorted(pneugym.ENV_IDS))
     assert heavy == "[]"
     assert made == "BendReachEnv 120"
 
