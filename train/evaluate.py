@@ -10,11 +10,13 @@ L), and the *settle time*: the first time t (s, 0 = reset) from which the tip st
 ``band`` (default 0.02 L) of the target until the episode ends. An episode whose final
 distance is outside the band never settles: its settle time is +inf (so it counts above
 every settled one in the median), and the fraction of such episodes is reported. Policies:
-random, constant/static, bangbang, pid (pneugym.envs.policies) or the path of a saved SB3
+random, constant/static, bangbang, pid, mpc (pneugym.envs.policies) or the path of a saved SB3
 model (with its VecNormalize statistics if saved beside it). A saved model runs on the env
 id and settings recorded beside it (<model>.env.json; --set overrides single settings); an
 --env that differs from the recorded one is refused, as are spaces that differ from the
-model's. Bad input is one line naming the parameter (exit status 2).
+model's. Also reported: the mean return's 95 % interval (1.96 s / sqrt(n)), the *tracking
+error* (the mean over an episode's steps of the tip-target distance, L; what Track is
+about) and, for MPC, its compute per control step (ms). Bad input is one line naming the parameter (exit status 2).
 """
 
 from __future__ import annotations
@@ -64,7 +66,8 @@ def run_episodes(env, policy, episodes: int, seed: int, band: float = DEFAULT_BA
                 break
         records.append({"seed": seed + i, "target_pressure_pa": info["target_pressure_pa"],
                         "return": ret, "settle_time_s": settle_time(dists, times, band),
-                        "final_distance": float(dists[-1]), "t": np.array(times),
+                        "final_distance": float(dists[-1]),
+                        "tracking_error": float(np.mean(dists[1:])), "t": np.array(times),
                         "distance": np.array(dists), "action": np.array(actions)})
     return records
 
@@ -75,9 +78,13 @@ def summarize(records, episode_s: float) -> dict:
     final = np.array([r["final_distance"] for r in records])
     settled = np.isfinite(settle)
     capped = np.where(settled, settle, episode_s)
+    track = np.array([r["tracking_error"] for r in records])
+    ci = 1.96 * ret.std(ddof=1) / math.sqrt(ret.size) if ret.size > 1 else math.inf
     return {
         "episodes": len(records),
         "return_mean": float(ret.mean()), "return_std": float(ret.std()),
+        "return_ci95": _finite_or_none(ci),  # half-width of the normal 95 % interval
+        "tracking_error_mean": float(track.mean()),  # mean over steps of |tip - target| / L
         "settle_time_median_s": _finite_or_none(np.median(settle)),  # unsettled = +inf -> null
         "settle_time_median_capped_s": float(np.median(capped)),  # unsettled = episode length
         "settle_time_mean_capped_s": float(capped.mean()),
@@ -86,7 +93,8 @@ def summarize(records, episode_s: float) -> dict:
         "per_episode": [{"seed": r["seed"], "target_pressure_pa": r["target_pressure_pa"],
                          "return": r["return"],
                          "settle_time_s": r["settle_time_s"] if math.isfinite(r["settle_time_s"]) else None,
-                         "final_distance": r["final_distance"]} for r in records],
+                         "final_distance": r["final_distance"],
+                         "tracking_error": r["tracking_error"]} for r in records],
     }
 
 
@@ -130,7 +138,7 @@ def plot(all_records: dict, path, band: float, title: str) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--policy", action="append", required=True, metavar="NAME|PATH",
-                        help="static|constant|bangbang|pid|random or a model zip (repeatable)")
+                        help="static|constant|bangbang|pid|mpc|random or a model zip (repeatable)")
     parser.add_argument("--env", default=None, metavar="ID",
                         help=f"environment id (default: a model's recorded one, else {DEFAULT_ENV})")
     parser.add_argument("--episodes", type=int, default=100)
@@ -188,9 +196,13 @@ def evaluate(args) -> int:
         records = run_episodes(env, policy, args.episodes, args.seed, args.band)
         episode_s = env.unwrapped.config.control_period_s * len(records[0]["t"][1:])
         env.close()
+        if hasattr(policy, "close"):
+            policy.close()
         summary = summarize(records, episode_s)
         summary["env"], summary["settings"] = env_id, env_settings
         summary["wall_s"] = time.time() - t0
+        step_ms = getattr(policy, "step_ms", None)  # MPC: its compute per control step
+        summary["compute_ms_per_step"] = float(np.mean(step_ms)) if step_ms else None
         label = Path(name).stem if name.endswith(".zip") else name
         out["policies"][label] = summary
         all_records[label] = records
@@ -198,7 +210,10 @@ def evaluate(args) -> int:
               f"settle median {_fmt(summary['settle_time_median_s'])} s (capped mean "
               f"{summary['settle_time_mean_capped_s']:.2f} s, unsettled {summary['unsettled_fraction']:.0%})  "
               f"final dist mean {summary['final_distance_mean']:.4f} median "
-              f"{summary['final_distance_median']:.4f} L  [{summary['wall_s']:.0f} s]", flush=True)
+              f"{summary['final_distance_median']:.4f} L  tracking error "
+              f"{summary['tracking_error_mean']:.4f} L  (95 % CI of return +- "
+              f"{_fmt(summary['return_ci95'])}; compute {_fmt(summary['compute_ms_per_step'])} "
+              f"ms/step)  [{summary['wall_s']:.0f} s]", flush=True)
     if args.json:
         from pneugym.outputs import write_text
 

@@ -2,6 +2,11 @@
 
     python train/tune_pid.py --env PneuGym/BendReach-v0 --episodes 30 --seed 5000 \
         --json train/results/pid_tuning_bend.json
+    python train/tune_pid.py --env PneuGym/Track-v0 --episodes 30 --seed 5000 \
+        --json train/results/pid_tuning_track.json
+
+On Track the controller is pneugym.control.PIDFeedForward and the grid also searches the
+feed-forward's lead time (pneugym.control.pid.GRID; --kp/--ki/--kd/--lead override it).
 
 Objective: the mean return (the task's own criterion) over the tuning episodes; the median
 settle time is reported beside it. Evaluation uses seeds 0..99, tuning 5000.. by default.
@@ -28,9 +33,13 @@ def main(argv=None) -> int:
     parser.add_argument("--json", default=None)
     for k, values in GRID.items():
         parser.add_argument(f"--{k}", type=float, nargs="+", default=list(values))
+    parser.add_argument("--lead", type=float, nargs="+", default=None, help="Track: lead times (s)")
     args = parser.parse_args(argv)
     grid = {k: tuple(getattr(args, k)) for k in GRID}
     import gymnasium as gym
+
+    if args.env == "PneuGym/Track-v0":
+        return tune_track(args, argv or sys.argv[1:])
     from evaluate import run_episodes, summarize
 
     import pneugym.envs  # noqa: F401
@@ -47,6 +56,28 @@ def main(argv=None) -> int:
                      "final_distance_mean": s["final_distance_mean"]})
         print(json.dumps(rows[-1]), flush=True)
     best = max(rows, key=lambda r: r["return_mean"])
+    print("best:", json.dumps(best))
+    if args.json:
+        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.json).write_text(json.dumps({"env": args.env, "episodes": args.episodes,
+                                               "seed": args.seed, "grid": grid, "best": best,
+                                               "rows": rows}, indent=1))
+    return 0
+
+
+def tune_track(args, argv) -> int:
+    """Track: pneugym.control.pid.tune over its grid (or the options given)."""
+    import gymnasium as gym
+
+    import pneugym.envs  # noqa: F401
+    from pneugym.control.pid import GRID as TRACK_GRID
+    from pneugym.control.pid import tune
+
+    given = {k for k in ("kp", "ki", "kd", "lead") if any(a.startswith(f"--{k}") for a in argv)}
+    grid = {k: tuple(getattr(args, k)) if k in given else TRACK_GRID[k] for k in TRACK_GRID}
+    env = gym.make(args.env)
+    best, rows = tune(env, args.episodes, args.seed, grid, log=lambda r: print(json.dumps(r), flush=True))
+    env.close()
     print("best:", json.dumps(best))
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)

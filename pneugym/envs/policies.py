@@ -26,6 +26,12 @@ of the last ``reset``/``step``, and has ``reset(seed)`` (call it after each ``en
   :data:`PID_GAINS` (grid-searched by ``train/tune_pid.py`` on seeds 5000..5029, see
   docs/training.md).
 
+On ``PneuGym/Track-v0`` (the target moves) ``"constant"``/``"static"`` commands the
+target's pressure now, ``"pid"`` is :class:`pneugym.control.PIDFeedForward` (lead
+feed-forward + PID on the tip heading, gains tuned on seeds 5000..5029 for Track) and
+``"bangbang"`` is refused. ``"mpc"`` (BendReach, Track) is :class:`pneugym.control.MPC`:
+shooting over candidate command sequences with pneugym's own solver as the model.
+
 ``make_policy(name_or_path, env)`` builds any of them, or wraps a saved model (a zip of any
 algorithm of :data:`ALGOS`, loaded by :mod:`pneugym.sb3` without unpickling anything; its
 ``<model>.vecnormalize.json`` statistics are applied to the observations when present, a
@@ -42,7 +48,7 @@ import numpy as np
 
 from pneugym.errors import ParameterError
 
-SCRIPTED = ("random", "constant", "static", "bangbang", "pid")
+SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "mpc")
 #: "auto" and the SB3 algorithms of :data:`pneugym.sb3.ALGORITHMS` (kept here: no SB3 import)
 ALGOS = ("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn")
 DEFAULT_ENV = "PneuGym/BendReach-v0"
@@ -302,8 +308,19 @@ def make_policy(name: str, env, algo: str = "auto"):
         return RandomPolicy(env)
     if name in ("constant", "static"):
         return ConstantPolicy(env)
+    track = getattr(getattr(env.unwrapped, "task", None), "name", None) == "track"
     if name == "bangbang":
+        if track:
+            raise ParameterError("policy bangbang needs a fixed target; Track's moves (use pid or mpc)")
         return BangBangPolicy(env)
     if name == "pid":
+        if track:
+            from pneugym.control import PIDFeedForward
+
+            return PIDFeedForward(env)
         return PIDPolicy(env)
+    if name == "mpc":
+        from pneugym.control import MPC
+
+        return MPC(env)
     return load_model_policy(name, algo, env)

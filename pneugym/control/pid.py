@@ -1,0 +1,115 @@
+"""PID with feed-forward on the tip heading, for the regulator-fed tasks (Track, BendReach).
+
+The tip heading is c * sum(p_n) (Eq. 19), so the heading error in units of N c p_max is the
+error of the mean bladder pressure, read here from the tip alone (every observation set
+has it): e = u*(t) - heading / (N c p_max), u*(t) = target pressure / p_max. The command is
+
+    u = u*(t + lead) + Kp e + Ki int(e dt) + Kd de/dt,  clipped to [0, 1],
+
+with conditional integration (the integral is frozen while the command saturates in the
+error's direction). The feed-forward u*(t + lead) is the target's static pressure a lead
+time ahead (on Track, the task's own signal, which the observation previews up to 1 s
+ahead: lead is at most :data:`MAX_LEAD_S`; on BendReach it is constant).
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+
+from pneugym.errors import ParameterError, check_nonnegative
+
+#: (Kp, Ki [1/s], Kd [s], lead [s]) per task, from :func:`tune` on seeds 5000..5029
+#: (``train/tune_pid.py --env PneuGym/Track-v0``, docs/tracking.md).
+GAINS = {"track": (4.0, 0.0, 0.0, 0.25), "bend": (2.0, 0.0, 0.0, 0.0)}
+#: The observation's preview horizon (s): the feed-forward looks no further ahead.
+MAX_LEAD_S = 1.0
+#: The default search grid of :func:`tune`.
+GRID = {"kp": (0.0, 1.0, 2.0, 4.0, 8.0, 16.0), "ki": (0.0, 1.0, 4.0), "kd": (0.0, 0.05),
+        "lead": (0.0, 0.1, 0.25, 0.5, 1.0)}
+
+
+def regulated_task(env):
+    """The task and config of a regulator-fed PneuGym env (BendReach, Track); ParameterError
+    naming the env otherwise."""
+    from pneugym.envs.tasks import BendTask
+
+    unwrapped = env.unwrapped
+    task = getattr(unwrapped, "task", None)
+    if not isinstance(task, BendTask):
+        raise ParameterError(f"env must be a regulator-fed PneuGym env (BendReach, Track), got "
+                             f"{unwrapped!r}")
+    return task, unwrapped.config
+
+
+def target_fraction(task, info, ahead_s: float = 0.0) -> float:
+    """u* (target pressure / p_max) ``ahead_s`` s after ``info["time_s"]``."""
+    if hasattr(task, "target_fraction"):
+        return float(task.target_fraction(0, info["time_s"] + ahead_s))
+    return info["target_pressure_pa"] / task.config.p_max_pa
+
+
+class PIDFeedForward:
+    """Feed-forward + PID on the heading error (see the module docstring); ``gains`` =
+    (Kp, Ki 1/s, Kd s, lead s), default :data:`GAINS` of the env's task."""
+
+    def __init__(self, env, gains=None):
+        self.task, self.config = regulated_task(env)
+        kp, ki, kd, lead = GAINS.get(self.task.name, GAINS["bend"]) if gains is None else gains
+        self.kp = check_nonnegative("kp", kp)
+        self.ki = check_nonnegative("ki", ki)
+        self.kd = check_nonnegative("kd", kd)
+        self.lead = check_nonnegative("lead", lead, "s")
+        if self.lead > MAX_LEAD_S:
+            raise ParameterError(f"lead must be in [0, {MAX_LEAD_S}] s (the preview), got {lead!r}")
+        cfg = self.config
+        self.dt = cfg.control_period_s
+        self.full_bend = cfg.n_bladders * cfg.compliance * cfg.p_max_pa  # rad at u = 1
+        self.reset()
+
+    def reset(self, seed=None):
+        self.integral = 0.0
+        self.last_error = None
+
+    def command(self, info) -> float:
+        """The set point u in [0, 1] (fraction of p_max) for this step."""
+        error = target_fraction(self.task, info) - info["tip_heading_rad"] / self.full_bend
+        deriv = 0.0 if self.last_error is None else (error - self.last_error) / self.dt
+        self.last_error = error
+        raw = (target_fraction(self.task, info, self.lead) + self.kp * error
+               + self.ki * (self.integral + error * self.dt) + self.kd * deriv)
+        u = float(np.clip(raw, 0.0, 1.0))
+        if raw == u or (raw > 1.0) != (error > 0.0):  # conditional integration (anti-windup)
+            self.integral += error * self.dt
+        return u
+
+    def __call__(self, obs, info):
+        return np.array([2.0 * self.command(info) - 1.0], dtype=np.float32)
+
+
+def tune(env, episodes: int = 30, seed: int = 5000, grid=None, log=None):
+    """Grid search of (Kp, Ki, Kd, lead) by mean return over episodes ``seed`` ..
+    ``seed + episodes - 1`` (disjoint from the evaluation seeds 0..99). Returns (best row,
+    rows), each row a dict of the gains and ``return_mean``, ``distance_mean``."""
+    grid = {**GRID, **(grid or {})}
+    rows = []
+    for kp, ki, kd, lead in itertools.product(grid["kp"], grid["ki"], grid["kd"], grid["lead"]):
+        policy = PIDFeedForward(env, (kp, ki, kd, lead))
+        returns, distances = [], []
+        for i in range(episodes):
+            obs, info = env.reset(seed=seed + i)
+            policy.reset(seed + i)
+            ret, dist, done = 0.0, [], False
+            while not done:
+                obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+                ret += float(reward)
+                dist.append(info["distance"])
+                done = terminated or truncated
+            returns.append(ret)
+            distances.append(np.mean(dist))
+        rows.append({"kp": kp, "ki": ki, "kd": kd, "lead": lead,
+                     "return_mean": float(np.mean(returns)), "distance_mean": float(np.mean(distances))})
+        if log is not None:
+            log(rows[-1])
+    return max(rows, key=lambda r: r["return_mean"]), rows
