@@ -212,7 +212,7 @@ def evaluate(args) -> int:
               f"final dist mean {summary['final_distance_mean']:.4f} median "
               f"{summary['final_distance_median']:.4f} L  tracking error "
               f"{summary['tracking_error_mean']:.4f} L  (95 % CI of return +- "
-              f"{_fmt(summary['return_ci95'])}; compute {_fmt(summary['compute_ms_per_step'])} "
+              f"{_fmt(summary['return_ci95'])}; compute {_fmt(summary['compute_ms_per_step'], '-')} "
               f"ms/step)  [{summary['wall_s']:.0f} s]", flush=True)
     if args.json:
         from pneugym.outputs import write_text
@@ -224,8 +224,8 @@ def evaluate(args) -> int:
     return 0
 
 
-def _fmt(value):
-    return "inf" if value is None else f"{value:.2f}"
+def _fmt(value, none="inf"):
+    return none if value is None else f"{value:.2f}"
 
 
 def _finite_or_none(value):

@@ -22,7 +22,7 @@ from pneugym.errors import ParameterError, check_nonnegative
 
 #: (Kp, Ki [1/s], Kd [s], lead [s]) per task, from :func:`tune` on seeds 5000..5029
 #: (``train/tune_pid.py --env PneuGym/Track-v0``, docs/tracking.md).
-GAINS = {"track": (4.0, 0.0, 0.0, 0.25), "bend": (2.0, 0.0, 0.0, 0.0)}
+GAINS = {"track": (4.0, 0.0, 0.05, 0.25), "bend": (2.0, 0.0, 0.0, 0.0)}
 #: The observation's preview horizon (s): the feed-forward looks no further ahead.
 MAX_LEAD_S = 1.0
 #: The default search grid of :func:`tune`.
