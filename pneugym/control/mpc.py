@@ -9,6 +9,11 @@ pressure u*(t)), with u0 on a grid of ``grid`` values in [0, 1], the tail contro
 command now, and a warm start (the last chosen u0 and +-``refine`` around it). The score
 is the task's own reward summed over the horizon; the first command of the best sequence
 is applied. ``step_ms`` records the wall time of each decision.
+
+Defaults (horizon 6, hold 1, grid 11) from a sweep on the tuning seeds 5000..5007
+(docs/tracking.md): holding u0 for a single step and letting the PID finish the horizon
+is a one-step policy improvement over the PID, and beat every longer hold (4 or 10 steps
+held lose to the PID itself); horizons of 6, 10, 20 and 30 steps scored alike.
 """
 
 from __future__ import annotations
@@ -26,7 +31,7 @@ class MPC:
 
     TAILS = ("pid", "feedforward")
 
-    def __init__(self, env, horizon: int = 10, hold: int = 4, grid: int = 11, refine: float = 0.04,
+    def __init__(self, env, horizon: int = 6, hold: int = 1, grid: int = 11, refine: float = 0.04,
                  tail: str = "pid"):
         self.task, self.config = regulated_task(env)
         self.env = env.unwrapped
