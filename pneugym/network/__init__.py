@@ -8,3 +8,32 @@ The parts of issue 16 that come before stepping (docs/network.md):
 
 ``import pneugym`` does not import this package.
 """
+
+from pneugym.network.components import (
+    Actuator,
+    Atmosphere,
+    CheckValve,
+    FlowSensor,
+    LinearValve,
+    Node,
+    Orifice,
+    PressureSensor,
+    PressureSource,
+    Regulator,
+    Tank,
+    Tube,
+    Valve22,
+    Valve32,
+)
+from pneugym.network.description import (
+    Network,
+    load_network,
+    network_from_dict,
+    network_to_dict,
+    save_network,
+    stepper_boundary,
+)
+
+__all__ = ["Actuator", "Atmosphere", "CheckValve", "FlowSensor", "LinearValve", "Network", "Node", "Orifice",
+           "PressureSensor", "PressureSource", "Regulator", "Tank", "Tube", "Valve22", "Valve32", "load_network",
+           "network_from_dict", "network_to_dict", "save_network", "stepper_boundary"]
