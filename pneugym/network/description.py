@@ -23,6 +23,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -393,7 +394,9 @@ def _built(where: str, cls, table: dict):
     try:
         return cls(**table)
     except TypeError as exc:  # a required field left out
-        raise ParameterError(f"{where}: {exc}".replace("__init__() ", "")) from None
+        missing = re.search(r"missing \d+ required positional arguments?: (.*)", str(exc))
+        what = f"missing required field {missing.group(1)}" if missing else str(exc)
+        raise ParameterError(f"{where}: {what}") from None
     except ParameterError as exc:
         raise ParameterError(f"{where}: {exc}") from None
 
