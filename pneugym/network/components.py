@@ -284,7 +284,7 @@ class Regulator(Component):
     name: str
     set_pressure_pa: float
     lag_s: float = 0.0
-    max_flow: float = 1.0
+    max_flow: float = 100.0
     kind: ClassVar[str] = "regulator"
 
     def __post_init__(self):
