@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from numba import njit
 
 from pneugym.errors import ParameterError
 from pneugym.fluid import Gas
@@ -173,3 +174,44 @@ def test_check_valve_blocks_reverse_flow_and_opens_smoothly():
         lo = np.array(check_valve_flow_scalar(1e5 + edge - 1e-3, 1e5, *args))
         hi = np.array(check_valve_flow_scalar(1e5 + edge + 1e-3, 1e5, *args))
         assert np.all(np.abs(hi - lo)[1:] < 1e-5 * K)
+
+
+@njit(cache=False)
+def _series_residual(p, ps, pa, k1, b1, k2, b2):
+    """Gas balance of a node between two ISO 6358 elements (compiled caller of the law)."""
+    q_in, _, d_in = iso6358_flow_njit(ps, p, k1, b1)
+    q_out, d_out, _ = iso6358_flow_njit(p, pa, k2, b2)
+    return q_in - q_out, d_in - d_out
+
+
+@pytest.mark.parametrize("b1, b2, k_ratio", [(0.3, 0.3, 1.0), (0.528, 0.1, 0.2), (0.0, 0.9, 5.0),
+                                            (0.9, 0.0, 1e-3), (0.5, 0.5, 1e3)])
+@pytest.mark.parametrize("start", [1.0, 6.0])
+def test_newton_converges_across_the_regime_changes(b1, b2, k_ratio, start):
+    """Newton on the pressure of a volumeless node between two orifices in series (supply
+    6 bar abs, exhaust 1 bar abs), iterates kept in the maximum-principle bracket [pa, ps],
+    converges from either end whichever regimes it crosses (choked, subsonic, laminar): the
+    C1 law has no kink to make it cycle. (Unbracketed, an overshoot below b2 pa makes both
+    elements choked towards the node and the derivative exactly zero -- the reason the
+    network stepper must keep a node inside its neighbours' pressures or give it volume.)"""
+    ps, pa = 6e5, 1e5
+    p = start * 1e5 * (1 + 1e-9)
+    for iteration in range(60):
+        r, dr = _series_residual(p, ps, pa, K, b1, K * k_ratio, b2)
+        p_new = min(max(p - r / dr, pa), ps)
+        step, p = p_new - p, p_new
+        if abs(step) < 1e-12 * ps:
+            break
+    else:
+        pytest.fail(f"Newton did not converge: p = {p}, residual {r}")
+    r, _ = _series_residual(p, ps, pa, K, b1, K * k_ratio, b2)
+    assert pa < p < ps and abs(r) <= 1e-9 * K * ps
+    assert iteration < 40
+
+
+def test_plot_script_makes_the_figure(tmp_path):
+    from pneugym.network.plot_iso6358 import main
+
+    out = tmp_path / "iso.png"
+    main(str(out))
+    assert out.stat().st_size > 10_000
