@@ -284,8 +284,8 @@ def stepper_boundary(net: Network, position: str | None = None) -> dict:
     elif isinstance(comp, (LinearValve, Valve22, Valve32)) and (
             isinstance(comp, LinearValve) or comp.conductance_m3 is not None):
         pos = position if position is not None else getattr(comp, "position", None)
-        if isinstance(comp, LinearValve):
-            upstream = "in"
+        if isinstance(comp, LinearValve):  # symmetric: either end may face the channel
+            upstream = "out" if port == "in" else "in"
         else:
             paths = [a for a, b in comp.open_paths(pos) if b == port] + [
                 b for a, b in comp.open_paths(pos) if a == port]

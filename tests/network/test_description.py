@@ -2,6 +2,8 @@
 
 import copy
 import json
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -120,6 +122,19 @@ def test_single_actuator_behind_an_ideal_source_is_a_held_inlet():
 def test_single_actuator_behind_a_linear_valve_is_the_stepper_valve():
     net = Network.single_actuator(BladderActuator(), PressureSource("reservoir", 7e4), LinearValve("v", 2e-12))
     assert stepper_boundary(net)["inlet"] == ("valve", {"pressure": 7e4, "conductance": 2e-12})
+
+
+def test_a_linear_valve_faces_either_way():
+    net = Network().add(PressureSource("s", 5e4), Node("up"), Node("in"), LinearValve("v", 1e-12),
+                        Actuator("a", BladderActuator()))
+    net.connect("s.out", "up").connect("v.out", "up").connect("v.in", "in").connect("a.inlet", "in")
+    assert stepper_boundary(net)["inlet"] == ("valve", {"pressure": 5e4, "conductance": 1e-12})
+
+
+def test_import_pneugym_leaves_the_network_package_alone():
+    code = "import sys, pneugym; print('pneugym.network' in sys.modules)"
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "False"
 
 
 def test_single_actuator_behind_a_2_2_valve():
