@@ -1,0 +1,39 @@
+"""Pneumatic networks: tubes and actuators joined at nodes, with sources, valves, sensors.
+
+The parts of issue 16 that come before stepping (docs/network.md):
+
+* :mod:`~pneugym.network.iso6358` -- the ISO 6358 flow law (C¹, with analytic derivatives);
+* :mod:`~pneugym.network.components` -- validated, frozen component dataclasses;
+* :mod:`~pneugym.network.description` -- :class:`Network` (builder, validation, files).
+
+``import pneugym`` does not import this package.
+"""
+
+from pneugym.network.components import (
+    Actuator,
+    Atmosphere,
+    CheckValve,
+    FlowSensor,
+    LinearValve,
+    Node,
+    Orifice,
+    PressureSensor,
+    PressureSource,
+    Regulator,
+    Tank,
+    Tube,
+    Valve22,
+    Valve32,
+)
+from pneugym.network.description import (
+    Network,
+    load_network,
+    network_from_dict,
+    network_to_dict,
+    save_network,
+    stepper_boundary,
+)
+
+__all__ = ["Actuator", "Atmosphere", "CheckValve", "FlowSensor", "LinearValve", "Network", "Node", "Orifice",
+           "PressureSensor", "PressureSource", "Regulator", "Tank", "Tube", "Valve22", "Valve32", "load_network",
+           "network_from_dict", "network_to_dict", "save_network", "stepper_boundary"]
