@@ -57,11 +57,7 @@ def main(argv=None) -> int:
         print(json.dumps(rows[-1]), flush=True)
     best = max(rows, key=lambda r: r["return_mean"])
     print("best:", json.dumps(best))
-    if args.json:
-        Path(args.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(args.json).write_text(json.dumps({"env": args.env, "episodes": args.episodes,
-                                               "seed": args.seed, "grid": grid, "best": best,
-                                               "rows": rows}, indent=1))
+    _write(args, grid, best, rows)
     return 0
 
 
@@ -79,12 +75,17 @@ def tune_track(args, argv) -> int:
     best, rows = tune(env, args.episodes, args.seed, grid, log=lambda r: print(json.dumps(r), flush=True))
     env.close()
     print("best:", json.dumps(best))
+    _write(args, grid, best, rows)
+    return 0
+
+
+def _write(args, grid, best, rows) -> None:
+    """The tuning run as JSON (--json), if asked for."""
     if args.json:
         Path(args.json).parent.mkdir(parents=True, exist_ok=True)
         Path(args.json).write_text(json.dumps({"env": args.env, "episodes": args.episodes,
                                                "seed": args.seed, "grid": grid, "best": best,
                                                "rows": rows}, indent=1))
-    return 0
 
 
 if __name__ == "__main__":

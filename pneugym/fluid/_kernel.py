@@ -85,6 +85,7 @@ from pneugym.fluid.scheme import (
     ST_LAST_KIND,
     ST_OVERSHOOT,
     accepted_step_factor,
+    dd_add,
     inlet_jump,
     jump_constant,
     jump_limited_step,
@@ -532,21 +533,6 @@ def _at_rest(p, in_kind, in_p0, in_p1, g_in, out_kind, p_out, tol):
     return True
 
 
-@njit(cache=True, inline="always", error_model="numpy")
-def _dd_add(hi, lo, x):
-    """(hi + lo) + x as a renormalised double-double (hi, lo), |lo| <= ulp(hi) / 2: Knuth's
-    TwoSum twice, exact in strict IEEE arithmetic (this module compiles the accumulation
-    without fastmath). hi is then the correctly rounded running sum: a long sum of small
-    increments into a large total loses nothing."""
-    s = hi + x
-    bp = s - hi
-    e = (hi - (s - bp)) + (x - bp)
-    c = lo + e
-    h2 = s + c
-    bq = h2 - s
-    return h2, (s - (h2 - bq)) + (c - bq)
-
-
 @njit(cache=True, error_model="numpy")
 def _advance_one(p, cm, cl, ch, floor, bnd, ctl, t0, t1, state, counters, rs, p_old, p1_old):
     """Advance one channel from t0 to t1 in place, at most ``ctl.chunk`` step attempts at a
@@ -737,7 +723,7 @@ def _advance_one(p, cm, cl, ch, floor, bnd, ctl, t0, t1, state, counters, rs, p_
             state[ST_OVERSHOOT] = over
         net_1 = (fin_1 - fout_1) + (din_1 - dout_1)
         net_2 = (fin_2 - fout_2) + (din_2 - dout_2)
-        state[ST_INFLOW], state[ST_INFLOW_LO] = _dd_add(
+        state[ST_INFLOW], state[ST_INFLOW_LO] = dd_add(
             state[ST_INFLOW], state[ST_INFLOW_LO], hstep * (B1 * net_1 + B2 * net_2))
         for i in range(m):
             p_old[i] = p[i]

@@ -210,19 +210,6 @@ def error_estimate(ab, f_1, f_2, p_2, cap, h, atol, rtol):
     return float(np.max(np.abs(est) * (cap / cap.max()) / (atol + rtol * np.abs(p_2))))
 
 
-def _dd_add(hi, lo, x):
-    """(hi + lo) + x as a renormalised double-double (hi, lo), |lo| <= ulp(hi) / 2: Knuth's
-    TwoSum twice, exact in IEEE arithmetic. hi is then the correctly rounded running sum: a
-    long sum of small increments into a large total loses nothing."""
-    s = hi + x
-    bp = s - hi
-    e = (hi - (s - bp)) + (x - bp)
-    c = lo + e
-    h2 = s + c
-    bq = h2 - s
-    return h2, (s - (h2 - bq)) + (c - bq)
-
-
 def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, in_kind, in_p0,
                 in_p1, g_in, out_kind, p_out, t0, t1, rtol, atol, h_fixed, mp_slack, rest_tol,
                 max_steps, state, counters, rs):
@@ -365,7 +352,7 @@ def advance_one(p, cell_gas, cell_lo, widths, laws, same_law, p_atm, mu, floor, 
         # cancel, as in a through-flow) plus the linearised corrections (small)
         net_1 = (fin_1 - fout_1) + (din_1 - dout_1)
         net_2 = (fin_2 - fout_2) + (din_2 - dout_2)
-        state[sc.ST_INFLOW], state[sc.ST_INFLOW_LO] = _dd_add(
+        state[sc.ST_INFLOW], state[sc.ST_INFLOW_LO] = sc.dd_add(
             state[sc.ST_INFLOW], state[sc.ST_INFLOW_LO], h * (sc.B1 * net_1 + sc.B2 * net_2))
         p_old, p1_old, h_old, n_acc = p.copy(), p_1, h, n_acc + 1
         p[:] = p_2

@@ -226,3 +226,18 @@ def jump_constant(h, fac, jump, atol):
     """The constant of :func:`jump_limited_step` learned from the first accepted step ``h``
     after a jump (and its step factor ``fac``, at most 2)."""
     return h * min(fac, 2.0) * math.sqrt(jump / atol)
+
+
+@njit(cache=True, inline="always", error_model="numpy")
+def dd_add(hi, lo, x):
+    """(hi + lo) + x as a renormalised double-double (hi, lo), |lo| <= ulp(hi) / 2: Knuth's
+    TwoSum twice, exact in strict IEEE arithmetic (this module compiles the accumulation
+    without fastmath). hi is then the correctly rounded running sum: a long sum of small
+    increments into a large total loses nothing."""
+    s = hi + x
+    bp = s - hi
+    e = (hi - (s - bp)) + (x - bp)
+    c = lo + e
+    h2 = s + c
+    bq = h2 - s
+    return h2, (s - (h2 - bq)) + (c - bq)

@@ -13,7 +13,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from pneugym.fluid import BladderActuator, FluidStepper, Gas, _kernel, _reference
+from pneugym.fluid import BladderActuator, FluidStepper, Gas
+from pneugym.fluid import scheme as sc
 
 
 def _through_flow(backend="numba"):
@@ -59,11 +60,11 @@ def test_fill_against_a_held_far_end_keeps_the_balance():
         assert abs(st.mass_balance_error()[0]) <= 1e-10, (kind, p, st.mass_balance_error())
 
 
-@pytest.mark.parametrize("module", [_kernel, _reference])
-def test_double_double_sum_is_exact(module):
+@pytest.mark.parametrize("add", [sc.dd_add, sc.dd_add.py_func], ids=["compiled", "python"])
+def test_double_double_sum_is_exact(add):
     """A total of 1 plus 10^5 increments of 1e-17 (each below half an ulp of 1): a plain
-    sum stays at 1; the compensated one holds 1 + 1e-12 to round-off."""
-    add = module._dd_add
+    sum stays at 1; the compensated one holds 1 + 1e-12 to round-off (the one sum that
+    kernel and reference share, compiled and as plain Python)."""
     hi, lo = 1.0, 0.0
     plain = 1.0
     for _ in range(100_000):
