@@ -9,8 +9,8 @@ Layers (each imports only the ones above it):
 * :mod:`pneugym.envs` -- the Gymnasium tasks;
 * :mod:`pneugym.settings` -- the TOML configuration file of actuator, gas and env.
 
-``import pneugym`` registers the Gymnasium ids (``PneuGym/BendReach-v0``,
-``PneuGym/ValveReach-v0``) with string entry points, so it costs only Gymnasium's registry:
+``import pneugym`` registers the Gymnasium ids of :data:`ENV_IDS` (``PneuGym/BendReach-v0``,
+``ValveReach-v0``, ``Track-v0``, ``ArmReach-v0``) with string entry points, so it costs only Gymnasium's registry:
 neither numba nor MuJoCo nor :mod:`pneugym.envs` is imported until an env is made. This is
 what makes ``gym.make`` work in a worker process (``SubprocVecEnv`` with the forkserver or
 spawn start) that only ran ``import pneugym``.
