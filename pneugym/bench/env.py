@@ -3,12 +3,12 @@
 Measured in one run, with one loop for every environment (seeded random actions from the
 action space, ``reset`` when an episode ends, resets inside the timing):
 
-* **single env** steps/s of ``PneuGym/BendReach-v0`` and ``PneuGym/ValveReach-v0`` made
-  with ``gymnasium.make`` (default wrappers), against ``Reacher-v5`` and
+* **single env** steps/s of the PneuGym ids (:data:`PNEU_IDS`) made with
+  ``gymnasium.make`` (default wrappers), against ``Reacher-v5``, ``Pusher-v5`` and
   ``InvertedPendulum-v5`` made the same way;
 * **vector env** env-steps/s (B x vector steps / s) of the PneuGym vector entry points at
   B = 1, 8, 64, 256 (one batched fluid solve per step), against Gymnasium's ``SyncVectorEnv``
-  of Reacher-v5 and InvertedPendulum-v5 at the same B;
+  of the Gymnasium peers at the same B;
 * **memory**: peak of traced Python allocations (tracemalloc, env construction + steps; C
   allocations inside MuJoCo are not traced) and, per single env in a fresh subprocess, the
   growth of the resident set size (``ru_maxrss``) from after the imports to after the steps;
@@ -49,8 +49,10 @@ from pneugym.bench import _timing as tm
 from pneugym.bench.env_accuracy import accuracy_markdown, measure_accuracy
 from pneugym.bench.report import figure, markdown_table, save_figure
 
-PNEU_IDS = ("PneuGym/BendReach-v0", "PneuGym/ValveReach-v0")
-PEER_IDS = ("Reacher-v5", "InvertedPendulum-v5")
+PNEU_IDS = ("PneuGym/BendReach-v0", "PneuGym/ValveReach-v0", "PneuGym/Track-v0", "PneuGym/ArmReach-v0")
+#: Gymnasium's MuJoCo peers: two reach tasks (Reacher: a 2-link arm; Pusher: a 7-DoF arm)
+#: and a small control task.
+PEER_IDS = ("Reacher-v5", "Pusher-v5", "InvertedPendulum-v5")
 
 
 @dataclass(frozen=True)
@@ -416,7 +418,8 @@ def plot(res: dict, path) -> None:
     acc = res.get("accuracy")
     fig, ax = figure(1, 5 if acc else 4, figsize=(21 if acc else 16, 3.8))
     colors = {"PneuGym/BendReach-v0": "tab:red", "PneuGym/ValveReach-v0": "tab:purple",
-              "Reacher-v5": "tab:blue", "InvertedPendulum-v5": "tab:green"}
+              "PneuGym/Track-v0": "tab:orange", "PneuGym/ArmReach-v0": "tab:brown",
+              "Reacher-v5": "tab:blue", "Pusher-v5": "tab:cyan", "InvertedPendulum-v5": "tab:green"}
     names = [r["env_id"] for r in res["single"]]
     vals = [r["steps_per_s"] for r in res["single"]]
     ax[0].bar(range(len(names)), vals, color=[colors.get(n, "0.5") for n in names])
