@@ -24,7 +24,7 @@ from pneugym.chain.arm import ArmScene, arm_tip_poses, check_segment_lengths
 from pneugym.envs.config import DEFAULT_EPISODE_STEPS, OBSERVATION_SETS, PneuConfig, make_config
 from pneugym.envs.physics import _copy_stepper, uniform_mass
 from pneugym.envs.reach import PneuReachEnv, render_fps
-from pneugym.envs.rendering import HumanViewer, check_render_mode, draw_target
+from pneugym.envs.rendering import check_render_mode, draw_target
 from pneugym.envs.tasks import POSITION_OBS_BOUND, PRESSURE_OBS_BOUNDS
 from pneugym.envs.vector import PneuReachVectorEnv
 from pneugym.errors import ParameterError, check_int
@@ -408,13 +408,7 @@ class ArmReachEnv(PneuReachEnv):
         utils.EzPickle.__init__(self, config, render_mode, config_file, segment_lengths_m, **settings)
         self.config, lengths = _make(config, config_file, segment_lengths_m, settings)
         self.render_mode = check_render_mode(render_mode)
-        self._core = ArmCore(self.config, lengths, 1)
-        low, high = self._core.observation_bounds()
-        self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.action_space = self._core.task.action_space()
-        self.metadata = {**type(self).metadata, "render_fps": render_fps(self.config.control_period_s)}
-        self._viewer = HumanViewer(self.metadata["render_fps"]) if render_mode == "human" else None
-        self._needs_reset = True
+        self._attach_core(ArmCore(self.config, lengths, 1))
 
 
 class ArmReachVectorEnv(PneuReachVectorEnv):

@@ -50,12 +50,16 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
         utils.EzPickle.__init__(self, config, render_mode, config_file, **settings)
         self.config = make_config(config, config_file, **settings)
         self.render_mode = check_render_mode(render_mode)
-        self._core = ReachCore(self.config, self.task_class, 1)
-        low, high = self._core.observation_bounds()
+        self._attach_core(ReachCore(self.config, self.task_class, 1))
+
+    def _attach_core(self, core) -> None:
+        """Take ``core`` (one channel) and derive the spaces, metadata and viewer from it."""
+        self._core = core
+        low, high = core.observation_bounds()
         self.observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.action_space = self._core.task.action_space()
+        self.action_space = core.task.action_space()
         self.metadata = {**type(self).metadata, "render_fps": render_fps(self.config.control_period_s)}
-        self._viewer = HumanViewer(self.metadata["render_fps"]) if render_mode == "human" else None
+        self._viewer = HumanViewer(self.metadata["render_fps"]) if self.render_mode == "human" else None
         self._needs_reset = True
 
     # -- the Gymnasium API ----------------------------------------------------------------------

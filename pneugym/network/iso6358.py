@@ -71,8 +71,10 @@ def check_critical_ratio(b, r_lam: float = R_LAMINAR) -> float:
     return check_range("critical pressure ratio b", b, 0.0, r_lam, high_open=True, scalar=True)
 
 
+@njit(cache=True)
 def _ratio_law(r, b, r_lam):
-    """f(r) and f'(r) of the module docstring for 0 <= r <= 1 (scalar)."""
+    """f(r) and f'(r) of the module docstring for 0 <= r <= 1 (scalar; compiled, and callable
+    from Python)."""
     if r <= b:
         return 1.0, 0.0
     w = 1.0 - b
@@ -105,21 +107,8 @@ def iso6358_flow_scalar(p1, p2, k, b, r_lam=R_LAMINAR):
     return -k * p2 * f, -k * df, -k * (f - r * df)
 
 
-_ratio_law_njit = njit(cache=True)(_ratio_law)
-
-
-@njit(cache=True)
-def iso6358_flow_njit(p1, p2, k, b, r_lam=R_LAMINAR):
-    """:func:`iso6358_flow_scalar` compiled (the same arithmetic, for the network kernel)."""
-    if p1 >= p2:
-        if p1 <= 0.0:
-            return 0.0, 0.0, 0.0
-        r = p2 / p1
-        f, df = _ratio_law_njit(r, b, r_lam)
-        return k * p1 * f, k * (f - r * df), k * df
-    r = p1 / p2
-    f, df = _ratio_law_njit(r, b, r_lam)
-    return -k * p2 * f, -k * df, -k * (f - r * df)
+#: :func:`iso6358_flow_scalar` compiled (the same source, for the network kernel).
+iso6358_flow_njit = njit(cache=True)(iso6358_flow_scalar)
 
 
 def _ratio_law_array(r, b, r_lam):
