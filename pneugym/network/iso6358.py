@@ -72,6 +72,18 @@ def check_critical_ratio(b, r_lam: float = R_LAMINAR) -> float:
 
 
 @njit(cache=True)
+def _laminar_join(b, r_lam):
+    """(s0, s1) of the laminar branch f = s0 d + s1 d^2, d = 1 - r: the quadratic that meets
+    the subsonic ellipse at r_lam with its value and slope (so the flow is C1 there)."""
+    w = 1.0 - b
+    u_l = (r_lam - b) / w
+    f_l = math.sqrt(1.0 - u_l * u_l)
+    g_l = u_l / (w * f_l)
+    big_d = 1.0 - r_lam
+    return (2.0 * f_l - g_l * big_d) / big_d, (g_l * big_d - f_l) / (big_d * big_d)
+
+
+@njit(cache=True)
 def _ratio_law(r, b, r_lam):
     """f(r) and f'(r) of the module docstring for 0 <= r <= 1 (scalar; compiled, and callable
     from Python)."""
@@ -82,12 +94,7 @@ def _ratio_law(r, b, r_lam):
         u = (r - b) / w
         f = math.sqrt(1.0 - u * u)
         return f, -u / (w * f)
-    u_l = (r_lam - b) / w
-    f_l = math.sqrt(1.0 - u_l * u_l)
-    g_l = u_l / (w * f_l)
-    big_d = 1.0 - r_lam
-    s0 = (2.0 * f_l - g_l * big_d) / big_d
-    s1 = (g_l * big_d - f_l) / (big_d * big_d)
+    s0, s1 = _laminar_join(b, r_lam)
     d = 1.0 - r
     return s0 * d + s1 * d * d, -(s0 + 2.0 * s1 * d)
 
@@ -118,12 +125,7 @@ def _ratio_law_array(r, b, r_lam):
     u_sub = np.minimum(u, (r_lam - b) / w)  # the ellipse, evaluated only where it applies
     f_sub = np.sqrt(1.0 - u_sub * u_sub)
     df_sub = -u_sub / (w * f_sub)
-    u_l = (r_lam - b) / w
-    f_l = math.sqrt(1.0 - u_l * u_l)
-    g_l = u_l / (w * f_l)
-    big_d = 1.0 - r_lam
-    s0 = (2.0 * f_l - g_l * big_d) / big_d
-    s1 = (g_l * big_d - f_l) / (big_d * big_d)
+    s0, s1 = _laminar_join(b, r_lam)
     d = 1.0 - r
     choked, laminar = r <= b, r >= r_lam
     f = np.where(choked, 1.0, np.where(laminar, s0 * d + s1 * d * d, f_sub))
