@@ -302,10 +302,19 @@ def load_model_policy(path, algo: str = "auto", env=None) -> ModelPolicy:
     return ModelPolicy(model, normalization)
 
 
+#: The scripted policies ArmReach has (pneugym.control.arm).
+ARM_POLICIES = ("static", "constant", "pid", "mpc")
+
+
 def make_policy(name: str, env, algo: str = "auto"):
     """A policy for ``env`` by name (see the module docstring) or from a saved model path."""
     if name == "random":
         return RandomPolicy(env)
+    from pneugym.control import arm
+
+    if arm.is_arm(env) and name in ARM_POLICIES:
+        return {"static": arm.ArmStatic, "constant": arm.ArmStatic, "pid": arm.ArmPID,
+                "mpc": arm.ArmMPC}[name](env)
     if name in ("constant", "static"):
         return ConstantPolicy(env)
     track = getattr(getattr(env.unwrapped, "task", None), "name", None) == "track"

@@ -1,0 +1,184 @@
+"""Baselines for ``PneuGym/ArmReach-v0``: static inverse and per-segment PID with feed-forward.
+
+Segment k's bend is c * sum(p_kn) (Eq. 19 over its N bladders), so its bend error in units
+of N c p_max is the error of its mean bladder pressure: e_k = u*_k - mean_n(p_kn) / p_max,
+with u*_k = the target's segment pressure / p_max (``info["target_pressure_pa"]``: the
+pressures whose steady pose puts the tip on the target). The command of segment k is
+
+    u_k = u*_k + Kp e_k + Ki int(e_k dt) + Kd de_k/dt,  clipped to [0, 1],
+
+with conditional integration (the integral is frozen while the command saturates in the
+error's direction). It is the controller an engineer would build with a bend sensor on each
+segment and an inverse-kinematics solution of the target: more information than the
+agent's observation (tip, target and pressures; no u*_k), so a learned policy that beats it
+does so from less. One gain set for all segments; :func:`tune_arm` searches it on tuning
+seeds disjoint from the evaluation seeds (``train/tune_pid.py --env PneuGym/ArmReach-v0``).
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+
+import numpy as np
+
+from pneugym.errors import ParameterError, check_int, check_nonnegative
+
+#: (Kp, Ki [1/s], Kd [s]) from :func:`tune_arm` on seeds 5000..5029 (docs/arm.md).
+ARM_GAINS = (4.0, 0.0, 0.0)
+#: The default search grid of :func:`tune_arm`.
+ARM_GRID = {"kp": (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0), "ki": (0.0, 1.0, 4.0), "kd": (0.0, 0.05)}
+
+
+def is_arm(env) -> bool:
+    """Whether ``env`` is an ArmReach env."""
+    return getattr(getattr(getattr(env.unwrapped, "_core", None), "task", None), "name", None) == "arm"
+
+
+def arm_core(env):
+    """The ArmCore of an ArmReach env; ParameterError naming the env otherwise."""
+    core = getattr(env.unwrapped, "_core", None)
+    if not is_arm(env):
+        raise ParameterError(f"env must be PneuGym/ArmReach, got {env.unwrapped!r}")
+    return core
+
+
+class ArmStatic:
+    """Hold each segment at its target pressure from the first step (the static inverse)."""
+
+    def __init__(self, env):
+        self.p_max = arm_core(env).config.p_max_pa
+
+    def reset(self, seed=None):
+        pass
+
+    def __call__(self, obs, info):
+        u = np.clip(np.asarray(info["target_pressure_pa"], float) / self.p_max, 0.0, 1.0)
+        return (2.0 * u - 1.0).astype(np.float32)
+
+
+class ArmPID:
+    """Per-segment feed-forward + PID on the segment bend (see the module docstring);
+    ``gains`` = (Kp, Ki 1/s, Kd s), default :data:`ARM_GAINS`."""
+
+    def __init__(self, env, gains=None):
+        core = arm_core(env)
+        kp, ki, kd = ARM_GAINS if gains is None else gains
+        self.kp = check_nonnegative("kp", kp)
+        self.ki = check_nonnegative("ki", ki)
+        self.kd = check_nonnegative("kd", kd, "s")
+        self.p_max, self.dt = core.config.p_max_pa, core.config.control_period_s
+        self.n_segments = core.n_segments
+        self.reset()
+
+    def reset(self, seed=None):
+        self.integral = np.zeros(self.n_segments)
+        self.last_error = None
+
+    def command(self, info) -> np.ndarray:
+        """(S,) set points u_k in [0, 1] (fractions of p_max) for this step."""
+        u_star = np.asarray(info["target_pressure_pa"], float) / self.p_max
+        bend = np.asarray(info["bladder_pressure_pa"], float).mean(axis=1) / self.p_max
+        error = u_star - bend
+        deriv = np.zeros_like(error) if self.last_error is None else (error - self.last_error) / self.dt
+        self.last_error = error
+        raw = u_star + self.kp * error + self.ki * (self.integral + error * self.dt) + self.kd * deriv
+        u = np.clip(raw, 0.0, 1.0)
+        free = (raw == u) | ((raw > 1.0) != (error > 0.0))  # conditional integration
+        self.integral = np.where(free, self.integral + error * self.dt, self.integral)
+        return u
+
+    def __call__(self, obs, info):
+        return (2.0 * self.command(info) - 1.0).astype(np.float32)
+
+
+def tune_arm(env, episodes: int = 30, seed: int = 5000, grid=None, log=None):
+    """Grid search of (Kp, Ki, Kd) by mean return over episodes ``seed`` .. ``seed +
+    episodes - 1`` (disjoint from the evaluation seeds 0..99). Returns (best row, rows)."""
+    grid = {**ARM_GRID, **(grid or {})}
+    rows = []
+    for kp, ki, kd in itertools.product(grid["kp"], grid["ki"], grid["kd"]):
+        policy = ArmPID(env, (kp, ki, kd))
+        returns, distances = [], []
+        for i in range(episodes):
+            obs, info = env.reset(seed=seed + i)
+            policy.reset(seed + i)
+            ret, dist, done = 0.0, [], False
+            while not done:
+                obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+                ret += float(reward)
+                dist.append(info["distance"])
+                done = terminated or truncated
+            returns.append(ret)
+            distances.append(float(np.mean(dist)))
+        rows.append({"kp": kp, "ki": ki, "kd": kd, "return_mean": float(np.mean(returns)),
+                     "distance_mean": float(np.mean(distances))})
+        if log is not None:
+            log(rows[-1])
+    return max(rows, key=lambda r: r["return_mean"]), rows
+
+
+class ArmMPC:
+    """Shooting MPC with pneugym's solver as the model: a one-step policy improvement over
+    :class:`ArmPID`, searched one segment at a time.
+
+    At each control step it snapshots the plant (``get_state``, bit-exact) and, on a
+    planning copy of the env, scores candidate commands u0 (S,) held for one step followed
+    by the tuned :class:`ArmPID` for the rest of the ``horizon``: the PID's own command,
+    the last chosen u0, and for each segment k a grid of ``grid`` values in [0, 1] with the
+    other segments at the PID's command (S grid + 2 candidates, not grid^S). The score is
+    the task's reward summed over the horizon. ``step_ms`` records each decision's wall time.
+    It is privileged: it reads the plant's exact state and the target's segment pressures.
+    """
+
+    def __init__(self, env, horizon: int = 6, grid: int = 11):
+        arm_core(env)
+        self.env = env.unwrapped
+        self.horizon = check_int("horizon", horizon, 1, 200)
+        self.grid = np.linspace(0.0, 1.0, check_int("grid", grid, 2, 101))
+        self.model = type(self.env)(config=self.env.config,
+                                    segment_lengths_m=arm_core(env).lengths)
+        self.pid = ArmPID(self.env)
+        self.tail = ArmPID(self.model, (self.pid.kp, self.pid.ki, self.pid.kd))
+        self.step_ms: list[float] = []
+        self.reset()
+
+    def reset(self, seed=None):
+        self.pid.reset()
+        self.last_u = None
+
+    def _score(self, state, u0, info) -> float:
+        model, tail = self.model, self.tail
+        model.set_state(state)
+        tail.integral, tail.last_error = self.pid.integral.copy(), self.pid.last_error
+        total, now, u = 0.0, info, u0
+        for j in range(self.horizon):
+            if j == 0:
+                tail.command(now)  # the tail's memory follows the held step
+            else:
+                u = tail.command(now)
+            _, reward, _, _, now = model.step((2.0 * u - 1.0).astype(np.float32))
+            total += float(reward)
+        return total
+
+    def __call__(self, obs, info):
+        t0 = time.perf_counter()
+        saved = (self.pid.integral.copy(), self.pid.last_error)
+        base = self.pid.command(info)  # the PID's command now (and its memory after it)
+        after = (self.pid.integral.copy(), self.pid.last_error)
+        self.pid.integral, self.pid.last_error = saved
+        cands = [base] + ([self.last_u] if self.last_u is not None else [])
+        for k in range(base.shape[0]):
+            for v in self.grid:
+                u = base.copy()
+                u[k] = v
+                cands.append(u)
+        state = self.env.get_state()
+        scores = [self._score(state, u, info) for u in cands]
+        self.last_u = cands[int(np.argmax(scores))]
+        self.pid.integral, self.pid.last_error = after
+        self.step_ms.append(1e3 * (time.perf_counter() - t0))
+        return (2.0 * self.last_u - 1.0).astype(np.float32)
+
+    def close(self):
+        self.model.close()

@@ -1,0 +1,73 @@
+"""ArmReach baselines (pneugym.control.arm): the segment-bend PID law and the MPC search."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import pneugym  # noqa: F401
+from pneugym.control.arm import ArmMPC, ArmPID, ArmStatic
+from pneugym.envs.policies import make_policy
+from pneugym.errors import ParameterError
+
+
+@pytest.fixture(scope="module")
+def arm():
+    env = gym.make("PneuGym/ArmReach-v0")
+    yield env
+    env.close()
+
+
+def test_pid_without_gains_is_the_static_inverse(arm):
+    """Kp = Ki = Kd = 0: u_k = u*_k, the static inverse's command, at every step."""
+    obs, info = arm.reset(seed=3)
+    pid, static = ArmPID(arm, (0.0, 0.0, 0.0)), ArmStatic(arm)
+    for _ in range(5):
+        a = pid(obs, info)
+        np.testing.assert_array_equal(a, static(obs, info))
+        obs, _, _, _, info = arm.step(a)
+
+
+def test_pid_law_is_feedforward_plus_proportional_bend_error(arm):
+    """u_k = clip(u*_k + Kp (u*_k - mean_n p_kn / p_max)) (Eq. 19: a segment's bend is
+    c sum p_kn, so its mean pressure measures the bend)."""
+    obs, info = arm.reset(seed=4)
+    obs, _, _, _, info = arm.step(arm.action_space.sample() * 0 + 0.2)
+    p_max = arm.unwrapped.config.p_max_pa
+    u_star = info["target_pressure_pa"] / p_max
+    bend = info["bladder_pressure_pa"].mean(axis=1) / p_max
+    want = np.clip(u_star + 3.0 * (u_star - bend), 0.0, 1.0)
+    np.testing.assert_allclose(ArmPID(arm, (3.0, 0.0, 0.0)).command(info), want, rtol=1e-12)
+
+
+def test_mpc_chooses_at_least_the_pid_score(arm):
+    """The PID's command is a candidate, so the MPC's choice scores at least as well over
+    the horizon (a one-step policy improvement), and the plant is left untouched."""
+    obs, info = arm.reset(seed=5)
+    mpc = ArmMPC(arm, horizon=3, grid=3)
+    before = arm.unwrapped.get_state()
+    saved = (mpc.pid.integral.copy(), mpc.pid.last_error)
+    u_pid = mpc.pid.command(info)
+    mpc.pid.integral, mpc.pid.last_error = saved
+    pid_score = mpc._score(before, u_pid, info)
+    mpc.pid.integral, mpc.pid.last_error = saved
+    action = mpc(obs, info)
+    chosen = mpc._score(before, (action.astype(float) + 1.0) / 2.0, info)
+    assert chosen >= pid_score - 1e-9
+    after = arm.unwrapped.get_state()
+    for key in ("obs", "elapsed", "inflow"):
+        np.testing.assert_array_equal(after["arrays"][key], before["arrays"][key])
+    assert len(mpc.step_ms) == 1
+    mpc.close()
+
+
+def test_make_policy_gives_the_arm_baselines(arm):
+    assert isinstance(make_policy("pid", arm), ArmPID)
+    assert isinstance(make_policy("static", arm), ArmStatic)
+    with pytest.raises(ParameterError, match="kp"):
+        ArmPID(arm, (-1.0, 0.0, 0.0))
+    with pytest.raises(ParameterError, match="ArmReach"):
+        env = gym.make("PneuGym/BendReach-v0")
+        try:
+            ArmPID(env)
+        finally:
+            env.close()
