@@ -55,7 +55,7 @@ def test_mpc_chooses_at_least_the_pid_score(arm):
     assert chosen >= pid_score - 1e-9
     after = arm.unwrapped.get_state()
     for key in ("obs", "elapsed", "inflow"):
-        np.testing.assert_array_equal(after["arrays"][key], before["arrays"][key])
+        np.testing.assert_array_equal(after["core"]["arrays"][key], before["core"]["arrays"][key])
     assert len(mpc.step_ms) == 1
     mpc.close()
 
