@@ -39,7 +39,14 @@ ENV_IDS = {
     "PneuGym/ArmReach-v0": ("pneugym.envs.arm:ArmReachEnv",
                             "pneugym.envs.arm:ArmReachVectorEnv"),
     "PneuGym/Track-v0": ("pneugym.envs.track:TrackEnv", "pneugym.envs.track:TrackVectorEnv"),
+    "PneuGym/BendReachUncertain-v0": ("pneugym.envs.reach:BendReachEnv",
+                                      "pneugym.envs.vector:BendReachVectorEnv"),
 }
+#: Settings of the ids that are a task with other defaults (docs/uncertain.md): BendReach
+#: whose compliance c is unknown, x[0.5, 2] per episode, with no pressure sensor in the
+#: actuator (only the supply pressure and flow) and the last 8 frames in the observation.
+ENV_KWARGS = {"PneuGym/BendReachUncertain-v0": {"randomize_compliance": (0.5, 2.0),
+                                                "observation": "supply", "frame_stack": 8}}
 #: Steps per episode of the ids that differ from :data:`DEFAULT_EPISODE_STEPS` (Track: 8 s).
 EPISODE_STEPS = {"PneuGym/Track-v0": 160}
 
@@ -51,10 +58,11 @@ def register_envs() -> None:
     for env_id, (entry, vector_entry) in ENV_IDS.items():
         if env_id not in registry:  # importing twice (or reloading) must not warn
             register(id=env_id, entry_point=entry, vector_entry_point=vector_entry,
-                     max_episode_steps=EPISODE_STEPS.get(env_id, DEFAULT_EPISODE_STEPS))
+                     max_episode_steps=EPISODE_STEPS.get(env_id, DEFAULT_EPISODE_STEPS),
+                     kwargs=dict(ENV_KWARGS.get(env_id, {})))
 
 
 register_envs()
 
-__all__ = ["DEFAULT_EPISODE_STEPS", "ENV_IDS", "ParameterError", "PneugymError", "SolverError",
+__all__ = ["DEFAULT_EPISODE_STEPS", "ENV_IDS", "ENV_KWARGS", "ParameterError", "PneugymError", "SolverError",
            "__version__", "register_envs"]

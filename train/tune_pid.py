@@ -6,7 +6,11 @@
         --json train/results/pid_tuning_track.json
 
 On Track the controller is pneugym.control.PIDFeedForward and the grid also searches the
-feed-forward's lead time (pneugym.control.pid.GRID; --kp/--ki/--kd/--lead override it).
+feed-forward's lead time (pneugym.control.pid.GRID; --kp/--ki/--kd/--lead override it). On
+BendReachUncertain it is PIDFeedForward with the nominal-c feed-forward; on ArmReach
+pneugym.control.arm.ArmPID (one gain set for every segment, pneugym.control.arm.ARM_GRID).
+
+    python train/tune_pid.py --env PneuGym/ArmReach-v0 --json train/results/pid_tuning_arm.json
 
 Objective: the mean return (the task's own criterion) over the tuning episodes; the median
 settle time is reported beside it. Evaluation uses seeds 0..99, tuning 5000.. by default.
@@ -38,8 +42,10 @@ def main(argv=None) -> int:
     grid = {k: tuple(getattr(args, k)) for k in GRID}
     import gymnasium as gym
 
-    if args.env == "PneuGym/Track-v0":
+    if args.env in ("PneuGym/Track-v0", "PneuGym/BendReachUncertain-v0"):
         return tune_track(args, argv or sys.argv[1:])
+    if args.env == "PneuGym/ArmReach-v0":
+        return tune_arm(args, argv or sys.argv[1:])
     from evaluate import run_episodes, summarize
 
     import pneugym.envs  # noqa: F401
@@ -62,7 +68,8 @@ def main(argv=None) -> int:
 
 
 def tune_track(args, argv) -> int:
-    """Track: pneugym.control.pid.tune over its grid (or the options given)."""
+    """Track and BendReachUncertain: pneugym.control.pid.tune (PIDFeedForward; nominal c
+    where the env randomises it) over its grid (or the options given)."""
     import gymnasium as gym
 
     import pneugym.envs  # noqa: F401
@@ -73,6 +80,24 @@ def tune_track(args, argv) -> int:
     grid = {k: tuple(getattr(args, k)) if k in given else TRACK_GRID[k] for k in TRACK_GRID}
     env = gym.make(args.env)
     best, rows = tune(env, args.episodes, args.seed, grid, log=lambda r: print(json.dumps(r), flush=True))
+    env.close()
+    print("best:", json.dumps(best))
+    _write(args, grid, best, rows)
+    return 0
+
+
+def tune_arm(args, argv) -> int:
+    """ArmReach: pneugym.control.arm.tune_arm (one gain set for every segment)."""
+    import gymnasium as gym
+
+    import pneugym.envs  # noqa: F401
+    from pneugym.control.arm import ARM_GRID
+    from pneugym.control.arm import tune_arm as search
+
+    given = {k for k in ("kp", "ki", "kd") if any(a.startswith(f"--{k}") for a in argv)}
+    grid = {k: tuple(getattr(args, k)) if k in given else ARM_GRID[k] for k in ARM_GRID}
+    env = gym.make(args.env)
+    best, rows = search(env, args.episodes, args.seed, grid, log=lambda r: print(json.dumps(r), flush=True))
     env.close()
     print("best:", json.dumps(best))
     _write(args, grid, best, rows)

@@ -25,7 +25,7 @@ import numpy as np
 from pneugym.errors import ParameterError, check_int, check_nonnegative
 
 #: (Kp, Ki [1/s], Kd [s]) from :func:`tune_arm` on seeds 5000..5029 (docs/arm.md).
-ARM_GAINS = (4.0, 0.0, 0.0)
+ARM_GAINS = (6.0, 0.0, 0.0)
 #: The default search grid of :func:`tune_arm`.
 ARM_GRID = {"kp": (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0), "ki": (0.0, 1.0, 4.0), "kd": (0.0, 0.05)}
 

@@ -10,19 +10,32 @@ with conditional integration (the integral is frozen while the command saturates
 error's direction). The feed-forward u*(t + lead) is the target's static pressure a lead
 time ahead (on Track, the task's own signal, which the observation previews up to 1 s
 ahead: lead is at most :data:`MAX_LEAD_S`; on BendReach it is constant).
+
+Where the compliance c is unknown (``randomize_compliance``, as in
+``PneuGym/BendReachUncertain-v0``) the target's pressure gives c away, so the controller
+uses ``feedforward="nominal"``: the target's heading from its position alone (a chain of N
+equal joint angles phi has its tip at angle (N + 1) phi / 2 from the base, so phi = 2
+atan2(y, x) / (N + 1) and the heading is N phi, whatever c is), the error is the heading
+error over N c_nom p_max, and the feed-forward is the target heading over N c_nom p_max with
+the *nominal* c_nom: wrong by the unknown factor, which only the feedback (Ki) removes.
 """
 
 from __future__ import annotations
 
 import itertools
+import math
 
 import numpy as np
 
 from pneugym.errors import ParameterError, check_nonnegative
 
 #: (Kp, Ki [1/s], Kd [s], lead [s]) per task, from :func:`tune` on seeds 5000..5029
-#: (``train/tune_pid.py --env PneuGym/Track-v0``, docs/tracking.md).
-GAINS = {"track": (4.0, 0.0, 0.05, 0.25), "bend": (2.0, 0.0, 0.0, 0.0)}
+#: (``train/tune_pid.py --env PneuGym/Track-v0``, docs/tracking.md; "bend_nominal": the
+#: nominal-c controller on ``PneuGym/BendReachUncertain-v0``, docs/uncertain.md).
+GAINS = {"track": (4.0, 0.0, 0.05, 0.25), "bend": (2.0, 0.0, 0.0, 0.0),
+         "bend_nominal": (8.0, 32.0, 0.0, 0.0)}
+#: The feed-forward modes of :class:`PIDFeedForward`.
+FEEDFORWARDS = ("target_pressure", "nominal")
 #: The observation's preview horizon (s): the feed-forward looks no further ahead.
 MAX_LEAD_S = 1.0
 #: The default search grid of :func:`tune`.
@@ -54,9 +67,15 @@ class PIDFeedForward:
     """Feed-forward + PID on the heading error (see the module docstring); ``gains`` =
     (Kp, Ki 1/s, Kd s, lead s), default :data:`GAINS` of the env's task."""
 
-    def __init__(self, env, gains=None):
+    def __init__(self, env, gains=None, feedforward: str = "target_pressure"):
         self.task, self.config = regulated_task(env)
-        kp, ki, kd, lead = GAINS.get(self.task.name, GAINS["bend"]) if gains is None else gains
+        if feedforward not in FEEDFORWARDS:
+            raise ParameterError(f"feedforward must be one of {', '.join(FEEDFORWARDS)}, got {feedforward!r}")
+        if feedforward == "nominal" and self.task.name != "bend":
+            raise ParameterError("feedforward='nominal' is for BendReach (a fixed target)")
+        self.nominal = feedforward == "nominal"
+        key = "bend_nominal" if self.nominal else self.task.name
+        kp, ki, kd, lead = GAINS.get(key, GAINS["bend"]) if gains is None else gains
         self.kp = check_nonnegative("kp", kp)
         self.ki = check_nonnegative("ki", ki)
         self.kd = check_nonnegative("kd", kd)
@@ -72,12 +91,21 @@ class PIDFeedForward:
         self.integral = 0.0
         self.last_error = None
 
+    def _feedforward(self, info, ahead_s: float) -> float:
+        """u* a lead ``ahead_s`` ahead: the target's pressure fraction, or (nominal) its
+        geometric heading over N c_nom p_max."""
+        if not self.nominal:
+            return target_fraction(self.task, info, ahead_s)
+        x, y = info["target_m"]
+        n = self.config.n_bladders
+        return 2.0 * n * math.atan2(y, x) / (n + 1) / self.full_bend
+
     def command(self, info) -> float:
         """The set point u in [0, 1] (fraction of p_max) for this step."""
-        error = target_fraction(self.task, info) - info["tip_heading_rad"] / self.full_bend
+        error = self._feedforward(info, 0.0) - info["tip_heading_rad"] / self.full_bend
         deriv = 0.0 if self.last_error is None else (error - self.last_error) / self.dt
         self.last_error = error
-        raw = (target_fraction(self.task, info, self.lead) + self.kp * error
+        raw = (self._feedforward(info, self.lead) + self.kp * error
                + self.ki * (self.integral + error * self.dt) + self.kd * deriv)
         u = float(np.clip(raw, 0.0, 1.0))
         if raw == u or (raw > 1.0) != (error > 0.0):  # conditional integration (anti-windup)
@@ -88,6 +116,12 @@ class PIDFeedForward:
         return np.array([2.0 * self.command(info) - 1.0], dtype=np.float32)
 
 
+def default_feedforward(env) -> str:
+    """"nominal" where the env randomises the compliance (its target pressure would give c
+    away), else "target_pressure"."""
+    return "nominal" if tuple(env.unwrapped.config.randomize_compliance) != (1.0, 1.0) else "target_pressure"
+
+
 def tune(env, episodes: int = 30, seed: int = 5000, grid=None, log=None):
     """Grid search of (Kp, Ki, Kd, lead) by mean return over episodes ``seed`` ..
     ``seed + episodes - 1`` (disjoint from the evaluation seeds 0..99). Returns (best row,
@@ -95,7 +129,7 @@ def tune(env, episodes: int = 30, seed: int = 5000, grid=None, log=None):
     grid = {**GRID, **(grid or {})}
     rows = []
     for kp, ki, kd, lead in itertools.product(grid["kp"], grid["ki"], grid["kd"], grid["lead"]):
-        policy = PIDFeedForward(env, (kp, ki, kd, lead))
+        policy = PIDFeedForward(env, (kp, ki, kd, lead), default_feedforward(env))
         returns, distances = [], []
         for i in range(episodes):
             obs, info = env.reset(seed=seed + i)

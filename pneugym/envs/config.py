@@ -24,7 +24,7 @@ from pneugym.mechanics import DEFAULT_COMPLIANCE_RAD_PER_PA
 
 FLUID_MODELS = ("resolved", "longwave")
 MECHANICS_MODES = ("kinematic", "dynamic")
-#: "tip" and "supply" are Track's (no pressure sensor in the actuator; see TrackEnv).
+#: "tip" and "supply" have no pressure sensor in the actuator (BendReach, ValveReach, Track).
 OBSERVATION_SETS = ("none", "end", "all", "tip", "supply")
 CAMERAS = ("bend", "side")
 COMPLIANCE_SCALINGS = ("fixed", "inverse_stiffness")
@@ -107,8 +107,8 @@ class PneuConfig:
         x 5 um; E = ``youngs``, w = ``w_bladder``), and with each episode's randomised E.
     observation : "none" | "end" | "all" | "tip" | "supply"
         Pressure sensors in the observation: none, the far end only, or every bladder;
-        Track also takes "tip" (no pressure at all) and "supply" (the supply pressure and
-        the inlet flow only).
+        "tip" (no pressure at all) and "supply" (the inlet sensor and the inlet flow only)
+        for BendReach, ValveReach and Track.
     p_max_pa : float in [1e2, 1e6]
         Top of the inlet pressure range (Pa gauge): action +1 of BendReach, the supply of
         ValveReach, and the normaliser of every pressure in the observation. At most 10 bar:
@@ -132,8 +132,8 @@ class PneuConfig:
         Allowed (``RANDOMIZE_RANGES``, where the solver is tested at every corner): Pi_E
         factors in [0.03, 100], the others in [0.01, 100].
     frame_stack : int in [1, 64]
-        Track: the observation is the last ``frame_stack`` frames, oldest first (1 = the
-        current one only); the reach tasks take 1 (use Gymnasium's FrameStackObservation).
+        The observation is the last ``frame_stack`` frames, oldest first (1 = the current
+        one only); BendReach, ValveReach and Track (ArmReach takes 1).
     target_period_range_s : (low, high), s
         Track: the periods of the target signal's sinusoids are drawn log-uniformly in it.
     fluid_parallel : bool

@@ -323,10 +323,11 @@ def make_policy(name: str, env, algo: str = "auto"):
             raise ParameterError("policy bangbang needs a fixed target; Track's moves (use pid or mpc)")
         return BangBangPolicy(env)
     if name == "pid":
-        if track:
-            from pneugym.control import PIDFeedForward
+        from pneugym.control.pid import PIDFeedForward, default_feedforward
 
-            return PIDFeedForward(env)
+        feedforward = default_feedforward(env)
+        if track or feedforward == "nominal":  # c unknown: the target pressure would give it away
+            return PIDFeedForward(env, feedforward=feedforward)
         return PIDPolicy(env)
     if name == "mpc":
         from pneugym.control import MPC

@@ -181,7 +181,13 @@ _COMMON_DOC = r"""
     Values are clipped to the bounds; physically they stay inside (the tip within L of the
     base, pressures within [0, 1] by the solver's discrete maximum principle).
     `"none"` and `"end"` make the task partially observed: the pressure front that travels
-    along the actuator (1-5 s) is then hidden from the agent.
+    along the actuator (1-5 s) is then hidden from the agent. Two more sets have no
+    pressure sensor in the actuator at all: `"tip"` (entries 0-4 only) and `"supply"`
+    (entries 0-5, then the inlet flow of the last control period in actuator fills
+    M(p_max) - M(0) per second, within +-1.5 / `control_period_s`). With `frame_stack` = k
+    > 1 the observation is the last k such frames, oldest first (all k equal after a
+    reset): the history a policy needs to infer what it cannot sense, e.g. an unknown
+    compliance (`PneuGym/BendReachUncertain-v0`, docs/uncertain.md).
 
     ## Rewards
 
@@ -248,7 +254,7 @@ _COMMON_DOC = r"""
     | `mechanics`             | str              | `"kinematic"`  | or `"dynamic"` (MuJoCo chain with inertia)       |
     | `compliance_rad_per_pa` | float            | 5.24e-7        | c of Eq. 19 (3 deg/bar)                          |
     | `compliance_scaling`    | str              | `"fixed"`      | or `"inverse_stiffness"`: c ~ 1 / (E w)          |
-    | `observation`           | str              | `"all"`        | pressure sensors: `"none"`, `"end"`, `"all"`     |
+    | `observation`           | str              | `"all"`        | `"none"`, `"end"`, `"all"`, `"tip"`, `"supply"`  |
     | `p_max_pa`              | float            | `1e5`          | top of the pressure range, 1e2-1e6 Pa gauge      |
     | `control_period_s`      | float            | `0.05`         | seconds per step                                 |
     | `regulator_lag_s`       | float            | `0`            | BendReach: regulator time constant (s)           |
@@ -260,7 +266,7 @@ _COMMON_DOC = r"""
     | `randomize_pi_p`        | (float, float)   | `(1, 1)`       | factor range on Pi_P (scales p_atm)              |
     | `randomize_viscosity`   | (float, float)   | `(1, 1)`       | factor range on mu                               |
     | `randomize_compliance`  | (float, float)   | `(1, 1)`       | factor range on c                                |
-    | `frame_stack`           | int              | `1`            | Track only (1 here: FrameStackObservation)       |
+    | `frame_stack`           | int              | `1`            | frames in the observation, 1-64, oldest first    |
     | `target_period_range_s` | (float, float)   | `(0.5, 3.0)`   | Track only: target signal periods (s)            |
     | `fluid_parallel`        | bool             | `False`        | numba threads over a batch's channels            |
     | `render_width`, `render_height` | int      | `480`, `480`   | frame size (px)                                  |

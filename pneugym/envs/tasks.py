@@ -18,6 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from numba import njit
 
+from pneugym.envs import physics as ph
 from pneugym.envs.config import PneuConfig, sample_domain
 from pneugym.errors import ParameterError
 from pneugym.fluid import valve
@@ -42,6 +43,9 @@ CHANNEL_ROWS = ("target_pressure", "mass_target", "distance", "inlet", "end", "r
 TARGET_PRESSURE, MASS_TARGET, DISTANCE, INLET, END, REWARD_DISTANCE, REWARD_GAS = range(7)
 #: The compiled post-step's ``SENSORS`` for each ``observation`` it writes itself.
 POST_STEP_SENSORS = {"none": 0, "end": 1, "all": 2}
+#: Bound of the inlet-flow observation ("supply"), in actuator fills (M(p_max) - M(0)) per
+#: control period: one period cannot move much more than one fill (0 to p_max).
+FLOW_OBS_BOUND_FILLS = 1.5
 #: The task's per-channel arrays that :meth:`ReachTask.get_state` snapshots.
 STATE_ARRAYS = ("channel", "target")
 
@@ -58,11 +62,12 @@ class ReachTask:
 
     #: The name in ``get_state`` and in the scripted policies' gain tables.
     name = ""
-    #: The ``observation`` settings the task accepts (a subclass may accept more, with its
-    #: own observation, see :meth:`finish_observation`).
-    observation_sets = ("none", "end", "all")
+    #: The ``observation`` settings the task accepts: "tip" (positions only, no pressure
+    #: sensor) and "supply" (the inlet sensor and the inlet flow) are built here from the
+    #: compiled post-step's "none" frame (see :meth:`finish_observation`).
+    observation_sets = ("none", "end", "all", "tip", "supply")
     #: Whether the task stacks observations (``frame_stack`` > 1).
-    stacks_frames = False
+    stacks_frames = True
 
     def __init__(self, config: PneuConfig, batch_size: int):
         self.config = config
@@ -87,6 +92,26 @@ class ReachTask:
         # what the compiled post-step writes; a task with its own observation (a subclass)
         # keeps these and replaces observation_size and bounds with its own
         self.post_step_size, self.post_step_bounds = self.observation_size, self.bounds
+        self._frames_setup(config, b)
+
+    def _frames_setup(self, config: PneuConfig, b: int) -> None:
+        """The framed observation ("tip", "supply" or ``frame_stack`` > 1): frames cut or
+        extended from the post-step's, the last ``frame_stack`` of them, oldest first."""
+        mode, k = config.observation, config.frame_stack
+        self.framed = mode in ("tip", "supply") or k > 1
+        if not self.framed:
+            return
+        low, high = (np.asarray(x, float) for x in self.post_step_bounds)
+        if mode == "tip":  # tip and target only
+            low, high = low[:5], high[:5]
+        elif mode == "supply":  # + the inlet flow, in actuator fills per second
+            flow = FLOW_OBS_BOUND_FILLS / config.control_period_s
+            low, high = np.append(low, -flow), np.append(high, flow)
+        self.frame_size = low.size
+        self.frame_bounds = np.stack([low, high])
+        self.observation_size = k * low.size
+        self.bounds = (np.tile(low, k).astype(np.float32), np.tile(high, k).astype(np.float32))
+        self.stack = np.zeros((b, self.observation_size), np.float32)
 
     # -- the actuator (a subclass's) ------------------------------------------------------
     def action_space(self) -> spaces.Space:  # pragma: no cover - overridden
@@ -114,12 +139,33 @@ class ReachTask:
     # -- the observation (a subclass with its own observation overrides these) -------------
     def finish_observation(self, arrays, physics, active, stepped: bool) -> bool:
         """After the compiled post-step (``arrays``, a PostStepArrays): build the task's own
-        observation of the ``active`` channels; False if an entry is not finite."""
+        observation of the ``active`` channels; False if an entry is not finite. A framed
+        observation shifts the stack by one frame after a step (``stepped``) and puts the
+        new frame last; after a reset every frame is the new one."""
+        if not self.framed:
+            return True
+        rows = np.flatnonzero(active)
+        frame = arrays.obs[rows].astype(float)
+        if self.config.observation == "tip":
+            frame = frame[:, :5]
+        elif self.config.observation == "supply":
+            ch = arrays.channel
+            fill = self.config.control_period_s * (ch[ph.MASS_FULL, rows] - ch[ph.MASS_REST, rows])
+            frame = np.concatenate([frame, (ch[ph.LAST_INFLOW, rows] / fill)[:, None]], axis=1)
+        if not np.isfinite(frame).all():
+            return False
+        frame = np.clip(frame, self.frame_bounds[0], self.frame_bounds[1]).astype(np.float32)
+        size, stack = self.frame_size, self.stack
+        if stepped:
+            stack[rows, :-size] = stack[rows, size:]
+            stack[rows, -size:] = frame
+        else:
+            stack[rows] = np.tile(frame, self.config.frame_stack)
         return True
 
     def observation_array(self, arrays) -> np.ndarray:
         """(B, observation_size) float32: the live observation (the caller copies it)."""
-        return arrays.obs
+        return self.stack if self.framed else arrays.obs
 
     # -- the episode ----------------------------------------------------------------------
     def initialize_episode(self, physics, idx, rngs) -> None:
@@ -154,10 +200,12 @@ class ReachTask:
         return low, high
 
     def get_state(self) -> dict:
-        return {name: getattr(self, name).copy() for name in STATE_ARRAYS}
+        names = STATE_ARRAYS + (("stack",) if self.framed else ())
+        return {name: getattr(self, name).copy() for name in names}
 
     def set_state(self, state: dict) -> None:
-        for name in STATE_ARRAYS:
+        names = STATE_ARRAYS + (("stack",) if self.framed else ())
+        for name in names:
             np.copyto(getattr(self, name), state[name])
 
 

@@ -23,7 +23,14 @@ from pneugym.envs import tasks as tk
 from pneugym.envs._poststep import DT, LENGTH, P_MAX
 from pneugym.envs.config import PneuConfig, sample_domain
 from pneugym.envs.reach import PneuReachEnv
-from pneugym.envs.tasks import POSITION_OBS_BOUND, PRESSURE_OBS_BOUNDS, REWARD_KEYS, STATE_ARRAYS, BendTask
+from pneugym.envs.tasks import (
+    FLOW_OBS_BOUND_FILLS,
+    POSITION_OBS_BOUND,
+    PRESSURE_OBS_BOUNDS,
+    REWARD_KEYS,
+    STATE_ARRAYS,
+    BendTask,
+)
 from pneugym.envs.vector import PneuReachVectorEnv
 
 #: Steps per episode of ``PneuGym/Track-v0``: 8 s at the default 0.05 s control period.
@@ -34,9 +41,6 @@ N_SINES = 3
 AMPLITUDE_RANGE = (0.5, 1.0)
 #: How far ahead (s) the observation previews the target.
 PREVIEW_S = (0.25, 0.5, 0.75, 1.0)
-#: Bound of the inlet-flow observation ("supply"), in actuator fills (M(p_max) - M(0)) per
-#: control period: one period cannot move much more than one fill (0 to p_max).
-FLOW_OBS_BOUND_FILLS = 1.5
 #: The observation sets of Track and the sensors each adds after the 13 position entries.
 SENSOR_SETS = ("none", "end", "all", "tip", "supply")
 _NONE, _END, _ALL, _TIP, _SUPPLY = range(5)

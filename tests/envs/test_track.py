@@ -155,9 +155,9 @@ def test_bad_settings_name_the_parameter():
     with pytest.raises(ParameterError, match="target_period_range_s"):
         gym.make(TRACK, target_period_range_s=(3.0, 0.5))
     with pytest.raises(ParameterError, match="frame_stack"):
-        gym.make("PneuGym/BendReach-v0", frame_stack=2)
+        gym.make("PneuGym/BendReach-v0", frame_stack=65)
     with pytest.raises(ParameterError, match="observation"):
-        gym.make("PneuGym/BendReach-v0", observation="tip")
+        gym.make("PneuGym/BendReach-v0", observation="tips")
 
 
 def test_state_round_trip_is_bit_exact():
