@@ -32,6 +32,12 @@ feed-forward + PID on the tip heading, gains tuned on seeds 5000..5029 for Track
 ``"bangbang"`` is refused. ``"mpc"`` (BendReach, Track) is :class:`pneugym.control.MPC`:
 shooting over candidate command sequences with pneugym's own solver as the model.
 
+Where the compliance is randomised (``PneuGym/BendReachUncertain-v0``) the target pressure
+would give the episode's c away, so ``"static"`` is the inverse of the *nominal* c and
+``"pid"`` is PIDFeedForward with the nominal-c feed-forward (docs/uncertain.md); ``"mpc"``
+keeps its privileged copy of the plant (c included). On ``PneuGym/ArmReach-v0``
+``"static"``, ``"pid"`` and ``"mpc"`` are :mod:`pneugym.control.arm`'s.
+
 ``make_policy(name_or_path, env)`` builds any of them, or wraps a saved model (a zip of any
 algorithm of :data:`ALGOS`, loaded by :mod:`pneugym.sb3` without unpickling anything; its
 ``<model>.vecnormalize.json`` statistics are applied to the observations when present, a
@@ -316,6 +322,10 @@ def make_policy(name: str, env, algo: str = "auto"):
         return {"static": arm.ArmStatic, "constant": arm.ArmStatic, "pid": arm.ArmPID,
                 "mpc": arm.ArmMPC}[name](env)
     if name in ("constant", "static"):
+        from pneugym.control.pid import PIDFeedForward, default_feedforward
+
+        if default_feedforward(env) == "nominal":  # c unknown: the inverse of the nominal c
+            return PIDFeedForward(env, (0.0, 0.0, 0.0, 0.0), "nominal")
         return ConstantPolicy(env)
     track = getattr(getattr(env.unwrapped, "task", None), "name", None) == "track"
     if name == "bangbang":

@@ -116,3 +116,14 @@ def test_nominal_pid_reads_the_target_heading_from_its_position_not_from_c():
         assert heading == pytest.approx(2 * n * math.atan2(info["target_m"][1], info["target_m"][0]) / (n + 1))
     env.close()
     assert make_policy("pid", gym.make(BEND)).__class__ is not PIDFeedForward
+
+
+def test_static_on_the_uncertain_variant_is_the_nominal_inverse():
+    """u = target heading / (N c_nom p_max): exact only where the episode's c is nominal."""
+    env = gym.make(UNCERTAIN)
+    static = make_policy("static", env)
+    _, info = env.reset(seed=0)
+    s = info["domain_factors"][-1]
+    u = (float(static(None, info)[0]) + 1.0) / 2.0
+    assert u == pytest.approx(min(1.0, s * info["target_pressure_pa"] / env.unwrapped.config.p_max_pa), rel=1e-6)
+    env.close()
