@@ -61,6 +61,13 @@ NEWTON_LINEAR_ACCEPT = 1.0
 NEWTON_TOL = 1e-12
 ROUNDOFF_FLOOR = 16 * 2.220446049250313e-16
 NEWTON_FAIL_SHRINK = 0.25   # step factor after a failed Newton solve
+#: Default slack of the maximum-principle test, in units of atol (FluidStepper and the
+#: network stepper): a step whose state leaves the range of its start and boundary
+#: values by more is rejected.
+MAX_PRINCIPLE_SLACK = 1.0
+#: Default rest tolerance, in units of atol: an interval whose state and live boundary
+#: values all lie within it of each other is skipped (nothing moves).
+REST_TOLERANCE = 1e-3
 
 @njit(cache=True)
 def predictor_weights(n_accepted, after_jump, h_last, c):

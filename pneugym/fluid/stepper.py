@@ -180,7 +180,7 @@ class FluidStepper:
     def __init__(self, grids: Grid | Sequence[Grid], gas: Gas | Sequence[Gas] = Gas(), *,
                  rtol: float = 1e-4, atol: float | None = None, backend: str = "auto",
                  fixed_step: float | None = None, initial_pressure=0.0,
-                 max_principle_slack: float = 1.0, rest_tolerance: float = 1e-3,
+                 max_principle_slack: float = sc.MAX_PRINCIPLE_SLACK, rest_tolerance: float = sc.REST_TOLERANCE,
                  parallel: bool = False,
                  max_steps: int = sc.MAX_STEPS_PER_CALL):
         grids = _instances("grids", grids, Grid)

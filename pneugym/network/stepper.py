@@ -1,323 +1,674 @@
-"""The readable reference stepper of a network (numpy): the specification a compiled
-network kernel will later transcribe (issue 16; docs/network.md).
+"""The readable reference stepper of a network (numpy): the specification the compiled
+network kernel transcribes (issue 16; docs/network.md, "The network stepper").
 
-Subset of this first version: channels (Tube, Actuator: their ``Grid`` cells), nodes with
-volume > 0 (gas (p + p_atm) V, a rigid volume), PressureSource / Atmosphere (a held node,
-of any volume), LinearValve and Orifice (ISO 6358) between nodes, channel ends joined to
-nodes, sealed far ends. Anything else is refused with a ParameterError.
+**Unknowns and faces** (:mod:`pneugym.network._assembly`): x holds every channel's cell
+pressures, then every free node's pressure (Pa gauge); held entries (sources, the
+atmosphere, each regulator's lagged output) follow in ``P = [x, held]``. Every flux is a
+face a -> b of P with F and its two derivatives, subtracted from a and added to b.
 
-**One unknown vector** x: every channel's cell pressures (channel after channel, in the
-order of the network's components), then every free node's pressure. Held nodes are not
-unknowns; their pressures sit after x in the extended vector ``P = [x, held]`` that the
-face lists index.
+**Time scheme**: FluidStepper's (:mod:`pneugym.fluid.scheme`, :mod:`pneugym.fluid._reference`),
+over the whole network: SDIRK2 in mass form, the same predictors, Newton tolerances,
+verdicts and linearised acceptance, the error estimate filtered through the stage-2 Newton
+matrix and weighed by gas capacity, the step controller, maximum-principle rejection, the
+floor test, the rest test and the step after a boundary jump. The Newton matrix
+dm/dx - G h df/dx (tridiagonal channel blocks coupled through the node unknowns) is solved
+exactly by a sparse direct solve.
 
-**Faces.** Every flux is a *face* from one entry of P to another, F(p_a, p_b) with its two
-derivatives, added as -F to a and +F to b (so the fluxes telescope and the gas of the
-network changes only by what the held nodes pass). Faces: a channel's inner faces (the
-fluid layer's ``_Channel``: exact Kirchhoff flux, harmonic interface across law jumps);
-each channel end joined to a node (the Kirchhoff flux over the half cell between the end
-face, held at the node pressure, and the end cell -- the face law of FluidStepper's
-"pressure" inlet, so a channel behind a PressureSource is exactly FluidStepper's channel);
-each valve (its ``flow`` at absolute pressures).
+**Zero-volume nodes** are algebraic rows (no gas, dm/dp = 0: their inflows sum to zero).
+Before each residual evaluation their pressures are *settled*: Newton on their rows alone,
+each iterate clipped to the range of the pressures at the other ends of its open faces,
+to round-off. The outer Newton step is then the one of the network with these nodes
+eliminated exactly, so a valve -> zero-volume node -> channel gives FluidStepper's "valve"
+boundary to round-off. Their residual counts in pressure units through the Newton
+matrix's diagonal, and their error-estimate weight is 0.
 
-**Time scheme.** The one of :mod:`pneugym.fluid.scheme` (Alexander's SDIRK2 in mass form,
-the same stage weights, Newton tolerances and verdicts, the same predictors). The Newton
-matrix dm/dx - G h df/dx is block-tridiagonal channels coupled through the node unknowns;
-this version solves it with a **sparse direct solve of the whole system**
-(``scipy.sparse.linalg.spsolve``, exact; the Schur elimination onto the nodes is for the
-kernel). Newton iterates are kept in the step's maximum-principle box. Unlike the fluid
-reference, Newton here always evaluates the fluxes after its last correction (no
-linearised acceptance), so the fluxes carried on are those of the returned pressures.
-Steps are fixed (``fixed_step``); adaptive steps are still to come.
+**Intervals**: :meth:`NetworkStepper.advance` ends intervals at every schedule switch
+time; a valve's position (schedule or :meth:`~NetworkStepper.set_position`) is constant
+within one, and each interval is one FluidStepper ``advance`` call (its own predictor
+history, the step carried over between calls).
 
-**Mass.** The carried state is the gas of every unknown (cells and free nodes), updated
-with the stages' fluxes as a compensated sum; the gas passed by the held nodes (sources,
-atmosphere) is integrated with the same weights as a double-double, so
-``total_gas() - source_inflow() - initial gas`` stays at round-off.
+**Mass**: the carried state is the gas of every unknown (compensated sums), updated from
+the accepted stages' fluxes; what each held entry passes is integrated with the same
+weights (double-double), so gas minus source inflow is constant to round-off.
 """
 
 from __future__ import annotations
 
 import math
+import warnings
+from collections import namedtuple
 
 import numpy as np
 import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 
-from pneugym.errors import ParameterError, check_positive
+from pneugym.errors import ParameterError, SolverError, check_choice, check_finite, check_int, check_range
 from pneugym.fluid import scheme as sc
-from pneugym.fluid._reference import _BC, _Channel
-from pneugym.network.components import CHANNELS, Atmosphere, LinearValve, Node, Orifice, PressureSource
+from pneugym.network._assembly import (
+    FACE_PATH,
+    build_layout,
+    face_fluxes,
+    gross_flux,
+    held_pressures,
+    masses,
+    net_inflow,
+    open_flags,
+)
+from pneugym.network.components import CHANNELS, FlowSensor, PressureSensor, Valve32
+
+#: Settling the zero-volume nodes stops when the last correction moved none by more than
+#: this fraction of its absolute pressure (Newton converges quadratically, so the pressures
+#: are then at round-off) or after SETTLE_MAX_ITER corrections.
+SETTLE_TOL = 1e-13
+SETTLE_MAX_ITER = 50
+#: Attempts, accepted and rejected steps, ... kept by :meth:`NetworkStepper.stats`.
+STAT_NAMES = ("steps", "rejected", "newton_iterations", "max_newton_per_step", "linear_solves",
+              "flux_evaluations")
+
+#: One evaluation of the network: faces (F, dF/dp_a, dF/dp_b), net inflow f and gross
+#: flux over P, the Newton matrix A (sparse, over x) and its diagonal.
+Evaluation = namedtuple("Evaluation", "F da db f gross A diag")
+#: A solved stage: pressures x, net inflow f over P (unknown rows with the linearised
+#: correction of an accepted update; held rows without it), the held rows' correction
+#: df_held, the Newton matrix A of the last evaluation, and the corrections made.
+Stage = namedtuple("Stage", "x f df_held A iterations")
+#: The fixed parts of one interval: open flags per face, live held entries, zero-volume
+#: rows that are settled and the rows that are pinned (a zero-volume group with no open
+#: face to anything else).
+Interval = namedtuple("Interval", "flags live settle pinned zero")
 
 
 class NetworkStepper:
-    """Advance one network in time (numpy reference, fixed steps).
+    """Advance one network in time (numpy reference; docs/network.md).
 
-    network : a :class:`~pneugym.network.Network` of the supported subset (module docstring)
-    fixed_step : default step (s) for :meth:`advance`
-    initial_pressure : gauge pressure of every cell and free node at the start (Pa)
+    network : a validated :class:`~pneugym.network.Network`
+    rtol : relative tolerance of the local error per step (atol: rtol times the pressure
+        scale of each interval, as FluidStepper's default)
+    fixed_step : default step (s) for :meth:`advance`; None: adaptive steps
+    initial_pressure : gauge pressure of every cell and free node at the start (Pa); a node
+        joined to tanks starts at their (volume-weighted) initial pressure
+    max_steps : step attempts one interval may take before a SolverError
     """
 
-    def __init__(self, network, *, fixed_step: float | None = None, initial_pressure: float = 0.0,
-                 rtol: float = 1e-4):
+    def __init__(self, network, *, rtol: float = 1e-4, fixed_step: float | None = None,
+                 initial_pressure: float = 0.0, max_steps: int = sc.MAX_STEPS_PER_CALL):
         network.validate()
         self.network = network
-        gas = network.gas
-        self.p_atm, self.mu = float(gas.p_atm), float(gas.viscosity)
-        self.rtol = float(rtol)
-        self.fixed_step = None if fixed_step is None else check_positive("fixed_step", fixed_step, "s", scalar=True)
-        self._assemble(network)
-        n = self.n_unknowns
-        self.x = np.full(n, float(initial_pressure))
-        self._gas = self._masses(self.x)[0]       # carried gas of every unknown, Pa m^3
-        self._gas_lo = np.zeros(n)                # its compensation (Neumaier)
-        self._inflow = [0.0, 0.0]                 # integrated gas from held nodes (double-double)
+        self.layout = lay = build_layout(network)
+        self.p_atm = lay.p_atm
+        self.rtol = check_range("rtol", rtol, 1e-12, 1.0, scalar=True)
+        self.fixed_step = None if fixed_step is None else _positive_step(fixed_step)
+        self.max_steps = check_int("max_steps", max_steps, 1, 10**12)
+        p0 = check_finite("initial_pressure", initial_pressure, scalar=True)
+        x = np.full(lay.n_unknowns, float(p0))
+        for name, p in lay.start.items():
+            x[lay.index[name]] = p
+        self._floor = lay.floor
+        bad = ~(x > self._floor)
+        if bad.any():
+            raise ParameterError(f"NetworkStepper: initial_pressure must be > {float(self._floor[bad].max()):g} "
+                                 f"Pa gauge (the floor of every cell and node), got {p0:g}")
+        self._zero = lay.zero_volume
+        self.x = x
+        self._gas = masses(lay, x)[0]           # carried gas of every unknown, Pa m^3
+        self._gas_lo = np.zeros_like(x)          # its compensation (Neumaier)
         self._gas0 = math.fsum(self._gas)
+        self._inflow = np.zeros((lay.n_held, 2))  # per held entry, double-double, Pa m^3
+        self._total = [0.0, 0.0]                 # all of them, double-double
         self.t = 0.0
-        self.counters = np.zeros(len(sc.COUNTER_NAMES), dtype=np.int64)
+        self._action = {v.name: v.position for v in lay.switching if v.driven_by == "action"}
+        self._h_last = 0.0        # the step the last interval would have taken next (s)
+        self._jump_const = 0.0    # scheme.jump_limited_step's constant, learned at a jump
+        self._overshoot = 0.0     # largest accepted max-principle excursion (Pa)
+        self._last_live = {}      # held entry -> its pressure at the end of the last interval
+        self._stats = dict.fromkeys(STAT_NAMES, 0)
 
-    # --- assembly ------------------------------------------------------------------
-    def _assemble(self, net) -> None:
-        comps = net.components
-        holders = {}
-        for c in net.of_type(PressureSource, Atmosphere):
-            holders[net.node_of(c.name, "out")] = c.pressure_pa
-        for c in comps.values():
-            if not isinstance(c, (Node, PressureSource, Atmosphere, LinearValve, Orifice) + CHANNELS):
-                if getattr(c, "ports", ()):  # sensors have no ports and are ignored here
-                    raise ParameterError(f"NetworkStepper: {c.kind} {c.name!r} is not supported yet "
-                                         f"(channels, nodes, pressure sources, atmosphere, linear valves "
-                                         f"and orifices)")
-        # channels: cell ranges in x
-        self.channels = []
-        offset = 0
-        for c in net.of_type(*CHANNELS):
-            g = c.grid()
-            ch = _Channel(g.widths, g.laws, g.same_law, self.p_atm, self.mu)
-            self.channels.append({"name": c.name, "grid": g, "op": ch, "lo": offset, "n": g.n_cells,
-                                  "inlet": net.node_of(c.name, "inlet"),
-                                  "far": net.node_of(c.name, "far") if "far" in c.ports else None})
-            offset += g.n_cells
-        self.n_cells = offset
-        # nodes: free ones are unknowns after the cells, held ones after x
-        self.free_nodes, self.held_nodes, self.node_index = [], [], {}
-        volumes = []
-        for node in net.nodes:
-            if node.name in holders:
-                self.held_nodes.append(node.name)
-            else:
-                if not node.volume_m3 > 0:
-                    raise ParameterError(f"NetworkStepper: node {node.name!r} has volume_m3 = 0; this version "
-                                         f"needs a volume at every node not held by a source")
-                self.node_index[node.name] = offset + len(self.free_nodes)
-                self.free_nodes.append(node.name)
-                volumes.append(node.volume_m3)
-        self.n_unknowns = offset + len(self.free_nodes)
-        for j, name in enumerate(self.held_nodes):
-            self.node_index[name] = self.n_unknowns + j
-        self.held_p = np.array([holders[n] for n in self.held_nodes], float)
-        self.node_volume = np.array(volumes, float)
-        self.valves = [(v, self.node_index[net.node_of(v.name, "in")], self.node_index[net.node_of(v.name, "out")])
-                       for v in net.of_type(LinearValve, Orifice)]
-        self._sealed = _BC(sc.BC_SEALED, 0.0, 0.0, sc.BC_SEALED, 0.0)
+    # --- valves ------------------------------------------------------------------------
+    def positions(self) -> dict:
+        """Every switching valve's position now (a schedule's at t, else the last set)."""
+        return self.positions_at(self.t)
 
-    # --- the operator ----------------------------------------------------------------
-    def _masses(self, x):
-        """Gas of every unknown and its derivative dm/dx (cells: the channel law; nodes: V)."""
-        m, dm = np.empty_like(x), np.empty_like(x)
-        for c in self.channels:
-            s = slice(c["lo"], c["lo"] + c["n"])
-            m[s], dm[s] = c["op"].mass(x[s])
-        s = slice(self.n_cells, self.n_unknowns)
-        m[s] = (x[s] + self.p_atm) * self.node_volume
-        dm[s] = self.node_volume
-        return m, dm
+    def set_position(self, valve_name: str, position: str) -> None:
+        """Set an action-driven Valve22 / Valve32 to ``position``, from the next advance."""
+        valve = self.network.components.get(valve_name)
+        if valve not in self.layout.switching:
+            raise ParameterError(f"NetworkStepper.set_position: {valve_name!r} is not a switching valve "
+                                 f"(valve22 or valve32) of this network")
+        if valve_name not in self._action:
+            raise ParameterError(f"{valve.kind} {valve_name!r}: its position follows its schedule; "
+                                 f"set_position is for valves without one")
+        self._action[valve_name] = check_choice(f"{valve.kind} {valve_name!r} position", position,
+                                                valve.positions)
 
-    def _faces(self, x):
-        """Every face (a, b, F, dF/dp_a, dF/dp_b): flux F from entry a to entry b of
-        P = [x, held pressures]."""
-        P = np.concatenate([x, self.held_p])
-        ia, ib, F, da, db = [], [], [], [], []
-        for c in self.channels:
-            lo, n, op = c["lo"], c["n"], c["op"]
-            p = P[lo:lo + n]
-            if n > 1:  # inner faces, with the fluid layer's face laws
-                pl, pr = p[:-1], p[1:]
-                fk, dak, dbk = op._kirchhoff(op.left, pl, pr, op.dist)
-                if (~op.same).any():
-                    fi, dai, dbi = op._interface(pl, pr)
-                    fk, dak, dbk = (np.where(op.same, fk, fi), np.where(op.same, dak, dai),
-                                    np.where(op.same, dbk, dbi))
-                ia.append(np.arange(lo, lo + n - 1))
-                ib.append(np.arange(lo + 1, lo + n))
-                F.append(fk)
-                da.append(dak)
-                db.append(dbk)
-            # the inlet face: node -> first cell over the half cell (FluidStepper's pressure inlet)
-            k = self.node_index[c["inlet"]]
-            r = op._kirchhoff(op.first, P[k:k + 1], p[:1], np.array([0.5 * op.h[0]]))
-            ia.append([k])
-            ib.append([lo])
-            F.append(r[0])
-            da.append(r[1])
-            db.append(r[2])
-            if c["far"] is not None:  # the far face: last cell -> node
-                k = self.node_index[c["far"]]
-                r = op._kirchhoff(op.last, p[-1:], P[k:k + 1], np.array([0.5 * op.h[-1]]))
-                ia.append([lo + n - 1])
-                ib.append([k])
-                F.append(r[0])
-                da.append(r[1])
-                db.append(r[2])
-        for v, a, b in self.valves:
-            q, dqa, dqb = v.flow(P[a] + self.p_atm, P[b] + self.p_atm, self.network.gas)
-            ia.append([a])
-            ib.append([b])
-            F.append([q])
-            da.append([dqa])
-            db.append([dqb])
-        cat = lambda parts, t=float: np.concatenate([np.asarray(q, t) for q in parts])  # noqa: E731
-        return cat(ia, int), cat(ib, int), cat(F), cat(da), cat(db)
+    def _switch_times(self, t0: float, t1: float) -> list:
+        """Schedule switch times strictly inside (t0, t1), sorted."""
+        times = {s for v in self.layout.switching for s, _ in v.schedule if t0 < s < t1}
+        return sorted(times)
 
-    def _fluxes(self, x):
-        """Net inflow rate f of every unknown, the net inflow from the held nodes, the sparse
-        Jacobian df/dx, and per unknown the sum of |F| over its faces (round-off scale)."""
-        n = self.n_unknowns
-        ia, ib, F, da, db = self._faces(x)
-        f = np.zeros(n + len(self.held_p))
-        np.add.at(f, ia, -F)
-        np.add.at(f, ib, F)
-        gross = np.zeros_like(f)
-        np.add.at(gross, ia, np.abs(F))
-        np.add.at(gross, ib, np.abs(F))
-        source = -float(np.sum(f[n:]))   # what the held nodes pass into the network
-        # df_a = -F -> J[a, a] -= da, J[a, b] -= db ; df_b = +F -> J[b, a] += da, J[b, b] += db
-        rows = np.concatenate([ia, ia, ib, ib])
-        cols = np.concatenate([ia, ib, ia, ib])
-        vals = np.concatenate([-da, -db, da, db])
+    # --- the operator ---------------------------------------------------------------------
+    def _interval_parts(self, positions: dict) -> Interval:
+        """The open faces, live held entries and zero-volume rows of an interval."""
+        lay = self.layout
+        n = lay.n_unknowns
+        flags = open_flags(lay, positions)
+        on = flags > 0
+        a, b = lay.face_a[on], lay.face_b[on]
+        live = np.zeros(lay.n_held, bool)
+        live[a[a >= n] - n] = True
+        live[b[b >= n] - n] = True
+        pinned = _floating_rows(self._zero, a, b, n)
+        zero = self._zero & ~pinned
+        return Interval(flags, live, np.flatnonzero(zero), pinned, zero)
+
+    def _evaluate(self, x, held, c, part: Interval) -> Evaluation:
+        """Faces, net inflows and the Newton matrix dm/dx - c df/dx at x."""
+        lay = self.layout
+        P = np.concatenate([x, held])
+        F, da, db = face_fluxes(lay, P, part.flags)
+        self._stats["flux_evaluations"] += 1
+        f = net_inflow(lay, F)
+        gross = gross_flux(lay, F)
+        A, diag = self._newton_matrix(masses(lay, x)[1], c, da, db, part)
+        return Evaluation(F, da, db, f, gross, A, diag)
+
+    def _newton_matrix(self, dm, c, da, db, part: Interval):
+        """dm/dx - c df/dx over x (sparse): a face a -> b adds c dF/dp to row a and
+        subtracts it from row b. A zero-volume row whose diagonal vanishes (every face
+        closed or choked towards it) gets 1 there; pinned rows are the identity."""
+        n = self.layout.n_unknowns
+        fa, fb = self.layout.face_a, self.layout.face_b
+        diag = dm.astype(float).copy()
+        np.add.at(diag, fa[fa < n], c * da[fa < n])
+        np.add.at(diag, fb[fb < n], -c * db[fb < n])
+        rows = np.concatenate([fa, fb])
+        cols = np.concatenate([fb, fa])
+        vals = np.concatenate([c * db, -c * da])
         keep = (rows < n) & (cols < n)
-        jac = sp.csc_matrix((vals[keep], (rows[keep], cols[keep])), shape=(n, n))
-        return f[:n], source, jac, gross[:n]
+        rows, cols, vals = rows[keep], cols[keep], vals[keep]
+        live_row = ~part.pinned[rows]
+        diag = np.where(part.pinned | (self._zero & (diag == 0.0)), 1.0, diag)
+        idx = np.arange(n)
+        A = sp.csc_matrix((np.concatenate([vals[live_row], diag]),
+                           (np.concatenate([rows[live_row], idx]), np.concatenate([cols[live_row], idx]))),
+                          shape=(n, n))
+        return A, diag
 
-    # --- Newton ----------------------------------------------------------------------
-    def _newton(self, x, psi, c, box, tol_abs, tol_rel):
-        """Newton for m(x) - c f(x) = psi, iterates clipped to ``box``: (x, f, source) or None."""
-        prev = 0.0
+    def _solve(self, A, rhs):
+        """A^-1 rhs, or None when the solve fails (singular, non-finite)."""
+        self._stats["linear_solves"] += 1
+        with warnings.catch_warnings(), np.errstate(all="ignore"):
+            warnings.simplefilter("ignore")
+            try:
+                out = spsolve(A, rhs)
+            except (RuntimeError, ValueError):
+                return None
+        out = np.atleast_1d(out)
+        return out if np.all(np.isfinite(out)) else None
+
+    def _gassy(self, x):
+        """The pressures of the unknowns that hold gas (cells, nodes with a volume): the
+        state's pressure scale and range (a zero-volume node lies between its neighbours)."""
+        return x if self._zero.all() else x[~self._zero]
+
+    def _valid(self, x) -> bool:
+        return bool(np.all(np.isfinite(x)) and np.all(x > self._floor))
+
+    # --- zero-volume nodes ------------------------------------------------------------------
+    def _neighbour_range(self, P, part: Interval):
+        """Per settled zero-volume row, [min, max] of the pressures at the other ends of its
+        open faces (inf, -inf where it has none)."""
+        n = self.layout.n_unknowns
+        on = part.flags > 0
+        a, b = self.layout.face_a[on], self.layout.face_b[on]
+        lo, hi = np.full(n, np.inf), np.full(n, -np.inf)
+        for near, far in ((a, b), (b, a)):
+            k = (near < n)
+            np.minimum.at(lo, near[k], P[far[k]])
+            np.maximum.at(hi, near[k], P[far[k]])
+        return lo[part.settle], hi[part.settle]
+
+    def _settle(self, x, psi, c, held, part: Interval):
+        """Solve the zero-volume rows -psi - c f = 0 for their own pressures, the rest of x
+        fixed: Newton on those rows, each iterate clipped to its neighbours' range."""
+        z = part.settle
+        if z.size == 0:
+            return x
+        x = x.copy()
+        for _ in range(SETTLE_MAX_ITER):
+            ev = self._evaluate(x, held, c, part)
+            g = -psi[z] - c * ev.f[z]
+            dz = self._solve(ev.A[z][:, z], -g)
+            if dz is None:
+                return x
+            lo, hi = self._neighbour_range(np.concatenate([x, held]), part)
+            new = np.where(lo <= hi, np.clip(x[z] + dz, lo, hi), x[z] + dz)
+            moved = float(np.max(np.abs(new - x[z]) / (np.abs(x[z]) + self.p_atm)))
+            x[z] = new
+            if not moved > SETTLE_TOL:
+                break
+        return x
+
+    # --- Newton ------------------------------------------------------------------------
+    def _norm(self, r, x, psi, c, ev: Evaluation, tol, part: Interval) -> float:
+        """Largest residual in tolerances: |r| / (w (tol_abs + tol_rel |x|) + round-off
+        floor), w the gas capacity dm/dx (a zero-volume row: the Newton matrix's diagonal);
+        pinned rows do not count."""
+        mval, dm = masses(self.layout, x)
+        w = np.where(part.zero, np.abs(ev.diag), dm)
+        floor = sc.ROUNDOFF_FLOOR * (mval + np.abs(psi) + c * ev.gross[:x.size])
+        with np.errstate(all="ignore"):
+            q = np.abs(r) / (w * (tol[0] + tol[1] * np.abs(x)) + floor)
+        q[part.pinned] = 0.0
+        return float(np.max(q)) if q.size else 0.0
+
+    def _newton(self, x, psi, c, held, part: Interval, box, tol, memo):
+        """Newton for m(x) - c f(x) = psi (FluidStepper's verdicts and linearised
+        acceptance): a :class:`Stage`, or None (failed)."""
+        n = self.layout.n_unknowns
+        x = self._settle(x, psi, c, held, part)
+        prev, done = 0.0, 0
         for it in range(sc.NEWTON_MAX_ITER + 1):
             with np.errstate(all="ignore"):
-                f, source, jac, gross = self._fluxes(x)
-                mval, dm = self._masses(x)
-                self.counters[sc.N_FLUXES] += 1
-                r = mval - psi - c * f
-                floor = sc.ROUNDOFF_FLOOR * (mval + np.abs(psi) + c * gross)
-                norm = float(np.max(np.abs(r) / (dm * (tol_abs + tol_rel * np.abs(x)) + floor)))
+                ev = self._evaluate(x, held, c, part)
+                r = masses(self.layout, x)[0] - psi - c * ev.f[:n]
+                norm = self._norm(r, x, psi, c, ev, tol, part)
             if not norm <= 1e300:
                 return None
+            if it > 0:
+                memo[0], memo[1] = norm / prev, prev
             verdict = sc.newton_verdict(it, norm, prev)
             if verdict == sc.NEWTON_CONVERGED:
-                return x, f, source
+                return Stage(x, ev.f, np.zeros(len(held)), ev.A, done)
             if verdict == sc.NEWTON_FAILED:
                 return None
+            theta = sc.newton_contraction(it, norm, prev, memo[0], memo[1])
             prev = norm
-            a = sp.diags(dm, format="csc") - c * jac
-            with np.errstate(all="ignore"):
-                dx = spsolve(a, -r)
-            self.counters[sc.N_NEWTON] += 1
-            self.counters[sc.N_JACOBIANS] += 1
-            if not np.all(np.isfinite(dx)):
+            dx = self._solve(ev.A, -r)
+            self._stats["newton_iterations"] += 1
+            done += 1
+            if dx is None:
                 return None
-            x = np.clip(x + dx, box[0], box[1])
-            if np.any(x + self.p_atm <= 0):
+            y = x + dx
+            x = np.clip(y, box[0], box[1])
+            if not self._valid(x):
                 return None
+            if sc.linear_accept(theta, bool(np.any(x != y)), norm):
+                stage = self._linear_stage(x, dx, psi, c, ev, tol, part, done)
+                if stage is not None:
+                    return stage
+            x = self._settle(x, psi, c, held, part)
+        return None
+
+    def _linear_stage(self, x, dx, psi, c, ev: Evaluation, tol, part, done):
+        """Accept the update dx without evaluating: the fluxes linearised about the last
+        evaluation face by face (so they still telescope) -- provided the carried gas
+        psi + c f then holds the new pressures to the tolerance (else None: iterate on)."""
+        n = self.layout.n_unknowns
+        dX = np.concatenate([dx, np.zeros(self.layout.n_held)])
+        dF = ev.da * dX[self.layout.face_a] + ev.db * dX[self.layout.face_b]
+        df = net_inflow(self.layout, dF)
+        f = ev.f.copy()
+        f[:n] += df[:n]
+        with np.errstate(all="ignore"):
+            gap = self._norm(masses(self.layout, x)[0] - psi - c * f[:n], x, psi, c, ev, tol, part)
+        if gap <= 1.0:
+            return Stage(x, f, df[n:], ev.A, done)
         return None
 
     # --- time stepping -----------------------------------------------------------------
     def advance(self, dt: float, *, fixed_step: float | None = None) -> "NetworkStepper":
-        """Advance by ``dt`` seconds in steps of ``fixed_step`` (or the constructor's; the last
-        step is shortened to land on t + dt). On a failed step, SolverError-like
-        RuntimeError and the state is left as it was."""
-        dt = check_positive("dt", dt, "s", scalar=True)
+        """Advance by ``dt`` seconds: adaptive steps, or steps of ``fixed_step`` (or the
+        constructor's) with the last one of each interval shortened to land on its end.
+        Intervals end at every schedule switch time. On failure a SolverError, and the
+        stepper is left as it was before the call."""
+        dt = _positive_step(dt, "dt")
         h_fix = fixed_step if fixed_step is not None else self.fixed_step
-        if h_fix is None:
-            raise ParameterError("NetworkStepper.advance needs fixed_step (adaptive steps are still to come)")
-        h_fix = check_positive("fixed_step", h_fix, "s", scalar=True)
-        saved = (self.x.copy(), self._gas.copy(), self._gas_lo.copy(), list(self._inflow))
-        span, t = float(dt), 0.0
-        # Newton's tolerance with fixed steps, and the atol of the box margin: as FluidStepper
-        tol = sc.newton_tolerances(h_fix, 0.0, self.rtol, self.p_atm)
-        held = list(self.held_p)
-        atol = self.rtol * max(np.abs(self.x).max(), max(np.abs(held)) if held else 0.0, 1.0)
-        x_old = x1_old = None
-        h_old, n_acc = 0.0, 0
-        while t < span:
-            h = h_fix
-            last = False
-            if t + h >= span - 1e-12 * span:
-                h, last = span - t, True
-            c = sc.GAMMA * h
-            x = self.x
-            bnd = [x.min(), x.max()] + held
-            wide = 0.25 * (max(bnd) - min(bnd)) + atol
-            box = (min(bnd) - wide, max(bnd) + wide)
-            mode, l0, l1, l2 = sc.predictor_weights(n_acc, False, h_old, c)
-            guess = x.copy() if mode == 0 else x + l2 * (x - x_old) if mode == 1 else l0 * x_old + l1 * x1_old + l2 * x
-            m_n = self._gas
-            r1 = self._newton(guess, m_n, c, box, *tol)
-            r2 = None
-            if r1 is not None:
-                x_1, f_1, s_1 = r1
-                r2 = self._newton(x + (x_1 - x) / sc.GAMMA, m_n + sc.B1 * h * f_1, c, box, *tol)
-            if r2 is None:
-                self.x, self._gas, self._gas_lo, self._inflow = saved
-                raise RuntimeError(f"NetworkStepper: Newton failed at t = {self.t + t:g} s (step {h:g} s)")
-            x_2, f_2, s_2 = r2
-            self.counters[sc.N_STEPS] += 1
-            self._inflow = list(sc.dd_add(self._inflow[0], self._inflow[1], h * (sc.B1 * s_1 + sc.B2 * s_2)))
-            inc = h * (sc.B1 * f_1 + sc.B2 * f_2)  # compensated: the rounding error goes to _gas_lo
-            s = m_n + inc
-            bp = s - m_n
-            self._gas_lo = self._gas_lo + ((m_n - (s - bp)) + (inc - bp))
-            self._gas = s
-            x_old, x1_old, h_old, n_acc = x.copy(), x_1, h, n_acc + 1
-            self.x = x_2
-            t = span if last else t + h
-        self.t += span
+        h_fix = 0.0 if h_fix is None else _positive_step(h_fix)
+        if h_fix and dt > self.max_steps * h_fix:
+            raise ParameterError(f"fixed_step={h_fix:g} s would take {dt / h_fix:.3g} steps over dt = {dt:g} s, "
+                                 f"more than max_steps = {self.max_steps:,}")
+        saved = self.get_state()
+        t0, t_end = self.t, self.t + dt
+        try:
+            for t1 in self._switch_times(t0, t_end) + [t_end]:
+                self._interval(t0, t1, h_fix)
+                t0 = self.t = t1
+        except BaseException:
+            self.set_state(saved)
+            raise
+        self.t = t_end
         return self
 
+    def _interval(self, t0: float, t1: float, h_fix: float) -> None:
+        """Advance from t0 to t1 with every valve's position held: FluidStepper's
+        ``advance_one`` for the whole network."""
+        lay = self.layout
+        part = self._interval_parts(self.positions_at(t0))
+        span = t1 - t0
+        held0, held1 = held_pressures(lay, t0), held_pressures(lay, t1)
+        live_vals = np.concatenate([held0[part.live], held1[part.live]])
+        bscale = float(np.max(np.abs(live_vals))) if live_vals.size else 0.0
+        gassy = self._gassy(self.x)
+        atol = self.rtol * max(float(np.max(np.abs(gassy))), bscale, 1.0)
+        vals = np.concatenate([gassy, live_vals])
+        if vals.max() - vals.min() <= sc.REST_TOLERANCE * atol:
+            self._last_live = {int(j): float(held1[j]) for j in np.flatnonzero(part.live)}
+            return  # at rest, every live boundary agreeing: nothing moves
+        live = bool(part.live.any())
+        h = h_fix if h_fix > 0 else (self._h_last if self._h_last > 0 else 1e-3 * span)
+        jump = self._jump(part, held0, h_fix)
+        if live and h_fix <= 0:
+            h = sc.jump_limited_step(h, jump, atol, self._jump_const)
+        tol = sc.newton_tolerances(h_fix, atol, self.rtol, self.p_atm)
+        run = _Run(t0, span, h, atol, jump, tol, part, h_fix)
+        self._steps(run)
+        self._last_live = {int(j): float(held1[j]) for j in np.flatnonzero(part.live)}
+
+    def positions_at(self, t: float) -> dict:
+        """Every switching valve's position for an interval starting at t (s)."""
+        return {v.name: self._action[v.name] if v.name in self._action else v.position_at(t)
+                for v in self.layout.switching}
+
+    def _jump(self, part: Interval, held0, h_fix) -> float:
+        """Jump of the live boundary pressures at the start of an interval (Pa): for a held
+        entry live in the last interval too, its change since; for one newly live, its
+        difference to the entries at the other ends of its open faces (FluidStepper's
+        scheme.inlet_jump, entry by entry). 0 with fixed steps."""
+        if h_fix > 0 or not part.live.any():
+            return 0.0
+        n = self.layout.n_unknowns
+        P = np.concatenate([self.x, held0])
+        on = part.flags > 0
+        a, b = self.layout.face_a[on], self.layout.face_b[on]
+        jump = 0.0
+        for j in np.flatnonzero(part.live):
+            if int(j) in self._last_live:
+                jump = max(jump, abs(held0[j] - self._last_live[int(j)]))
+            else:
+                ends = np.concatenate([b[a == n + j], a[b == n + j]])
+                jump = max(jump, float(np.max(np.abs(held0[j] - P[ends]))))
+        return jump
+
+    def _box(self, run, x, t, h):
+        """The step's maximum-principle range (its bounds) and Newton's box around it."""
+        lay = self.layout
+        live = run.part.live
+        gassy = self._gassy(x)
+        bnd = [gassy.min(), gassy.max()]
+        if live.any():
+            for tt in (t, t + h):
+                v = held_pressures(lay, run.t0 + tt)[live]
+                bnd += [v.min(), v.max()]
+        lo, hi = min(bnd), max(bnd)
+        wide = 0.25 * (hi - lo) + run.atol
+        return (lo, hi), (lo - wide, hi + wide)
+
+    def _steps(self, run) -> None:
+        """The step loop of one interval (the structure of _reference.advance_one)."""
+        lay = self.layout
+        n = lay.n_unknowns
+        t, h = 0.0, run.h
+        adaptive = run.h_fix <= 0
+        first = True
+        h_min = 16.0 * np.finfo(float).eps * run.span
+        x_old = x1_old = None
+        h_old, n_acc, attempts = 0.0, 0, 0
+        memo = [0.0, 1.0]
+        while t < run.span:
+            if attempts >= self.max_steps:
+                self._fail("more than max_steps step attempts", run, t, h)
+            attempts += 1
+            last, h_unclipped = False, h
+            if t + h >= run.span - 1e-12 * run.span:
+                h, last = run.span - t, True
+            c = sc.GAMMA * h
+            x = self.x
+            (lo, hi), box = self._box(run, x, t, h)
+            mode, l0, l1, l2 = sc.predictor_weights(n_acc, run.jump > run.atol, h_old, c)
+            guess = x.copy() if mode == 0 else x + l2 * (x - x_old) if mode == 1 else l0 * x_old + l1 * x1_old + l2 * x
+            held_1 = held_pressures(lay, run.t0 + t + c)
+            held_2 = held_pressures(lay, run.t0 + t + h)
+            s1 = self._newton(guess if self._valid(guess) else x.copy(), self._gas, c, held_1, run.part, box,
+                              run.tol, memo)
+            s2 = None
+            if s1 is not None:
+                guess = x + (s1.x - x) / sc.GAMMA
+                if not self._valid(guess):
+                    guess = s1.x.copy()
+                s2 = self._newton(guess, self._gas + sc.B1 * h * s1.f[:n], c, held_2, run.part, box, run.tol, memo)
+            if s2 is None:
+                self._stats["rejected"] += 1
+                h *= sc.NEWTON_FAIL_SHRINK
+                if h < h_min:
+                    self._fail("Newton failed at every step size", run, t, h)
+                continue
+            err = self._error(s1, s2, h, run.atol) if adaptive else 0.0
+            x2 = s2.x
+            gassy = self._gassy(x2)
+            over = max(0.0, float(np.max(lo - gassy)), float(np.max(gassy - hi)))
+            if not np.all(x2 > self._floor):
+                self._stats["rejected"] += 1
+                h *= sc.NEWTON_FAIL_SHRINK
+                if not adaptive or h < h_min:
+                    self._fail("no step kept every pressure above its floor", run, t, h)
+                continue
+            if adaptive and over > sc.MAX_PRINCIPLE_SLACK * run.atol:
+                err = max(err, 2.0)
+            if adaptive and not err <= 1.0:
+                self._stats["rejected"] += 1
+                h *= sc.rejected_step_factor(err)
+                if h < h_min:
+                    self._fail("the step fell below the time resolution", run, t, h)
+                continue
+            self._accept(s1, s2, h)
+            self._overshoot = max(self._overshoot, over)
+            x_old, x1_old, h_old, n_acc = x.copy(), s1.x, h, n_acc + 1
+            t = run.span if last else t + h
+            if adaptive:
+                fac = sc.accepted_step_factor(float(err))
+                if first and run.jump > run.atol and not last:
+                    self._jump_const = sc.jump_constant(h, fac, run.jump, run.atol)
+                first = False
+                if last:
+                    self._h_last = max(h_unclipped, h * fac)
+                else:
+                    h *= fac
+
+    def _error(self, s1: Stage, s2: Stage, h, atol) -> float:
+        """The step's local error in tolerances: ERR_CONST h (f_2 - f_1) mapped to pressure
+        through the stage-2 Newton matrix, each unknown weighed by its share of the gas
+        capacity (zero-volume nodes: 0)."""
+        n = self.layout.n_unknowns
+        rhs = sc.ERR_CONST * h * (s2.f[:n] - s1.f[:n])
+        rhs[self._zero] = 0.0
+        est = self._solve(s2.A, rhs)
+        if est is None:
+            return np.inf
+        cap = masses(self.layout, s2.x)[1]
+        return float(np.max(np.abs(est) * (cap / cap.max()) / (atol + self.rtol * np.abs(s2.x))))
+
+    def _accept(self, s1: Stage, s2: Stage, h) -> None:
+        """Carry the step: the gas of every unknown (compensated) and each held entry's
+        inflow (double-double) from the two stages' fluxes."""
+        n = self.layout.n_unknowns
+        self._stats["steps"] += 1
+        self._stats["max_newton_per_step"] = max(self._stats["max_newton_per_step"],
+                                                 s1.iterations + s2.iterations)
+        src1, src2 = -s1.f[n:], -s2.f[n:]
+        d1, d2 = -s1.df_held, -s2.df_held
+        for j in range(self.layout.n_held):
+            self._inflow[j] = sc.dd_add(self._inflow[j, 0], self._inflow[j, 1],
+                                        h * (sc.B1 * (src1[j] + d1[j]) + sc.B2 * (src2[j] + d2[j])))
+        net1, net2 = float(np.sum(src1)) + float(np.sum(d1)), float(np.sum(src2)) + float(np.sum(d2))
+        self._total = list(sc.dd_add(self._total[0], self._total[1], h * (sc.B1 * net1 + sc.B2 * net2)))
+        inc = h * (sc.B1 * s1.f[:n] + sc.B2 * s2.f[:n])
+        s = self._gas + inc
+        bp = s - self._gas
+        self._gas_lo = self._gas_lo + ((self._gas - (s - bp)) + (inc - bp))
+        self._gas = s
+        self.x = s2.x
+
+    def _fail(self, why: str, run, t, h):
+        raise SolverError(f"NetworkStepper: {why} in the interval from t = {run.t0:g} s ({run.span:g} s long), "
+                          f"at {t:g} s into it (step {h:g} s); try a larger rtol or a shorter dt")
+
     # --- read-outs ---------------------------------------------------------------------
+    def _channel(self, name: str):
+        for c in self.layout.channels:
+            if c.name == name:
+                return c
+        raise ParameterError(f"NetworkStepper: no tube or actuator named {name!r}")
+
     def channel_pressure(self, name: str) -> np.ndarray:
         """Cell pressures (Pa gauge) of the channel ``name``."""
-        for c in self.channels:
-            if c["name"] == name:
-                return self.x[c["lo"]:c["lo"] + c["n"]].copy()
-        raise ParameterError(f"NetworkStepper: no channel named {name!r}")
+        c = self._channel(name)
+        return self.x[c.lo:c.lo + c.n].copy()
+
+    def bladder_pressures(self, name: str) -> np.ndarray:
+        """Pressure (Pa gauge) at each bladder centre of the actuator ``name`` (Grid.probe)."""
+        c = self._channel(name)
+        if c.grid.probe_x.size == 0:
+            raise ParameterError(f"NetworkStepper: {name!r} has no bladders (not a BladderActuator)")
+        return np.asarray(c.grid.probe(self.x[c.lo:c.lo + c.n]), float)
 
     def node_pressure(self, name: str) -> float:
-        """Pressure (Pa gauge) of a node (free or held)."""
-        k = self.node_index[name]
-        return float(self.x[k] if k < self.n_unknowns else self.held_p[k - self.n_unknowns])
+        """Pressure (Pa gauge) of a node, free or held (a tank: its node; a regulator: its
+        lagged output pressure)."""
+        k = self.layout.index.get(name)
+        if k is None:
+            raise ParameterError(f"NetworkStepper: no node, tank or regulator named {name!r}")
+        n = self.layout.n_unknowns
+        return float(self.x[k] if k < n else held_pressures(self.layout, self.t)[k - n])
+
+    def _faces_now(self):
+        lay = self.layout
+        P = np.concatenate([self.x, held_pressures(lay, self.t)])
+        return face_fluxes(lay, P, open_flags(lay, self.positions()))[0]
 
     def node_flows(self) -> dict:
-        """Net flow (Pa m^3/s) out of each held node into the network at the current state."""
-        n = self.n_unknowns
-        ia, ib, F, _, _ = self._faces(self.x)
-        f = np.zeros(n + len(self.held_p))
-        np.add.at(f, ia, -F)
-        np.add.at(f, ib, F)
-        return {name: -float(f[n + j]) for j, name in enumerate(self.held_nodes)}
+        """Net flow (Pa m^3/s) from each held entry into the network at the current state
+        (keyed by the node, or the regulator's name)."""
+        n = self.layout.n_unknowns
+        f = net_inflow(self.layout, self._faces_now())
+        return {h.name: -float(f[n + j]) for j, h in enumerate(self.layout.held)}
+
+    def valve_flows(self) -> dict:
+        """Flow (Pa m^3/s) through each valve and regulator now: forward (in -> out,
+        regulator -> out); a Valve32, the net flow into ``work``."""
+        F = self._faces_now()
+        out = {}
+        for k, f in enumerate(self.layout.lumped):
+            q = float(F[self.layout.n_inner + k])
+            name = f.comp.name
+            if f.kind == FACE_PATH and isinstance(f.comp, Valve32) and f.path == ("work", "vent"):
+                out[name] = out.get(name, 0.0) - q
+            else:
+                out[name] = out.get(name, 0.0) + q
+        return out
+
+    def read_sensors(self) -> dict:
+        """Every sensor's reading now: pressure sensors Pa gauge (a node or tank; a bladder
+        centre; else a channel's far-end cell), flow sensors Pa m^3/s (valve_flows)."""
+        out, flows = {}, None
+        comps = self.network.components
+        for s in self.network.of_type(PressureSensor, FlowSensor):
+            if isinstance(s, FlowSensor):
+                flows = self.valve_flows() if flows is None else flows
+                out[s.name] = flows[s.at]
+            elif isinstance(comps[s.at], CHANNELS):
+                out[s.name] = (float(self.bladder_pressures(s.at)[s.bladder]) if s.bladder is not None
+                               else float(self.channel_pressure(s.at)[-1]))
+            else:
+                out[s.name] = self.node_pressure(s.at)
+        return out
+
+    def source_inflows(self) -> dict:
+        """Cumulative gas (Pa m^3) each source, atmosphere and regulator has passed into
+        the network (negative: taken out)."""
+        return {h.source: float(self._inflow[j, 0] + self._inflow[j, 1]) for j, h in enumerate(self.layout.held)}
 
     def total_gas(self) -> float:
-        """Gas in the network (cells and free nodes), Pa m^3: the carried state."""
+        """Gas in the network (cells and free nodes, tanks included), Pa m^3: the carried state."""
         return math.fsum(self._gas) + math.fsum(self._gas_lo)
 
     def source_inflow(self) -> float:
-        """Gas the held nodes (sources, atmosphere) have passed into the network, Pa m^3."""
-        return self._inflow[0] + self._inflow[1]
+        """Gas all held entries have passed into the network, Pa m^3."""
+        return self._total[0] + self._total[1]
 
     def mass_balance_error(self) -> float:
-        """(gas now - gas at the start - source inflow) / gas at the start."""
-        return (self.total_gas() - self._gas0 - self.source_inflow()) / self._gas0
+        """(gas now - gas at the start - source inflow) / max(gas at the start, gas now)."""
+        imbalance = math.fsum([*self._gas, *self._gas_lo, -self._gas0, -self._total[0], -self._total[1]])
+        return imbalance / max(self._gas0, self.total_gas())
 
     def gas_consistency_error(self) -> float:
-        """Largest |m(x) - carried gas| / carried gas (Newton's tolerance, not mass loss)."""
-        return float(np.max(np.abs(self._masses(self.x)[0] - self._gas) / self._gas))
+        """Largest |m(x) - carried gas| / carried gas over the unknowns that hold gas
+        (Newton's tolerance, not mass loss; zero-volume nodes hold none)."""
+        held = ~self._zero
+        gap = np.abs(masses(self.layout, self.x)[0] - self._gas)[held]
+        return float(np.max(gap / self._gas[held])) if gap.size else 0.0
+
+    def stats(self) -> dict:
+        """Work so far: accepted steps, rejected attempts, Newton corrections (outer), the
+        most in one step (both stages), sparse solves (Newton, settling, error estimates)
+        and flux evaluations."""
+        return dict(self._stats)
+
+    # --- state ---------------------------------------------------------------------------
+    def get_state(self) -> dict:
+        """Everything that decides the next step, as JSON-able lists and numbers."""
+        return {"t": self.t, "x": self.x.tolist(), "gas": self._gas.tolist(), "gas_lo": self._gas_lo.tolist(),
+                "gas0": self._gas0, "inflow": self._inflow.tolist(), "total_inflow": list(self._total),
+                "positions": dict(self._action), "h_last": self._h_last, "jump_const": self._jump_const,
+                "overshoot": self._overshoot, "last_live": {str(k): v for k, v in self._last_live.items()},
+                "stats": dict(self._stats)}
+
+    def set_state(self, state: dict) -> None:
+        """Restore a :meth:`get_state` of this network (ParameterError if it does not fit)."""
+        n, m = self.layout.n_unknowns, self.layout.n_held
+        try:
+            x = np.array(state["x"], float)
+            gas, lo = np.array(state["gas"], float), np.array(state["gas_lo"], float)
+            inflow = np.array(state["inflow"], float).reshape(m, 2)
+            positions = dict(state["positions"])
+            fields = (float(state["t"]), float(state["gas0"]), [float(v) for v in state["total_inflow"]],
+                      float(state["h_last"]), float(state["jump_const"]), float(state["overshoot"]),
+                      {int(k): float(v) for k, v in state["last_live"].items()}, dict(state["stats"]))
+        except (KeyError, TypeError, ValueError) as exc:
+            raise ParameterError(f"NetworkStepper.set_state: not a state of this stepper ({exc})") from None
+        if x.shape != (n,) or gas.shape != (n,) or lo.shape != (n,) or set(positions) != set(self._action):
+            raise ParameterError(f"NetworkStepper.set_state: the state is of another network ({x.size} unknowns, "
+                                 f"valves {sorted(positions)}; this one has {n} and {sorted(self._action)})")
+        self.x, self._gas, self._gas_lo, self._inflow = x, gas, lo, inflow
+        self._action = positions
+        (self.t, self._gas0, self._total, self._h_last, self._jump_const, self._overshoot, self._last_live,
+         stats) = fields
+        self._stats = {k: int(stats.get(k, 0)) for k in STAT_NAMES}
+
+
+#: One interval's settings: start t0 (s), span (s), first step h (s), atol (Pa), the
+#: boundary jump (Pa), Newton's (tol_abs, tol_rel), the interval's parts, the fixed step (0:
+#: adaptive).
+_Run = namedtuple("_Run", "t0 span h atol jump tol part h_fix")
+
+
+def _positive_step(value, name: str = "fixed_step") -> float:
+    return check_range(name, value, 0.0, math.inf, low_open=True, high_open=True, unit="s", scalar=True)
+
+
+def _floating_rows(zero, a, b, n) -> np.ndarray:
+    """Zero-volume rows in a group (joined through open faces among zero-volume nodes) with
+    no open face to anything else: their pressure is undetermined, so it is kept."""
+    pinned = np.zeros(n, bool)
+    if not zero.any():
+        return pinned
+    both = (a < n) & (b < n)
+    inner = both & zero[np.minimum(a, n - 1)] & zero[np.minimum(b, n - 1)]
+    g = sp.coo_matrix((np.ones(int(inner.sum())), (a[inner], b[inner])), shape=(n, n))
+    _, label = connected_components(g, directed=False)
+    anchored = np.zeros(n, bool)
+    for near, far in ((a, b), (b, a)):
+        k = near < n
+        out = k & ~((far < n) & zero[np.minimum(far, n - 1)])   # a face to a cell, a volume or a held entry
+        anchored[label[near[out]]] = True
+    return zero & ~anchored[label]

@@ -7,7 +7,7 @@ import pytest
 
 from pneugym.errors import ParameterError
 from pneugym.fluid import BladderActuator, FluidStepper
-from pneugym.network import Actuator, Atmosphere, LinearValve, Network, Node, Orifice, PressureSource, Tube
+from pneugym.network import Actuator, Atmosphere, LinearValve, Network, Node, Orifice, PressureSource, Tube, Valve32
 from pneugym.network.stepper import NetworkStepper
 
 
@@ -92,10 +92,20 @@ def test_two_identical_branches_stay_identical():
     assert a.max() > 1e4
 
 
-def test_unsupported_parts_are_refused():
-    """A free node with no volume (not in this version) is a ParameterError naming it."""
-    net = Network.single_actuator(BladderActuator(n_bladders=2), 1e4, LinearValve("v", 1e-12))
-    with pytest.raises(ParameterError, match="volume_m3 = 0"):
-        NetworkStepper(net, fixed_step=1e-3)
-    with pytest.raises(ParameterError, match="fixed_step"):
-        NetworkStepper(_orifice_network()).advance(0.01)
+def test_bad_arguments_are_parameter_errors():
+    """Bad settings and names are ParameterErrors naming the argument: a non-positive step,
+    an rtol out of range, an unknown channel or node, set_position on a valve that follows a
+    schedule or on something that is not a switching valve, a position the valve lacks."""
+    net = Network.single_actuator(BladderActuator(n_bladders=2), 1e4, Valve32("v", conductance_m3=1e-12))
+    ns = NetworkStepper(net)
+    for call, match in ((lambda: ns.advance(0.0), "dt"), (lambda: ns.advance(0.01, fixed_step=-1.0), "fixed_step"),
+                        (lambda: NetworkStepper(net, rtol=2.0), "rtol"), (lambda: ns.channel_pressure("x"), "x"),
+                        (lambda: ns.node_pressure("nowhere"), "nowhere"), (lambda: ns.set_position("v", "open"),
+                                                                           "position"),
+                        (lambda: ns.set_position("actuator", "open"), "switching valve")):
+        with pytest.raises(ParameterError, match=match):
+            call()
+    sched = Network.single_actuator(BladderActuator(n_bladders=2), 1e4,
+                                    Valve32("v", conductance_m3=1e-12, schedule=((0.0, "supply"),)))
+    with pytest.raises(ParameterError, match="schedule"):
+        NetworkStepper(sched).set_position("v", "vent")
