@@ -142,6 +142,7 @@ class Network:
             if len(holders) > 1:
                 raise ParameterError(f"node {node.name!r}: held by two sources ({holders[0]!r} and "
                                      f"{holders[1]!r}); join them through a valve or a tube")
+        self._check_tanks()
         self._check_valve_loops()
         self._check_pressures()
         self._check_sensors()
@@ -178,6 +179,16 @@ class Network:
                                          f"volume (between {a!r} and {b!r}); give one of its nodes a volume_m3 "
                                          f"> 0")
                 parent[ra] = rb
+
+    def _check_tanks(self) -> None:
+        """A tank's gas is part of the network: not on a node a source holds (it would never
+        change there)."""
+        for t in self.of_type(Tank):
+            node = self.node_of(t.name, "out")
+            held = [c for c, _ in self.ports_at(node) if isinstance(self.components[c], (PressureSource, Atmosphere))]
+            if held:
+                raise ParameterError(f"tank {t.name!r}: its node {node!r} is held by {held[0]!r}, so the tank's gas "
+                                     f"would never change; join it through a valve or a tube")
 
     def _check_pressures(self) -> None:
         floor = -self.gas.p_atm

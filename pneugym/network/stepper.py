@@ -363,6 +363,9 @@ class NetworkStepper:
         tol = sc.newton_tolerances(h_fix, atol, self.rtol, self.p_atm)
         run = _Run(t0, span, h, atol, jump, tol, part, h_fix)
         self._steps(run)
+        # the zero-volume nodes at the final state (an update accepted linearised leaves
+        # them to second order), so the read-outs see their inflows sum to zero
+        self.x = self._settle(self.x, np.zeros_like(self.x), 1.0, held1, part)
         self._last_live = {int(j): float(held1[j]) for j in np.flatnonzero(part.live)}
 
     def positions_at(self, t: float) -> dict:
