@@ -175,7 +175,8 @@ class NetworkStepper:
     def _newton_matrix(self, dm, c, da, db, part: Interval):
         """dm/dx - c df/dx over x (sparse): a face a -> b adds c dF/dp to row a and
         subtracts it from row b. A zero-volume row whose diagonal vanishes (every face
-        closed or choked towards it) gets 1 there; pinned rows are the identity."""
+        closed or choked towards it) gets 1 there; pinned rows are the identity. Returns
+        the matrix and its diagonal as the faces give it (before those fixes)."""
         n = self.layout.n_unknowns
         fa, fb = self.layout.face_a, self.layout.face_b
         diag = dm.astype(float).copy()
@@ -187,9 +188,9 @@ class NetworkStepper:
         keep = (rows < n) & (cols < n)
         rows, cols, vals = rows[keep], cols[keep], vals[keep]
         live_row = ~part.pinned[rows]
-        diag = np.where(part.pinned | (self._zero & (diag == 0.0)), 1.0, diag)
+        fixed = np.where(part.pinned | (self._zero & (diag == 0.0)), 1.0, diag)
         idx = np.arange(n)
-        A = sp.csc_matrix((np.concatenate([vals[live_row], diag]),
+        A = sp.csc_matrix((np.concatenate([vals[live_row], fixed]),
                            (np.concatenate([rows[live_row], idx]), np.concatenate([cols[live_row], idx]))),
                           shape=(n, n))
         return A, diag
@@ -229,20 +230,33 @@ class NetworkStepper:
         return lo[part.settle], hi[part.settle]
 
     def _settle(self, x, psi, c, held, part: Interval):
-        """Solve the zero-volume rows -psi - c f = 0 for their own pressures, the rest of x
-        fixed: Newton on those rows, each iterate clipped to its neighbours' range."""
+        """Solve the zero-volume rows g = -psi - c f = 0 for their own pressures, the rest of
+        x fixed. Each row's g increases with its own pressure (every face law passes less
+        into a node as its pressure rises), so a safeguarded Newton: the Newton iterate of
+        those rows where it stays inside the row's bracket -- its neighbours' pressure range,
+        narrowed by the signs of g seen so far -- else the bracket's midpoint (a choked or
+        closed face can make the derivative vanish). Stops at round-off (|g| below its floor,
+        or no pressure moved by more than SETTLE_TOL)."""
         z = part.settle
         if z.size == 0:
             return x
         x = x.copy()
+        low, high = np.full(z.size, -np.inf), np.full(z.size, np.inf)  # sign brackets
         for _ in range(SETTLE_MAX_ITER):
             ev = self._evaluate(x, held, c, part)
             g = -psi[z] - c * ev.f[z]
-            dz = self._solve(ev.A[z][:, z], -g)
-            if dz is None:
-                return x
+            if np.all(np.abs(g) <= sc.ROUNDOFF_FLOOR * (np.abs(psi[z]) + c * ev.gross[z])):
+                break
+            low = np.where(g < 0, np.maximum(low, x[z]), low)
+            high = np.where(g > 0, np.minimum(high, x[z]), high)
             lo, hi = self._neighbour_range(np.concatenate([x, held]), part)
-            new = np.where(lo <= hi, np.clip(x[z] + dz, lo, hi), x[z] + dz)
+            lo, hi = np.maximum(lo, low), np.minimum(hi, high)
+            empty = ~(lo <= hi)  # a group's neighbours moved past an old sign: drop that
+            lo, hi = np.where(empty, np.minimum(lo, hi), lo), np.where(empty, np.maximum(lo, hi), hi)
+            dz = self._solve(ev.A[z][:, z], -g)
+            cand = x[z] + (dz if dz is not None else np.nan)
+            newton = (ev.diag[z] != 0.0) & (cand >= lo) & (cand <= hi)
+            new = np.where(newton, cand, 0.5 * (lo + hi))
             moved = float(np.max(np.abs(new - x[z]) / (np.abs(x[z]) + self.p_atm)))
             x[z] = new
             if not moved > SETTLE_TOL:
@@ -275,7 +289,7 @@ class NetworkStepper:
                 norm = self._norm(r, x, psi, c, ev, tol, part)
             if not norm <= 1e300:
                 return None
-            if it > 0:
+            if it > 0 and prev > 0:
                 memo[0], memo[1] = norm / prev, prev
             verdict = sc.newton_verdict(it, norm, prev)
             if verdict == sc.NEWTON_CONVERGED:
