@@ -14,9 +14,11 @@ from pneugym.network import (
     Actuator,
     Atmosphere,
     CheckValve,
+    FlowSensor,
     Network,
     Node,
     Orifice,
+    PressureSensor,
     PressureSource,
     Regulator,
     Tank,
@@ -203,3 +205,23 @@ def test_a_tank_on_a_held_node_is_refused():
     net.connect("k.out", "n").connect("src.out", "n").connect("t.inlet", "n")
     with pytest.raises(ParameterError, match="tank 'k'.*held by 'src'"):
         net.validate()
+
+
+def test_sensors_read_what_they_name():
+    """read_sensors: a pressure sensor at a bladder reads Grid.probe of the actuator's cells
+    at that bladder's centre (bladder_pressures), one at a node its pressure, one at a
+    channel without a bladder its far-end cell; a flow sensor at a Valve32 reads the net
+    flow into its work port (valve_flows), which is the supply path's flow in "supply"."""
+    net = Network.single_actuator(BladderActuator(n_bladders=4), PressureSource("src", 6e4),
+                                  Valve32("v", position="supply", C=2e-9, b=0.3))
+    net.add(PressureSensor("p_b2", "actuator", bladder=2), PressureSensor("p_tip", "actuator"),
+            PressureSensor("p_in", "inlet"), FlowSensor("q_v", "v"))
+    ns = NetworkStepper(net)
+    ns.advance(0.03)
+    read = ns.read_sensors()
+    cells = ns.channel_pressure("actuator")
+    grid = net.components["actuator"].grid()
+    assert read["p_b2"] == ns.bladder_pressures("actuator")[2] == grid.probe(cells)[2]
+    assert read["p_tip"] == cells[-1] and read["p_in"] == ns.node_pressure("inlet")
+    assert read["q_v"] == ns.valve_flows()["v"] > 0.0
+    assert cells[0] > read["p_b2"] > read["p_tip"] > 0.0     # filling from the inlet
