@@ -397,8 +397,9 @@ def _built(where: str, cls, table: dict):
         missing = re.search(r"missing \d+ required positional arguments?: (.*)", str(exc))
         what = f"missing required field {missing.group(1)}" if missing else str(exc)
         raise ParameterError(f"{where}: {what}") from None
-    except ParameterError as exc:
-        raise ParameterError(f"{where}: {exc}") from None
+    except ParameterError as exc:  # "kind 'name': " is in ``where`` already: say it once
+        msg, own = str(exc), f"{getattr(cls, 'kind', '')} {table.get('name')!r}: "
+        raise ParameterError(f"{where}: {msg[len(own):] if msg.startswith(own) else msg}") from None
 
 
 def network_from_dict(data, where: str = "network") -> Network:
