@@ -2,6 +2,7 @@
 
 * ``pneugym experiment valve --schedule open:0.5,hold:1,vent:0.5 --out DIR [--video F]``
 * ``pneugym experiment sweep --param open_time --values 0.1,0.2,0.5 --out DIR [--workers N]``
+* either on a network: ``--network FILE [--valve NAME]``; sweep ``--param supply_line.length``
 
 The code lives in :mod:`pneugym.experiments`; this module only parses arguments.
 """
@@ -36,6 +37,16 @@ def _valve_arguments(p):
                         "a 1 mm x 0.3 mm tube), or 'ideal' (the inlet face takes the valve pressure)")
     a.add_argument("--compliance", type=float, default=d["compliance"],
                    help="bend per bladder, degrees per bar (Eq. 19; default 3)")
+    n = p.add_argument_group("network (docs/network.md, 'Running a network')")
+    n.add_argument("--network", metavar="FILE", default=None,
+                   help="run the schedule on this network description instead of one actuator: it drives "
+                        "the network's switching valve (open/hold/vent = supply/hold/vent); --set "
+                        "NAME.FIELD=VALUE sets a component's field")
+    n.add_argument("--valve", metavar="NAME", default=None,
+                   help="the switching valve the schedule drives (default: the network's only one without "
+                        "a schedule of its own)")
+    n.add_argument("--fixed-step", type=float, default=None,
+                   help="network stepper: fixed time step, s (default: adaptive steps)")
     o = p.add_argument_group("solver and output")
     o.add_argument("--dt-out", type=float, default=d["dt_out"], help="output interval, s (default 0.01)")
     o.add_argument("--rtol", type=float, default=d["rtol"], help="solver relative tolerance (default 1e-4)")
@@ -106,9 +117,37 @@ def _schedule(args):
     return sched.repeated(args.repeat)
 
 
+#: options (dest, default) of the one-actuator experiment that a network run refuses when given
+FLUID_ONLY = (("model", "resolved"), ("bladders", None), ("length", None), ("r_channel", None),
+              ("r_bladder", None), ("wall", None), ("wall_channel", None), ("wall_bladder", None),
+              ("channel_fraction", None), ("youngs", None), ("viscosity", None), ("p_atm", None),
+              ("config_file", None), ("supply", _DEFAULTS["supply"]), ("conductance", None),
+              ("compliance", _DEFAULTS["compliance"]), ("cells_per_channel", 4), ("cells_per_bladder", 1),
+              ("longwave_cells", None), ("backend", "auto"), ("video", None))
+
+
+def _network_config(args):
+    from pneugym.errors import ParameterError
+    from pneugym.experiments.network import NetworkValveConfig
+
+    given = ["--" + n.replace("_", "-").replace("config-file", "config") for n, d in FLUID_ONLY
+             if getattr(args, n, d) != d]
+    if given:
+        raise ParameterError(f"{', '.join(given)} do not apply with --network (the network file describes "
+                             f"the actuators, sources and valves; --set NAME.FIELD=VALUE changes a field)")
+    return NetworkValveConfig.load(args.network, args.set_items, valve=args.valve, dt_out=args.dt_out,
+                                   rtol=args.rtol, fixed_step=args.fixed_step)
+
+
 def _config(args):
+    from pneugym.errors import ParameterError
     from pneugym.experiments.valve import ValveConfig
 
+    if args.network is not None:
+        return _network_config(args)
+    extra = [f for f, v in (("--valve", args.valve), ("--fixed-step", args.fixed_step)) if v is not None]
+    if extra:
+        raise ParameterError(f"{', '.join(extra)} go with --network")
     kw = {}
     if args.conductance is not None:
         kw["conductance_m3"] = args.conductance
@@ -138,6 +177,8 @@ def _run_valve(args) -> int:
     from pneugym.video import VIDEO_SUFFIXES
 
     sched, cfg = _schedule(args), _config(args)
+    if args.network is not None:
+        return _run_network_valve(args, sched, cfg)
     check_sampling(sched.duration, cfg.dt_out, cfg.bladders)
     out = prepare_output(args.out, "--out", kind="dir")
     size = None
@@ -161,6 +202,27 @@ def _run_valve(args) -> int:
     return 0
 
 
+def _run_network_valve(args, sched, cfg) -> int:
+    from pneugym.network.simulate import check_network_size, sample_count, values_per_sample
+    from pneugym.outputs import prepare_output
+
+    net = cfg.scheduled_network(sched)
+    check_network_size(net)
+    sample_count(sched.duration, cfg.dt_out, values_per_sample(net))
+    out = prepare_output(args.out, "--out", kind="dir")
+    res = cfg.run(sched)
+    paths = res.save(out, plots=not args.no_plots)
+    s = res.summary()
+    acts = ", ".join(f"{k[9:-2]} {'not reached' if v is None else f'{v:.4g} s'}" for k, v in s.items()
+                     if k.startswith("response_") and k != "response_s")
+    print(f"network {args.network}: {sched.to_text()} ({sched.duration:g} s, {res.run.t.size} samples); "
+          f"response time (90 %) {acts or 'no actuators'}; {s['steps']} steps, {s['newton_iterations']} "
+          f"Newton iterations; mass balance error {s['mass_balance_error']:.1e}; solver "
+          f"{1e3 * res.solver_seconds:.1f} ms")
+    print("wrote " + ", ".join(str(p) for p in paths.values()))
+    return 0
+
+
 def _run_sweep(args) -> int:
     from pneugym.commands._options import warm_up_solver
     from pneugym.errors import ParameterError
@@ -173,11 +235,11 @@ def _run_sweep(args) -> int:
     if args.param2:
         axes.append((args.param2, parse_values(args.param2, args.values2)))
     points = grid_points(axes)
-    if args.metric is not None:
-        check_metric(args.metric)
     sched, cfg = _schedule(args), _config(args)
+    if args.metric is not None:
+        check_metric(args.metric, cfg)
     out = prepare_output(args.out, "--out", kind="dir")
-    if args.backend != "reference" and not args.ray:
+    if args.backend != "reference" and not args.ray and args.network is None:
         warm_up_solver(args.backend)  # once here, not in every worker (they fork from here)
     rep = run_sweep(points, cfg, sched, out / "sweep.jsonl", workers=args.workers, ray=args.ray,
                     progress=not args.no_progress, fresh=args.fresh, max_points=args.max_points,

@@ -62,6 +62,7 @@ import numpy as np
 
 from pneugym.bench.report import figure, save_figure
 from pneugym.errors import ParameterError, PneugymError, check_int
+from pneugym.experiments.network import NetworkValveConfig
 from pneugym.experiments.schedule import Schedule
 from pneugym.experiments.valve import CONFIG_PARAMETERS, METRICS, ValveConfig, run_valve
 from pneugym.outputs import write_text
@@ -100,10 +101,12 @@ class SweepStopped(SweepError):
         self.exit_status = 128 + signum
 
 
-def check_metric(metric: str) -> str:
-    """``metric`` after checking it is one of :data:`~pneugym.experiments.valve.METRICS`."""
-    if metric not in METRICS:
-        raise ParameterError(f"unknown metric {metric!r}; allowed: {', '.join(METRICS)}")
+def check_metric(metric: str, config=None) -> str:
+    """``metric`` after checking it is one of :data:`~pneugym.experiments.valve.METRICS` (or,
+    for a network ``config``, of its ``metrics()``)."""
+    allowed = config.metrics() if isinstance(config, NetworkValveConfig) else METRICS
+    if metric not in allowed:
+        raise ParameterError(f"unknown metric {metric!r}; allowed: {', '.join(allowed)}")
     return metric
 
 
@@ -112,6 +115,8 @@ def canonical_parameter(name: str) -> str:
     if not isinstance(name, str):
         raise ParameterError(f"parameter name must be a string, got {name!r}")
     name = ALIASES.get(name.strip(), name.strip())
+    if "." in name:  # NAME.FIELD of a network experiment (checked by NetworkValveConfig.with_params)
+        return name
     if name not in PARAMETERS:
         raise ParameterError(f"unknown sweep parameter {name!r}; allowed: {', '.join(PARAMETERS)} "
                              f"(aliases: {', '.join(ALIASES)})")
@@ -155,6 +160,10 @@ def parse_values(name: str, text) -> list:
 def _convert(name, v):
     if name in _TEXT_PARAMETERS:
         return str(v)
+    if "." in name:  # a network field: a number, a bool, a table or a text, as --set reads it
+        from pneugym.settings import parse_value
+
+        return parse_value(v) if isinstance(v, str) else v
     if name in _INT_PARAMETERS:
         try:
             f = float(v)
@@ -230,7 +239,7 @@ def run_point(config: ValveConfig, schedule: Schedule, params: dict, bid: str = 
     record = {"key": point_key(params), "base_id": bid, "params": params}
     try:
         cfg, sched = point_setup(config, schedule, params)
-        res = run_valve(sched, cfg)
+        res = cfg.run(sched) if isinstance(cfg, NetworkValveConfig) else run_valve(sched, cfg)
         metrics = res.summary()
         record["solver_seconds"] = metrics.pop("solver_seconds")  # keep metrics deterministic
         record["metrics"] = _finite_or_none(metrics)
@@ -436,8 +445,8 @@ def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, p
     for tests and for chunking a long sweep). ``retry_failed`` computes the points whose
     earlier line holds an error again. ``on_record`` is called with each new record.
     """
-    if not isinstance(config, ValveConfig):
-        raise ParameterError(f"config must be a ValveConfig, got {type(config).__name__}")
+    if not isinstance(config, (ValveConfig, NetworkValveConfig)):
+        raise ParameterError(f"config must be a ValveConfig or NetworkValveConfig, got {type(config).__name__}")
     if not isinstance(schedule, Schedule):
         raise ParameterError(f"schedule must be a Schedule, got {type(schedule).__name__}")
     workers = _default_workers() if workers is None else check_int("workers", workers, 1, 4096)
@@ -697,7 +706,7 @@ def write_summary(report: SweepReport, config: ValveConfig, schedule: Schedule, 
     """``sweep.json`` (every point's parameters and metrics) and ``sweep.png`` (``metric``
     against the first parameter, one curve per value of the second)."""
     out = Path(out_dir)
-    metric = check_metric(metric or default_metric(report.params))
+    metric = check_metric(metric or default_metric(report.params, config), config)
     table = {"base": {"config": config.to_json(), "schedule": schedule.to_json(),
                       "base_id": base_id(config, schedule)},
              "params": report.params, "metric": metric,
@@ -712,8 +721,11 @@ def write_summary(report: SweepReport, config: ValveConfig, schedule: Schedule, 
     return paths
 
 
-def default_metric(params) -> str:
-    """final_heading_deg when the first (x-axis) parameter is a schedule duration, else delay_s."""
+def default_metric(params, config=None) -> str:
+    """final_heading_deg when the first (x-axis) parameter is a schedule duration, else delay_s;
+    for a network: response_s (the slowest actuator's response time)."""
+    if isinstance(config, NetworkValveConfig):
+        return "response_s"
     return DEFAULT_METRIC_FOR_SCHEDULE if params and params[0] in SCHEDULE_PARAMETERS else DEFAULT_METRIC
 
 
