@@ -72,6 +72,19 @@ valve to atmosphere, sealed; alternating extremes; suction runs; fill/vent block
 long run when there are two or more) holds 1 bar at the inlet of the Fig. 4 actuator with
 1 mm channels and its far end at 0, so the gas passing it every control step is 10^4 times
 what it holds: the mass balance over a long run (issue 15).
+
+Networks (issue 16, ``--networks N``; group *networks*): :func:`random_network_case` draws a
+pressure source, a lagged regulator or a small tank (which runs empty), a supply tube of
+1 cm - 2 m (0.5-2 mm bore, rigid or with a polyurethane wall), a 3/2 valve with a random
+schedule (ISO 6358 C and b, choked at bar-level drops and laminar near equilibrium, or a
+linear conductance), a manifold with no volume or 0.1-10 uL, and 1-8 Fig. 4 actuators of 1-10
+bladders, each on the manifold directly or behind a tube, an orifice, a check valve or a
+scheduled 2/2 valve, sometimes a leak to the atmosphere; control steps of 1e-3..0.2 s, rtol
+1e-3 or 1e-4, from rest. :func:`run_network_case` checks after every control step ``finite``,
+``floor``, ``max_principle`` (the range of the rest state, the sources and the tanks' initial
+pressures, with the tolerance above), ``mass_balance`` (<= 1e-10 of the initial gas),
+``gas_consistency`` (the network stepper's relative gap <= rtol), ``newton`` and
+``exception``; the Newton iterations per attempt and the most in one step are reported.
 """
 
 from __future__ import annotations
@@ -84,6 +97,9 @@ from pneugym.bench.stress_cases import (
     ENV_SCENARIOS,
     INLET_ACTIONS,
     MODELS,
+    NETWORK_BRANCHES,
+    NETWORK_SOURCES,
+    NetworkCase,
     StressCase,
     adversarial_actions,
     apply_action,
@@ -92,13 +108,22 @@ from pneugym.bench.stress_cases import (
     build_stepper,
     long_case,
     random_case,
+    random_network_case,
     random_schedule,
     scenario_label,
     scenario_settings,
     through_flow_case,
     youngs_modulus,
 )
-from pneugym.bench.stress_measure import CaseResult, EnvResult, Measured, measure, run_case, run_env
+from pneugym.bench.stress_measure import (
+    CaseResult,
+    EnvResult,
+    Measured,
+    measure,
+    run_case,
+    run_env,
+    run_network_case,
+)
 from pneugym.bench.stress_report import COLUMNS, INVARIANT_NAMES, format_table, markdown_report, summarize
 from pneugym.commands._bench_stress import add_arguments
 from pneugym.testing.stepper_checks import (
@@ -121,7 +146,8 @@ def run(args) -> int:
                   long_steps=check_int("long-steps", args.long_steps, 1),
                   env_steps=check_int("env-steps", args.env_steps, 0, 100_000),
                   max_cells=check_int("max-cells", args.max_cells, 10),
-                  max_work=check_int("max-work", args.max_work, 1))
+                  max_work=check_int("max-work", args.max_work, 1),
+                  n_networks=check_int("networks", args.networks, 0, 100_000))
     # check the output files before hours of work, not after
     json_path = None if args.json is None else prepare_output(args.json, "--json")
     md_path = None if args.markdown is None else prepare_output(args.markdown, "--markdown")
@@ -130,8 +156,8 @@ def run(args) -> int:
     b = budget
     summary["command"] = (f"pneugym bench stress --cases {b['n_cases']} --steps {b['n_steps']} "
                           f"--long-cases {b['n_long']} --long-steps {b['long_steps']} --env-steps "
-                          f"{b['env_steps']} --max-cells {b['max_cells']} --max-work {b['max_work']} "
-                          f"--seed {args.seed}")
+                          f"{b['env_steps']} --networks {b['n_networks']} --max-cells {b['max_cells']} "
+                          f"--max-work {b['max_work']} --seed {args.seed}")
     summary["seconds"] = m.seconds
     summary["code"] = _code_version()
     summary["failing_cases"] = m.failing_cases
@@ -155,7 +181,7 @@ def _code_version() -> str:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=root, text=True,
                               capture_output=True, timeout=10).stdout.strip()
         dirty = subprocess.run(["git", "status", "--porcelain", "--", "pneugym/fluid",
-                                "pneugym/envs"], cwd=root, text=True, capture_output=True,
+                                "pneugym/envs", "pneugym/network"], cwd=root, text=True, capture_output=True,
                                timeout=10).stdout
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -165,7 +191,8 @@ def _code_version() -> str:
     return head + (f" + uncommitted changes in {', '.join(files)}" if files else "")
 
 
-__all__ = ["BACKENDS", "COLUMNS", "ENV_IDS", "ENV_SCENARIOS", "GAS_CONSISTENCY_LIMIT", "INLET_ACTIONS",
+__all__ = ["BACKENDS", "COLUMNS", "NETWORK_BRANCHES", "NETWORK_SOURCES", "NetworkCase", "random_network_case",
+           "run_network_case", "ENV_IDS", "ENV_SCENARIOS", "GAS_CONSISTENCY_LIMIT", "INLET_ACTIONS",
            "INVARIANT_NAMES", "MASS_BALANCE_LIMIT", "MODELS", "NEWTON_PER_ATTEMPT_LIMIT", "ROUNDOFF",
            "CaseResult", "EnvResult", "Measured", "StressCase", "add_arguments", "adversarial_actions",
            "apply_action", "bad_actions", "build_grid", "build_stepper", "format_table", "long_case",

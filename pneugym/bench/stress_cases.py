@@ -302,3 +302,159 @@ def bad_actions(space):
             np.full(space.shape, np.inf, dtype=space.dtype),
             np.full(space.shape, -np.inf, dtype=space.dtype)]
 
+
+
+# --- random networks (issue 16) ------------------------------------------------------------
+
+#: Source kinds of a random network: an ideal pressure, a lagged regulator, a finite tank.
+NETWORK_SOURCES = ("pressure", "regulator", "tank")
+#: How each actuator of a random network hangs on the manifold.
+NETWORK_BRANCHES = ("direct", "tube", "orifice", "check_valve", "valve22")
+
+
+@dataclass(frozen=True)
+class NetworkCase:
+    """A random network (its ``network_to_dict`` form, valve schedules inside), run for
+    ``n_steps`` control steps of ``dt`` seconds at ``rtol`` from rest."""
+
+    data: dict
+    dt: float
+    n_steps: int
+    rtol: float = 1e-4
+    source: str = "pressure"
+
+    def network(self):
+        from pneugym.network.description import network_from_dict
+
+        return network_from_dict(self.data, "stress network")
+
+    @property
+    def schedule(self) -> tuple:
+        """(valve, schedule) of every scheduled valve."""
+        return tuple((c["name"], c["schedule"]) for c in self.data["components"] if c.get("schedule"))
+
+    def _count(self, kind: str) -> int:
+        return sum(c["type"] == kind for c in self.data["components"])
+
+    def bounds(self) -> tuple[float, float]:
+        """The maximum-principle range, Pa gauge: the rest state (0), every source's and
+        regulator's pressure and every tank's initial pressure."""
+        values = [0.0]
+        for c in self.data["components"]:
+            values += [float(c[k]) for k in ("pressure_pa", "set_pressure_pa", "initial_pressure_pa") if k in c]
+        return min(values), max(values)
+
+    def label(self) -> str:
+        tubes = [c["length"] for c in self.data["components"] if c["type"] == "tube"]
+        return (f"network {self.source} actuators={self._count('actuator')} tubes={len(tubes)} "
+                f"({min(tubes):.2g}..{max(tubes):.2g} m) dt={self.dt:.3g} s steps={self.n_steps} rtol={self.rtol:g}")
+
+    def summary(self) -> dict:
+        return {"source": self.source, "dt": self.dt, "n_steps": self.n_steps, "rtol": self.rtol,
+                "actuators": self._count("actuator"), "network": self.data}
+
+
+def _random_schedule_of(rng, positions, span: float) -> list:
+    """Switching events [(t, position)] at random times in (0, span) s."""
+    times = np.sort(rng.uniform(0.0, span, int(rng.integers(0, 6))))
+    times = np.unique(times[times > 0])
+    return [[float(t), str(rng.choice(positions))] for t in times]
+
+
+def _flow_fields(rng) -> dict:
+    """An ISO 6358 element (C, b) that chokes at bar-level drops, or (1 in 4) a linear one."""
+    if rng.random() < 0.25:
+        return {"conductance_m3": _log_uniform(rng, 1e-13, 1e-11)}
+    return {"C": _log_uniform(rng, 1e-10, 1e-8), "b": float(rng.uniform(0.0, 0.8))}
+
+
+def _tube_fields(rng, length_range=(0.01, 2.0)) -> dict:
+    """A tube of 1 cm - 2 m, 0.5-2 mm bore, rigid or with a polyurethane wall."""
+    radius = float(rng.uniform(0.5e-3, 2e-3))
+    out = {"length": _log_uniform(rng, *length_range), "radius": radius, "cells": int(rng.integers(3, 9))}
+    if rng.random() < 0.5:
+        out["rigid"] = True
+    else:
+        out.update(wall=radius * float(rng.uniform(0.3, 0.8)), youngs=_log_uniform(rng, 1e7, 1e8))
+    return out
+
+
+def random_network_case(rng, n_steps: int, *, max_actuators: int = 8) -> NetworkCase:
+    """A random network: a pressure source, regulator or (small, so it runs empty) tank; a
+    supply tube of 1 cm - 2 m; a 3/2 valve with a random schedule; a manifold (no volume or
+    0.1-10 uL); 1-``max_actuators`` actuators, each directly on the manifold or behind a tube,
+    an orifice, a check valve or a scheduled 2/2 valve; sometimes a leak to the atmosphere."""
+    dt = _log_uniform(rng, 1e-3, 0.2)
+    span = dt * n_steps
+    p_src = _log_uniform(rng, 2e4, 3e5)
+    source = str(rng.choice(NETWORK_SOURCES))
+    comps, conns = [], []
+
+    def add(kind, name, **fields):
+        comps.append({"type": kind, "name": name, **fields})
+
+    def join(port, node):
+        conns.append({"port": port, "node": node})
+
+    def volume(p_zero=0.4):
+        return 0.0 if rng.random() < p_zero else _log_uniform(rng, 1e-7, 1e-5)
+
+    if source == "tank":
+        add("tank", "source", volume_m3=_log_uniform(rng, 1e-7, 1e-5), initial_pressure_pa=p_src)
+    elif source == "regulator":
+        add("regulator", "source", set_pressure_pa=p_src, lag_s=_log_uniform(rng, 1e-3, 0.1),
+            max_flow=_log_uniform(rng, 0.1, 100.0))
+    else:
+        add("pressure_source", "source", pressure_pa=p_src)
+    add("node", "n_source", volume_m3=0.0)
+    add("atmosphere", "atmosphere")
+    add("node", "exhaust", volume_m3=0.0)
+    add("tube", "supply", **_tube_fields(rng))
+    add("node", "valve_in", volume_m3=volume())
+    manifold = volume(0.3)
+    add("node", "manifold", volume_m3=manifold)
+    start = str(rng.choice(["supply", "hold", "vent"]))
+    add("valve32", "valve", position=start, schedule=_random_schedule_of(rng, ["supply", "hold", "vent"], span),
+        **_flow_fields(rng))
+    join("source.out", "n_source")
+    join("atmosphere.out", "exhaust")
+    join("supply.inlet", "n_source")
+    join("supply.far", "valve_in")
+    join("valve.supply", "valve_in")
+    join("valve.work", "manifold")
+    join("valve.vent", "exhaust")
+    for i in range(int(rng.integers(1, max_actuators + 1))):
+        act = f"act{i + 1}"
+        add("actuator", act, bladder={"n_bladders": int(rng.integers(1, 11))},
+            cells_per_channel=int(rng.integers(1, 3)))
+        branch = str(rng.choice(NETWORK_BRANCHES))
+        if branch == "direct":
+            join(f"{act}.inlet", "manifold")
+            continue
+        node = f"n_{act}"
+        add("node", node, volume_m3=volume())
+        join(f"{act}.inlet", node)
+        if branch == "tube":
+            add("tube", f"line{i + 1}", **_tube_fields(rng))
+            join(f"line{i + 1}.inlet", "manifold")
+            join(f"line{i + 1}.far", node)
+            continue
+        name = f"{branch}{i + 1}"
+        if branch == "orifice":
+            add("orifice", name, C=_log_uniform(rng, 1e-10, 1e-8), b=float(rng.uniform(0.0, 0.8)))
+        elif branch == "check_valve":
+            add("check_valve", name, C=_log_uniform(rng, 1e-10, 1e-8), b=float(rng.uniform(0.0, 0.8)),
+                cracking_pressure_pa=float(rng.choice([0.0, rng.uniform(0.0, 2e4)])))
+        else:
+            add("valve22", name, position=str(rng.choice(["open", "closed"])),
+                schedule=_random_schedule_of(rng, ["open", "closed"], span), **_flow_fields(rng))
+        join(f"{name}.in", "manifold")
+        join(f"{name}.out", node)
+    if manifold > 0 and rng.random() < 0.3:  # (with no volume it would close a loop of valves)
+        add("orifice", "leak", C=_log_uniform(rng, 1e-11, 1e-9), b=float(rng.uniform(0.0, 0.8)))
+        join("leak.in", "manifold")
+        join("leak.out", "exhaust")
+    add("pressure_sensor", "p_manifold", at="manifold")
+    add("flow_sensor", "q_valve", at="valve")
+    data = {"components": comps, "connections": conns}
+    return NetworkCase(data, dt, n_steps, rtol=float(rng.choice([1e-3, 1e-4])), source=source)

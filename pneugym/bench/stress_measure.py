@@ -17,6 +17,7 @@ import numpy as np
 
 from pneugym.bench.stress_cases import (
     ENV_SCENARIOS,
+    NetworkCase,
     StressCase,
     adversarial_actions,
     apply_action,
@@ -24,6 +25,7 @@ from pneugym.bench.stress_cases import (
     build_stepper,
     long_case,
     random_case,
+    random_network_case,
     scenario_label,
     through_flow_case,
 )
@@ -144,6 +146,93 @@ def run_case(case: StressCase, *, group: str | None = None, max_principle_slack:
     return res
 
 
+def _network_pressures(st, net) -> np.ndarray:
+    """Every cell's and free or held node's pressure, Pa gauge (public read-outs only)."""
+    from pneugym.network.components import CHANNELS, Node, Tank
+
+    parts = [np.asarray(st.channel_pressure(c.name), float) for c in net.of_type(*CHANNELS)]
+    parts.append(np.array([st.node_pressure(c.name) for c in net.of_type(Node, Tank)], float))
+    return np.concatenate(parts)
+
+
+def run_network_case(case: NetworkCase, *, max_principle_slack: float = 1.0, max_work: int | None = None,
+                     progress=None) -> CaseResult:
+    """Run a random network and check after every control step: ``finite`` (pressures, gas,
+    inflow), ``floor`` (absolute pressure > 0), ``max_principle`` (every cell and node inside
+    the range of the rest state, the sources and the tanks' initial pressures, plus the
+    tolerance of :func:`run_case`), ``mass_balance`` (gas - initial - source inflow <= 1e-10
+    of the initial gas), ``gas_consistency`` (the stepper's relative gap <= rtol) and
+    ``newton`` (iterations per attempt <= 2 NEWTON_MAX_ITER, counters never decrease);
+    besides ``exception`` (anything but SolverError out of ``advance``) and ``valid_case``."""
+    from pneugym.network.stepper import NetworkStepper
+    from pneugym.testing.stepper_checks import MASS_BALANCE_LIMIT, NEWTON_PER_ATTEMPT_LIMIT, ROUNDOFF
+
+    res = CaseResult(case.label(), "networks")
+    t0 = time.perf_counter()
+    try:
+        net = case.network()
+        st = NetworkStepper(net, rtol=case.rtol)
+    except ParameterError as exc:
+        res.parameter_error = str(exc)
+        res.violate(0, "valid_case", f"construction raised ParameterError: {exc}")
+        return res
+    lo, hi = case.bounds()
+    pa = float(net.gas.p_atm)
+    before = st.stats()
+    for n in range(case.n_steps):
+        try:
+            st.advance(case.dt)
+        except SolverError as exc:
+            res.solver_error = str(exc)
+            break
+        except Exception as exc:  # noqa: BLE001 -- anything else is undocumented
+            res.exception = f"{type(exc).__name__}: {exc}"
+            res.violate(n, "exception", f"advance raised {type(exc).__name__}: {exc}")
+            break
+        res.steps_run = n + 1
+        p = _network_pressures(st, net)
+        gas, inflow = st.total_gas(), st.source_inflow()
+        if not (np.all(np.isfinite(p)) and math.isfinite(gas) and math.isfinite(inflow)):
+            res.violate(n, "finite", "a pressure, the gas or the inflow is not finite")
+            break
+        if not np.all(p + pa > 0):
+            res.violate(n, "floor", f"absolute pressure {float(np.min(p)) + pa:g} Pa <= 0")
+        tol = max_principle_slack * case.rtol * max(abs(lo), abs(hi), 1.0) + ROUNDOFF * (np.max(np.abs(p)) + pa)
+        excursion = float(max(np.max(p) - hi, lo - np.min(p), 0.0))
+        res.excursion_pa = max(res.excursion_pa, excursion)
+        res.excursion_rel = max(res.excursion_rel, excursion / tol)
+        if excursion > tol:
+            res.violate(n, "max_principle", f"a pressure is {excursion:.3g} Pa outside [{lo:g}, {hi:g}] Pa "
+                                            f"(tolerance {tol:.3g} Pa)")
+        mb = abs(st.mass_balance_error())
+        res.mass_balance = max(res.mass_balance, mb)
+        if not mb <= MASS_BALANCE_LIMIT:
+            res.violate(n, "mass_balance", f"|mass_balance_error()| = {mb:.3g} > {MASS_BALANCE_LIMIT:g}")
+        gap = st.gas_consistency_error() / case.rtol
+        res.gas_gap_rel = max(res.gas_gap_rel, gap)
+        if not gap <= 1.0:
+            res.violate(n, "gas_consistency", f"gas_consistency_error() = {gap * case.rtol:.3g} > rtol")
+        now = st.stats()
+        if any(now[k] < before[k] for k in before):
+            res.violate(n, "newton", f"a counter decreased: {before} -> {now}")
+        attempts = (now["steps"] - before["steps"]) + (now["rejected"] - before["rejected"])
+        per = (now["newton_iterations"] - before["newton_iterations"]) / max(1, attempts)
+        res.newton_per_step = max(res.newton_per_step, per)
+        res.newton_per_accepted = max(res.newton_per_accepted, float(now["max_newton_per_step"]))
+        if per > NEWTON_PER_ATTEMPT_LIMIT:
+            res.violate(n, "newton", f"{per:.3g} Newton iterations per step attempt > {NEWTON_PER_ATTEMPT_LIMIT}")
+        before = now
+        if progress is not None:
+            progress(1)
+        if max_work is not None and now["steps"] + now["rejected"] >= max_work:
+            res.truncated = n + 1 < case.n_steps
+            break
+    s = st.stats()
+    res.rejected, res.steps, res.newton = s["rejected"], s["steps"], s["newton_iterations"]
+    res.seconds = time.perf_counter() - t0
+    return res
+
+
 #: The laws of the state a SolverError leaves (all but ``newton``: the step did not finish).
 STATE_LAWS = ("finite", "floor", "max_principle", "mass_balance", "mass_balance_handled", "gas_consistency")
 
@@ -255,11 +344,13 @@ class Measured:
 
 
 def measure(*, n_cases: int, n_steps: int, n_long: int, long_steps: int, env_steps: int,
-            max_cells: int, max_work: int, seed: int) -> Measured:
+            max_cells: int, max_work: int, seed: int, n_networks: int = 0) -> Measured:
     """The budget of ``pneugym bench stress``: ``n_cases`` random cases of ``n_steps`` control
     steps (grids up to ``max_cells``, each stopped after ``max_work`` internal steps),
     ``n_long`` long runs of ``long_steps`` (the last the through-flow run when there are two
-    or more) and ``env_steps`` steps of every env scenario; all drawn from ``seed``."""
+    or more), ``n_networks`` random networks of ``n_steps`` control steps and ``env_steps``
+    steps of every env scenario; all drawn from ``seed`` (the networks from their own stream,
+    so adding them changes no other case)."""
     from tqdm import tqdm
 
     rng = np.random.default_rng(seed)
@@ -283,6 +374,13 @@ def measure(*, n_cases: int, n_steps: int, n_long: int, long_steps: int, env_ste
                              progress=bar.update)
                 bar.update(case.n_steps - r.steps_run)
                 out.record(case, r)
+    if n_networks:
+        net_rng = np.random.default_rng([seed, 16])
+        with tqdm(total=n_networks, unit="network", desc="random networks", mininterval=0.5) as bar:
+            for _ in range(n_networks):
+                case = random_network_case(net_rng, n_steps)
+                out.record(case, run_network_case(case, max_work=max_work))
+                bar.update(1)
     if env_steps:
         with tqdm(total=env_steps * len(ENV_SCENARIOS), unit="step", desc="environments",
                   mininterval=0.5, unit_scale=True) as bar:

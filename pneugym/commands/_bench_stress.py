@@ -29,6 +29,10 @@ def add_arguments(parser) -> None:
     parser.add_argument("--env-steps", type=int, default=10_000,
                         help="steps per environment scenario (each of pneugym.bench.stress.ENV_SCENARIOS; "
                              "default 10000, at most 100000; 0 skips the environments)")
+    parser.add_argument("--networks", type=int, default=20,
+                        help="random pneumatic networks (up to 8 actuators, tubes of 1 cm - 2 m, scheduled "
+                             "valves, orifices, check valves, tanks; --steps control steps each; default 20, "
+                             "0 skips them)")
     parser.add_argument("--max-cells", type=int, default=2000,
                         help="largest grid of a random case (default 2000)")
     parser.add_argument("--max-work", type=int, default=30_000,
