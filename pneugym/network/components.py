@@ -24,7 +24,7 @@ from typing import ClassVar
 
 from pneugym.errors import ParameterError, check_choice, check_int, check_range, show
 from pneugym.fluid.geometry import LENGTH_RANGE_M, MAX_CELLS, BladderActuator, Segment, SegmentedChannel
-from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA, RADIUS_RANGE_M, YOUNGS_RANGE_PA, validate_shell
+from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA, RADIUS_RANGE_M, WALL_RANGE_M, YOUNGS_RANGE_PA
 from pneugym.network.iso6358 import (
     R_LAMINAR,
     check_critical_ratio,
@@ -169,12 +169,8 @@ class Tube(Component):
                 if getattr(self, f) is None:
                     raise ParameterError(f"{self._where()}: {f} is needed for an elastic tube "
                                          f"(or set rigid = true)")
-            try:
-                _, wall, youngs = validate_shell("tube", self.radius, self.wall, self.youngs, scalar=True)
-            except ParameterError as exc:
-                raise ParameterError(f"{self._where()}: {exc}") from None
-            object.__setattr__(self, "wall", wall)
-            object.__setattr__(self, "youngs", youngs)
+            self._set("wall", check_range, *WALL_RANGE_M, unit="m", scalar=True)  # validate_shell's ranges,
+            self._set("youngs", check_range, *YOUNGS_RANGE_PA, unit="Pa", scalar=True)  # by field name
         self._set("cells", check_int, 1, MAX_CELLS)
         self._set("far_end", check_choice, FAR_ENDS)
 

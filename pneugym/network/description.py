@@ -88,6 +88,8 @@ class Network:
         """Join ``port`` ("component.port", e.g. "reg.out") to the node named ``node``."""
         if not isinstance(port, str) or port.count(".") != 1:
             raise ParameterError(f"connection port must be 'component.port', got {show(port)}")
+        if not isinstance(node, str):
+            raise ParameterError(f"connection {port!r}: node must be a node's name, got {show(node)}")
         name, end = port.split(".")
         comp = self.components.get(name)
         if comp is None or isinstance(comp, Node):
@@ -390,6 +392,21 @@ def component_from_dict(entry, where: str = "component") -> Component:
     return _built(where, cls, table)
 
 
+#: A valid table of each class whose own errors name a field in words ("bladder radius"):
+#: trying each given field on it finds the field an error is about.
+_BASELINES = {BladderActuator: {}, Gas: {}, Segment: {"length": 0.01, "radius": 1e-3, "wall": 1e-4, "youngs": 1e7}}
+
+
+def _culprit(cls, table: dict) -> str | None:
+    """The first field of ``table`` that alone, on :data:`_BASELINES`, is refused."""
+    for key, value in table.items():
+        try:
+            cls(**{**_BASELINES[cls], key: value})
+        except (ParameterError, TypeError):
+            return key
+    return None
+
+
 def _built(where: str, cls, table: dict):
     try:
         return cls(**table)
@@ -399,7 +416,11 @@ def _built(where: str, cls, table: dict):
         raise ParameterError(f"{where}: {what}") from None
     except ParameterError as exc:  # "kind 'name': " is in ``where`` already: say it once
         msg, own = str(exc), f"{getattr(cls, 'kind', '')} {table.get('name')!r}: "
-        raise ParameterError(f"{where}: {msg[len(own):] if msg.startswith(own) else msg}") from None
+        msg = msg[len(own):] if msg.startswith(own) else msg
+        key = _culprit(cls, table) if cls in _BASELINES else None
+        if key is not None and not re.search(rf"\b{re.escape(key)}\b", msg):
+            msg = f"{key}: {msg}"  # name the field, not only its description
+        raise ParameterError(f"{where}: {msg}") from None
 
 
 def network_from_dict(data, where: str = "network") -> Network:

@@ -52,7 +52,7 @@ def test_components_are_frozen():
     (lambda: Node("n", -1e-6), r"node 'n': volume_m3 must be in \[0, 1000\] m\^3"),
     (lambda: Tube("t", 0.0, 1e-3, rigid=True), r"tube 't': length must be in"),
     (lambda: Tube("t", 1.0, -1e-3, rigid=True), r"tube 't': radius must be in"),
-    (lambda: Tube("t", 1.0, 1e-3, 0.0, 5e7), r"tube 't': tube wall thickness must be in"),
+    (lambda: Tube("t", 1.0, 1e-3, 0.0, 5e7), r"tube 't': wall must be in"),
     (lambda: Tube("t", 1.0, 1e-3), r"tube 't': wall is needed"),
     (lambda: Tube("t", 1.0, 1e-3, 1e-4, 5e7, rigid=True), r"tube 't': a rigid tube takes no wall"),
     (lambda: Tube("t", 1.0, 1e-3, rigid=True, cells=0), r"tube 't': cells must be an integer"),

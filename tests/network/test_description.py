@@ -274,7 +274,7 @@ def _entry(data, name):
     (lambda d: _entry(d, "act1")["bladder"].update(n_bladers=3),
      r"\(actuator 'act1'\) bladder: unknown field 'n_bladers'"),
     (lambda d: _entry(d, "act1")["bladder"].update(r_bladder=0.0),
-     r"\(actuator 'act1'\): bladder radius must be in"),
+     r"\(actuator 'act1'\): r_bladder: bladder radius must be in"),
     (lambda d: _entry(d, "act1").update(segments=[]), r"\(actuator 'act1'\): give either bladder"),
     (lambda d: _entry(d, "valve").pop("C"), r"\(valve32 'valve'\): C is needed with b"),
     (lambda d: _entry(d, "regulator").pop("set_pressure_pa"),

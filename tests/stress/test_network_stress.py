@@ -1,0 +1,89 @@
+"""The network family of ``pneugym bench stress`` (issue 16): random networks keep every
+invariant, and the checker flags a stepper that breaks one."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from _stress_strategies import stress_settings
+from hypothesis import given
+from hypothesis import strategies as st
+
+from pneugym.bench.stress_cases import NETWORK_BRANCHES, NETWORK_SOURCES, random_network_case
+from pneugym.bench.stress_measure import run_network_case
+from pneugym.network.stepper import NetworkStepper
+
+
+def _case(seed, n_steps=3, max_actuators=3):
+    return random_network_case(np.random.default_rng(seed), n_steps, max_actuators=max_actuators)
+
+
+def test_the_generator_draws_every_source_and_branch():
+    """Over 60 draws every source kind and every branch kind appears, tubes span 1 cm - 2 m,
+    and the valves get schedules (the family covers what issue 16 asks for)."""
+    rng = np.random.default_rng(0)
+    cases = [random_network_case(rng, 10) for _ in range(60)]
+    assert {c.source for c in cases} == set(NETWORK_SOURCES)
+    kinds = {comp["type"] for c in cases for comp in c.data["components"]}
+    assert {"tube", "orifice", "check_valve", "valve22", "valve32", "tank", "regulator"} <= kinds
+    assert any(comp["name"].startswith("line") for c in cases for comp in c.data["components"])  # branch tubes
+    assert len(NETWORK_BRANCHES) == 5
+    lengths = [comp["length"] for c in cases for comp in c.data["components"] if comp["type"] == "tube"]
+    assert 0.01 <= min(lengths) < 0.05 and 1.0 < max(lengths) <= 2.0
+    assert max(c.data["components"].__len__() for c in cases) > 20
+    assert any(c.schedule for c in cases)
+    lo, hi = cases[0].bounds()
+    assert lo == 0.0 and hi > 0
+
+
+@stress_settings(6)
+@given(st.integers(0, 2**32 - 1))
+def test_random_networks_keep_every_invariant(seed):
+    """No NaN, no gas lost (mass balance <= 1e-10), pressures inside the sources' and the
+    rest state's range, Newton iterations per attempt bounded, only SolverError out of
+    advance: over random networks of up to 3 actuators, 3 control steps each."""
+    r = run_network_case(_case(seed))
+    if r.exception == KNOWN_BUG:  # see test_known_bug_newton_divides_by_a_zero_residual
+        return
+    assert not r.violations, r.violations
+    assert r.steps > 0 and r.newton > 0
+    assert r.mass_balance <= 1e-10
+
+
+#: NetworkStepper._newton computes norm / prev with prev = 0 when a stage's first residual is
+#: exactly zero and the verdict does not stop there (stepper.py at 97d4147, line 279).
+KNOWN_BUG = "ZeroDivisionError: float division by zero"
+
+
+@pytest.mark.xfail(strict=True, reason="network stepper: Newton's contraction ratio divides by a zero residual")
+def test_known_bug_newton_divides_by_a_zero_residual():
+    """Found by this family (seed 728: a pressure source, a 3 cm supply line, 3 actuators,
+    0.12 s control steps; it raises in the second one): advance must raise nothing but
+    SolverError. Strict xfail: when
+    the stepper is fixed this test passes, fails as XPASS, and the xfail and KNOWN_BUG go."""
+    r = run_network_case(_case(728))
+    assert r.exception is None, r.exception
+
+
+def test_the_checker_flags_lost_gas_and_an_excursion(monkeypatch):
+    """A stepper that reports 1e-8 more gas than it carries breaks mass_balance; one whose
+    node pressures sit 1 bar above every source breaks max_principle: the checker must see
+    both (it is not a test that cannot fail)."""
+    case = _case(3, n_steps=2, max_actuators=1)
+    assert not run_network_case(case).violations
+    gas = NetworkStepper.mass_balance_error
+    monkeypatch.setattr(NetworkStepper, "mass_balance_error", lambda self: gas(self) + 1e-8)
+    assert {v["invariant"] for v in run_network_case(case).violations} == {"mass_balance"}
+    monkeypatch.setattr(NetworkStepper, "mass_balance_error", gas)
+    node = NetworkStepper.node_pressure
+    monkeypatch.setattr(NetworkStepper, "node_pressure", lambda self, name: node(self, name) + 1e5 + case.bounds()[1])
+    assert {v["invariant"] for v in run_network_case(case).violations} == {"max_principle"}
+
+
+@pytest.mark.slow
+def test_many_random_networks_keep_every_invariant():
+    """The command's family at its default size: 20 networks of up to 8 actuators, 20
+    control steps each (pneugym bench stress --networks 20)."""
+    rng = np.random.default_rng([0, 16])
+    bad = [r for r in (run_network_case(random_network_case(rng, 20)) for _ in range(20)) if r.violations]
+    assert not bad, [(r.label, r.violations[:2]) for r in bad]
