@@ -77,7 +77,8 @@ def add_arguments(parser) -> None:
                         "repeat, pi_E (sets E so that the bladders' E w / (p_in r) has the value, "
                         "p_in = supply), pi_P (sets p_atm = value x supply), bladders (N), length, "
                         "r_channel, r_bladder, wall, youngs, supply_pa, conductance_m3, model, ... "
-                        "(any ValveConfig parameter by its flat name)")
+                        "(any ValveConfig parameter by its flat name); with --network: NAME.FIELD of a component "
+                        "(e.g. supply_line.length), dt_out, rtol, fixed_step, and the schedule durations")
     s.add_argument("--values", required=True, help="comma list, lin:A,B,N or geom:A,B,N")
     s.add_argument("--param2", default=None, help="a second parameter (grid = product)")
     s.add_argument("--values2", default=None, help="values of --param2")

@@ -138,3 +138,18 @@ def test_network_experiment_errors_are_one_line(tmp_path, capsys, argv, words):
                  "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0], err
+
+
+def test_the_supply_delay_figure_runs_todays_fig4_channel_without_a_tube():
+    """The figure's reference network (source at the inlet, no tube) is FluidStepper's held
+    "pressure" inlet on the Fig. 4 actuator, so its baseline is the paper's Fig. 4 run; the
+    tube variants put exactly one 4 mm bore tube of the given length in between."""
+    from pneugym.network import stepper_boundary
+    from pneugym.network.plot_supply_delay import RADIUS_M, supply_network
+
+    b = stepper_boundary(supply_network(None))
+    assert b["inlet"] == ("pressure", {"pressure": 1e5}) and b["outlet"] == ("sealed", {})
+    assert b["channel"].channel == BladderActuator()
+    for rigid in (True, False):
+        tube = supply_network(1.5, rigid).components["supply_line"]
+        assert (tube.length, tube.radius, tube.rigid) == (1.5, RADIUS_M, rigid)
