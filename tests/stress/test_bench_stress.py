@@ -19,19 +19,21 @@ def _args(*argv):
 
 def test_defaults_are_the_documented_ones():
     a = _args()
-    assert (a.cases, a.steps, a.long_cases, a.long_steps, a.env_steps) == (150, 20, 3, 100_000, 10_000)
+    assert (a.cases, a.steps, a.long_cases, a.long_steps, a.env_steps, a.networks) == (
+        150, 20, 3, 100_000, 10_000, 20)
 
 
 def test_tiny_run_writes_json_and_markdown(tmp_path, capsys):
     js, md = tmp_path / "s.json", tmp_path / "s.md"
     rc = stress.run(_args("--cases", "3", "--steps", "3", "--long-cases", "1", "--long-steps",
-                          "50", "--env-steps", "30", "--max-cells", "40", "--seed", "3",
+                          "50", "--env-steps", "30", "--networks", "1", "--max-cells", "40", "--seed", "3",
                           "--json", str(js), "--markdown", str(md)))
     out = capsys.readouterr().out
     summary = json.loads(js.read_text())
     total = summary["rows"][-1]
-    assert total["group"] == "total" and total["cases"] == 4
-    assert total["control_steps"] <= 3 * 3 + 50
+    assert total["group"] == "total" and total["cases"] == 5
+    assert [r["cases"] for r in summary["rows"] if r["group"] == "networks"] == [1]
+    assert total["control_steps"] <= 3 * 3 + 50 + 3
     assert set(summary["cases_by_invariant"]) == set(stress.INVARIANT_NAMES)
     assert len(summary["envs"]) == len(stress.ENV_SCENARIOS)
     assert all(e["steps"] == 30 for e in summary["envs"])
