@@ -43,26 +43,18 @@ def test_random_networks_keep_every_invariant(seed):
     rest state's range, Newton iterations per attempt bounded, only SolverError out of
     advance: over random networks of up to 3 actuators, 3 control steps each."""
     r = run_network_case(_case(seed))
-    if r.exception == KNOWN_BUG:  # see test_known_bug_newton_divides_by_a_zero_residual
-        return
     assert not r.violations, r.violations
     assert r.steps > 0 and r.newton > 0
     assert r.mass_balance <= 1e-10
 
 
-#: NetworkStepper._newton computes norm / prev with prev = 0 when a stage's first residual is
-#: exactly zero and the verdict does not stop there (stepper.py at 97d4147, line 279).
-KNOWN_BUG = "ZeroDivisionError: float division by zero"
-
-
-@pytest.mark.xfail(strict=True, reason="network stepper: Newton's contraction ratio divides by a zero residual")
-def test_known_bug_newton_divides_by_a_zero_residual():
-    """Found by this family (seed 728: a pressure source, a 3 cm supply line, 3 actuators,
-    0.12 s control steps; it raises in the second one): advance must raise nothing but
-    SolverError. Strict xfail: when
-    the stepper is fixed this test passes, fails as XPASS, and the xfail and KNOWN_BUG go."""
+def test_a_zero_first_residual_is_no_division_by_zero():
+    """Regression (seed 728: a pressure source, a 3 cm supply line, 3 actuators, 0.12 s
+    control steps): a stage whose first Newton residual is exactly zero once made the
+    contraction ratio divide by zero; advance must raise nothing but SolverError."""
     r = run_network_case(_case(728))
     assert r.exception is None, r.exception
+    assert not r.violations, r.violations
 
 
 def test_the_checker_flags_lost_gas_and_an_excursion(monkeypatch):
