@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from pneugym.control.pid import PIDFeedForward, regulated_task, target_fraction
+from pneugym.control.pid import PIDFeedForward, default_feedforward, regulated_task, target_fraction
 from pneugym.errors import ParameterError, check_int, check_range
 
 
@@ -44,7 +44,8 @@ class MPC:
             raise ParameterError(f"tail must be one of {', '.join(self.TAILS)}, got {tail!r}")
         self.tail = tail
         self.model = type(self.env)(config=self.config)  # the planning copy
-        self.tail_pid = PIDFeedForward(self.model)
+        # the tail: the tuned PID the plant's own baseline uses (nominal c where c is unknown)
+        self.tail_pid = PIDFeedForward(self.model, feedforward=default_feedforward(env))
         self.step_ms: list[float] = []
         self.reset()
 

@@ -84,12 +84,22 @@ class PIDFeedForward:
             raise ParameterError(f"lead must be in [0, {MAX_LEAD_S}] s (the preview), got {lead!r}")
         cfg = self.config
         self.dt = cfg.control_period_s
-        self.full_bend = cfg.n_bladders * cfg.compliance * cfg.p_max_pa  # rad at u = 1
+        self.full_bend = cfg.n_bladders * cfg.compliance * cfg.p_max_pa  # rad at u = 1, nominal c
+        self._physics = env.unwrapped.core.physics
         self.reset()
 
     def reset(self, seed=None):
         self.integral = 0.0
         self.last_error = None
+
+    def _bend_scale(self) -> float:
+        """N c p_max (rad) of the heading error: with the episode's c where the feed-forward
+        is the target's pressure (consistent with it: zero error on the target), with the
+        nominal c otherwise."""
+        if self.nominal:
+            return self.full_bend
+        cfg = self.config
+        return cfg.n_bladders * float(self._physics.compliance[0]) * cfg.p_max_pa
 
     def _feedforward(self, info, ahead_s: float) -> float:
         """u* a lead ``ahead_s`` ahead: the target's pressure fraction, or (nominal) its
@@ -102,7 +112,7 @@ class PIDFeedForward:
 
     def command(self, info) -> float:
         """The set point u in [0, 1] (fraction of p_max) for this step."""
-        error = self._feedforward(info, 0.0) - info["tip_heading_rad"] / self.full_bend
+        error = self._feedforward(info, 0.0) - info["tip_heading_rad"] / self._bend_scale()
         deriv = 0.0 if self.last_error is None else (error - self.last_error) / self.dt
         self.last_error = error
         raw = (self._feedforward(info, self.lead) + self.kp * error
