@@ -26,10 +26,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneugym.errors import ParameterError, PneugymError, SolverError, check_positive, check_range, show
+from pneugym.errors import ParameterError, PneugymError, check_positive, check_range, show
 from pneugym.fluid.geometry import BladderActuator
 from pneugym.fluid.simulate import MAX_CELLS
-from pneugym.network.components import CHANNELS, Actuator, Node, Tank, Valve22, Valve32
+from pneugym.network.components import CHANNELS, Actuator, Node, Tank
 from pneugym.network.description import Network, network_from_dict, network_to_dict
 
 #: Bounds checked before any work (as ``experiment valve``): samples per run, stored values
@@ -98,10 +98,6 @@ def _bladder_channels(net: Network) -> list[Actuator]:
     return [c for c in net.of_type(Actuator) if isinstance(c.channel, BladderActuator)]
 
 
-def _switching(net: Network) -> list:
-    return net.of_type(Valve22, Valve32)
-
-
 def check_network_size(net: Network) -> int:
     """The cells of every channel together, after checking they are at most
     :data:`~pneugym.fluid.simulate.MAX_CELLS` (before the stepper allocates anything)."""
@@ -118,11 +114,8 @@ def values_per_sample(net: Network) -> int:
 
 
 class _Reader:
-    """The read-outs of a network stepper (docs/network.md "The network stepper").
-
-    Each uses the stepper's public method; where the stepper of this checkout does not have
-    it yet (the first, fixed-step version), the same quantity from the components' own laws
-    at the stepper's pressures. The fall-backs go unused once the stepper has them all."""
+    """The read-outs of a network stepper (docs/network.md "The network stepper"), as plain
+    floats and dicts for the samples."""
 
     def __init__(self, stepper, net: Network):
         self.st, self.net = stepper, net
@@ -131,61 +124,22 @@ class _Reader:
         return float(self.st.node_pressure(name))
 
     def bladders(self, act: Actuator) -> np.ndarray:
-        if hasattr(self.st, "bladder_pressures"):
-            return np.asarray(self.st.bladder_pressures(act.name), float)
-        return act.grid().probe(self.st.channel_pressure(act.name))
+        return np.asarray(self.st.bladder_pressures(act.name), float)
 
     def valve_flows(self) -> dict:
-        if hasattr(self.st, "valve_flows"):
-            return {k: float(v) for k, v in self.st.valve_flows().items()}
-        pa, out = self.net.gas.p_atm, {}
-        for v in self.net.of_type(*_two_port_valves()):
-            a = self.pressure(self.net.node_of(v.name, "in")) + pa
-            b = self.pressure(self.net.node_of(v.name, "out")) + pa
-            out[v.name] = float(v.flow(a, b, self.net.gas)[0])
-        return out
+        return {k: float(v) for k, v in self.st.valve_flows().items()}
 
     def source_inflows(self) -> dict:
-        if hasattr(self.st, "source_inflows"):
-            return {k: float(v) for k, v in self.st.source_inflows().items()}
-        return {}
+        return {k: float(v) for k, v in self.st.source_inflows().items()}
 
     def positions(self) -> dict:
-        if hasattr(self.st, "positions"):
-            return dict(self.st.positions())
-        return {v.name: v.position_at(self.st.t) for v in _switching(self.net)}
+        return dict(self.st.positions())
 
     def sensors(self, flows: dict) -> dict:
-        if hasattr(self.st, "read_sensors"):
-            return {k: float(v) for k, v in self.st.read_sensors().items()}
-        from pneugym.network.components import FlowSensor, PressureSensor
-
-        out = {}
-        for s in self.net.of_type(PressureSensor, FlowSensor):
-            target = self.net.components[s.at]
-            if isinstance(s, FlowSensor):
-                out[s.name] = flows[s.at]
-            elif isinstance(target, CHANNELS):
-                out[s.name] = (float(self.bladders(target)[s.bladder]) if s.bladder is not None
-                               else float(self.st.channel_pressure(s.at)[-1]))
-            else:
-                out[s.name] = self.pressure(s.at)
-        return out
+        return {k: float(v) for k, v in self.st.read_sensors().items()}
 
     def stats(self) -> dict:
-        if hasattr(self.st, "stats"):
-            return {k: int(v) for k, v in self.st.stats().items()}
-        from pneugym.fluid import scheme as sc
-
-        c = self.st.counters
-        return {"steps": int(c[sc.N_STEPS]), "rejected": int(c[sc.N_REJECTED]),
-                "newton_iterations": int(c[sc.N_NEWTON]), "linear_solves": int(c[sc.N_JACOBIANS])}
-
-
-def _two_port_valves():
-    from pneugym.network.components import CheckValve, LinearValve, Orifice
-
-    return (LinearValve, Orifice, CheckValve)
+        return {k: int(v) for k, v in self.st.stats().items()}
 
 
 @dataclass
@@ -273,7 +227,7 @@ def simulate_network(net: Network, settings: NetworkRunSettings = NetworkRunSett
             solver += time.perf_counter() - c0
         rows.append(_sample(read, net))
     res = _collect(rows)
-    final = st.get_state() if hasattr(st, "get_state") else None
+    final = st.get_state()
     return NetworkResult(net, settings, initial_state, times, res["nodes"], res["bladders"], res["ends"],
                          res["gas"], res["inflow"], res["inflows"], res["flows"], res["positions"],
                          res["sensors"], read.stats(), final, solver)
@@ -293,12 +247,7 @@ def _set_state(st, state) -> None:
 def _advance(st, dt: float) -> None:
     if not dt > 0:
         return
-    try:
-        st.advance(dt)
-    except PneugymError:
-        raise
-    except RuntimeError as exc:  # the first stepper version's failed step
-        raise SolverError(f"network: {exc}") from None
+    st.advance(dt)  # a failed step is a SolverError naming its inputs
 
 
 def _sample(read: _Reader, net: Network) -> dict:
