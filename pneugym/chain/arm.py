@@ -80,13 +80,19 @@ def build_arm_spec(segment_lengths_m, n_links: int, *, timestep_s: float = _b.DE
 def arm_tip_poses(p, compliance_rad_per_pa, segment_lengths_m) -> np.ndarray:
     """(M, 3) tip x, y (m, base at the origin) and heading (rad) of M arms from their
     bladder pressures ``p`` (M, S, N) in Pa: joint n of segment k turns by c_k p_kn (Eq. 19)
-    relative to the previous link, the headings accumulate over the whole arm."""
+    relative to the previous link, the headings accumulate over the whole arm. c (rad/Pa):
+    a scalar, one per segment (S,), one per arm (M, 1) or per arm and segment (M, S)."""
     p = np.asarray(p, dtype=float)
     lengths = np.asarray(segment_lengths_m, dtype=float)
     if p.ndim != 3 or p.shape[1] != lengths.size:
         raise ParameterError(f"p must have shape (M, {lengths.size}, N) (Pa), got {p.shape}")
-    c = np.broadcast_to(np.asarray(compliance_rad_per_pa, dtype=float), (lengths.size,))
-    heading = np.cumsum((c[:, None] * p).reshape(p.shape[0], -1), axis=1)
+    try:
+        c = np.broadcast_to(np.asarray(compliance_rad_per_pa, dtype=float), p.shape[:2])
+    except ValueError:
+        raise ParameterError(f"compliance_rad_per_pa must broadcast to (arms, segments) = "
+                             f"{p.shape[:2]} (rad/Pa), got shape "
+                             f"{np.shape(compliance_rad_per_pa)}") from None
+    heading = np.cumsum((c[:, :, None] * p).reshape(p.shape[0], -1), axis=1)
     link = np.repeat(lengths / p.shape[2], p.shape[2])
     return np.stack([(link * np.cos(heading)).sum(axis=1), (link * np.sin(heading)).sum(axis=1),
                      heading[:, -1]], axis=1)
@@ -128,6 +134,11 @@ class ArmScene:
     def length_m(self) -> float:
         """Total length L = sum L_k (m)."""
         return float(sum(self.segment_lengths_m))
+
+    def set_compliance(self, compliance_rad_per_pa) -> None:
+        """c of Eq. 19 (rad/Pa), one value or S (segment k = channel k), for the next poses."""
+        comp = np.broadcast_to(np.asarray(compliance_rad_per_pa, dtype=float), (self.n_segments,))
+        self.coupling.set_compliance({k: float(comp[k]) for k in range(self.n_segments)})
 
     def set_pose(self, p) -> None:
         """The pose of (S, N) bladder pressures (Pa), at rest."""

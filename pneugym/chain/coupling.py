@@ -160,6 +160,21 @@ class JointCoupling:
         mujoco.mj_forward(m, self.data)
 
     # -- pressures -> joints ---------------------------------------------------------------
+    def set_compliance(self, compliance_rad_per_pa) -> None:
+        """Change c of Eq. 19 (rad/Pa): one value for every channel or {channel: value}
+        (e.g. an episode's randomised compliance); the next targets use it."""
+        if isinstance(compliance_rad_per_pa, Mapping):
+            unknown = sorted(set(compliance_rad_per_pa) - set(self.channels))
+            if unknown:
+                raise ParameterError(f"compliance_rad_per_pa: no channels {unknown} in this coupling")
+            comp = {**self.compliance, **compliance_rad_per_pa}
+        else:
+            comp = dict.fromkeys(self.channels, compliance_rad_per_pa)
+        self.compliance = {k: float(check_positive(f"compliance_rad_per_pa[{k}]", v, "rad/Pa"))
+                           for k, v in comp.items()}
+        self._scale = np.array([self.compliance[k] for k, joints in self.channels.items()
+                                for _ in joints])
+
     @property
     def n_joints(self) -> int:
         return len(self._targets)

@@ -21,13 +21,13 @@ from gymnasium import spaces, utils
 from gymnasium.vector.utils import batch_space
 
 from pneugym.chain.arm import ArmScene, arm_tip_poses, check_segment_lengths
-from pneugym.envs.config import DEFAULT_EPISODE_STEPS, OBSERVATION_SETS, PneuConfig, make_config
+from pneugym.envs.config import DEFAULT_EPISODE_STEPS, DOMAIN_FACTORS, PneuConfig, make_config, sample_domain
 from pneugym.envs.physics import _copy_stepper, uniform_mass
 from pneugym.envs.reach import PneuReachEnv, render_fps
 from pneugym.envs.rendering import check_render_mode, draw_target
-from pneugym.envs.tasks import POSITION_OBS_BOUND, PRESSURE_OBS_BOUNDS
+from pneugym.envs.tasks import FLOW_OBS_BOUND_FILLS, POSITION_OBS_BOUND, PRESSURE_OBS_BOUNDS
 from pneugym.envs.vector import PneuReachVectorEnv
-from pneugym.errors import ParameterError, check_int
+from pneugym.errors import ParameterError, check_choice, check_int
 from pneugym.fluid import FluidStepper
 
 #: Segment lengths of the registered arm, base first (m): 10, 7 and 5 cm actuators of 10
@@ -36,28 +36,32 @@ DEFAULT_SEGMENT_LENGTHS_M = (0.10, 0.07, 0.05)
 #: The keys of every reset and step ``info`` (then, after a step, the reward terms).
 ARM_INFO_KEYS = ("time_s", "tip_m", "tip_heading_rad", "target_m", "target_pressure_pa",
                  "distance", "inlet_pressure_pa", "end_pressure_pa", "bladder_pressure_pa",
-                 "gas_mass_pa_m3")
+                 "gas_mass_pa_m3", "domain_factors")
 ARM_REWARD_KEYS = ("reward_distance", "reward_gas")
+#: ``actuation``: one channel per segment, or an antagonistic pair (one per side).
+ACTUATIONS = ("single", "antagonistic")
 
 
 class ArmTask:
-    """The arm's actuators: S pressure regulators, one per segment inlet (far ends sealed).
+    """The arm's actuators: one pressure regulator per channel inlet (far ends sealed);
+    ``sides`` = 1 channel per segment, or 2 (an antagonistic pair, side a then side b).
 
-    Action a in [-1, 1]^S -> command p_k = (a_k + 1) / 2 * p_max (Pa gauge), held over
-    the control period (clipped; non-finite or mis-shaped actions raise ParameterError).
+    Action a in [-1, 1]^(S sides) -> command p_j = (a_j + 1) / 2 * p_max (Pa gauge), held
+    over the control period (clipped; non-finite or mis-shaped actions raise ParameterError).
     """
 
     name = "arm"
 
-    def __init__(self, n_segments: int, p_max_pa: float):
-        self.n_segments, self.p_max_pa = n_segments, p_max_pa
+    def __init__(self, n_segments: int, p_max_pa: float, sides: int = 1):
+        self.n_segments, self.p_max_pa, self.sides = n_segments, p_max_pa, sides
+        self.n_channels = n_segments * sides
 
     def action_space(self) -> spaces.Box:
-        return spaces.Box(-1.0, 1.0, shape=(self.n_segments,), dtype=np.float32)
+        return spaces.Box(-1.0, 1.0, shape=(self.n_channels,), dtype=np.float32)
 
     def check_action(self, actions, batch: int | None) -> np.ndarray:
-        """(B, S) regulator commands (Pa) of checked actions."""
-        s = self.n_segments
+        """(B, S sides) regulator commands (Pa) of checked actions."""
+        s = self.n_channels
         want = (s,) if batch is None else (batch, s)
         try:
             a = np.asarray(actions, dtype=float)
@@ -73,42 +77,55 @@ class ArmTask:
 class ArmCore:
     """B arms of S segments advanced together (see the module docstring and the manual).
 
-    Arrays (B leading): ``bladder_p`` (B, S, N) Pa, ``tip`` (B, 3) m/m/rad, ``target``
-    (B, 2) m, ``target_pressure`` (B, S) Pa, ``distance`` (B,) in L, ``inflow`` (B, S)
-    gas drawn this episode (Pa m^3), ``elapsed`` (B,) s.
+    Channel j = k * sides + side of an arm is side ``side`` of segment k (sides = 1, or 2
+    for ``actuation="antagonistic"``); C = S sides channels per arm, row b C + j of the
+    stepper. Arrays (B leading): ``bladder_p`` (B, C, N) Pa, ``tip`` (B, 3) m/m/rad,
+    ``target`` (B, 2) m, ``target_pressure`` (B, S) Pa (net, p_a - p_b for a pair),
+    ``distance`` (B,) in L, ``inflow`` (B, C) gas drawn this episode (Pa m^3),
+    ``last_flow`` (B, C) of the last period, ``elapsed`` (B,) s, ``factors`` (B, 4) the
+    episode's domain factors (:data:`~pneugym.envs.config.DOMAIN_FACTORS`),
+    ``compliance`` (B,) the episode's c (rad/Pa), ``mass_rest`` / ``mass_span`` (B, C)
+    gas at 0 Pa and from 0 to p_max (Pa m^3, the episode's grids and gas).
     """
 
-    def __init__(self, config: PneuConfig, segment_lengths_m, batch_size: int):
-        if config.randomized:
-            raise ParameterError("ArmReach does not randomise the domain: the randomize_* "
-                                 "ranges must stay (1, 1)")
+    def __init__(self, config: PneuConfig, segment_lengths_m, batch_size: int,
+                 actuation: str = "single"):
         if config.regulator_lag_s != 0.0:
             raise ParameterError(f"regulator_lag_s must be 0 for ArmReach (ideal regulators), "
                                  f"got {config.regulator_lag_s:g} s")
         self.config = config
+        self.actuation = check_choice("actuation", actuation, ACTUATIONS)
+        self.sides = sides = ACTUATIONS.index(self.actuation) + 1
         self.lengths = check_segment_lengths(segment_lengths_m)
         self.length_m = float(sum(self.lengths))
         self.batch_size = b = int(batch_size)
         self.n_segments = s = len(self.lengths)
+        self.n_channels = ch = s * sides
         self.n_bladders = n = config.n_bladders
-        self.task = ArmTask(s, config.p_max_pa)
-        kw = {"model": config.fluid_model, "cells_per_channel": config.cells_per_channel}
-        self.segment_grids = [dataclasses.replace(config.actuator, length=L).grid(**kw)
+        self.task = ArmTask(s, config.p_max_pa, sides)
+        self._grid_kwargs = {"model": config.fluid_model, "cells_per_channel": config.cells_per_channel}
+        self.segment_grids = [dataclasses.replace(config.actuator, length=L).grid(**self._grid_kwargs)
                               for L in self.lengths]
-        self.grids = self.segment_grids * b          # channel b * S + k is segment k of arm b
-        self.c = config.compliance
+        self._grid_cache = {}
+        self.channel_grids = [self.segment_grids[j // sides] for j in range(ch)]
+        self.grids = self.channel_grids * b          # row b * C + j is channel j of arm b
+        self.gases = [config.gas] * (b * ch)
+        self.c = config.compliance                   # the nominal c (rad/Pa)
+        self.compliance = np.full(b, self.c)
+        self.factors = np.ones((b, len(DOMAIN_FACTORS)))
         gas = config.gas
-        self.mass_rest = np.array([uniform_mass(g, gas, 0.0) for g in self.segment_grids])
-        self.mass_span = np.array([uniform_mass(g, gas, config.p_max_pa) for g in self.segment_grids]
-                                  ) - self.mass_rest
-        self.bladder_p = np.zeros((b, s, n))
+        rest = np.array([uniform_mass(g, gas, 0.0) for g in self.channel_grids])
+        span = np.array([uniform_mass(g, gas, config.p_max_pa) for g in self.channel_grids]) - rest
+        self.mass_rest, self.mass_span = np.tile(rest, (b, 1)), np.tile(span, (b, 1))
+        self.bladder_p = np.zeros((b, ch, n))
         self.tip = np.zeros((b, 3))
         self.tip[:, 0] = self.length_m
         self.target = np.zeros((b, 2))
         self.target_pressure = np.zeros((b, s))
         self.distance = np.zeros(b)
-        self.inflow = np.zeros((b, s))
-        self._seen_inflow = np.zeros(b * s)
+        self.inflow = np.zeros((b, ch))
+        self.last_flow = np.zeros((b, ch))
+        self._seen_inflow = np.zeros(b * ch)
         self.elapsed = np.zeros(b)
         self.reward_distance = np.zeros(b)
         self.reward_gas = np.zeros(b)
@@ -117,32 +134,100 @@ class ArmCore:
         self.scenes = ([ArmScene(self.lengths, n, compliance_rad_per_pa=self.c, mode="dynamic")
                         for _ in range(b)] if config.mechanics == "dynamic" else None)
         self.view = None
-        self.sensors = OBSERVATION_SETS.index(config.observation)
-        self.observation_size = 5 + s + (0, s, s * n)[self.sensors]
-        self.heading_bound = max(math.pi, 1.5 * s * n * self.c * config.p_max_pa * PRESSURE_OBS_BOUNDS[1])
-        high = np.full(self.observation_size, PRESSURE_OBS_BOUNDS[1])
-        low = np.full(self.observation_size, PRESSURE_OBS_BOUNDS[0])
+        self._observation_setup(config)
+
+    def _observation_setup(self, config: PneuConfig) -> None:
+        """Frame layout (the manual's table) and bounds; the observation is the last
+        ``frame_stack`` frames, oldest first."""
+        ch, n = self.n_channels, self.n_bladders
+        mode = config.observation
+        # the pressure sensors after the inlet settings: 0 none, 1 end, 2 all; "tip" and
+        # "supply" cut or extend the "none" frame
+        self.sensors = {"end": 1, "all": 2}.get(mode, 0)
+        base = 5 + ch + (0, ch, ch * n)[self.sensors]
+        c_hi = config.largest_compliance()
+        self.heading_bound = max(math.pi, 1.5 * self.n_segments * n * c_hi * config.p_max_pa
+                                 * PRESSURE_OBS_BOUNDS[1])
+        high = np.full(base, PRESSURE_OBS_BOUNDS[1])
+        low = np.full(base, PRESSURE_OBS_BOUNDS[0])
         low[[0, 1, 3, 4]], high[[0, 1, 3, 4]] = -POSITION_OBS_BOUND, POSITION_OBS_BOUND
         low[2], high[2] = -self.heading_bound, self.heading_bound
-        self.bounds = (low.astype(np.float32), high.astype(np.float32))
-        self.obs = np.zeros((b, self.observation_size), np.float32)
+        if mode == "tip":
+            low, high = low[:5], high[:5]
+        elif mode == "supply":
+            flow = FLOW_OBS_BOUND_FILLS / config.control_period_s
+            low, high = np.append(low, np.full(ch, -flow)), np.append(high, np.full(ch, flow))
+        low, high = low.astype(np.float32), high.astype(np.float32)
+        self.frame_bounds = (low, high)  # (clipping at the float32 bounds keeps obs inside)
+        self.frame_size = low.size
+        k = config.frame_stack
+        self.observation_size = k * low.size
+        self.bounds = (np.tile(low, k), np.tile(high, k))
+        self.obs = np.zeros((self.batch_size, self.observation_size), np.float32)
 
     # -- the episode ------------------------------------------------------------------------
-    def steady_tip(self, segment_pressures) -> np.ndarray:
-        """(M, 3) tip pose of M arms whose segment k holds the uniform pressure p_k (Pa)."""
+    def net_pressure(self, p) -> np.ndarray:
+        """(M, S, N) pressure that bends each joint, from (M, C, N) bladder pressures (Pa):
+        the bladder's own, or p_a - p_b of an antagonistic pair."""
+        if self.sides == 1:
+            return p
+        return p[:, 0::2] - p[:, 1::2]
+
+    def steady_tip(self, segment_pressures, compliance=None) -> np.ndarray:
+        """(M, 3) tip pose of M arms whose segment k holds the uniform (net) pressure p_k
+        (Pa), with compliance c (rad/Pa; (M,) or a scalar, default the nominal c)."""
         p = np.asarray(segment_pressures, dtype=float)
-        return arm_tip_poses(np.repeat(p[:, :, None], self.n_bladders, axis=2), self.c, self.lengths)
+        c = self.c if compliance is None else np.asarray(compliance, dtype=float).reshape(-1, 1)
+        return arm_tip_poses(np.repeat(p[:, :, None], self.n_bladders, axis=2), c, self.lengths)
+
+    def _segment_grid(self, k: int, youngs_factor: float):
+        """Segment k's grid with its wall's Young's modulus scaled by ``youngs_factor``."""
+        key = (k, youngs_factor)
+        if key not in self._grid_cache:
+            if len(self._grid_cache) > 256:
+                self._grid_cache = {}
+            act = dataclasses.replace(self.config.actuator, length=self.lengths[k],
+                                      youngs=self.config.actuator.youngs * youngs_factor)
+            self._grid_cache[key] = act.grid(**self._grid_kwargs)
+        return self._grid_cache[key]
+
+    def set_domain(self, k: int, factors) -> None:
+        """Arm ``k``'s walls, gas and compliance for an episode with domain ``factors``
+        (Pi_E, Pi_P, mu, c scale factors), the same for all its segments."""
+        cfg, ch, sides = self.config, self.n_channels, self.sides
+        self.factors[k] = factors
+        if not cfg.randomized:
+            return
+        grids = [self._segment_grid(j // sides, float(factors[0])) for j in range(ch)]
+        gas = dataclasses.replace(cfg.gas, p_atm=cfg.gas.p_atm * factors[1],
+                                  viscosity=cfg.gas.viscosity * factors[2])
+        self.grids[k * ch:(k + 1) * ch] = grids
+        self.gases[k * ch:(k + 1) * ch] = [gas] * ch
+        self.compliance[k] = cfg.episode_compliance(float(factors[0]), float(factors[3]))
+        self.mass_rest[k] = [uniform_mass(g, gas, 0.0) for g in grids]
+        self.mass_span[k] = [uniform_mass(g, gas, cfg.p_max_pa) for g in grids] - self.mass_rest[k]
+        if self.scenes is not None:
+            self.scenes[k].set_compliance(self.compliance[k])
 
     def reset(self, channels, rngs) -> None:
-        """New episodes in arms ``channels``: target pressures u_k p_max, u_k ~ U(range),
-        drawn from ``rngs`` (one per arm); the target is their steady tip."""
+        """New episodes in arms ``channels``, drawn from ``rngs`` (one per arm): segment
+        pressures u_k p_max, u_k ~ U(range) (a pair: then a sign each, + bends toward +y),
+        then the domain factors (only if the config randomises: a seed gives the same
+        target pressures either way); the target is their steady tip under the episode's c."""
         idx = np.atleast_1d(np.asarray(channels, dtype=int))
-        lo, hi = self.config.target_pressure_range
+        cfg = self.config
+        lo, hi = cfg.target_pressure_range
         for k, rng in zip(idx, rngs):
-            self.target_pressure[k] = rng.uniform(lo, hi, self.n_segments) * self.config.p_max_pa
-        self.target[idx] = self.steady_tip(self.target_pressure[idx])[:, :2]
+            u = rng.uniform(lo, hi, self.n_segments)
+            if self.sides == 2:
+                u = np.where(rng.random(self.n_segments) < 0.5, -u, u)
+            self.target_pressure[k] = u * cfg.p_max_pa
+            self.set_domain(k, sample_domain(cfg, rng))
+        c = None if not cfg.randomized else self.compliance[idx]
+        self.target[idx] = self.steady_tip(self.target_pressure[idx], c)[:, :2]
         self._rebuild_stepper(idx)
         self.inflow[idx] = 0.0
+        self.last_flow[idx] = 0.0
         self.elapsed[idx] = 0.0
         self.reward_distance[idx] = 0.0
         self.reward_gas[idx] = 0.0
@@ -155,14 +240,15 @@ class ArmCore:
 
     def _rebuild_stepper(self, idx) -> None:
         """A fresh stepper; arms not in ``idx`` keep their gas and inlet settings."""
-        s, old = self.n_segments, self.stepper
+        ch, old = self.n_channels, self.stepper
         keep = np.ones(self.batch_size, bool)
         keep[idx] = False
-        rows = np.repeat(keep, s)
+        rows = np.repeat(keep, ch)
         p0 = 0.0 if old is None or not keep.any() else np.where(rows[:, None], old.p, 0.0)
-        st = FluidStepper(self.grids, self.config.gas, rtol=self.config.rtol, initial_pressure=p0,
+        gas = self.gases if self.config.randomized else self.config.gas
+        st = FluidStepper(self.grids, gas, rtol=self.config.rtol, initial_pressure=p0,
                           parallel=self.config.fluid_parallel)
-        in_p = np.zeros(self.batch_size * s) if old is None else np.where(rows, old.in_p, 0.0)
+        in_p = np.zeros(self.batch_size * ch) if old is None else np.where(rows, old.in_p, 0.0)
         st.set_inlet("pressure", pressure=in_p)
         if old is not None and keep.any():
             st.t = old.t  # (a fresh batch starts at t = 0: the step sizes depend on t's bits)
@@ -170,12 +256,12 @@ class ArmCore:
         self._seen_inflow[:] = 0.0
 
     def step(self, commands: np.ndarray, active: np.ndarray | None = None):
-        """One control period with (B, S) regulator commands (Pa); inactive arms keep their
+        """One control period with (B, C) regulator commands (Pa); inactive arms keep their
         inlets. Returns the reward terms (B,), (B,)."""
         st, cfg = self.stepper, self.config
         every = active is None or bool(active.all())
         act = np.ones(self.batch_size, bool) if every else active
-        p_cmd = commands.reshape(-1) if every else np.where(np.repeat(act, self.n_segments),
+        p_cmd = commands.reshape(-1) if every else np.where(np.repeat(act, self.n_channels),
                                                             commands.reshape(-1), st.in_p)
         if np.array_equal(p_cmd, st.in_p) and st.all_at_rest():
             st.t = st.t + cfg.control_period_s
@@ -184,41 +270,57 @@ class ArmCore:
             st.set_inlet("pressure", pressure=p_cmd)
             st.advance(cfg.control_period_s)
         inflow = st.inflow
-        drawn = (inflow - self._seen_inflow).reshape(self.batch_size, self.n_segments)
+        drawn = (inflow - self._seen_inflow).reshape(self.batch_size, self.n_channels)
         self._seen_inflow[:] = inflow
         self.inflow[act] += drawn[act]
+        self.last_flow[act] = drawn[act]
         self.elapsed[act] += cfg.control_period_s
         self._read_out(act, advance_chain=True)
-        gas = np.maximum(drawn, 0.0).sum(axis=1) / self.mass_span.sum()
+        gas = np.maximum(drawn, 0.0).sum(axis=1) / self.mass_span.sum(axis=1)
         self.reward_distance[act] = -cfg.distance_weight * self.distance[act]
         self.reward_gas[act] = -cfg.gas_weight * gas[act]
         return self.reward_distance, self.reward_gas
 
     def _read_out(self, active, advance_chain: bool) -> None:
-        cfg, b, s = self.config, self.batch_size, self.n_segments
-        p = self.stepper.probe_pressure().reshape(b, s, self.n_bladders)
+        cfg, b, ch = self.config, self.batch_size, self.n_channels
+        p = self.stepper.probe_pressure().reshape(b, ch, self.n_bladders)
         self.bladder_p[active] = p[active]
         if self.scenes is None:
-            self.tip[active] = arm_tip_poses(self.bladder_p[active], self.c, self.lengths)
+            c = self.c if not cfg.randomized else self.compliance[active, None]
+            self.tip[active] = arm_tip_poses(self.net_pressure(self.bladder_p[active]), c, self.lengths)
         else:
             for k in np.flatnonzero(active):
                 if advance_chain:
-                    self.scenes[k].follow(self.bladder_p[k], cfg.control_period_s)
+                    self.scenes[k].follow(self.net_pressure(self.bladder_p[k][None])[0],
+                                          cfg.control_period_s)
                 self.tip[k] = self.scenes[k].tip_pose()
         self.distance[active] = np.hypot(*(self.tip[active, :2] - self.target[active]).T) / self.length_m
-        obs = np.empty((b, self.observation_size))
+        base = 5 + ch + (0, ch, ch * self.n_bladders)[self.sensors]
+        obs = np.empty((b, base))
         obs[:, :3] = self.tip
         obs[:, :2] /= self.length_m
         obs[:, 3:5] = self.target / self.length_m
-        obs[:, 5:5 + s] = self.stepper.in_p.reshape(b, s) / cfg.p_max_pa
+        obs[:, 5:5 + ch] = self.stepper.in_p.reshape(b, ch) / cfg.p_max_pa
         if self.sensors == 1:
-            obs[:, 5 + s:] = self.stepper.end_pressure().reshape(b, s) / cfg.p_max_pa
+            obs[:, 5 + ch:] = self.stepper.end_pressure().reshape(b, ch) / cfg.p_max_pa
         elif self.sensors == 2:
-            obs[:, 5 + s:] = self.bladder_p.reshape(b, -1) / cfg.p_max_pa
-        np.clip(obs, *self.bounds, out=obs)
+            obs[:, 5 + ch:] = self.bladder_p.reshape(b, -1) / cfg.p_max_pa
+        if cfg.observation == "tip":
+            obs = obs[:, :5]
+        elif cfg.observation == "supply":  # + the inlet flows, in channel fills per second
+            flow = self.last_flow / (cfg.control_period_s * self.mass_span)
+            obs = np.concatenate([obs, flow], axis=1)
+        np.clip(obs, *self.frame_bounds, out=obs)
         if not np.isfinite(obs).all():
             raise FloatingPointError(f"non-finite observation (bladder pressures {self.bladder_p})")
-        self.obs[active] = obs[active]
+        size = self.frame_size
+        if self.observation_size == size:
+            self.obs[active] = obs[active]
+        elif advance_chain:  # a step: the oldest frame out, the new one last
+            self.obs[active, :-size] = self.obs[active, size:]
+            self.obs[active, -size:] = obs[active]
+        else:  # a reset: every frame is the first
+            self.obs[active] = np.tile(obs[active], self.config.frame_stack)
 
     # -- read-outs --------------------------------------------------------------------------
     def observations(self) -> np.ndarray:
@@ -232,63 +334,73 @@ class ArmCore:
 
     def info(self, k: int) -> dict:
         """The ``info`` of arm ``k`` (:data:`ARM_INFO_KEYS`)."""
-        b, s = self.batch_size, self.n_segments
-        rows = slice(k * s, (k + 1) * s)
+        b, ch = self.batch_size, self.n_channels
+        rows = slice(k * ch, (k + 1) * ch)
         return {"time_s": float(self.elapsed[k]), "tip_m": self.tip[k, :2].copy(),
                 "tip_heading_rad": float(self.tip[k, 2]), "target_m": self.target[k].copy(),
                 "target_pressure_pa": self.target_pressure[k].copy(),
                 "distance": float(self.distance[k]),
                 "inlet_pressure_pa": self.stepper.in_p[rows].copy(),
-                "end_pressure_pa": self.stepper.end_pressure().reshape(b, s)[k].copy(),
+                "end_pressure_pa": self.stepper.end_pressure().reshape(b, ch)[k].copy(),
                 "bladder_pressure_pa": self.bladder_p[k].copy(),
-                "gas_mass_pa_m3": self.mass_rest + self.inflow[k]}
+                "gas_mass_pa_m3": self.mass_rest[k] + self.inflow[k],
+                "domain_factors": self.factors[k].copy()}
 
     def infos(self) -> dict:
         """Every key of :meth:`info` as an array over arms."""
-        b, s = self.batch_size, self.n_segments
+        b, ch = self.batch_size, self.n_channels
         return {"time_s": self.elapsed.copy(), "tip_m": self.tip[:, :2].copy(),
                 "tip_heading_rad": self.tip[:, 2].copy(), "target_m": self.target.copy(),
                 "target_pressure_pa": self.target_pressure.copy(), "distance": self.distance.copy(),
-                "inlet_pressure_pa": self.stepper.in_p.reshape(b, s).copy(),
-                "end_pressure_pa": self.stepper.end_pressure().reshape(b, s),
+                "inlet_pressure_pa": self.stepper.in_p.reshape(b, ch).copy(),
+                "end_pressure_pa": self.stepper.end_pressure().reshape(b, ch),
                 "bladder_pressure_pa": self.bladder_p.copy(),
-                "gas_mass_pa_m3": self.mass_rest[None, :] + self.inflow}
+                "gas_mass_pa_m3": self.mass_rest + self.inflow, "domain_factors": self.factors.copy()}
 
     # -- state ------------------------------------------------------------------------------
-    _ARRAYS = ("bladder_p", "tip", "target", "target_pressure", "distance", "inflow",
-               "_seen_inflow", "elapsed", "reward_distance", "reward_gas", "obs")
+    _ARRAYS = ("bladder_p", "tip", "target", "target_pressure", "distance", "inflow", "last_flow",
+               "_seen_inflow", "elapsed", "reward_distance", "reward_gas", "obs", "factors",
+               "compliance", "mass_rest", "mass_span")
 
     def get_state(self) -> dict:
-        """A snapshot to restore bit for bit (the stepper copied, arrays, MuJoCo arms)."""
+        """A snapshot to restore bit for bit (the stepper copied, arrays, the episode's
+        grids and gases, MuJoCo arms)."""
         return {"task": "arm", "batch_size": self.batch_size, "lengths": self.lengths,
+                "actuation": self.actuation, "observation_size": self.observation_size,
                 "stepper": _copy_stepper(self.stepper), "skipped_solves": self.skipped_solves,
                 "arrays": {k: getattr(self, k).copy() for k in self._ARRAYS},
+                "grids": list(self.grids), "gases": list(self.gases),
                 "scenes": None if self.scenes is None else [sc.get_state() for sc in self.scenes]}
 
     def set_state(self, state: dict) -> None:
-        want = ("arm", self.batch_size, self.lengths)
-        if not isinstance(state, dict) or (state.get("task"), state.get("batch_size"),
-                                           state.get("lengths")) != want:
-            raise ParameterError(f"state does not fit this arm simulation (task, batch, lengths) = {want}")
+        want = ("arm", self.batch_size, self.lengths, self.actuation, self.observation_size)
+        keys = ("task", "batch_size", "lengths", "actuation", "observation_size")
+        if not isinstance(state, dict) or tuple(state.get(k) for k in keys) != want:
+            raise ParameterError(f"state does not fit this arm simulation ({', '.join(keys)}) = {want}")
         self.stepper = _copy_stepper(state["stepper"])
         self.skipped_solves = state["skipped_solves"]
         for k in self._ARRAYS:
             np.copyto(getattr(self, k), state["arrays"][k])
+        self.grids, self.gases = list(state["grids"]), list(state["gases"])
         if self.scenes is not None:
-            for sc, st in zip(self.scenes, state["scenes"]):
+            for sc, st, c in zip(self.scenes, state["scenes"], self.compliance):
+                sc.set_compliance(float(c))
                 sc.set_state(st)
 
     # -- frames -----------------------------------------------------------------------------
     def scene_for(self, k: int) -> ArmScene:
-        """The MuJoCo arm showing arm ``k``, posed and coloured by its bladder pressures."""
+        """The MuJoCo arm showing arm ``k``, posed by its (net) bladder pressures and
+        coloured by them (a pair: the net pressure, side a positive)."""
+        net = self.net_pressure(self.bladder_p[k][None])[0]
         if self.scenes is not None:
             scene = self.scenes[k]
         else:
             if self.view is None:
                 self.view = ArmScene(self.lengths, self.n_bladders, compliance_rad_per_pa=self.c)
             scene = self.view
-            scene.set_pose(self.bladder_p[k])
-        scene.set_pressure_colors(self.bladder_p[k], self.config.p_max_pa)
+            scene.set_compliance(float(self.compliance[k]))
+            scene.set_pose(net)
+        scene.set_pressure_colors(net, self.config.p_max_pa)
         return scene
 
     def render(self, k: int) -> np.ndarray:
@@ -404,11 +516,13 @@ class ArmReachEnv(PneuReachEnv):
     """
 
     def __init__(self, config: PneuConfig | None = None, render_mode: str | None = None,
-                 config_file=None, segment_lengths_m=DEFAULT_SEGMENT_LENGTHS_M, **settings):
-        utils.EzPickle.__init__(self, config, render_mode, config_file, segment_lengths_m, **settings)
+                 config_file=None, segment_lengths_m=DEFAULT_SEGMENT_LENGTHS_M,
+                 actuation: str = "single", **settings):
+        utils.EzPickle.__init__(self, config, render_mode, config_file, segment_lengths_m,
+                                actuation, **settings)
         self.config, lengths = _make(config, config_file, segment_lengths_m, settings)
         self.render_mode = check_render_mode(render_mode)
-        self._attach_core(ArmCore(self.config, lengths, 1))
+        self._attach_core(ArmCore(self.config, lengths, 1, actuation))
 
 
 class ArmReachVectorEnv(PneuReachVectorEnv):
@@ -417,13 +531,14 @@ class ArmReachVectorEnv(PneuReachVectorEnv):
 
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = DEFAULT_EPISODE_STEPS,
                  render_mode: str | None = None, config: PneuConfig | None = None,
-                 config_file=None, segment_lengths_m=DEFAULT_SEGMENT_LENGTHS_M, **settings):
+                 config_file=None, segment_lengths_m=DEFAULT_SEGMENT_LENGTHS_M,
+                 actuation: str = "single", **settings):
         self.num_envs = check_int("num_envs", num_envs, low=1)
         self.max_episode_steps = (None if max_episode_steps is None
                                   else check_int("max_episode_steps", max_episode_steps, low=1))
         self.config, self.segment_lengths_m = _make(config, config_file, segment_lengths_m, settings)
         self.render_mode = check_render_mode(render_mode, ("rgb_array",))
-        self._core = ArmCore(self.config, self.segment_lengths_m, self.num_envs)
+        self._core = ArmCore(self.config, self.segment_lengths_m, self.num_envs, actuation)
         low, high = self._core.observation_bounds()
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = self._core.task.action_space()
@@ -437,7 +552,7 @@ class ArmReachVectorEnv(PneuReachVectorEnv):
 
     def __getstate__(self):
         out = {"args": (self.num_envs, self.max_episode_steps, self.render_mode, self.config, None,
-                        self.segment_lengths_m)}
+                        self.segment_lengths_m, self._core.actuation)}
         if not self._needs_reset:
             out["simulation_state"] = self.get_state()
         return out
