@@ -43,18 +43,37 @@ def arm_core(env):
     return core
 
 
+def segment_actions(u, sides: int) -> np.ndarray:
+    """Actions (float32) of segment set points u_k (fractions of p_max, net for a pair):
+    one channel: p_k = u_k p_max; an antagonistic pair: side a at max(u_k, 0) p_max,
+    side b at max(-u_k, 0) p_max."""
+    u = np.asarray(u, float)
+    if sides == 2:
+        u = np.stack([np.maximum(u, 0.0), np.maximum(-u, 0.0)], axis=-1).reshape(-1)
+    return (2.0 * u - 1.0).astype(np.float32)
+
+
+def segment_bend(info, p_max: float, sides: int) -> np.ndarray:
+    """(S,) mean (net) bladder pressure of each segment / p_max: its bend in N c p_max."""
+    p = np.asarray(info["bladder_pressure_pa"], float)
+    if sides == 2:
+        p = p[0::2] - p[1::2]
+    return p.mean(axis=1) / p_max
+
+
 class ArmStatic:
     """Hold each segment at its target pressure from the first step (the static inverse)."""
 
     def __init__(self, env):
-        self.p_max = arm_core(env).config.p_max_pa
+        core = arm_core(env)
+        self.p_max, self.sides = core.config.p_max_pa, core.sides
 
     def reset(self, seed=None):
         pass
 
     def __call__(self, obs, info):
-        u = np.clip(np.asarray(info["target_pressure_pa"], float) / self.p_max, 0.0, 1.0)
-        return (2.0 * u - 1.0).astype(np.float32)
+        u = np.clip(np.asarray(info["target_pressure_pa"], float) / self.p_max, self.sides - 2.0, 1.0)
+        return segment_actions(u, self.sides)
 
 
 class ArmPID:
@@ -68,7 +87,8 @@ class ArmPID:
         self.ki = check_nonnegative("ki", ki)
         self.kd = check_nonnegative("kd", kd, "s")
         self.p_max, self.dt = core.config.p_max_pa, core.config.control_period_s
-        self.n_segments = core.n_segments
+        self.n_segments, self.sides = core.n_segments, core.sides
+        self.low = 0.0 if self.sides == 1 else -1.0  # a pair can pull either way
         self.reset()
 
     def reset(self, seed=None):
@@ -78,18 +98,18 @@ class ArmPID:
     def command(self, info) -> np.ndarray:
         """(S,) set points u_k in [0, 1] (fractions of p_max) for this step."""
         u_star = np.asarray(info["target_pressure_pa"], float) / self.p_max
-        bend = np.asarray(info["bladder_pressure_pa"], float).mean(axis=1) / self.p_max
+        bend = segment_bend(info, self.p_max, self.sides)
         error = u_star - bend
         deriv = np.zeros_like(error) if self.last_error is None else (error - self.last_error) / self.dt
         self.last_error = error
         raw = u_star + self.kp * error + self.ki * (self.integral + error * self.dt) + self.kd * deriv
-        u = np.clip(raw, 0.0, 1.0)
+        u = np.clip(raw, self.low, 1.0)
         free = (raw == u) | ((raw > 1.0) != (error > 0.0))  # conditional integration
         self.integral = np.where(free, self.integral + error * self.dt, self.integral)
         return u
 
     def __call__(self, obs, info):
-        return (2.0 * self.command(info) - 1.0).astype(np.float32)
+        return segment_actions(self.command(info), self.sides)
 
 
 def tune_arm(env, episodes: int = 30, seed: int = 5000, grid=None, log=None):
@@ -125,7 +145,7 @@ class ArmMPC:
     At each control step it snapshots the plant (``get_state``, bit-exact) and, on a
     planning copy of the env, scores candidate commands u0 (S,) held for one step followed
     by the tuned :class:`ArmPID` for the rest of the ``horizon``: the PID's own command,
-    the last chosen u0, and for each segment k a grid of ``grid`` values in [0, 1] with the
+    the last chosen u0, and for each segment k a grid of ``grid`` values in [0, 1] ([-1, 1], net, for a pair) with the
     other segments at the PID's command (S grid + 2 candidates, not grid^S). The score is
     the task's reward summed over the horizon. ``step_ms`` records each decision's wall time.
     It is privileged: it reads the plant's exact state and the target's segment pressures.
@@ -135,9 +155,11 @@ class ArmMPC:
         arm_core(env)
         self.env = env.unwrapped
         self.horizon = check_int("horizon", horizon, 1, 200)
-        self.grid = np.linspace(0.0, 1.0, check_int("grid", grid, 2, 101))
-        self.model = type(self.env)(config=self.env.config,
-                                    segment_lengths_m=arm_core(env).lengths)
+        core = arm_core(env)
+        self.sides = core.sides
+        self.grid = np.linspace(-1.0 if self.sides == 2 else 0.0, 1.0, check_int("grid", grid, 2, 101))
+        self.model = type(self.env)(config=self.env.config, segment_lengths_m=core.lengths,
+                                    actuation=core.actuation)
         self.pid = ArmPID(self.env)
         self.tail = ArmPID(self.model, (self.pid.kp, self.pid.ki, self.pid.kd))
         self.step_ms: list[float] = []
@@ -157,7 +179,7 @@ class ArmMPC:
                 tail.command(now)  # the tail's memory follows the held step
             else:
                 u = tail.command(now)
-            _, reward, _, _, now = model.step((2.0 * u - 1.0).astype(np.float32))
+            _, reward, _, _, now = model.step(segment_actions(u, self.sides))
             total += float(reward)
         return total
 
@@ -178,7 +200,7 @@ class ArmMPC:
         self.last_u = cands[int(np.argmax(scores))]
         self.pid.integral, self.pid.last_error = after
         self.step_ms.append(1e3 * (time.perf_counter() - t0))
-        return (2.0 * self.last_u - 1.0).astype(np.float32)
+        return segment_actions(self.last_u, self.sides)
 
     def close(self):
         self.model.close()

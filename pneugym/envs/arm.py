@@ -558,20 +558,26 @@ class ArmReachVectorEnv(PneuReachVectorEnv):
         return out
 
 
-def static_inverse_actions(target_pressure_pa, p_max_pa: float) -> np.ndarray:
+def static_inverse_actions(target_pressure_pa, p_max_pa: float, sides: int = 1) -> np.ndarray:
     """The scripted static baseline: hold each segment at its target pressure, as actions
-    in [-1, 1] (float32, shape of ``target_pressure_pa``)."""
+    in [-1, 1] (float32; ``sides`` = 2: an antagonistic pair, the net target pressure on
+    side a if positive, on side b if negative, the other side vented)."""
+    from pneugym.control.arm import segment_actions
+
     p = np.asarray(target_pressure_pa, dtype=float)
-    return (2.0 * p / p_max_pa - 1.0).astype(np.float32)
+    if sides == 1:
+        return (2.0 * p / p_max_pa - 1.0).astype(np.float32)
+    return segment_actions(np.clip(p / p_max_pa, -1.0, 1.0), sides)
 
 
 def static_baseline_returns(seeds=range(20), **settings) -> np.ndarray:
     """Returns of :func:`static_inverse_actions` over one 120-step episode per seed."""
     env = gym.make("PneuGym/ArmReach-v0", **settings)
+    sides = env.unwrapped.core.sides
     out = []
     for seed in seeds:
         _, info = env.reset(seed=int(seed))
-        action = static_inverse_actions(info["target_pressure_pa"], env.unwrapped.config.p_max_pa)
+        action = static_inverse_actions(info["target_pressure_pa"], env.unwrapped.config.p_max_pa, sides)
         total, done = 0.0, False
         while not done:
             _, reward, terminated, truncated, _ = env.step(action)

@@ -108,7 +108,7 @@ class PneuConfig:
     observation : "none" | "end" | "all" | "tip" | "supply"
         Pressure sensors in the observation: none, the far end only, or every bladder;
         "tip" (no pressure at all) and "supply" (the inlet sensor and the inlet flow only)
-        for BendReach, ValveReach and Track.
+        for BendReach, ValveReach, Track and ArmReach (one per segment inlet).
     p_max_pa : float in [1e2, 1e6]
         Top of the inlet pressure range (Pa gauge): action +1 of BendReach, the supply of
         ValveReach, and the normaliser of every pressure in the observation. At most 10 bar:
@@ -129,11 +129,12 @@ class PneuConfig:
         Pi_E = E w / (p_in r) through Young's modulus (E -> s E), Pi_P = p_atm / p_in
         through the atmospheric pressure (p_atm -> s p_atm), the gas viscosity (mu -> s mu)
         and the bladder compliance (c -> s c). Default (1, 1) each: no randomisation.
+        ArmReach draws one set of factors per arm, the same for all its segments.
         Allowed (``RANDOMIZE_RANGES``, where the solver is tested at every corner): Pi_E
         factors in [0.03, 100], the others in [0.01, 100].
     frame_stack : int in [1, 64]
         The observation is the last ``frame_stack`` frames, oldest first (1 = the current
-        one only); BendReach, ValveReach and Track (ArmReach takes 1).
+        one only); every task.
     target_period_range_s : (low, high), s
         Track: the periods of the target signal's sinusoids are drawn log-uniformly in it.
     fluid_parallel : bool

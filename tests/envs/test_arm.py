@@ -173,7 +173,7 @@ def test_dynamic_mode_and_state_round_trip():
     ({"segment_lengths_m": (0.1,)}, "2 or 3"),
     ({"segment_lengths_m": (0.1, -0.05)}, r"segment_lengths_m\[1\]"),
     ({"segment_lengths_m": "long"}, "segment_lengths_m"),
-    ({"randomize_pi_e": (0.5, 2.0)}, "randomis"),
+    ({"actuation": "twin"}, "actuation"),
     ({"regulator_lag_s": 0.1}, "regulator_lag_s"),
     ({"nope": 1}, "unknown setting"),
 ])
