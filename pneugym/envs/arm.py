@@ -442,43 +442,84 @@ class ArmReachEnv(PneuReachEnv):
 
     ## Action Space
 
-    `Box(-1, 1, (S,), float32)`: a_k -> inlet pressure command of segment k,
-    p_k = (a_k + 1) / 2 * `p_max_pa` (Pa gauge), held for the control period. Actions are
-    clipped to [-1, 1]; a non-finite or mis-shaped action raises ParameterError.
+    `Box(-1, 1, (C,), float32)`, C = S channels (`actuation="single"`, default) or 2 S
+    (`actuation="antagonistic"`: channel 2k is side a of segment k, 2k+1 side b). a_j ->
+    inlet pressure command of channel j, p_j = (a_j + 1) / 2 * `p_max_pa` (Pa gauge), held
+    for the control period. Actions are clipped to [-1, 1]; a non-finite or mis-shaped
+    action raises ParameterError.
+
+    With an antagonistic pair each segment has two actuators of the same length, one per
+    side of its links; bladder n of side a and bladder n of side b pull joint n opposite
+    ways, joint angle = c (p_a,n - p_b,n) (Eq. 19 of the pressure difference). Equal
+    pressures leave the segment straight; side b alone mirrors side a alone. All 2 S B
+    channels advance in the same batched solver call.
 
     ## Observation Space
 
-    `Box(low, high, (5 + S + K,), float32)`, K = 0, S or S N for `observation="none"`,
-    `"end"` or `"all"` (default `"all"`: 38 values for S = 3, N = 10). Positions in total
-    arm lengths L = sum L_k (0.22 m by default), base at the origin, x along the straight
-    arm, y toward the side the pressure bends it; pressures gauge / `p_max_pa`.
+    `Box(low, high, (k F,), float32)`: the last k = `frame_stack` frames of F values,
+    oldest first (default k = 1; after a reset all k frames are the first one). A frame, by
+    `observation` (default `"all"`: F = 38 for S = 3, N = 10):
+
+    | `observation` | frame                                                   | F           |
+    |---------------|---------------------------------------------------------|-------------|
+    | `"all"`       | tip, target, C inlet pressures, every bladder (C N)     | 5 + C + C N |
+    | `"end"`       | tip, target, C inlet pressures, C sealed-end pressures  | 5 + 2 C     |
+    | `"none"`      | tip, target, C inlet pressures                          | 5 + C       |
+    | `"tip"`       | tip, target (no pressure sensor at all)                 | 5           |
+    | `"supply"`    | tip, target, C inlet pressures, C inlet flows           | 5 + 2 C     |
+
+    Positions in total arm lengths L = sum L_k (0.22 m by default), base at the origin, x
+    along the straight arm, y toward the side the pressure (side a) bends it; pressures
+    gauge / `p_max_pa`.
 
     | Num      | Observation                                         | Min  | Max | Unit  |
     |----------|-----------------------------------------------------|------|-----|-------|
     | 0, 1     | tip x, y                                            | -1.1 | 1.1 | L     |
     | 2        | tip heading (sum of all joint angles)               | -h   | h   | rad   |
     | 3, 4     | target x, y                                         | -1.1 | 1.1 | L     |
-    | 5..5+S-1 | inlet pressure of each segment (regulator output)   | -0.5 | 1.5 | p_max |
-    | then     | `"end"`: each segment's sealed-end pressure (S)     | -0.5 | 1.5 | p_max |
-    | then     | `"all"`: every bladder, segment by segment, inlet first (S N) | -0.5 | 1.5 | p_max |
+    | 5..5+C-1 | inlet pressure of each channel (regulator output)   | -0.5 | 1.5 | p_max |
+    | then     | `"end"`: each channel's sealed-end pressure (C)     | -0.5 | 1.5 | p_max |
+    | then     | `"all"`: every bladder, channel by channel, inlet first (C N) | -0.5 | 1.5 | p_max |
+    | then     | `"supply"`: each inlet's net inflow over the last period (C) | -1.5/dt | 1.5/dt | fills/s |
 
-    h = max(pi, 2.25 S N c p_max). Values are clipped to the bounds.
+    A fill is the gas that takes the channel from 0 to p_max (M_j(p_max) - M_j(0) with
+    the episode's wall and gas); dt = `control_period_s`. "supply" is what a sensor at
+    the supply line sees (pressure and flow meter), "tip" what a camera on the tip sees.
+    h = max(pi, 2.25 S N c_max p_max), c_max the largest c the randomisation can draw.
+    Values are clipped to the bounds.
 
     ## Rewards
 
     ***reward*** = *reward_distance* + *reward_gas* (both in `info` after a step):
 
     - *reward_distance* = -`distance_weight` * |tip - target| / L;
-    - *reward_gas* = -`gas_weight` * sum_k max(0, M_k) / sum_k (M_k(p_max) - M_k(0)): the
-      gas drawn through the S inlets in the step, in units of the gas that fills the whole
-      arm from 0 to p_max.
+    - *reward_gas* = -`gas_weight` * sum_j max(0, M_j) / sum_j (M_j(p_max) - M_j(0)): the
+      gas drawn through the C inlets in the step, in units of the gas that fills the whole
+      arm from 0 to p_max (with the episode's walls and gas).
+
+    ## Domain randomisation
+
+    The `randomize_pi_e`, `randomize_pi_p`, `randomize_viscosity` and
+    `randomize_compliance` ranges (log-uniform factors, default (1, 1): off) are drawn
+    once per arm and episode and apply to all its segments: Young's modulus of every wall
+    (E -> s E, hence Pi_E; a softer wall swells more, holds more gas and fills later), the
+    atmospheric pressure (p_atm -> s p_atm, hence Pi_P), the gas viscosity (mu -> s mu:
+    every pressure history stretches in time by s) and the compliance of Eq. 19 (c -> s c,
+    with `compliance_scaling="inverse_stiffness"` also c / s_E). The factors are in
+    `info["domain_factors"]` (pi_e, pi_p, viscosity, compliance). The target and the
+    dynamic MuJoCo arm use the episode's c, the gas term the episode's fills. With
+    `observation="tip"` or `"supply"` and a `frame_stack` the agent can only infer the
+    factors from how the arm responds.
 
     ## Starting State
 
     Gas at rest at 0 Pa gauge (straight arm). Target: the steady tip of segment pressures
     u_k * p_max, u_k ~ U(`target_pressure_range`) = U(0.1, 0.9) drawn independently per
-    segment from `self.np_random` at reset, so targets cover the workspace and each is
-    reached by holding segment k at u_k p_max (`info["target_pressure_pa"]`, shape (S,)).
+    segment from `self.np_random` at reset (an antagonistic pair: then a sign per segment,
+    each side equally likely: the net pressure p_a - p_b is u_k p_max), then the domain
+    factors (only when randomised, so a seed gives the same target pressures either way);
+    the target is their steady tip under the episode's c. Each target is reached by
+    holding segment k at u_k p_max (`info["target_pressure_pa"]`, shape (S,), net).
 
     ## Episode End
 
@@ -487,32 +528,37 @@ class ArmReachEnv(PneuReachEnv):
     ## Info
 
     `time_s`, `tip_m` (2,), `tip_heading_rad`, `target_m` (2,), `target_pressure_pa` (S,),
-    `distance` (in L), `inlet_pressure_pa` (S,), `end_pressure_pa` (S,),
-    `bladder_pressure_pa` (S, N), `gas_mass_pa_m3` (S,) and after a step the reward terms.
+    `distance` (in L), `inlet_pressure_pa` (C,), `end_pressure_pa` (C,),
+    `bladder_pressure_pa` (C, N), `gas_mass_pa_m3` (C,), `domain_factors` (4,) and after a
+    step the reward terms.
 
     ## Arguments
 
-    `gym.make("PneuGym/ArmReach-v0", segment_lengths_m=(0.10, 0.07, 0.05), **settings)`:
-    `segment_lengths_m` holds 2 or 3 lengths (m, each within the actuator's length range);
-    `settings` are :class:`~pneugym.envs.config.PneuConfig` fields as for BendReach
-    (`actuator` gives every segment its cross-section and bladder count, its `length` is
-    replaced by the segment's; `fluid_model`, `cells_per_channel`, `rtol`, `mechanics`,
-    `compliance_rad_per_pa`, `observation`, `p_max_pa`, `control_period_s`,
-    `target_pressure_range`, `distance_weight`, `gas_weight`, `render_width`,
-    `render_height`, `camera`, `fluid_parallel`). Domain randomisation and
-    `regulator_lag_s` are not supported (ParameterError). `mechanics="dynamic"` makes one
-    MuJoCo arm per environment whose joints track the Eq. 19 angles through position
-    actuators (inertia, gravity).
+    `gym.make("PneuGym/ArmReach-v0", segment_lengths_m=(0.10, 0.07, 0.05),
+    actuation="single", **settings)`: `segment_lengths_m` holds 2 or 3 lengths (m, each
+    within the actuator's length range); `actuation` is `"single"` (one channel per
+    segment) or `"antagonistic"` (a pair); `settings` are
+    :class:`~pneugym.envs.config.PneuConfig` fields as for BendReach (`actuator` gives
+    every segment its cross-section and bladder count, its `length` is replaced by the
+    segment's; `fluid_model`, `cells_per_channel`, `rtol`, `mechanics`,
+    `compliance_rad_per_pa`, `compliance_scaling`, `observation`, `frame_stack`,
+    `p_max_pa`, `control_period_s`, `target_pressure_range`, `distance_weight`,
+    `gas_weight`, the four `randomize_*` ranges, `render_width`, `render_height`,
+    `camera`, `fluid_parallel`). `regulator_lag_s` is not supported (ParameterError).
+    `mechanics="dynamic"` makes one MuJoCo arm per environment whose joints track the
+    Eq. 19 angles through position actuators (inertia, gravity).
 
     ## Rendering
 
     `render_mode="rgb_array"`: the MuJoCo arm (:mod:`pneugym.chain.arm`), links coloured by
-    bladder pressure (viridis, 0 to p_max), the target as a red ring. `"human"` needs a
+    bladder pressure (viridis, 0 to p_max; a pair: by p_a - p_b), the target as a red ring. `"human"` needs a
     display. `metadata["render_fps"]` = 1 / `control_period_s`.
 
     ## Version History
 
-    * v0: initial release.
+    * v0: initial release; later, with the same default trajectories (bit for bit,
+      tests/envs/test_arm_options.py): domain randomisation, the "tip" and "supply"
+      observation sets, `frame_stack`, `actuation="antagonistic"`, `info["domain_factors"]`.
     """
 
     def __init__(self, config: PneuConfig | None = None, render_mode: str | None = None,
