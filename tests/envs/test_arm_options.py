@@ -368,3 +368,24 @@ def test_antagonistic_targets_span_both_sides_and_the_static_inverse_reaches_the
         assert info["distance"] < 0.01
     assert -1 in signs and 1 in signs
     env.close()
+
+
+def test_baselines_drive_a_pair_by_its_net_pressure():
+    """The PID's bend of a pair is its net mean pressure (Eq. 19 of p_a - p_b); its set
+    point u in [-1, 1] goes to side a if positive, side b if negative (the other vented);
+    the MPC plans with a pair too."""
+    from pneugym.control.arm import ArmMPC, ArmPID, segment_actions
+
+    env = gym.make(ARM, actuation="antagonistic", segment_lengths_m=(0.06, 0.04))
+    obs, info = env.reset(seed=2)
+    obs, _, _, _, info = env.step(np.array([0.2, -0.6, -1.0, 0.4], np.float32))
+    p = info["bladder_pressure_pa"]
+    u_star = info["target_pressure_pa"] / 1e5
+    want = np.clip(u_star + 3.0 * (u_star - (p[0::2] - p[1::2]).mean(axis=1) / 1e5), -1.0, 1.0)
+    pid = ArmPID(env, (3.0, 0.0, 0.0))
+    np.testing.assert_allclose(pid.command(info), want, rtol=1e-12)
+    np.testing.assert_array_equal(segment_actions([0.5, -0.25], 2), [0.0, -1.0, -1.0, -0.5])
+    mpc = ArmMPC(env, horizon=2, grid=3)
+    assert mpc(obs, info).shape == (4,)
+    mpc.close()
+    env.close()
