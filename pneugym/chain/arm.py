@@ -137,7 +137,11 @@ class ArmScene:
 
     def set_compliance(self, compliance_rad_per_pa) -> None:
         """c of Eq. 19 (rad/Pa), one value or S (segment k = channel k), for the next poses."""
-        comp = np.broadcast_to(np.asarray(compliance_rad_per_pa, dtype=float), (self.n_segments,))
+        comp = np.asarray(compliance_rad_per_pa, dtype=float).reshape(-1)
+        if comp.size not in (1, self.n_segments):
+            raise ParameterError(f"compliance_rad_per_pa must be one value or {self.n_segments} "
+                                 f"(rad/Pa), got {comp.size}")
+        comp = np.broadcast_to(comp, (self.n_segments,))
         self.coupling.set_compliance({k: float(comp[k]) for k in range(self.n_segments)})
 
     def set_pose(self, p) -> None:

@@ -389,3 +389,23 @@ def test_baselines_drive_a_pair_by_its_net_pressure():
     assert mpc(obs, info).shape == (4,)
     mpc.close()
     env.close()
+
+
+def test_scene_compliance_can_change_and_is_checked():
+    """ArmScene.set_compliance: the next pose is Eq. 19 with the new c; c <= 0, an unknown
+    channel or a wrong count raise ParameterError naming compliance_rad_per_pa."""
+    from pneugym.chain.arm import ArmScene
+
+    scene = ArmScene((0.1, 0.05), 4)
+    p = np.full((2, 4), 4e4)
+    scene.set_compliance([2 * C, 0.5 * C])
+    scene.set_pose(p)
+    want = arm_tip_poses(p[None], [2 * C, 0.5 * C], (0.1, 0.05))[0]
+    np.testing.assert_allclose(scene.tip_pose(), want, atol=1e-12)
+    for bad in (-C, 0.0, [C, C, C]):
+        with pytest.raises(ParameterError, match="compliance_rad_per_pa"):
+            scene.set_compliance(bad)
+    with pytest.raises(ParameterError, match="compliance_rad_per_pa"):
+        scene.coupling.set_compliance({7: C})
+    with pytest.raises(ParameterError, match="compliance_rad_per_pa"):
+        arm_tip_poses(p[None], [C, C, C], (0.1, 0.05))
