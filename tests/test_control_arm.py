@@ -71,3 +71,26 @@ def test_make_policy_gives_the_arm_baselines(arm):
             ArmPID(env)
         finally:
             env.close()
+
+
+def test_inverse_kinematics_puts_the_steady_tip_on_the_target(arm):
+    """solve_ik: the steady pose (Eq. 19 over every segment, nominal c) of its pressures
+    has the tip on the target to 1e-6 L, for targets the env draws."""
+    from pneugym.control.arm import arm_core, solve_ik
+
+    core = arm_core(arm)
+    for seed in range(6):
+        _, info = arm.reset(seed=seed)
+        u = solve_ik(core, info["target_m"])
+        assert ((0.0 <= u) & (u <= 1.0)).all()
+        tip = core.steady_tip((u * core.config.p_max_pa)[None, :])[0, :2]
+        assert np.hypot(*(tip - info["target_m"])) / core.length_m < 1e-6
+
+
+def test_pid_ik_is_made_by_name_and_refused_off_the_arm(arm):
+    pid = make_policy("pid_ik", arm)
+    assert isinstance(pid, ArmPID) and pid.inverse == "ik"
+    env = gym.make("PneuGym/BendReach-v0")
+    with pytest.raises(ParameterError, match="pid_ik"):
+        make_policy("pid_ik", env)
+    env.close()

@@ -38,6 +38,8 @@ def main(argv=None) -> int:
     for k, values in GRID.items():
         parser.add_argument(f"--{k}", type=float, nargs="+", default=list(values))
     parser.add_argument("--lead", type=float, nargs="+", default=None, help="Track: lead times (s)")
+    parser.add_argument("--inverse", default="target_pressure", choices=("target_pressure", "ik"),
+                        help="ArmReach: the set point from the target's pressures or from its position")
     args = parser.parse_args(argv)
     grid = {k: tuple(getattr(args, k)) for k in GRID}
     import gymnasium as gym
@@ -97,7 +99,8 @@ def tune_arm(args, argv) -> int:
     given = {k for k in ("kp", "ki", "kd") if any(a.startswith(f"--{k}") for a in argv)}
     grid = {k: tuple(getattr(args, k)) if k in given else ARM_GRID[k] for k in ARM_GRID}
     env = gym.make(args.env)
-    best, rows = search(env, args.episodes, args.seed, grid, log=lambda r: print(json.dumps(r), flush=True))
+    best, rows = search(env, args.episodes, args.seed, grid, log=lambda r: print(json.dumps(r), flush=True),
+                        inverse=args.inverse)
     env.close()
     print("best:", json.dumps(best))
     _write(args, grid, best, rows)

@@ -26,6 +26,11 @@ from pneugym.errors import ParameterError, check_int, check_nonnegative
 
 #: (Kp, Ki [1/s], Kd [s]) from :func:`tune_arm` on seeds 5000..5029 (docs/arm.md).
 ARM_GAINS = (6.0, 0.0, 0.0)
+#: The same for ``inverse="ik"`` (the set point from the target position).
+ARM_IK_GAINS = (6.0, 0.0, 0.0)
+#: Where :class:`ArmPID` takes its set point u*: the target's own segment pressures
+#: (privileged) or the inverse kinematics of the target's position.
+INVERSES = ("target_pressure", "ik")
 #: The default search grid of :func:`tune_arm`.
 ARM_GRID = {"kp": (0.0, 1.0, 2.0, 4.0, 8.0, 16.0, 32.0), "ki": (0.0, 1.0, 4.0), "kd": (0.0, 0.05)}
 
@@ -80,9 +85,12 @@ class ArmPID:
     """Per-segment feed-forward + PID on the segment bend (see the module docstring);
     ``gains`` = (Kp, Ki 1/s, Kd s), default :data:`ARM_GAINS`."""
 
-    def __init__(self, env, gains=None):
+    def __init__(self, env, gains=None, inverse: str = "target_pressure"):
         core = arm_core(env)
-        kp, ki, kd = ARM_GAINS if gains is None else gains
+        if inverse not in INVERSES:
+            raise ParameterError(f"inverse must be one of {', '.join(INVERSES)}, got {inverse!r}")
+        self.core, self.inverse = core, inverse
+        kp, ki, kd = (ARM_IK_GAINS if inverse == "ik" else ARM_GAINS) if gains is None else gains
         self.kp = check_nonnegative("kp", kp)
         self.ki = check_nonnegative("ki", ki)
         self.kd = check_nonnegative("kd", kd, "s")
@@ -94,10 +102,21 @@ class ArmPID:
     def reset(self, seed=None):
         self.integral = np.zeros(self.n_segments)
         self.last_error = None
+        self._ik = None  # (target, u*) of the last inverse-kinematics solve
+
+    def set_point(self, info) -> np.ndarray:
+        """u*_k: the target's segment pressures / p_max, or (``inverse="ik"``) the
+        inverse kinematics of the target's position (:func:`solve_ik`, nominal c)."""
+        if self.inverse == "target_pressure":
+            return np.asarray(info["target_pressure_pa"], float) / self.p_max
+        target = np.asarray(info["target_m"], float)
+        if self._ik is None or not np.array_equal(self._ik[0], target):
+            self._ik = (target.copy(), solve_ik(self.core, target, self.low))
+        return self._ik[1]
 
     def command(self, info) -> np.ndarray:
         """(S,) set points u_k in [0, 1] (fractions of p_max) for this step."""
-        u_star = np.asarray(info["target_pressure_pa"], float) / self.p_max
+        u_star = self.set_point(info)
         bend = segment_bend(info, self.p_max, self.sides)
         error = u_star - bend
         deriv = np.zeros_like(error) if self.last_error is None else (error - self.last_error) / self.dt
@@ -112,13 +131,37 @@ class ArmPID:
         return segment_actions(self.command(info), self.sides)
 
 
-def tune_arm(env, episodes: int = 30, seed: int = 5000, grid=None, log=None):
+def solve_ik(core, target_m, low: float = 0.0) -> np.ndarray:
+    """Segment pressures u in [low, 1]^S (fractions of p_max) whose steady pose (Eq. 19,
+    nominal c) puts the tip on ``target_m`` (x, y in m): least squares on the tip error
+    over L plus (0.03 (u - 1/2))^2, which picks a solution near mid-range among the arm's
+    many (3 bends for 2 coordinates), from three starts; the best is then polished
+    without that term, so the tip lands on the target."""
+    from scipy.optimize import least_squares
+
+    p_max, length = core.config.p_max_pa, core.length_m
+    target = np.asarray(target_m, float)
+
+    def residual(u, weight):
+        tip = core.steady_tip((u * p_max)[None, :])[0, :2]
+        return np.concatenate([(tip - target) / length, weight * (u - 0.5)])
+
+    best = None
+    for start in (0.25, 0.5, 0.75):
+        r = least_squares(residual, np.full(core.n_segments, start), bounds=(low, 1.0), args=(0.03,))
+        if best is None or r.cost < best.cost:
+            best = r
+    # polish without the tie-breaker: the nearest exact solution (the tip on the target)
+    return least_squares(residual, best.x, bounds=(low, 1.0), args=(0.0,), xtol=1e-12, ftol=1e-12).x
+
+
+def tune_arm(env, episodes: int = 30, seed: int = 5000, grid=None, log=None, inverse="target_pressure"):
     """Grid search of (Kp, Ki, Kd) by mean return over episodes ``seed`` .. ``seed +
     episodes - 1`` (disjoint from the evaluation seeds 0..99). Returns (best row, rows)."""
     grid = {**ARM_GRID, **(grid or {})}
     rows = []
     for kp, ki, kd in itertools.product(grid["kp"], grid["ki"], grid["kd"]):
-        policy = ArmPID(env, (kp, ki, kd))
+        policy = ArmPID(env, (kp, ki, kd), inverse)
         returns, distances = [], []
         for i in range(episodes):
             obs, info = env.reset(seed=seed + i)

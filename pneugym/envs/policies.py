@@ -36,7 +36,9 @@ Where the compliance is randomised (``PneuGym/BendReachUncertain-v0``) the targe
 would give the episode's c away, so ``"static"`` is the inverse of the *nominal* c and
 ``"pid"`` is PIDFeedForward with the nominal-c feed-forward (docs/uncertain.md); ``"mpc"``
 keeps its privileged copy of the plant (c included). On ``PneuGym/ArmReach-v0``
-``"static"``, ``"pid"`` and ``"mpc"`` are :mod:`pneugym.control.arm`'s.
+``"static"``, ``"pid"`` and ``"mpc"`` are :mod:`pneugym.control.arm`'s (privileged: they read
+the target's segment pressures), and ``"pid_ik"`` is the PID whose set point is the inverse
+kinematics of the target's position (what the agent also sees).
 
 ``make_policy(name_or_path, env)`` builds any of them, or wraps a saved model (a zip of any
 algorithm of :data:`ALGOS`, loaded by :mod:`pneugym.sb3` without unpickling anything; its
@@ -54,7 +56,7 @@ import numpy as np
 
 from pneugym.errors import ParameterError
 
-SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "mpc")
+SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc")
 #: "auto" and the SB3 algorithms of :data:`pneugym.sb3.ALGORITHMS` (kept here: no SB3 import)
 ALGOS = ("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn")
 DEFAULT_ENV = "PneuGym/BendReach-v0"
@@ -309,7 +311,7 @@ def load_model_policy(path, algo: str = "auto", env=None) -> ModelPolicy:
 
 
 #: The scripted policies ArmReach has (pneugym.control.arm).
-ARM_POLICIES = ("static", "constant", "pid", "mpc")
+ARM_POLICIES = ("static", "constant", "pid", "pid_ik", "mpc")
 
 
 def make_policy(name: str, env, algo: str = "auto"):
@@ -319,8 +321,12 @@ def make_policy(name: str, env, algo: str = "auto"):
     from pneugym.control import arm
 
     if arm.is_arm(env) and name in ARM_POLICIES:
+        if name == "pid_ik":  # the set point from the target's position, not its pressures
+            return arm.ArmPID(env, inverse="ik")
         return {"static": arm.ArmStatic, "constant": arm.ArmStatic, "pid": arm.ArmPID,
                 "mpc": arm.ArmMPC}[name](env)
+    if name == "pid_ik":
+        raise ParameterError("policy pid_ik is ArmReach's (the inverse kinematics of an arm); use pid")
     if name in ("constant", "static"):
         from pneugym.control.pid import PIDFeedForward, default_feedforward
 
