@@ -393,8 +393,8 @@ def solve(rhs, out, top, w):
     """Solve (Newton matrix) out = rhs exactly by block elimination onto the node unknowns
     (module docstring); the matrix is that of :func:`build_matrix` and is left unchanged.
     False when the node system is singular."""
-    m = w.lo.shape[0]
     nf = top.n_free
+    m = rhs.shape[0] - nf
     Gw, ry = w.Gw, w.ry
     for a in range(nf):
         ry[a] = rhs[m + a]
