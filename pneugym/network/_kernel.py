@@ -34,7 +34,7 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from pneugym.fluid._kernel import FLUX_MATH, _kirchhoff, _mass, _newton_matrix, _tube_flux, _valid_at
+from pneugym.fluid._kernel import FLUX_MATH, _kirchhoff, _mass, _newton_matrix, _perm, _tube_flux
 from pneugym.fluid._kernel import _fluxes as _channel_fluxes
 from pneugym.fluid.scheme import (
     B1,
@@ -90,11 +90,20 @@ from pneugym.fluid.scheme import (
     rejected_step_factor,
 )
 from pneugym.network import iso6358
-from pneugym.network._tables import FACE_CHECK, FACE_ISO, FACE_LINEAR, HELD_REGULATOR, Params, Topology
+from pneugym.network._tables import FACE_ISO, FACE_LINEAR, FACE_REGULATOR, HELD_REGULATOR, Params, Topology
 
 #: Columns of the per-copy integrator memory kept between calls.
 (NS_H_LAST, NS_OVERSHOOT, NS_JUMP_CONST, NS_MAX_NEWTON) = range(4)
 N_NSTATE = 4
+#: Free-node modes: a node with a volume, a zero-volume node settled before each
+#: evaluation, a zero-volume node pinned (its group has no open face to anything that holds
+#: gas or pressure: its pressure is undetermined and kept).
+ZERO_SETTLED, ZERO_PINNED = 1, 2
+#: Settling the zero-volume nodes stops when the last correction moved none by more than
+#: this fraction of its absolute pressure, or after SETTLE_MAX_ITER corrections (the
+#: reference's values).
+SETTLE_TOL = 1e-13
+SETTLE_MAX_ITER = 50
 #: Work counters: the fluid kernel's five (scheme.COUNTER_NAMES) and the linear solves.
 N_SOLVES = 5
 N_COUNTERS = 6
@@ -109,9 +118,10 @@ Net = namedtuple("Net", "h A S R T same pa mu floor vol held_p held_p0 held_lag 
 #: the end unit vectors u, v. Channel-sized (K, 3): inlet and far face (F, dF/dcell,
 #: dF/dnode); (K, 4) the couplings (ca, cb, da, db). Node faces (E, 3): (F, dF/dp_a,
 #: dF/dp_b). Held rows' linearised corrections hc_1, hc_2 (NH). Node pressures pn (NF + NH).
-#: The node block G (NF, NF), its Schur copy Gw, the node right side ry.
+#: The node block G (NF, NF), its Schur copy Gw (also the settling's matrix), the node
+#: right side ry, the settled rows' compact index zidx (NF).
 Work = namedtuple("Work", "f_1 f_2 gross mval dm psi p_1 p_2 rhs dx est dfa dfb gc lo di up cp den dq u v "
-                          "ein eout coup nface hc_1 hc_2 pn G Gw ry")
+                          "ein eout coup nface hc_1 hc_2 pn G Gw ry zidx")
 
 
 def _rebound(fn, name, **replace):
@@ -132,30 +142,71 @@ check_valve_flow_njit = _rebound(iso6358.check_valve_flow_scalar, "check_valve_f
 
 @njit(cache=True, error_model="numpy")
 def held_pressure(kind, p, p0, lag, t):
-    """A held node's pressure at time t (s): a fixed value, or a regulator's lagged set point
-    p + (p0 - p) exp(-t / lag) (lag 0: p), Pa gauge."""
+    """A held entry's pressure at time t (s), Pa gauge: a fixed value, or a regulator's
+    lagged set point p (1 - exp(-t / lag)) (its output starts at 0 gauge; lag 0: p at once)
+    -- the reference's formula (``p0`` is kept for a later start value and must be 0)."""
     if kind == HELD_REGULATOR and lag > 0.0:
-        return p + (p0 - p) * math.exp(-t / lag)
+        return p * -math.expm1(-t / lag)
     return p
 
 
 @njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
 def face_law(kind, par, pa_abs, pb_abs):
-    """(F, dF/dp_a, dF/dp_b) of a node face from a to b at absolute pressures (Pa):
-    Pa m^3/s and m^3/s. Linear valve G ((p_a)^2 - (p_b)^2) / (2 mu) (par[0] = G/mu); ISO
-    6358 (k, b); check valve (k, b, cracking, opening); regulator max_flow tanh(k (p_a -
-    p_b) / max_flow)."""
+    """(F, dF/dp_a, dF/dp_b) of a valve face from a to b at absolute pressures (Pa): Pa m^3/s
+    and m^3/s. Linear valve G ((p_a)^2 - (p_b)^2) / (2 mu) (par[0] = G/mu); ISO 6358 (k, b);
+    check valve (k, b, cracking, opening)."""
     if kind == FACE_LINEAR:
         g = par[0]
         return 0.5 * g * ((pa_abs - pb_abs) * (pa_abs + pb_abs)), g * pa_abs, -g * pb_abs
     if kind == FACE_ISO:
         return iso6358.iso6358_flow_njit(pa_abs, pb_abs, par[0], par[1])
-    if kind == FACE_CHECK:
-        return check_valve_flow_njit(pa_abs, pb_abs, par[0], par[1], par[2], par[3])
-    qmax = par[0]
-    th = math.tanh(par[1] * (pa_abs - pb_abs) / qmax)
-    d = par[1] * (1.0 - th * th)
-    return qmax * th, d, -d
+    return check_valve_flow_njit(pa_abs, pb_abs, par[0], par[1], par[2], par[3])
+
+
+@njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
+def node_face(kind, par, pa_, pb_, p_atm):
+    """(F, dF/dp_a, dF/dp_b) of a node face at gauge pressures pa_, pb_ (Pa): a valve's law
+    (:func:`face_law`), or a regulator's max_flow tanh((p_r - p_out) / scale), scale =
+    REGULATOR_DROOP (p_set + p_atm) (par = max_flow, scale)."""
+    if kind == FACE_REGULATOR:
+        th = math.tanh((pa_ - pb_) / par[1])
+        d = par[0] * (1.0 - th * th) / par[1]
+        return par[0] * th, d, -d
+    return face_law(kind, par, pa_ + p_atm, pb_ + p_atm)
+
+
+@njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
+def end_face(R, T, i, gc_i, p_node, p_cell, held, inlet, pa, mu, half):
+    """(F, dF/dp_cell, dF/dp_node) of the half-cell face between end cell i of a channel and
+    its node, F from the node to the cell at the inlet (``inlet``), from the cell to the node
+    at the far end. At a held node: the Kirchhoff flux over the half cell (FluidStepper's
+    "pressure" boundary; exact for one tube, whose one-tube integrand at the cell is gc_i /
+    R). At a free node: the half-cell conductance K(p_cell) / (h / 2) at the end cell's
+    permeability, linear in p^2 / 2 (FluidStepper's "valve" boundary)."""
+    if held:
+        if R.shape[1] == 1:
+            if inlet:
+                F, wt = _tube_flux(R, T, i, p_node, p_cell, pa, mu, half)
+            else:
+                F, wt = _tube_flux(R, T, i, p_cell, p_node, pa, mu, half)
+            u = 1.0 + T[i, 0] * p_node
+            u *= u
+            gn = u * u * (p_node + pa) * wt
+            if inlet:
+                return F, -gc_i * wt, gn
+            return F, gc_i * wt, -gn
+        if inlet:
+            F, dfn, dfc = _kirchhoff(R, T, i, p_node, p_cell, pa, mu, half)
+        else:
+            F, dfc, dfn = _kirchhoff(R, T, i, p_cell, p_node, pa, mu, half)
+        return F, dfc, dfn
+    k0, dk0 = _perm(R, T, i, p_cell)
+    s = 1.0 / (half * mu)
+    if inlet:
+        dphi = 0.5 * (p_node - p_cell) * (p_node + p_cell + 2.0 * pa)
+        return k0 * dphi * s, (-k0 * (p_cell + pa) + dk0 * dphi) * s, k0 * (p_node + pa) * s
+    dphi = 0.5 * (p_cell - p_node) * (p_cell + p_node + 2.0 * pa)
+    return k0 * dphi * s, (k0 * (p_cell + pa) + dk0 * dphi) * s, -k0 * (p_node + pa) * s
 
 
 @njit(cache=True, error_model="numpy")
@@ -181,7 +232,6 @@ def evaluate(x, net, top, fopen, f, w):
     for i in range(m, f.shape[0]):
         f[i] = 0.0
         gross[i] = 0.0
-    one_tube = R.shape[1] == 1
     for k in range(top.ch_lo.shape[0]):
         lo = top.ch_lo[k]
         n = top.ch_n[k]
@@ -192,17 +242,9 @@ def evaluate(x, net, top, fopen, f, w):
         Tk = T[lo:hi]
         _channel_fluxes(p, hk, A[lo:hi], S[lo:hi], Rk, Tk, same[lo:hi], pa, mu, BC_SEALED, 0.0, 0.0, BC_SEALED,
                         0.0, f[lo:hi], dfa[lo:hi], dfb[lo:hi], gross[lo:hi], gc[lo:hi], True)
-        # inlet face, node -> first cell: FluidStepper's pressure inlet over the half cell
+        # inlet face (node -> first cell) and far face (last cell -> node): end_face
         j = top.ch_in[k]
-        q = pn[j]
-        if one_tube:
-            F, wt = _tube_flux(Rk, Tk, 0, q, p[0], pa, mu, 0.5 * hk[0])
-            dfc = -gc[lo] * wt
-            u = 1.0 + Tk[0, 0] * q
-            u *= u
-            dfn = u * u * (q + pa) * wt
-        else:
-            F, dfn, dfc = _kirchhoff(Rk, Tk, 0, q, p[0], pa, mu, 0.5 * hk[0])
+        F, dfc, dfn = end_face(Rk, Tk, 0, gc[lo], pn[j], p[0], j >= nf, True, pa, mu, 0.5 * hk[0])
         w.ein[k, 0] = F
         w.ein[k, 1] = dfc
         w.ein[k, 2] = dfn
@@ -210,18 +252,10 @@ def evaluate(x, net, top, fopen, f, w):
         f[m + j] -= F
         gross[lo] += abs(F)
         gross[m + j] += abs(F)
-        # far face, last cell -> node
         j = top.ch_far[k]
         if j >= 0:
-            q = pn[j]
-            if one_tube:
-                F, wt = _tube_flux(Rk, Tk, n - 1, p[n - 1], q, pa, mu, 0.5 * hk[n - 1])
-                dfc = gc[hi - 1] * wt
-                u = 1.0 + Tk[n - 1, 0] * q
-                u *= u
-                dfn = -u * u * (q + pa) * wt
-            else:
-                F, dfc, dfn = _kirchhoff(Rk, Tk, n - 1, p[n - 1], q, pa, mu, 0.5 * hk[n - 1])
+            F, dfc, dfn = end_face(Rk, Tk, n - 1, gc[hi - 1], pn[j], p[n - 1], j >= nf, False, pa, mu,
+                                   0.5 * hk[n - 1])
             w.eout[k, 0] = F
             w.eout[k, 1] = dfc
             w.eout[k, 2] = dfn
@@ -237,7 +271,7 @@ def evaluate(x, net, top, fopen, f, w):
             continue
         a = top.face_a[e]
         b = top.face_b[e]
-        F, da, db = face_law(top.face_kind[e], net.face_par[e], pn[a] + pa, pn[b] + pa)
+        F, da, db = node_face(top.face_kind[e], net.face_par[e], pn[a], pn[b], pa)
         w.nface[e, 0] = F
         w.nface[e, 1] = da
         w.nface[e, 2] = db
@@ -261,12 +295,14 @@ def masses(x, net, top, mval, dm):
 
 
 @njit(cache=True, error_model="numpy")
-def build_matrix(dm, c, net, top, fopen, w):
+def build_matrix(dm, c, net, top, fopen, mode, w):
     """The Newton matrix dm/dx - c df/dx from the last :func:`evaluate`: the channel blocks
     (w.lo, w.di, w.up, through the fluid kernel's ``_newton_matrix``), the couplings of each
     channel's end cells to free end nodes w.coup[k] = (ca, cb, da, db) (row of the first cell
     in the inlet node's column, of the last cell in the far node's, of the inlet node in the
-    first cell's column, of the far node in the last cell's) and the node block w.G."""
+    first cell's column, of the far node in the last cell's) and the node block w.G. A
+    settled zero-volume row whose diagonal vanishes (every face closed or choked towards
+    it) gets 1 there; a pinned row is the identity (the reference's matrix)."""
     m = net.h.shape[0]
     nf = top.n_free
     G = w.G
@@ -309,6 +345,13 @@ def build_matrix(dm, c, net, top, fopen, w):
             G[b, b] -= db
             if a < nf:
                 G[b, a] -= da
+    for j in range(nf):
+        if mode[j] == ZERO_PINNED:
+            for q in range(nf):
+                G[j, q] = 0.0
+            G[j, j] = 1.0
+        elif mode[j] == ZERO_SETTLED and G[j, j] == 0.0:
+            G[j, j] = 1.0
 
 
 @njit(cache=True, error_model="numpy")
@@ -446,23 +489,26 @@ def solve(rhs, out, top, w):
 
 
 @njit(cache=True, error_model="numpy")
-def _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, G, m):
-    """Largest |m_i - psi_i - c f_i| over its tolerance cap_i (tol_abs + tol_rel |x_i|) plus
-    the round-off floor (the fluid kernel's norm); cap_i = dm_i, and at a zero-volume node
-    (dm = 0) the node's Newton diagonal c sum dF/dp (its inflows' sensitivity: the residual
-    in pressure units). inf for a NaN."""
+def _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, G, m, mode):
+    """Largest |m_i - psi_i - c f_i| over its tolerance w_i (tol_abs + tol_rel |x_i|) plus
+    the round-off floor ROUNDOFF_FLOOR (m_i + |psi_i| + c gross_i) (the fluid kernel's norm):
+    w_i = dm_i, at a zero-volume node |its Newton diagonal| (the residual in pressure units);
+    pinned nodes do not count. inf for a NaN."""
     norm = 0.0
     for i in range(x.shape[0]):
         cap = dm[i]
-        if cap == 0.0 and i >= m:
-            cap = G[i - m, i - m]
+        if i >= m:
+            md = mode[i - m]
+            if md == ZERO_PINNED:
+                continue
+            if md == ZERO_SETTLED:
+                cap = abs(G[i - m, i - m])
         r = mval[i] - psi[i] - c * f[i]
         floor = ROUNDOFF_FLOOR * (mval[i] + abs(psi[i]) + c * gross[i])
-        den = cap * (tol_abs + tol_rel * abs(x[i])) + floor
-        if r == 0.0:
-            continue
-        v = abs(r) / den
+        v = abs(r) / (cap * (tol_abs + tol_rel * abs(x[i])) + floor)
         if not v <= 1e300:
+            if r == 0.0:
+                continue
             return np.inf
         norm = max(norm, v)
     return norm
@@ -470,60 +516,142 @@ def _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, G, m):
 
 @njit(cache=True, error_model="numpy")
 def _valid(x, net, top):
-    """Every cell's laws hold at x, and every node's absolute pressure is positive."""
+    """Every pressure finite and above its floor: a channel's cells above the channel's
+    (-p_atm or its softest tube's collapse pressure), nodes above -p_atm."""
     m = net.h.shape[0]
-    for i in range(m):
-        if not _valid_at(net.S, net.T, i, x[i], net.pa):
-            return False
+    for k in range(top.ch_lo.shape[0]):
+        for i in range(top.ch_lo[k], top.ch_lo[k] + top.ch_n[k]):
+            if not (x[i] > net.floor[k] and x[i] < np.inf):
+                return False
     for i in range(m, x.shape[0]):
-        if not (math.isfinite(x[i]) and x[i] + net.pa > 0.0):
+        if not (x[i] > -net.pa and x[i] < np.inf):
             return False
     return True
 
 
 @njit(cache=True, error_model="numpy")
-def _clip_junctions(x, net, top, fopen, pn):
-    """Keep each zero-volume node inside the range of the pressures at the other ends of
-    its (open) faces, at the current iterate; True if one was moved."""
+def _neighbour_range(x, net, top, fopen, pn, j):
+    """[min, max] of the pressures at the other ends of node j's open faces (inf, -inf if
+    it has none)."""
     m = net.h.shape[0]
     nf = top.n_free
-    moved = False
-    for j in range(nf):
-        if net.vol[j] != 0.0:
+    lo_ = np.inf
+    hi_ = -np.inf
+    for k in range(top.ch_lo.shape[0]):
+        if top.ch_in[k] == j:
+            q = x[top.ch_lo[k]]
+            lo_ = min(lo_, q)
+            hi_ = max(hi_, q)
+        if top.ch_far[k] == j:
+            q = x[top.ch_lo[k] + top.ch_n[k] - 1]
+            lo_ = min(lo_, q)
+            hi_ = max(hi_, q)
+    for e in range(top.face_kind.shape[0]):
+        if fopen[e] == 0.0:
             continue
-        lo_ = np.inf
-        hi_ = -np.inf
-        for k in range(top.ch_lo.shape[0]):
-            if top.ch_in[k] == j:
-                q = x[top.ch_lo[k]]
-                lo_ = min(lo_, q)
-                hi_ = max(hi_, q)
-            if top.ch_far[k] == j:
-                q = x[top.ch_lo[k] + top.ch_n[k] - 1]
-                lo_ = min(lo_, q)
-                hi_ = max(hi_, q)
+        o = -1
+        if top.face_a[e] == j:
+            o = top.face_b[e]
+        elif top.face_b[e] == j:
+            o = top.face_a[e]
+        if o < 0:
+            continue
+        q = x[m + o] if o < nf else pn[o]
+        lo_ = min(lo_, q)
+        hi_ = max(hi_, q)
+    return lo_, hi_
+
+
+@njit(cache=True, error_model="numpy")
+def _settle(x, psi, c, net, top, fopen, mode, w, counters):
+    """Settle the zero-volume rows: solve -psi_j - c f_j = 0 for their own pressures, the
+    rest of x fixed, by Newton on those rows alone (their faces only), each iterate clipped
+    to the range of its neighbours' pressures (at the iterate it starts from), until no
+    correction moves one by more than SETTLE_TOL of its absolute pressure or after
+    SETTLE_MAX_ITER corrections (the reference's ``_settle``). Held pressures in w.pn."""
+    m = net.h.shape[0]
+    nf = top.n_free
+    pa, mu, h, R, T = net.pa, net.mu, net.h, net.R, net.T
+    pn, J, g, idx = w.pn, w.Gw, w.ry, w.zidx
+    nz = 0
+    for j in range(nf):
+        idx[j] = -1
+        if mode[j] == ZERO_SETTLED:
+            idx[j] = nz
+            nz += 1
+    if nz == 0:
+        return
+    for _ in range(SETTLE_MAX_ITER):
+        for j in range(nf):
+            pn[j] = x[m + j]
+        for a in range(nz):
+            g[a] = 0.0
+            for b in range(nz):
+                J[a, b] = 0.0
+        for k in range(top.ch_lo.shape[0]):  # channel ends on a settled node
+            lo = top.ch_lo[k]
+            n = top.ch_n[k]
+            j = top.ch_in[k]
+            if j < nf and idx[j] >= 0:
+                F, dfc, dfn = end_face(R[lo:lo + n], T[lo:lo + n], 0, 0.0, pn[j], x[lo], False, True, pa, mu,
+                                       0.5 * h[lo])
+                g[idx[j]] -= F
+                J[idx[j], idx[j]] += c * dfn
+            j = top.ch_far[k]
+            if 0 <= j < nf and idx[j] >= 0:
+                i = lo + n - 1
+                F, dfc, dfn = end_face(R[lo:lo + n], T[lo:lo + n], n - 1, 0.0, pn[j], x[i], False, False, pa, mu,
+                                       0.5 * h[i])
+                g[idx[j]] += F
+                J[idx[j], idx[j]] -= c * dfn
         for e in range(top.face_kind.shape[0]):
             if fopen[e] == 0.0:
                 continue
-            o = -1
-            if top.face_a[e] == j:
-                o = top.face_b[e]
-            elif top.face_b[e] == j:
-                o = top.face_a[e]
-            if o < 0:
+            a = top.face_a[e]
+            b = top.face_b[e]
+            za = idx[a] if a < nf else -1
+            zb = idx[b] if b < nf else -1
+            if za < 0 and zb < 0:
                 continue
-            q = x[m + o] if o < nf else pn[o]
-            lo_ = min(lo_, q)
-            hi_ = max(hi_, q)
-        q = x[m + j]
-        if lo_ <= hi_:
-            if q < lo_:
-                x[m + j] = lo_
-                moved = True
-            elif q > hi_:
-                x[m + j] = hi_
-                moved = True
-    return moved
+            F, da, db = node_face(top.face_kind[e], net.face_par[e], pn[a], pn[b], pa)
+            if za >= 0:
+                g[za] -= F
+                J[za, za] += c * da
+                if zb >= 0:
+                    J[za, zb] += c * db
+            if zb >= 0:
+                g[zb] += F
+                J[zb, zb] -= c * db
+                if za >= 0:
+                    J[zb, za] -= c * da
+        for j in range(nf):  # the residual -psi - c f, the right side of the correction
+            z = idx[j]
+            if z >= 0:
+                g[z] = psi[m + j] + c * g[z]
+                if J[z, z] == 0.0:
+                    J[z, z] = 1.0
+        counters[N_FLUXES] += 1
+        counters[N_SOLVES] += 1
+        if not _dense_solve(J[:nz, :nz], g[:nz]):
+            return
+        moved = 0.0
+        for j in range(nf):
+            z = idx[j]
+            if z < 0:
+                continue
+            lo_, hi_ = _neighbour_range(x, net, top, fopen, pn, j)
+            q = x[m + j] + g[z]
+            if not math.isfinite(q):
+                return
+            if lo_ <= hi_:
+                q = min(max(q, lo_), hi_)
+            moved = max(moved, abs(q - x[m + j]) / (abs(x[m + j]) + pa))
+            w.dq[z] = q
+        for j in range(nf):
+            if idx[j] >= 0:
+                x[m + j] = w.dq[idx[j]]
+        if not moved > SETTLE_TOL:
+            return
 
 
 @njit(cache=True, error_model="numpy")
@@ -582,26 +710,30 @@ def _linearise(dx, f, hc, net, top, fopen, w):
 
 
 @njit(cache=True, error_model="numpy")
-def _newton(x, psi, c, f, hc, net, top, fopen, w, counters, x_lo, x_hi, tol_abs, tol_rel, memo):
+def _newton(x, psi, c, f, hc, net, top, part, w, counters, x_lo, x_hi, tol_abs, tol_rel, memo):
     """Solve m(x) - c f(x) = psi for x in place (held pressures already in w.pn), iterates
-    kept inside [x_lo, x_hi] and each zero-volume node inside its neighbours' range; f
-    receives the stage's fluxes, hc the held rows' linearised corrections. Returns True when
-    converged; the Newton matrix of the last evaluation stays in w. The transcription of
-    the fluid kernel's ``_newton`` (and the reference's)."""
+    kept inside [x_lo, x_hi], the zero-volume rows settled before every evaluation; f
+    receives the stage's fluxes, hc the held rows' linearised corrections. Returns the
+    number of corrections made, or -1 if it failed; the Newton matrix of the last evaluation
+    stays in w. The transcription of the reference's ``_newton`` (the fluid kernel's, with
+    the settling)."""
+    fopen, mode = part
     m = net.h.shape[0]
     n = x.shape[0]
     mval, dm, gross, rhs, dx = w.mval, w.dm, w.gross, w.rhs, w.dx
     for j in range(hc.shape[0]):
         hc[j] = 0.0
+    _settle(x, psi, c, net, top, fopen, mode, w, counters)
     prev = 0.0
+    done = 0
     for it in range(NEWTON_MAX_ITER + 1):
         evaluate(x, net, top, fopen, f, w)
         masses(x, net, top, mval, dm)
         counters[N_FLUXES] += 1
-        build_matrix(dm, c, net, top, fopen, w)
-        norm = _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, w.G, m)
+        build_matrix(dm, c, net, top, fopen, mode, w)
+        norm = _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, w.G, m, mode)
         if not norm <= 1e300:
-            return False
+            return -1
         for i in range(n):
             rhs[i] = -(mval[i] - psi[i] - c * f[i])
         if it > 0:
@@ -609,21 +741,20 @@ def _newton(x, psi, c, f, hc, net, top, fopen, w, counters, x_lo, x_hi, tol_abs,
             memo[1] = prev
         verdict = newton_verdict(it, norm, prev)
         if verdict == NEWTON_CONVERGED:
-            return True
+            return done
         if verdict == NEWTON_FAILED:
-            return False
+            return -1
         theta = newton_contraction(it, norm, prev, memo[0], memo[1])
         prev = norm
+        counters[N_SOLVES] += 1
         if not solve(rhs, dx, top, w):
-            return False
+            return -1
         counters[N_NEWTON] += 1
         counters[N_JACOBIANS] += 1
-        counters[N_SOLVES] += 1
+        done += 1
         clipped = False
         for i in range(n):
             q = x[i] + dx[i]
-            if not math.isfinite(q):
-                return False
             if q < x_lo:
                 q = x_lo
                 clipped = True
@@ -631,28 +762,31 @@ def _newton(x, psi, c, f, hc, net, top, fopen, w, counters, x_lo, x_hi, tol_abs,
                 q = x_hi
                 clipped = True
             x[i] = q
-        if _clip_junctions(x, net, top, fopen, w.pn):
-            clipped = True
         if not _valid(x, net, top):
-            return False
+            return -1
         if linear_accept(theta, clipped, norm):
             _linearise(dx, f, hc, net, top, fopen, w)
             masses(x, net, top, mval, dm)
-            if _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, w.G, m) <= 1.0:
-                return True
+            if _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, w.G, m, mode) <= 1.0:
+                return done
             for j in range(hc.shape[0]):
                 hc[j] = 0.0
-    return False
+        _settle(x, psi, c, net, top, fopen, mode, w, counters)
+    return -1
 
 
 @njit(cache=True, error_model="numpy")
-def _error_estimate(f_1, f_2, x_2, dm, hstep, atol, rtol, top, w):
-    """The step's local error in tolerances: ERR_CONST h (f_2 - f_1) through the stage-2
-    Newton matrix (the whole network's, by :func:`solve`) into w.est, each unknown weighed
-    by its share of gas capacity dm/dp (0 at a zero-volume node)."""
+def _error_estimate(f_1, f_2, x_2, dm, hstep, atol, rtol, net, top, w):
+    """The step's local error in tolerances: ERR_CONST h (f_2 - f_1) (0 at zero-volume
+    rows) through the stage-2 Newton matrix (the whole network's, by :func:`solve`) into
+    w.est, each unknown weighed by its share of gas capacity dm/dp (0 at a zero-volume node)."""
     n = x_2.shape[0]
+    m = net.h.shape[0]
     for i in range(n):
         w.rhs[i] = ERR_CONST * hstep * (f_2[i] - f_1[i])
+    for j in range(top.n_free):
+        if net.vol[j] == 0.0:
+            w.rhs[m + j] = 0.0
     if not solve(w.rhs, w.est, top, w):
         return np.inf
     cmax = 0.0
@@ -667,13 +801,32 @@ def _error_estimate(f_1, f_2, x_2, dm, hstep, atol, rtol, top, w):
 
 
 @njit(cache=True, error_model="numpy")
-def _held_range(net, top, t_a, t_b, lo_, hi_):
-    """(lo, hi) widened by every held node's pressure at times t_a and t_b (s)."""
+def _gassy_range(x, net, top):
+    """(lo, hi) of the pressures of the unknowns that hold gas (cells, nodes with a volume)."""
+    m = net.h.shape[0]
+    lo_ = np.inf
+    hi_ = -np.inf
+    for i in range(x.shape[0]):
+        if i >= m and net.vol[i - m] == 0.0:
+            continue
+        lo_ = min(lo_, x[i])
+        hi_ = max(hi_, x[i])
+    if lo_ > hi_:  # (no unknown holds gas)
+        for i in range(x.shape[0]):
+            lo_ = min(lo_, x[i])
+            hi_ = max(hi_, x[i])
+    return lo_, hi_
+
+
+@njit(cache=True, error_model="numpy")
+def _live_range(net, top, live, t_a, t_b, lo_, hi_):
+    """(lo, hi) widened by every live held entry's pressure at times t_a and t_b (s)."""
     for j in range(top.held_kind.shape[0]):
-        for t in (t_a, t_b):
-            q = held_pressure(top.held_kind[j], net.held_p[j], net.held_p0[j], net.held_lag[j], t)
-            lo_ = min(lo_, q)
-            hi_ = max(hi_, q)
+        if live[j]:
+            for t in (t_a, t_b):
+                q = held_pressure(top.held_kind[j], net.held_p[j], net.held_p0[j], net.held_lag[j], t)
+                lo_ = min(lo_, q)
+                hi_ = max(hi_, q)
     return lo_, hi_
 
 
@@ -681,24 +834,27 @@ def _held_range(net, top, t_a, t_b, lo_, hi_):
 def _new_work(m, nf, nh, k, e):
     n = m + nf
     rows = np.empty((11, n + nh))
-    cells = np.empty((11, max(m, 1)))
+    cells = np.empty((11, max(m, nf, 1)))
     return Work(rows[0], rows[1], rows[2], rows[3, :n], rows[4, :n], rows[5, :n], rows[6, :n], rows[7, :n],
                 rows[8, :n], rows[9, :n], rows[10, :n], cells[0], cells[1], cells[2], cells[3], cells[4], cells[5],
                 cells[6], cells[7], cells[8], cells[9], cells[10], np.zeros((k, 3)), np.zeros((k, 3)),
                 np.zeros((k, 4)), np.zeros((e, 3)), np.zeros(nh), np.zeros(nh), np.empty(nf + nh),
-                np.zeros((nf, nf)), np.zeros((nf, nf)), np.zeros(nf))
+                np.zeros((nf, nf)), np.zeros((nf, nf)), np.zeros(nf), np.zeros(nf, dtype=np.int64))
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_copy(x, cm, cl, net, top, fopen, ctl, t0, t1, jump0, state, inflow, counters, rs, x_old, x1_old):
+def _advance_copy(x, cm, cl, net, top, part, ctl, t0, t1, jump0, state, inflow, counters, rs, x_old, x1_old):
     """Advance one copy from t0 to t1 (s, absolute: regulators follow the clock) in place, at
-    most ``chunk`` step attempts at a time: the fluid kernel's ``_advance_one`` over the
-    network. ``cm`` + ``cl`` is the carried gas of every unknown (compensated), ``inflow``
-    (NH, 2) the double-double gas passed by each held node, ``state`` the memory between
+    most ``chunk`` step attempts at a time: the reference's ``_interval`` and ``_steps`` (the
+    fluid kernel's ``_advance_one`` over the network). ``part`` = (open flag per node face,
+    node mode per free node (0 volume, ZERO_SETTLED, ZERO_PINNED), live flag per held
+    entry); ``cm`` + ``cl`` the carried gas of every unknown (compensated), ``inflow``
+    (NH, 2) the double-double gas passed by each held entry, ``state`` the memory between
     calls (NS_*), ``rs`` the resume record (scheme.RS_*), ``x_old``, ``x1_old`` the
-    predictor history. ``jump0`` is the jump of the held/boundary pressures at the start of
-    the call (Pa, from Python). Returns OK, IN_PROGRESS or a failure code."""
-    rtol, atol, h_fixed, mp_slack, max_steps, chunk = ctl
+    predictor history, ``jump0`` the jump of the live held pressures at the start (Pa).
+    Returns OK, IN_PROGRESS or a failure code."""
+    fopen, mode, live = part
+    rtol, atol_given, h_fixed, mp_slack, rest_tol, max_steps, chunk = ctl
     m = net.h.shape[0]
     n = x.shape[0]
     nf = top.n_free
@@ -709,22 +865,27 @@ def _advance_copy(x, cm, cl, net, top, fopen, ctl, t0, t1, jump0, state, inflow,
     m_n = cm
     memo = np.empty(2)
     span = t1 - t0
+    any_live = False
+    for j in range(nh):
+        any_live = any_live or live[j]
     if rs[RS_PHASE] == 0.0:  # a new call
         if span <= 0.0:
             return OK
-        if atol <= 0.0:
-            scale = 0.0
-            for i in range(n):
-                scale = max(scale, abs(x[i]))
-            lo_h, hi_h = _held_range(net, top, t0, t1, np.inf, -np.inf)
-            if nh > 0:
-                scale = max(scale, max(abs(lo_h), abs(hi_h)))
-            atol = rtol * max(scale, 1.0)
+        lo_g, hi_g = _gassy_range(x, net, top)
+        lo_v, hi_v = _live_range(net, top, live, t0, t1, np.inf, -np.inf)
+        scale = max(abs(lo_g), abs(hi_g))
+        if any_live:
+            scale = max(scale, abs(lo_v), abs(hi_v))
+        auto = rtol * max(scale, 1.0)
+        atol = atol_given if atol_given > 0.0 else auto
+        # at rest: the gas and every live boundary agree within rest_tol min(atol, auto)
+        if rest_tol > 0.0 and max(hi_g, hi_v) - min(lo_g, lo_v) <= rest_tol * min(atol, auto):
+            return OK
         hstep = h_fixed if h_fixed > 0.0 else state[NS_H_LAST]
         if not hstep > 0.0:
             hstep = 1e-3 * span
         jump = jump0 if h_fixed <= 0.0 else 0.0
-        if h_fixed <= 0.0:
+        if any_live and h_fixed <= 0.0:
             hstep = jump_limited_step(hstep, jump, atol, state[NS_JUMP_CONST])
         rs[RS_PHASE] = 1.0
         rs[RS_T] = 0.0
@@ -763,7 +924,6 @@ def _advance_copy(x, cm, cl, net, top, fopen, ctl, t0, t1, jump0, state, inflow,
             break
         budget -= 1
         attempts += 1
-        newton_before = counters[N_NEWTON]
         last = False
         h_unclipped = hstep
         if t + hstep >= span - 1e-12 * span:
@@ -771,23 +931,20 @@ def _advance_copy(x, cm, cl, net, top, fopen, ctl, t0, t1, jump0, state, inflow,
             last = True
         rs[RS_H_TRIED] = hstep
         c = GAMMA * hstep
-        # the step's maximum-principle range: the unknowns and every held pressure
-        lo_b = x[0]
-        hi_b = x[0]
-        for i in range(n):
-            lo_b = min(lo_b, x[i])
-            hi_b = max(hi_b, x[i])
-        lo_b, hi_b = _held_range(net, top, t0 + t, t0 + t + hstep, lo_b, hi_b)
+        # the step's maximum-principle range: the unknowns that hold gas and the live held
+        # entries at the step's two ends; Newton's box a margin around it
+        lo_b, hi_b = _gassy_range(x, net, top)
+        lo_b, hi_b = _live_range(net, top, live, t0 + t, t0 + t + hstep, lo_b, hi_b)
         wide = 0.25 * (hi_b - lo_b) + atol
         lo_n = lo_b - wide
         hi_n = hi_b + wide
         # stage 1, predictor from the last accepted step
-        mode, l0, l1, l2 = predictor_weights(n_acc, jump > atol, h_old, c)
+        mode_p, l0, l1, l2 = predictor_weights(n_acc, jump > atol, h_old, c)
         for i in range(n):
             psi[i] = m_n[i]
-            if mode == 0:
+            if mode_p == 0:
                 p_1[i] = x[i]
-            elif mode == 1:
+            elif mode_p == 1:
                 p_1[i] = x[i] + l2 * (x[i] - x_old[i])
             else:
                 p_1[i] = l0 * x_old[i] + l1 * x1_old[i] + l2 * x[i]
@@ -795,8 +952,10 @@ def _advance_copy(x, cm, cl, net, top, fopen, ctl, t0, t1, jump0, state, inflow,
             for i in range(n):
                 p_1[i] = x[i]
         _set_held(net, top, w.pn, t0 + t + c)
-        ok = _newton(p_1, psi, c, f_1, w.hc_1, net, top, fopen, w, counters, lo_n, hi_n, tol_abs, tol_rel, memo)
-        if ok:
+        it1 = _newton(p_1, psi, c, f_1, w.hc_1, net, top, (fopen, mode), w, counters, lo_n, hi_n, tol_abs,
+                      tol_rel, memo)
+        it2 = -1
+        if it1 >= 0:
             for i in range(n):
                 psi[i] = m_n[i] + B1 * hstep * f_1[i]
                 p_2[i] = x[i] + (p_1[i] - x[i]) / GAMMA
@@ -804,9 +963,9 @@ def _advance_copy(x, cm, cl, net, top, fopen, ctl, t0, t1, jump0, state, inflow,
                 for i in range(n):
                     p_2[i] = p_1[i]
             _set_held(net, top, w.pn, t0 + t + hstep)
-            ok = _newton(p_2, psi, c, f_2, w.hc_2, net, top, fopen, w, counters, lo_n, hi_n, tol_abs, tol_rel,
-                         memo)
-        if not ok:
+            it2 = _newton(p_2, psi, c, f_2, w.hc_2, net, top, (fopen, mode), w, counters, lo_n, hi_n, tol_abs,
+                          tol_rel, memo)
+        if it2 < 0:
             counters[N_REJECTED] += 1
             rs[RS_REASON] = REJ_NEWTON
             hstep *= NEWTON_FAIL_SHRINK
@@ -816,23 +975,17 @@ def _advance_copy(x, cm, cl, net, top, fopen, ctl, t0, t1, jump0, state, inflow,
             continue
         err = 0.0
         if h_fixed <= 0.0:
-            err = _error_estimate(f_1, f_2, p_2, dm, hstep, atol, rtol, top, w)
             counters[N_SOLVES] += 1
+            err = _error_estimate(f_1, f_2, p_2, dm, hstep, atol, rtol, net, top, w)
         over = 0.0
-        below = False
-        low = np.inf
         for i in range(n):
+            if i >= m and net.vol[i - m] == 0.0:
+                continue
             over = max(over, lo_b - p_2[i], p_2[i] - hi_b)
-        for k in range(K):  # the floor: each channel's (collapse or -p_atm), -p_atm at nodes
-            for i in range(top.ch_lo[k], top.ch_lo[k] + top.ch_n[k]):
-                if not p_2[i] > net.floor[k]:
-                    below = True
-                    low = min(low, p_2[i])
-        for i in range(m, n):
-            if not p_2[i] > -net.pa:
-                below = True
+        if not _valid(p_2, net, top):
+            low = np.inf
+            for i in range(n):
                 low = min(low, p_2[i])
-        if below:
             counters[N_REJECTED] += 1
             rs[RS_REASON] = REJ_FLOOR
             rs[RS_WORST_FLOOR] = min(rs[RS_WORST_FLOOR], low)
@@ -857,8 +1010,8 @@ def _advance_copy(x, cm, cl, net, top, fopen, ctl, t0, t1, jump0, state, inflow,
         counters[N_STEPS] += 1
         if over > state[NS_OVERSHOOT]:
             state[NS_OVERSHOOT] = over
-        state[NS_MAX_NEWTON] = max(state[NS_MAX_NEWTON], counters[N_NEWTON] - newton_before)
-        for j in range(nh):  # gas from each held node: minus its row, plus the corrections
+        state[NS_MAX_NEWTON] = max(state[NS_MAX_NEWTON], it1 + it2)
+        for j in range(nh):  # gas from each held entry: minus its row, plus the corrections
             r1 = (0.0 - f_1[n + j]) + (0.0 - w.hc_1[j])
             r2 = (0.0 - f_2[n + j]) + (0.0 - w.hc_2[j])
             inflow[j, 0], inflow[j, 1] = dd_add(inflow[j, 0], inflow[j, 1], hstep * (B1 * r1 + B2 * r2))
@@ -894,6 +1047,11 @@ def _advance_copy(x, cm, cl, net, top, fopen, ctl, t0, t1, jump0, state, inflow,
     if status == IN_PROGRESS:
         return status
     rs[RS_PHASE] = 0.0
+    if status == OK:  # the zero-volume nodes at the final state, for the read-outs
+        for i in range(n):
+            psi[i] = 0.0
+        _set_held(net, top, w.pn, t1)
+        _settle(x, psi, 1.0, net, top, fopen, mode, w, counters)
     return status
 
 
@@ -938,7 +1096,7 @@ def restore(mem):
 
 
 @njit(cache=True, error_model="numpy")
-def _settle(mem):
+def _settle_status(mem):
     for b in range(mem.status.shape[0]):
         if mem.status[b] != OK and mem.status[b] != IN_PROGRESS:
             restore(mem)
@@ -957,30 +1115,33 @@ def _copy_net(params, b):
 
 
 @njit(cache=True, error_model="numpy")
-def _advance_one_copy(b, topology, params, fopen, settings, memory, t0, t1, jump):
+def _advance_one_copy(b, topology, params, parts, settings, memory, t0, t1, jump):
     top = Topology(*topology)
     mem = Memory(*memory)
     net = _copy_net(params, b)
-    rtol, atol, h_fixed, mp_slack, max_steps, chunk = settings
-    return _advance_copy(mem.x[b], mem.gas[b], mem.gas_lo[b], net, top, fopen[b],
-                         (rtol[b], atol[b], h_fixed, mp_slack, max_steps, chunk), t0, t1, jump[b], mem.state[b],
-                         mem.inflow[b], mem.counters[b], mem.resume[b], mem.x_old[b], mem.x1_old[b])
+    fopen, mode, live = parts
+    rtol, atol, h_fixed, mp_slack, rest_tol, max_steps, chunk = settings
+    return _advance_copy(mem.x[b], mem.gas[b], mem.gas_lo[b], net, top, (fopen[b], mode[b], live[b]),
+                         (rtol[b], atol[b], h_fixed, mp_slack, rest_tol, max_steps, chunk), t0, t1, jump[b],
+                         mem.state[b], mem.inflow[b], mem.counters[b], mem.resume[b], mem.x_old[b], mem.x1_old[b])
 
 
-def _advance_batch(topology, params, fopen, settings, memory, t0, t1, jump):
+def _advance_batch(topology, params, parts, settings, memory, t0, t1, jump):
     """Advance every copy from t0 to t1 (s), at most ``chunk`` step attempts per copy per
     call: -1 when all reached t1, -2 when one is still in progress (call again), else the
     first copy that failed (then every copy is put back as it was). ``topology``,
-    ``params``: :mod:`pneugym.network._tables` (as plain tuples); ``fopen`` (B, E) the node
-    faces' open flags; ``settings`` (rtol (B,), atol (B,), fixed step, max-principle slack,
-    max_steps, chunk); ``memory``: :data:`Memory` as a tuple; ``jump`` (B,) Pa. The caller
-    sets memory.status[0] = NOT_STARTED before the first chunk of a call."""
+    ``params``: :mod:`pneugym.network._tables` (as plain tuples); ``parts`` the interval's
+    (open flags (B, E) float, node modes (B, NF) int, live held entries (B, NH) bool);
+    ``settings`` (rtol (B,), atol (B,) (<= 0: automatic), fixed step (0: adaptive),
+    max-principle slack, rest tolerance, max_steps, chunk); ``memory``: :data:`Memory` as
+    a tuple; ``jump`` (B,) Pa. The caller sets memory.status[0] = NOT_STARTED before the
+    first chunk of a call."""
     mem = Memory(*memory)
     _save(mem)
     for b in prange(mem.status.shape[0]):
         if mem.status[b] == IN_PROGRESS:
-            mem.status[b] = _advance_one_copy(b, topology, params, fopen, settings, memory, t0, t1, jump)
-    return _settle(mem)
+            mem.status[b] = _advance_one_copy(b, topology, params, parts, settings, memory, t0, t1, jump)
+    return _settle_status(mem)
 
 
 def _compiled_as(fn, name, **options):
@@ -1017,7 +1178,7 @@ def copy_masses(x, params, topology, b, mval, dm):
 
 
 @njit(cache=True, error_model="numpy")
-def newton_system(x, params, topology, fopen, b, t, c, rhs, out):
+def newton_system(x, params, topology, fopen, mode, b, t, c, rhs, out):
     """(Tests) Copy b's Newton matrix at x, time t and coefficient c, applied through
     :func:`solve` to rhs: out = A^-1 rhs; returns False if singular."""
     top = Topology(*topology)
@@ -1028,14 +1189,14 @@ def newton_system(x, params, topology, fopen, b, t, c, rhs, out):
     _set_held(net, top, w.pn, t)
     evaluate(x, net, top, fopen, w.f_1, w)
     masses(x, net, top, w.mval, w.dm)
-    build_matrix(w.dm, c, net, top, fopen, w)
+    build_matrix(w.dm, c, net, top, fopen, mode, w)
     for i in range(n):
         w.rhs[i] = rhs[i]
     return solve(w.rhs, out, top, w)
 
 
 @njit(cache=True, error_model="numpy")
-def newton_columns(x, params, topology, fopen, b, t, c, out):
+def newton_columns(x, params, topology, fopen, mode, b, t, c, out):
     """(Tests) Copy b's Newton matrix at x as a dense (n, n) array, assembled column by
     column from the face derivatives (the matrix :func:`solve` inverts)."""
     top = Topology(*topology)
@@ -1046,7 +1207,7 @@ def newton_columns(x, params, topology, fopen, b, t, c, out):
     _set_held(net, top, w.pn, t)
     evaluate(x, net, top, fopen, w.f_1, w)
     masses(x, net, top, w.mval, w.dm)
-    build_matrix(w.dm, c, net, top, fopen, w)
+    build_matrix(w.dm, c, net, top, fopen, mode, w)
     out[:, :] = 0.0
     for k in range(top.ch_lo.shape[0]):
         lo = top.ch_lo[k]

@@ -13,6 +13,9 @@ way. Every flux is a *face* from one end to the other:
   path of a switching valve (with an open flag from its position), or a regulator's face
   from its internal held node to its ``out`` node.
 
+This is the layout of the reference's :mod:`pneugym.network._assembly` (the same order of
+unknowns, held entries and node faces), as integer and float arrays.
+
 :class:`Layout` is the Python-side map (names -> indices) of one topology; :func:`build`
 makes it from B networks and fills :class:`Topology` (shared integer arrays) and
 :class:`Params` (per-copy float arrays, leading axis B). Tanks join their ``out`` node: that
@@ -61,7 +64,7 @@ Topology = namedtuple("Topology", "ch_lo ch_n ch_in ch_far face_kind face_a face
 #: each channel (K,) Pa gauge; free-node volume (NF,) m^3; held pressure or regulator set
 #: pressure (NH,) Pa gauge, the regulator's output at t = 0 (NH,), its lag (NH,) s; node-face
 #: parameters (E, N_FACE_PAR): linear (G/mu), ISO (k, b), check (k, b, cracking, opening),
-#: regulator (max_flow, k).
+#: regulator (max_flow, droop scale REGULATOR_DROOP (p_set + p_atm) Pa).
 Params = namedtuple("Params", "h A S R T same pa mu floor vol held_p held_p0 held_lag face_par")
 
 
@@ -83,11 +86,9 @@ class Layout:
             node = net.node_of(c.name, "out")
             if node in held_by:
                 raise ParameterError(f"tank {c.name!r}: its node {node!r} is held by {held_by[node].kind} "
-                                     f"{held_by[node].name!r}; join the tank through a valve or a tube")
-            if node in tank_at:
-                raise ParameterError(f"tank {c.name!r}: node {node!r} already has tank {tank_at[node].name!r}; "
-                                     f"one tank per node")
-            tank_at[node] = c
+                                     f"{held_by[node].name!r}, so the tank's gas would never change; join it "
+                                     f"through a valve or a tube")
+            tank_at.setdefault(node, []).append(c.name)
         self.tank_at = tank_at
         # channels
         self.channels = []          # (name, lo, n)
@@ -99,16 +100,18 @@ class Layout:
         self.n_cells = m
         # nodes
         self.free_nodes = [n.name for n in net.nodes if n.name not in held_by]
-        self.held = []              # (label, kind, component name): label is the node or "reg.out"
-        for node in net.nodes:
-            if node.name in held_by:
-                self.held.append((node.name, HELD_FIXED, held_by[node.name].name))
+        self.held = []              # (label, kind, component name): label is the node or the regulator
+        for c in net.of_type(PressureSource, Atmosphere):
+            self.held.append((net.node_of(c.name, "out"), HELD_FIXED, c.name))
         for r in net.of_type(Regulator):
-            self.held.append((f"{r.name}.internal", HELD_REGULATOR, r.name))
+            self.held.append((r.name, HELD_REGULATOR, r.name))
         self.node_id = {name: j for j, name in enumerate(self.free_nodes)}
         nf = len(self.free_nodes)
         for j, (label, _, _) in enumerate(self.held):
             self.node_id[label] = nf + j
+        for node, tanks in tank_at.items():
+            for t in tanks:
+                self.node_id[t] = self.node_id[node]
         self.n_free, self.n_held = nf, len(self.held)
         self.n_unknowns = m + nf
         self.ch_in = [self.node_id[net.node_of(name, "inlet")] for name, _, _ in self.channels]
@@ -134,8 +137,7 @@ class Layout:
         self.face_a, self.face_b = [], []
         for name, a, b, _ in self.faces:
             for port, out in ((a, self.face_a), (b, self.face_b)):
-                out.append(self.node_id[f"{name}.internal"] if port == "internal" else
-                           self.node_id[net.node_of(name, port)])
+                out.append(self.node_id[name] if port == "internal" else self.node_id[net.node_of(name, port)])
         self.signature = self._signature(net)
 
     @staticmethod
@@ -171,8 +173,7 @@ class Layout:
 
 def _face_parameters(comp, law, gas) -> list:
     if isinstance(comp, Regulator):
-        k = comp.max_flow / (REGULATOR_DROOP * (comp.set_pressure_pa + gas.p_atm))
-        return [comp.max_flow, k, 0.0, 0.0]
+        return [comp.max_flow, REGULATOR_DROOP * (comp.set_pressure_pa + gas.p_atm), 0.0, 0.0]
     if law == FACE_LINEAR:
         return [comp.conductance_m3 / gas.viscosity, 0.0, 0.0, 0.0]
     k = flow_coefficient(comp.C, gas)
@@ -217,11 +218,11 @@ def build(networks):
             floor[c, k] = max(-gas.p_atm, g.laws.collapse_limit())
         for j, name in enumerate(layout.free_nodes):
             vol[c, j] = net.components[name].volume_m3
-            tank = layout.tank_at.get(name)
-            if tank is not None:
-                tank = net.components[tank.name]
-                vol[c, j] += tank.volume_m3
-                init[c, j] = tank.initial_pressure_pa
+            tanks = [net.components[t] for t in layout.tank_at.get(name, ())]
+            if tanks:  # the node starts at its tanks' volume-weighted pressure
+                v = sum(t.volume_m3 for t in tanks)
+                vol[c, j] += v
+                init[c, j] = sum(t.volume_m3 * t.initial_pressure_pa for t in tanks) / v
         for j, (_, kind, src) in enumerate(layout.held):
             comp = net.components[src]
             if kind == HELD_REGULATOR:

@@ -33,12 +33,15 @@ from pneugym.network.components import (
     CHANNELS,
     FlowSensor,
     PressureSensor,
-    Tank,
 )
 from pneugym.network.description import Network
 
 #: Most unknowns of one batch (copies x (cells + nodes)).
 MAX_BATCH_UNKNOWNS = 10_000_000
+#: Defaults as FluidStepper's: the maximum-principle slack and the rest tolerance, in
+#: units of atol.
+MAX_PRINCIPLE_SLACK = 1.0
+REST_TOLERANCE = 1e-3
 
 
 def _networks(networks_or_network, batch):
@@ -83,7 +86,8 @@ class BatchedNetworkStepper:
 
     def __init__(self, networks_or_network, *, batch=None, rtol=1e-4, atol=None, fixed_step=None,
                  initial_pressure=0.0, max_steps: int = sc.MAX_STEPS_PER_CALL,
-                 max_principle_slack: float = 1.0, parallel: bool = False):
+                 max_principle_slack: float = MAX_PRINCIPLE_SLACK, rest_tolerance: float = REST_TOLERANCE,
+                 parallel: bool = False):
         nets = _networks(networks_or_network, batch)
         self.networks = nets
         self.batch_size = b = len(nets)
@@ -97,6 +101,7 @@ class BatchedNetworkStepper:
         self.fixed_step = None if fixed_step is None else check_positive("fixed_step", fixed_step, "s", scalar=True)
         self.max_steps = check_int("max_steps", max_steps, 1, 10**12)
         self.max_principle_slack = check_positive("max_principle_slack", max_principle_slack, scalar=True)
+        self.rest_tolerance = check_range("rest_tolerance", rest_tolerance, 0.0, 1.0, scalar=True)
         if not isinstance(parallel, (bool, np.bool_)):
             raise ParameterError(f"parallel must be True or False, got {parallel!r}")
         self.parallel = bool(parallel)
@@ -107,11 +112,12 @@ class BatchedNetworkStepper:
         m = lay.n_cells
         tank = ~np.isnan(init)
         x[:, m:][tank] = init[tank]
-        floor = -self._par.pa[:, None]
-        if not np.all(x[:, m:] > floor) or not all(np.all(x[c, lo:lo + k] > self._par.floor[c, i])
-                                                   for c in range(b) for i, (_, lo, k) in enumerate(lay.channels)):
-            raise ParameterError("initial_pressure must be above -p_atm and every channel's collapse pressure "
-                                 f"(docs/model.md C9), got {show(initial_pressure)}")
+        floor = np.concatenate([np.repeat(self._par.floor[:, [k for k, (_, _, n) in enumerate(lay.channels)
+                                                             for _ in range(n)]], 1, axis=1),
+                                np.repeat(-self._par.pa[:, None], lay.n_free, axis=1)], axis=1)
+        if not np.all(x > floor):
+            raise ParameterError(f"initial_pressure must be above the floor of every cell and node (-p_atm, and "
+                                 f"each channel's collapse pressure, docs/model.md C9), got {show(initial_pressure)}")
         self._mem.x[:] = x
         self._mem.gas[:] = self._masses()[0]
         self._gas0 = np.array([math.fsum(row) for row in self._mem.gas])
@@ -123,8 +129,9 @@ class BatchedNetworkStepper:
                           for name in self._switching}
         self._fopen = np.ones((b, len(lay.faces)))
         self._apply_positions()
-        self._last_open = None      # the open flags at the end of the last call (None: no call yet)
-        self._last_held = None      # the held pressures at the end of the last call
+        # per held entry, its pressure at the end of the last interval if it was live then
+        # (NaN: not live, or no interval yet): the jump of the next interval's boundary data
+        self._last_live = np.full((b, lay.n_held), np.nan)
 
     # --- plumbing -----------------------------------------------------------------------
     def _masses(self):
@@ -153,27 +160,71 @@ class BatchedNetworkStepper:
         """(B, NF + NH) pressures of every node (free from the state, held given)."""
         return np.concatenate([self._mem.x[:, self.layout.n_cells:], held], axis=1)
 
-    def _jump(self, held):
-        """(B,) the jump of the boundary data at the start of a call, Pa: of each held
-        pressure since the last call, and across each face that has just opened (on the
-        first call: every face that touches a held node), as FluidStepper's inlet jump."""
+    def _parts(self):
+        """The interval's (open flags (B, E), node modes (B, NF), live held entries (B, NH)):
+        a held entry is live when an open face touches it; a zero-volume node is settled,
+        or pinned when its group (zero-volume nodes joined by open faces) has no open face
+        to anything that holds gas or a pressure (the reference's ``_interval_parts``)."""
+        lay = self.layout
+        nf, nh = lay.n_free, lay.n_held
+        zero = self._par.vol[0] == 0.0
+        b = self.batch_size
+        mode = np.zeros((b, nf), dtype=np.int64)
+        live = np.zeros((b, nh), dtype=np.bool_)
+        ends = [j for j in lay.ch_in] + [j for j in lay.ch_far if j >= 0]
+        for c in range(b):
+            faces = [(a, q) for e, (a, q) in enumerate(zip(lay.face_a, lay.face_b)) if self._fopen[c, e] > 0]
+            for j in ends + [a for f in faces for a in f]:
+                if j >= nf:
+                    live[c, j - nf] = True
+            parent = list(range(nf))
+
+            def root(j):
+                while parent[j] != j:
+                    j = parent[j]
+                return j
+
+            for a, q in faces:
+                if a < nf and q < nf and zero[a] and zero[q]:
+                    parent[root(a)] = root(q)
+            anchored = set()
+            for j in ends:
+                if j < nf and zero[j]:
+                    anchored.add(root(j))
+            for a, q in faces:
+                for near, far in ((a, q), (q, a)):
+                    if near < nf and zero[near] and not (far < nf and zero[far]):
+                        anchored.add(root(near))
+            for j in range(nf):
+                if zero[j]:
+                    mode[c, j] = kn.ZERO_SETTLED if root(j) in anchored else kn.ZERO_PINNED
+        return self._fopen, mode, live
+
+    def _jump(self, held, live, fixed):
+        """(B,) the jump of the live boundary pressures at the start of an interval, Pa: for a
+        held entry live in the last interval too, its change since; for one newly live, its
+        difference to the pressures at the other ends of its open faces (FluidStepper's
+        inlet jump, entry by entry; the reference's ``_jump``). 0 with fixed steps."""
         lay, x = self.layout, self._mem.x
+        b, nf = self.batch_size, lay.n_free
+        jump = np.zeros(b)
+        if fixed:
+            return jump
         pn = self._node_pressures(held)
-        nf = lay.n_free
-        jump = np.zeros(self.batch_size)
-        if self._last_held is not None and held.size:
-            jump = np.max(np.abs(held - self._last_held), axis=1)
-        first = self._last_open is None
-        for k, (_, lo, n) in enumerate(lay.channels):
-            for j, cell in ((lay.ch_in[k], lo), (lay.ch_far[k], lo + n - 1)):
-                if j >= nf and first:
-                    jump = np.maximum(jump, np.abs(pn[:, j] - x[:, cell]))
-        for e in range(len(lay.faces)):
-            a, b = lay.face_a[e], lay.face_b[e]
-            opened = self._fopen[:, e] > 0 if first else (self._fopen[:, e] > 0) & (self._last_open[:, e] == 0)
-            if first and a < nf and b < nf:
-                continue
-            jump = np.where(opened, np.maximum(jump, np.abs(pn[:, a] - pn[:, b])), jump)
+        for c in range(b):
+            for j in np.flatnonzero(live[c]):
+                last = self._last_live[c, j]
+                if not np.isnan(last):
+                    jump[c] = max(jump[c], abs(held[c, j] - last))
+                    continue
+                node = nf + j
+                others = [x[c, lo] for k, (_, lo, _) in enumerate(lay.channels) if lay.ch_in[k] == node]
+                others += [x[c, lo + n - 1] for k, (_, lo, n) in enumerate(lay.channels) if lay.ch_far[k] == node]
+                for e, (a, q) in enumerate(zip(lay.face_a, lay.face_b)):
+                    if self._fopen[c, e] > 0 and node in (a, q):
+                        others.append(pn[c, q if a == node else a])
+                if others:
+                    jump[c] = max(jump[c], float(np.max(np.abs(held[c, j] - np.array(others)))))
         return jump
 
     def _switch_times(self, t0, t1):
@@ -195,30 +246,32 @@ class BatchedNetworkStepper:
                                  f"{(t1 - t0) / self.max_steps:.6g} s, a larger max_steps or shorter intervals")
         mem = self._mem
         saved = ([a.copy() for a in mem], {k: list(v) for k, v in self._position.items()}, self._fopen.copy(),
-                 self._last_open, self._last_held)
+                 self._last_live.copy())
         edges = [t0] + self._switch_times(t0, t1) + [t1]
-        settings = (self.rtol, self.atol, h, self.max_principle_slack, self.max_steps, self._chunk)
+        settings = (self.rtol, self.atol, h, self.max_principle_slack, self.rest_tolerance, self.max_steps,
+                    self._chunk)
         kernel = kn.advance_batch_parallel if self.parallel else kn.advance_batch
         top, par = tuple(self._top), tuple(self._par)
         try:
             for a, b in zip(edges[:-1], edges[1:]):
                 self._schedule_positions(a)
-                held = self._held_now(a)
-                jump = self._jump(held)
+                parts = self._parts()
+                jump = self._jump(self._held_now(a), parts[2], h > 0.0)
                 mem.status[0] = sc.NOT_STARTED
-                failed = kernel(top, par, self._fopen, settings, tuple(mem), a, b, jump)
+                failed = kernel(top, par, parts, settings, tuple(mem), a, b, jump)
                 while failed == -2:
-                    failed = kernel(top, par, self._fopen, settings, tuple(mem), a, b, jump)
+                    failed = kernel(top, par, parts, settings, tuple(mem), a, b, jump)
                 if failed >= 0:
                     raise self._solver_error(failed, a, b)
-                self._last_open = self._fopen.copy()
-                self._last_held = self._held_now(b)
+                self._last_live = np.where(parts[2], self._held_now(b), np.nan)
+                self.t = b
             self.t = t1
         except BaseException:
             for dst, src in zip(mem, saved[0]):
                 dst[...] = src
             mem.status.fill(sc.OK)
-            self._position, self._fopen, self._last_open, self._last_held = saved[1:]
+            self._position, self._fopen, self._last_live = saved[1:]
+            self.t = t0
             raise
         return self
 
@@ -287,14 +340,12 @@ class BatchedNetworkStepper:
         return out
 
     def node_pressure(self, name: str) -> np.ndarray:
-        """(B,) pressure of a node, free or held, or of a tank's node (Pa gauge)."""
+        """(B,) pressure (Pa gauge) of a node, free or held (a tank: its node; a regulator:
+        its lagged output pressure)."""
         lay = self.layout
-        comp = self.networks[0].components.get(name)
-        if isinstance(comp, Tank):
-            name = self.networks[0].node_of(name, "out")
-        if name not in lay.node_id or name.endswith(".internal"):
-            raise ParameterError(f"no node or tank named {name!r}")
-        j = lay.node_id[name]
+        j = lay.node_id.get(name)
+        if j is None:
+            raise ParameterError(f"no node, tank or regulator named {name!r}")
         if j < lay.n_free:
             return self._mem.x[:, lay.n_cells + j].copy()
         return self._held_now(self.t)[:, j - lay.n_free]
@@ -356,10 +407,12 @@ class BatchedNetworkStepper:
         return np.array([math.fsum(row.ravel()) for row in self._mem.inflow])
 
     def mass_balance_error(self) -> np.ndarray:
-        """(B,) (gas now - gas at the start - source inflow) / gas at the start, each summed exactly."""
+        """(B,) (gas now - gas at the start - source inflow) / max(gas at the start, gas now),
+        each summed exactly."""
         mem = self._mem
+        now = self.total_gas()
         return np.array([math.fsum([*mem.gas[c], *mem.gas_lo[c], -self._gas0[c], *(-mem.inflow[c].ravel())])
-                         / self._gas0[c] for c in range(self.batch_size)])
+                         / max(self._gas0[c], now[c]) for c in range(self.batch_size)])
 
     def gas_consistency_error(self) -> np.ndarray:
         """(B,) largest |m(x) - carried gas| / carried gas over the cells and the nodes with a
@@ -371,13 +424,15 @@ class BatchedNetworkStepper:
         return gap.max(axis=1)
 
     def stats(self) -> dict:
-        """Work summed over the copies: steps, rejected, newton_iterations,
-        max_newton_per_step (the most over copies), linear_solves."""
+        """Work summed over the copies: accepted steps, rejected attempts, Newton corrections
+        (outer), the most in one step (both stages; the most over copies), linear solves
+        (Newton, settling, error estimates) and flux evaluations (the settling's included)."""
         cnt = self._mem.counters
         return {"steps": int(cnt[:, sc.N_STEPS].sum()), "rejected": int(cnt[:, sc.N_REJECTED].sum()),
                 "newton_iterations": int(cnt[:, sc.N_NEWTON].sum()),
                 "max_newton_per_step": int(self._mem.state[:, kn.NS_MAX_NEWTON].max()),
-                "linear_solves": int(cnt[:, kn.N_SOLVES].sum())}
+                "linear_solves": int(cnt[:, kn.N_SOLVES].sum()),
+                "flux_evaluations": int(cnt[:, sc.N_FLUXES].sum())}
 
     # --- state --------------------------------------------------------------------------
     def get_state(self) -> dict:
@@ -386,8 +441,7 @@ class BatchedNetworkStepper:
         return {"t": self.t, "x": mem.x.tolist(), "gas": mem.gas.tolist(), "gas_lo": mem.gas_lo.tolist(),
                 "state": mem.state.tolist(), "inflow": mem.inflow.tolist(), "counters": mem.counters.tolist(),
                 "gas0": self._gas0.tolist(), "positions": self.positions(),
-                "last_open": None if self._last_open is None else self._last_open.tolist(),
-                "last_held": None if self._last_held is None else self._last_held.tolist()}
+                "last_live": [[None if np.isnan(v) else float(v) for v in row] for row in self._last_live]}
 
     def set_state(self, state: dict) -> None:
         """Restore a :meth:`get_state` dict of a stepper of the same networks."""
@@ -411,9 +465,9 @@ class BatchedNetworkStepper:
         self.t = t
         self._position = {name: list(positions[name]) for name in self._switching}
         self._apply_positions()
-        lo, lh = state.get("last_open"), state.get("last_held")
-        self._last_open = None if lo is None else np.asarray(lo, float)
-        self._last_held = None if lh is None else np.asarray(lh, float)
+        last = np.array([[np.nan if v is None else v for v in row] for row in state.get("last_live", [])], float)
+        self._last_live = last.reshape(self._last_live.shape) if last.size == self._last_live.size else \
+            np.full_like(self._last_live, np.nan)
 
 
 __all__ = ["BatchedNetworkStepper"]

@@ -9,7 +9,7 @@ import scipy.sparse as sp
 from scipy.sparse.linalg import spsolve
 
 from pneugym.errors import ParameterError, SolverError
-from pneugym.fluid import BladderActuator, FluidStepper, Segment, SegmentedChannel
+from pneugym.fluid import BladderActuator, FluidStepper
 from pneugym.network import (
     Actuator,
     Atmosphere,
@@ -137,27 +137,78 @@ def test_schur_elimination_equals_a_sparse_direct_solve(seed):
     np.testing.assert_allclose(dense @ out, rhs, rtol=0, atol=1e-12 * np.abs(rhs).max() * np.abs(dense).max())
 
 
-def test_schur_solve_equals_a_direct_solve_of_the_reference_newton_matrix():
-    """At a non-uniform state of a network with node volumes, an orifice, a linear valve and
-    held nodes, the kernel's Newton matrix dm/dx - c df/dx equals the reference stepper's
-    (its own sparse assembly of every face), and the Schur solve equals spsolve of it."""
-    net = _orifice_network()
-    ref = NetworkStepper(net, fixed_step=1e-4)
-    bat = BatchedNetworkStepper(net)
-    rng = np.random.default_rng(3)
-    x = rng.uniform(0, 2e5, ref.n_unknowns)
-    c = 1e-4
-    _, _, jac, _ = ref._fluxes(x)
-    _, dm = ref._masses(x)
-    a_ref = (sp.diags(dm) - c * jac).toarray()
-    top, par = tuple(bat._top), tuple(bat._par)
-    dense = np.zeros_like(a_ref)
-    kn.newton_columns(x, par, top, bat._fopen[0], 0, 0.0, c, dense)
-    np.testing.assert_allclose(dense, a_ref, rtol=1e-13, atol=1e-13 * np.abs(a_ref).max())
-    rhs = rng.normal(size=x.size)
+def _kernel_matrix(st, x, c, t=0.0):
+    """The kernel's Newton matrix of copy 0 at x (dense) and its solve for a right side."""
+    fopen, mode, _ = st._parts()
+    dense = np.zeros((x.size, x.size))
+    kn.newton_columns(x, tuple(st._par), tuple(st._top), fopen[0], mode[0], 0, t, c, dense)
+    return dense, lambda rhs: _kernel_solve(st, x, c, t, rhs)
+
+
+def _kernel_solve(st, x, c, t, rhs):
+    fopen, mode, _ = st._parts()
     out = np.zeros_like(rhs)
-    assert kn.newton_system(x, par, top, bat._fopen[0], 0, 0.0, c, rhs, out)
-    np.testing.assert_allclose(out, spsolve(sp.csc_matrix(a_ref), rhs), rtol=1e-11)
+    assert kn.newton_system(x, tuple(st._par), tuple(st._top), fopen[0], mode[0], 0, t, c, rhs, out)
+    return out
+
+
+def test_newton_matrix_is_the_jacobian_of_the_residual():
+    """The matrix the Schur solve inverts is dm/dx - c df/dx of the kernel's own fluxes
+    (every face: channel inner and end faces on held and free nodes, an orifice, a linear
+    valve, a regulator, a 3/2 valve path), against central differences of m(x) - c f(x); and
+    the Schur solve equals spsolve of it."""
+    net = _manifold()
+    net.add(Orifice("bleed", C=1e-9, b=0.4), Node("side", 1e-7), LinearValve("leak", 2e-13))
+    net.connect("bleed.in", "valve_in").connect("bleed.out", "side").connect("leak.in", "side")
+    net.connect("leak.out", "manifold")
+    st = BatchedNetworkStepper(net)
+    st.set_position("valve", "supply")
+    rng = np.random.default_rng(5)
+    x = rng.uniform(1e4, 1.5e5, st.n_unknowns)
+    c = 2e-4
+    dense, solve_ = _kernel_matrix(st, x, c, t=0.003)
+    fopen = st._parts()[0][0]
+
+    def residual(y):
+        f = np.zeros(st.n_unknowns + st.layout.n_held)
+        kn.copy_fluxes(y, tuple(st._par), tuple(st._top), fopen, 0, 0.003, f, np.zeros((len(st.layout.faces), 3)),
+                       np.zeros((len(st.layout.channels), 3)), np.zeros((len(st.layout.channels), 3)))
+        mval, dm = np.empty_like(y), np.empty_like(y)
+        kn.copy_masses(y, tuple(st._par), tuple(st._top), 0, mval, dm)
+        return mval - c * f[:y.size]
+
+    fd = np.empty_like(dense)
+    for j in range(x.size):
+        d = 1e-3 * (abs(x[j]) + 1e5) * 1e-3
+        e = np.zeros_like(x)
+        e[j] = d
+        fd[:, j] = (residual(x + e) - residual(x - e)) / (2 * d)
+    np.testing.assert_allclose(dense, fd, rtol=1e-6, atol=1e-7 * np.abs(dense).max())
+    rhs = rng.normal(size=x.size)
+    np.testing.assert_allclose(solve_(rhs), spsolve(sp.csc_matrix(dense), rhs), rtol=1e-10)
+
+
+def test_schur_solve_equals_a_direct_solve_of_the_reference_newton_matrix():
+    """At a non-uniform state of a network with a zero-volume node, node volumes, a
+    regulator, a 3/2 valve, an orifice and held entries, the kernel's Newton matrix equals
+    the reference stepper's (its own sparse assembly of every face), and the Schur solve
+    equals spsolve of the reference's matrix to round-off."""
+    pytest.importorskip("pneugym.network._assembly", reason="the adaptive reference stepper (branch net)")
+    from pneugym.network._assembly import held_pressures
+
+    net = _manifold()
+    ref = NetworkStepper(net)
+    bat = BatchedNetworkStepper(net)
+    ref.set_position("valve", "supply")
+    bat.set_position("valve", "supply")
+    rng = np.random.default_rng(3)
+    x = rng.uniform(0, 2e5, ref.layout.n_unknowns)
+    c, t = 1e-4, 0.004
+    a_ref = ref._evaluate(x, held_pressures(ref.layout, t), c, ref._interval_parts(ref.positions_at(0.0))).A
+    dense, solve_ = _kernel_matrix(bat, x, c, t)
+    np.testing.assert_allclose(dense, a_ref.toarray(), rtol=1e-12, atol=1e-13 * np.abs(dense).max())
+    rhs = rng.normal(size=x.size)
+    np.testing.assert_allclose(solve_(rhs), spsolve(a_ref.tocsc(), rhs), rtol=1e-10)
 
 
 # --- equal to today's stepper and to the reference ----------------------------------------
@@ -183,45 +234,71 @@ def test_one_actuator_network_equals_fluidstepper(fixed):
     assert float(ns.source_inflow()[0]) == pytest.approx(float(fs.inflow[0]), rel=1e-12)
 
 
-def test_one_actuator_behind_a_valve_equals_fluidstepper_valve_inlet():
-    """A linear valve into a zero-volume node at a rigid channel's inlet is FluidStepper's
-    "valve" inlet: valve and half cell in series, both linear in p^2/2 when the permeability
-    does not depend on pressure (FluidStepper takes the half cell's at the first cell's
-    pressure, the network integrates it from the node's: the same for a rigid channel). The
-    junction's algebraic row converges to its flux balance, so with fixed steps the
-    pressures agree to Newton's tolerance (1e-12 of p + p_atm)."""
-    rigid = SegmentedChannel((Segment(0.2, 1e-3, 1e-3, 1e18, 12),))
-    net = Network.single_actuator(rigid, 8e4, LinearValve("v", 3e-12))
+@pytest.mark.parametrize("fixed", [5e-4, None])
+def test_one_actuator_behind_a_valve_equals_fluidstepper_valve_inlet(fixed):
+    """A linear valve into a zero-volume node at the actuator's inlet is FluidStepper's "valve"
+    inlet: the valve G (p^2 drop) / (2 mu) in series with the half cell's conductance at the
+    first cell's permeability, both linear in p^2 / 2. The junction is settled to round-off
+    before each evaluation, so (fixed and adaptive steps) the pressures and inflow agree to
+    round-off, the step counts exactly."""
+    net = Network.single_actuator(BladderActuator(n_bladders=3), 8e4, LinearValve("v", 3e-12))
     bnd = stepper_boundary(net)
-    ns = BatchedNetworkStepper(net, fixed_step=5e-4)
-    fs = FluidStepper(bnd["channel"].grid(), fixed_step=5e-4)
+    ns = BatchedNetworkStepper(net, fixed_step=fixed)
+    fs = FluidStepper(bnd["channel"].grid(), fixed_step=fixed)
     fs.set_inlet("valve", **bnd["inlet"][1])
     for _ in range(4):
         ns.advance(0.02)
         fs.advance(0.02)
         np.testing.assert_allclose(ns.channel_pressure("actuator")[0], fs.p[0], rtol=0, atol=1e-9 * 1.8e5)
-    assert fs.p[0, -1] > 1e3
-    assert float(ns.source_inflow()[0]) == pytest.approx(float(fs.inflow[0]), rel=1e-8)
+    assert fs.p[0, -1] > 100.0
+    assert ns.stats()["steps"] == fs.work()["steps"]
+    assert float(ns.source_inflow()[0]) == pytest.approx(float(fs.inflow[0]), rel=1e-9)
     assert abs(ns.mass_balance_error()[0]) < 1e-12
 
 
-def test_agrees_with_the_reference_stepper_on_its_subset():
-    """Channels, nodes with volume, a source, the atmosphere, a linear valve and an ISO 6358
-    orifice (choked, then subsonic and laminar while filling), fixed steps: the kernel and the
-    numpy reference NetworkStepper give the same pressures and gas to round-off (their
-    Newton iterates differ by the linear algebra and the kernel's linearised acceptance,
-    both far below the 1e-12 Newton tolerance)."""
-    net = _orifice_network()
-    ref = NetworkStepper(net, fixed_step=2e-4)
-    bat = BatchedNetworkStepper(net, fixed_step=2e-4)
-    for _ in range(5):
-        ref.advance(0.01)
-        bat.advance(0.01)
-        np.testing.assert_allclose(bat._mem.x[0], ref.x, rtol=0, atol=1e-9 * 4e5)
-    assert float(bat.total_gas()[0]) == pytest.approx(ref.total_gas(), rel=1e-11)
-    assert float(bat.source_inflow()[0]) == pytest.approx(ref.source_inflow(), rel=1e-9)
-    for name in ("manifold", "end", "supply"):
-        assert float(bat.node_pressure(name)[0]) == pytest.approx(ref.node_pressure(name), abs=1e-9 * 4e5)
+def _with_tanks_and_check_valve():
+    """The small manifold with a 6 bar tank bleeding into the manifold through a choked
+    orifice, and a check valve from the manifold into a receiver tank."""
+    net = _manifold()
+    net.add(Tank("tank", 2e-6, 5e5), Node("tank_node"), Orifice("bleed", C=1e-9, b=0.4),
+            CheckValve("check", C=1e-9, b=0.3, cracking_pressure_pa=2e3, opening_pa=5e3),
+            Tank("receiver", 1e-6), Node("receiver_node"))
+    net.connect("tank.out", "tank_node").connect("bleed.in", "tank_node").connect("bleed.out", "manifold")
+    net.connect("check.in", "manifold").connect("check.out", "receiver_node").connect("receiver.out", "receiver_node")
+    return net
+
+
+NETWORKS = {"orifice": _orifice_network, "manifold": _manifold, "tanks_check": _with_tanks_and_check_valve,
+            "bench": lambda: load_network("models/network_manifold.toml")}
+
+
+@pytest.mark.parametrize("fixed", [2e-4, None])
+@pytest.mark.parametrize("name", sorted(NETWORKS))
+def test_agrees_with_the_reference_stepper(name, fixed):
+    """Every component the reference NetworkStepper has (channels, nodes with and without
+    volume, tanks, sources, the atmosphere, a regulator, linear, ISO 6358 and check valves,
+    a 3/2 valve switched supply/hold/vent), fixed and adaptive steps: the kernel gives the
+    same pressures and gas to round-off, and the same steps, rejections and Newton
+    iterations (the same decisions, transcribed)."""
+    pytest.importorskip("pneugym.network._assembly", reason="the adaptive reference stepper (branch net)")
+    net = NETWORKS[name]()
+    ref = NetworkStepper(net, fixed_step=fixed)
+    bat = BatchedNetworkStepper(net, fixed_step=fixed)
+    switching = isinstance(net.components.get("valve"), Valve32)
+    for pos in ("supply", "hold", "vent", "supply"):
+        if switching:
+            ref.set_position("valve", pos)
+            bat.set_position("valve", pos)
+        ref.advance(0.02)
+        bat.advance(0.02)
+        np.testing.assert_allclose(bat._mem.x[0], ref.x, rtol=0, atol=1e-8 * 1e5)
+    for key in ("steps", "rejected", "newton_iterations"):
+        assert bat.stats()[key] == ref.stats()[key]
+    assert float(bat.total_gas()[0]) == pytest.approx(ref.total_gas(), rel=1e-12)
+    for src, q in ref.source_inflows().items():
+        assert float(bat.source_inflows()[src][0]) == pytest.approx(q, rel=1e-9, abs=1e-12)
+    for valve, q in ref.valve_flows().items():
+        assert float(bat.valve_flows()[valve][0]) == pytest.approx(q, rel=1e-7, abs=1e-9)
 
 
 def test_batch_equals_independent_copies():
@@ -249,12 +326,7 @@ def test_mass_balance_through_switching_choking_check_valve_and_tank():
     running down into the manifold, and a check valve from the manifold into a receiver;
     the check valve never passes gas backwards (its flow >= 0, the receiver never loses gas)
     though the manifold falls below the receiver at every vent."""
-    net = _manifold()
-    net.add(Tank("tank", 2e-6, 5e5), Node("tank_node"), Orifice("bleed", C=1e-9, b=0.4),
-            CheckValve("check", C=1e-9, b=0.3, cracking_pressure_pa=2e3, opening_pa=5e3),
-            Tank("receiver", 1e-6), Node("receiver_node"))
-    net.connect("tank.out", "tank_node").connect("bleed.in", "tank_node").connect("bleed.out", "manifold")
-    net.connect("check.in", "manifold").connect("check.out", "receiver_node").connect("receiver.out", "receiver_node")
+    net = _with_tanks_and_check_valve()
     st = BatchedNetworkStepper(net)
     g0 = float(st.total_gas()[0])
     last = -1.0
