@@ -34,8 +34,8 @@ from collections import namedtuple
 import numpy as np
 from numba import njit, prange
 
-from pneugym.fluid._kernel import FLUX_MATH, _kirchhoff, _mass, _newton_matrix, _perm, _tube_flux
-from pneugym.fluid._kernel import _fluxes as _channel_fluxes
+from pneugym.fluid import _kernel as _fluid
+from pneugym.fluid._kernel import FLUX_MATH, _kirchhoff, _perm, _tube_flux
 from pneugym.fluid.scheme import (
     B1,
     B2,
@@ -124,15 +124,24 @@ Work = namedtuple("Work", "f_1 f_2 gross mval dm psi p_1 p_2 rhs dx est dfa dfb 
                           "ein eout coup nface hc_1 hc_2 pn G Gw ry zidx")
 
 
-def _rebound(fn, name, **replace):
-    """``fn`` compiled under ``name`` with some of its globals replaced (one source for a
-    Python law and its compiled form)."""
+def _rebound(fn, name, options=None, **replace):
+    """``fn`` (a Python function or a numba dispatcher's) compiled under its own ``name``
+    (numba's cache is named after the function) with numba ``options`` and some of its
+    globals replaced: one source for a law and its compiled or inlined forms."""
+    fn = getattr(fn, "py_func", fn)
     glob = dict(fn.__globals__)
     glob.update(replace)
     twin = types.FunctionType(fn.__code__, glob, name, fn.__defaults__, fn.__closure__)
     twin.__qualname__ = name
-    return njit(cache=True)(twin)
+    return njit(cache=True, **(options or {}))(twin)
 
+
+#: The fluid kernel's channel functions, inlined here (the same source): a network calls them
+#: once per channel, and a call passes every array of its arguments.
+_INLINE = {"inline": "always", "error_model": "numpy"}
+_channel_fluxes = _rebound(_fluid._fluxes, "network_channel_fluxes", _INLINE | {"fastmath": FLUX_MATH})
+_mass = _rebound(_fluid._mass, "network_mass", _INLINE | {"fastmath": FLUX_MATH})
+_newton_matrix = _rebound(_fluid._newton_matrix, "network_newton_matrix", _INLINE)
 
 _smooth_opening = _rebound(iso6358.smooth_opening, "smooth_opening_njit")
 #: :func:`pneugym.network.iso6358.check_valve_flow_scalar`, compiled from its own source.
@@ -209,11 +218,15 @@ def end_face(R, T, i, gc_i, p_node, p_cell, held, inlet, pa, mu, half):
     return k0 * dphi * s, (k0 * (p_cell + pa) + dk0 * dphi) * s, -k0 * (p_node + pa) * s
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _set_held(net, top, pn, t):
     nf = top.n_free
-    for j in range(top.held_kind.shape[0]):
-        pn[nf + j] = held_pressure(top.held_kind[j], net.held_p[j], net.held_p0[j], net.held_lag[j], t)
+    net_held_lag = net.held_lag
+    net_held_p = net.held_p
+    net_held_p0 = net.held_p0
+    top_held_kind = top.held_kind
+    for j in range(top_held_kind.shape[0]):
+        pn[nf + j] = held_pressure(top_held_kind[j], net_held_p[j], net_held_p0[j], net_held_lag[j], t)
 
 
 @njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
@@ -222,19 +235,44 @@ def evaluate(x, net, top, fopen, f, w):
     from x, the held ones must be set): f receives the net inflow of each unknown and (rows
     n.. ) of each held node, w.gross the sum of |F| over each one's faces, w the face
     derivatives."""
-    h, A, S, R, T, same, pa, mu = net.h, net.A, net.S, net.R, net.T, net.same, net.pa, net.mu
+    net_A = net.A
+    net_R = net.R
+    net_S = net.S
+    net_T = net.T
+    net_face_par = net.face_par
+    net_h = net.h
+    net_mu = net.mu
+    net_pa = net.pa
+    net_same = net.same
+    top_ch_far = top.ch_far
+    top_ch_in = top.ch_in
+    top_ch_lo = top.ch_lo
+    top_ch_n = top.ch_n
+    top_face_a = top.face_a
+    top_face_b = top.face_b
+    top_face_kind = top.face_kind
+    top_n_free = top.n_free
+    w_dfa = w.dfa
+    w_dfb = w.dfb
+    w_ein = w.ein
+    w_eout = w.eout
+    w_gc = w.gc
+    w_gross = w.gross
+    w_nface = w.nface
+    w_pn = w.pn
+    h, A, S, R, T, same, pa, mu = net_h, net_A, net_S, net_R, net_T, net_same, net_pa, net_mu
     m = h.shape[0]
-    nf = top.n_free
-    pn = w.pn
-    gross, dfa, dfb, gc = w.gross, w.dfa, w.dfb, w.gc
+    nf = top_n_free
+    pn = w_pn
+    gross, dfa, dfb, gc = w_gross, w_dfa, w_dfb, w_gc
     for j in range(nf):
         pn[j] = x[m + j]
     for i in range(m, f.shape[0]):
         f[i] = 0.0
         gross[i] = 0.0
-    for k in range(top.ch_lo.shape[0]):
-        lo = top.ch_lo[k]
-        n = top.ch_n[k]
+    for k in range(top_ch_lo.shape[0]):
+        lo = top_ch_lo[k]
+        n = top_ch_n[k]
         hi = lo + n
         p = x[lo:hi]
         hk = h[lo:hi]
@@ -243,58 +281,66 @@ def evaluate(x, net, top, fopen, f, w):
         _channel_fluxes(p, hk, A[lo:hi], S[lo:hi], Rk, Tk, same[lo:hi], pa, mu, BC_SEALED, 0.0, 0.0, BC_SEALED,
                         0.0, f[lo:hi], dfa[lo:hi], dfb[lo:hi], gross[lo:hi], gc[lo:hi], True)
         # inlet face (node -> first cell) and far face (last cell -> node): end_face
-        j = top.ch_in[k]
+        j = top_ch_in[k]
         F, dfc, dfn = end_face(Rk, Tk, 0, gc[lo], pn[j], p[0], j >= nf, True, pa, mu, 0.5 * hk[0])
-        w.ein[k, 0] = F
-        w.ein[k, 1] = dfc
-        w.ein[k, 2] = dfn
+        w_ein[k, 0] = F
+        w_ein[k, 1] = dfc
+        w_ein[k, 2] = dfn
         f[lo] += F
         f[m + j] -= F
         gross[lo] += abs(F)
         gross[m + j] += abs(F)
-        j = top.ch_far[k]
+        j = top_ch_far[k]
         if j >= 0:
             F, dfc, dfn = end_face(Rk, Tk, n - 1, gc[hi - 1], pn[j], p[n - 1], j >= nf, False, pa, mu,
                                    0.5 * hk[n - 1])
-            w.eout[k, 0] = F
-            w.eout[k, 1] = dfc
-            w.eout[k, 2] = dfn
+            w_eout[k, 0] = F
+            w_eout[k, 1] = dfc
+            w_eout[k, 2] = dfn
             f[hi - 1] -= F
             f[m + j] += F
             gross[hi - 1] += abs(F)
             gross[m + j] += abs(F)
-    for e in range(top.face_kind.shape[0]):
+    for e in range(top_face_kind.shape[0]):
         if fopen[e] == 0.0:
-            w.nface[e, 0] = 0.0
-            w.nface[e, 1] = 0.0
-            w.nface[e, 2] = 0.0
+            w_nface[e, 0] = 0.0
+            w_nface[e, 1] = 0.0
+            w_nface[e, 2] = 0.0
             continue
-        a = top.face_a[e]
-        b = top.face_b[e]
-        F, da, db = node_face(top.face_kind[e], net.face_par[e], pn[a], pn[b], pa)
-        w.nface[e, 0] = F
-        w.nface[e, 1] = da
-        w.nface[e, 2] = db
+        a = top_face_a[e]
+        b = top_face_b[e]
+        F, da, db = node_face(top_face_kind[e], net_face_par[e], pn[a], pn[b], pa)
+        w_nface[e, 0] = F
+        w_nface[e, 1] = da
+        w_nface[e, 2] = db
         f[m + a] -= F
         f[m + b] += F
         gross[m + a] += abs(F)
         gross[m + b] += abs(F)
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
 def masses(x, net, top, mval, dm):
     """Gas of every unknown and dm/dx: the cells' channel law, (p + p_atm) V at a node."""
-    m = net.h.shape[0]
-    for k in range(top.ch_lo.shape[0]):
-        lo = top.ch_lo[k]
-        hi = lo + top.ch_n[k]
-        _mass(x[lo:hi], net.h[lo:hi], net.A[lo:hi], net.S[lo:hi], net.pa, mval[lo:hi], dm[lo:hi])
-    for j in range(top.n_free):
-        mval[m + j] = (x[m + j] + net.pa) * net.vol[j]
-        dm[m + j] = net.vol[j]
+    net_A = net.A
+    net_S = net.S
+    net_h = net.h
+    net_pa = net.pa
+    net_vol = net.vol
+    top_ch_lo = top.ch_lo
+    top_ch_n = top.ch_n
+    top_n_free = top.n_free
+    m = net_h.shape[0]
+    for k in range(top_ch_lo.shape[0]):
+        lo = top_ch_lo[k]
+        hi = lo + top_ch_n[k]
+        _mass(x[lo:hi], net_h[lo:hi], net_A[lo:hi], net_S[lo:hi], net_pa, mval[lo:hi], dm[lo:hi])
+    for j in range(top_n_free):
+        mval[m + j] = (x[m + j] + net_pa) * net_vol[j]
+        dm[m + j] = net_vol[j]
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def build_matrix(dm, c, net, top, fopen, mode, w):
     """The Newton matrix dm/dx - c df/dx from the last :func:`evaluate`: the channel blocks
     (w.lo, w.di, w.up, through the fluid kernel's ``_newton_matrix``), the couplings of each
@@ -303,40 +349,59 @@ def build_matrix(dm, c, net, top, fopen, mode, w):
     first cell's column, of the far node in the last cell's) and the node block w.G. A
     settled zero-volume row whose diagonal vanishes (every face closed or choked towards
     it) gets 1 there; a pinned row is the identity (the reference's matrix)."""
-    m = net.h.shape[0]
-    nf = top.n_free
-    G = w.G
+    net_h = net.h
+    top_ch_far = top.ch_far
+    top_ch_in = top.ch_in
+    top_ch_lo = top.ch_lo
+    top_ch_n = top.ch_n
+    top_face_a = top.face_a
+    top_face_b = top.face_b
+    top_face_kind = top.face_kind
+    top_n_free = top.n_free
+    w_G = w.G
+    w_coup = w.coup
+    w_dfa = w.dfa
+    w_dfb = w.dfb
+    w_di = w.di
+    w_ein = w.ein
+    w_eout = w.eout
+    w_lo = w.lo
+    w_nface = w.nface
+    w_up = w.up
+    m = net_h.shape[0]
+    nf = top_n_free
+    G = w_G
     for a in range(nf):
         for b in range(nf):
             G[a, b] = 0.0
         G[a, a] = dm[m + a]
-    for k in range(top.ch_lo.shape[0]):
-        lo = top.ch_lo[k]
-        hi = lo + top.ch_n[k]
-        jf = top.ch_far[k]
-        df_out = w.eout[k, 1] if jf >= 0 else 0.0
-        _newton_matrix(dm[lo:hi], w.dfa[lo:hi], w.dfb[lo:hi], w.ein[k, 1], df_out, c, w.lo[lo:hi], w.di[lo:hi],
-                       w.up[lo:hi])
-        ji = top.ch_in[k]
-        w.coup[k, 0] = 0.0
-        w.coup[k, 2] = 0.0
+    for k in range(top_ch_lo.shape[0]):
+        lo = top_ch_lo[k]
+        hi = lo + top_ch_n[k]
+        jf = top_ch_far[k]
+        df_out = w_eout[k, 1] if jf >= 0 else 0.0
+        _newton_matrix(dm[lo:hi], w_dfa[lo:hi], w_dfb[lo:hi], w_ein[k, 1], df_out, c, w_lo[lo:hi], w_di[lo:hi],
+                       w_up[lo:hi])
+        ji = top_ch_in[k]
+        w_coup[k, 0] = 0.0
+        w_coup[k, 2] = 0.0
         if ji < nf:
-            w.coup[k, 0] = -c * w.ein[k, 2]
-            w.coup[k, 2] = c * w.ein[k, 1]
-            G[ji, ji] += c * w.ein[k, 2]
-        w.coup[k, 1] = 0.0
-        w.coup[k, 3] = 0.0
+            w_coup[k, 0] = -c * w_ein[k, 2]
+            w_coup[k, 2] = c * w_ein[k, 1]
+            G[ji, ji] += c * w_ein[k, 2]
+        w_coup[k, 1] = 0.0
+        w_coup[k, 3] = 0.0
         if 0 <= jf < nf:
-            w.coup[k, 1] = c * w.eout[k, 2]
-            w.coup[k, 3] = -c * w.eout[k, 1]
-            G[jf, jf] -= c * w.eout[k, 2]
-    for e in range(top.face_kind.shape[0]):
+            w_coup[k, 1] = c * w_eout[k, 2]
+            w_coup[k, 3] = -c * w_eout[k, 1]
+            G[jf, jf] -= c * w_eout[k, 2]
+    for e in range(top_face_kind.shape[0]):
         if fopen[e] == 0.0:
             continue
-        a = top.face_a[e]
-        b = top.face_b[e]
-        da = c * w.nface[e, 1]
-        db = c * w.nface[e, 2]
+        a = top_face_a[e]
+        b = top_face_b[e]
+        da = c * w_nface[e, 1]
+        db = c * w_nface[e, 2]
         if a < nf:
             G[a, a] += da
             if b < nf:
@@ -354,48 +419,36 @@ def build_matrix(dm, c, net, top, fopen, mode, w):
             G[j, j] = 1.0
 
 
-@njit(cache=True, error_model="numpy")
-def _thomas_factor(lo, di, up, cp, den):
-    """Forward elimination of a tridiagonal block: the pivots den and ratios cp (the
-    arithmetic of the fluid kernel's ``_thomas``, so a solve gives its bits)."""
+@njit(cache=True, error_model="numpy", inline="always")
+def _block_solve(lo, di, up, rhs, x, cp, den, dq, u, first, v, last):
+    """Thomas sweeps of one channel block for the right side (into x) and, with ``first`` /
+    ``last``, for the unit vectors at its first / last cell (into u / v), in one forward and
+    one backward pass. The right side's arithmetic is the fluid kernel's ``_thomas``, so a
+    channel between held nodes gives its bits; the pivots den and ratios cp are kept."""
     m = di.shape[0]
     den[0] = di[0]
     cp[0] = up[0] / di[0]
+    dq[0] = rhs[0] / di[0]
+    uq = 1.0 / di[0]
+    if first:
+        u[0] = uq
     for i in range(1, m):
-        den[i] = di[i] - lo[i] * cp[i - 1]
-        cp[i] = up[i] / den[i]
-
-
-@njit(cache=True, error_model="numpy")
-def _thomas_apply(lo, cp, den, rhs, x, dq):
-    m = den.shape[0]
-    dq[0] = rhs[0] / den[0]
-    for i in range(1, m):
-        dq[i] = (rhs[i] - lo[i] * dq[i - 1]) / den[i]
+        d = di[i] - lo[i] * cp[i - 1]
+        den[i] = d
+        cp[i] = up[i] / d
+        dq[i] = (rhs[i] - lo[i] * dq[i - 1]) / d
+        if first:
+            uq = (0.0 - lo[i] * uq) / d
+            u[i] = uq
     x[m - 1] = dq[m - 1]
+    if last:
+        v[m - 1] = 1.0 / den[m - 1]
     for i in range(m - 2, -1, -1):
         x[i] = dq[i] - cp[i] * x[i + 1]
-
-
-@njit(cache=True, error_model="numpy")
-def _thomas_first(lo, cp, den, x, dq):
-    """The block's solution for the unit vector at its first cell."""
-    m = den.shape[0]
-    dq[0] = 1.0 / den[0]
-    for i in range(1, m):
-        dq[i] = (0.0 - lo[i] * dq[i - 1]) / den[i]
-    x[m - 1] = dq[m - 1]
-    for i in range(m - 2, -1, -1):
-        x[i] = dq[i] - cp[i] * x[i + 1]
-
-
-@njit(cache=True, error_model="numpy")
-def _thomas_last(cp, den, x):
-    """The block's solution for the unit vector at its last cell."""
-    m = den.shape[0]
-    x[m - 1] = 1.0 / den[m - 1]
-    for i in range(m - 2, -1, -1):
-        x[i] = 0.0 - cp[i] * x[i + 1]
+        if first:
+            u[i] = u[i] - cp[i] * u[i + 1]
+        if last:
+            v[i] = 0.0 - cp[i] * v[i + 1]
 
 
 @njit(cache=True, error_model="numpy")
@@ -431,64 +484,78 @@ def _dense_solve(G, y):
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def solve(rhs, out, top, w):
     """Solve (Newton matrix) out = rhs exactly by block elimination onto the node unknowns
     (module docstring); the matrix is that of :func:`build_matrix` and is left unchanged.
     False when the node system is singular."""
-    nf = top.n_free
+    top_ch_far = top.ch_far
+    top_ch_in = top.ch_in
+    top_ch_lo = top.ch_lo
+    top_ch_n = top.ch_n
+    top_n_free = top.n_free
+    w_G = w.G
+    w_Gw = w.Gw
+    w_coup = w.coup
+    w_cp = w.cp
+    w_den = w.den
+    w_di = w.di
+    w_dq = w.dq
+    w_lo = w.lo
+    w_ry = w.ry
+    w_u = w.u
+    w_up = w.up
+    w_v = w.v
+    nf = top_n_free
     m = rhs.shape[0] - nf
-    Gw, ry = w.Gw, w.ry
+    Gw, ry = w_Gw, w_ry
     for a in range(nf):
         ry[a] = rhs[m + a]
         for b in range(nf):
-            Gw[a, b] = w.G[a, b]
-    for k in range(top.ch_lo.shape[0]):
-        lo = top.ch_lo[k]
-        n = top.ch_n[k]
+            Gw[a, b] = w_G[a, b]
+    for k in range(top_ch_lo.shape[0]):
+        lo = top_ch_lo[k]
+        n = top_ch_n[k]
         hi = lo + n
-        lok, cpk, denk, dqk = w.lo[lo:hi], w.cp[lo:hi], w.den[lo:hi], w.dq[lo:hi]
-        _thomas_factor(lok, w.di[lo:hi], w.up[lo:hi], cpk, denk)
-        _thomas_apply(lok, cpk, denk, rhs[lo:hi], out[lo:hi], dqk)
-        ji = top.ch_in[k]
-        jf = top.ch_far[k]
+        ji = top_ch_in[k]
+        jf = top_ch_far[k]
         free_in = ji < nf
         free_far = 0 <= jf < nf
-        ca, cb, da, db = w.coup[k, 0], w.coup[k, 1], w.coup[k, 2], w.coup[k, 3]
+        _block_solve(w_lo[lo:hi], w_di[lo:hi], w_up[lo:hi], rhs[lo:hi], out[lo:hi], w_cp[lo:hi], w_den[lo:hi],
+                     w_dq[lo:hi], w_u[lo:hi], free_in, w_v[lo:hi], free_far)
+        ca, cb, da, db = w_coup[k, 0], w_coup[k, 1], w_coup[k, 2], w_coup[k, 3]
         if free_in:
-            _thomas_first(lok, cpk, denk, w.u[lo:hi], dqk)
             ry[ji] -= da * out[lo]
-            Gw[ji, ji] -= da * w.u[lo] * ca
+            Gw[ji, ji] -= da * w_u[lo] * ca
             if free_far:
-                Gw[jf, ji] -= db * w.u[hi - 1] * ca
+                Gw[jf, ji] -= db * w_u[hi - 1] * ca
         if free_far:
-            _thomas_last(cpk, denk, w.v[lo:hi])
             ry[jf] -= db * out[hi - 1]
-            Gw[jf, jf] -= db * w.v[hi - 1] * cb
+            Gw[jf, jf] -= db * w_v[hi - 1] * cb
             if free_in:
-                Gw[ji, jf] -= da * w.v[lo] * cb
+                Gw[ji, jf] -= da * w_v[lo] * cb
     if nf > 0:
         if not _dense_solve(Gw, ry):
             return False
         for a in range(nf):
             out[m + a] = ry[a]
-        for k in range(top.ch_lo.shape[0]):
-            lo = top.ch_lo[k]
-            hi = lo + top.ch_n[k]
-            ji = top.ch_in[k]
-            jf = top.ch_far[k]
+        for k in range(top_ch_lo.shape[0]):
+            lo = top_ch_lo[k]
+            hi = lo + top_ch_n[k]
+            ji = top_ch_in[k]
+            jf = top_ch_far[k]
             if ji < nf:
-                s = w.coup[k, 0] * ry[ji]
+                s = w_coup[k, 0] * ry[ji]
                 for i in range(lo, hi):
-                    out[i] -= s * w.u[i]
+                    out[i] -= s * w_u[i]
             if 0 <= jf < nf:
-                s = w.coup[k, 1] * ry[jf]
+                s = w_coup[k, 1] * ry[jf]
                 for i in range(lo, hi):
-                    out[i] -= s * w.v[i]
+                    out[i] -= s * w_v[i]
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, G, m, mode):
     """Largest |m_i - psi_i - c f_i| over its tolerance w_i (tol_abs + tol_rel |x_i|) plus
     the round-off floor ROUNDOFF_FLOOR (m_i + |psi_i| + c gross_i) (the fluid kernel's norm):
@@ -514,46 +581,60 @@ def _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, G, m, mode):
     return norm
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _valid(x, net, top):
     """Every pressure finite and above its floor: a channel's cells above the channel's
     (-p_atm or its softest tube's collapse pressure), nodes above -p_atm."""
-    m = net.h.shape[0]
-    for k in range(top.ch_lo.shape[0]):
-        for i in range(top.ch_lo[k], top.ch_lo[k] + top.ch_n[k]):
-            if not (x[i] > net.floor[k] and x[i] < np.inf):
+    net_floor = net.floor
+    net_h = net.h
+    net_pa = net.pa
+    top_ch_lo = top.ch_lo
+    top_ch_n = top.ch_n
+    m = net_h.shape[0]
+    for k in range(top_ch_lo.shape[0]):
+        for i in range(top_ch_lo[k], top_ch_lo[k] + top_ch_n[k]):
+            if not (x[i] > net_floor[k] and x[i] < np.inf):
                 return False
     for i in range(m, x.shape[0]):
-        if not (x[i] > -net.pa and x[i] < np.inf):
+        if not (x[i] > -net_pa and x[i] < np.inf):
             return False
     return True
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _neighbour_range(x, net, top, fopen, pn, j):
     """[min, max] of the pressures at the other ends of node j's open faces (inf, -inf if
     it has none)."""
-    m = net.h.shape[0]
-    nf = top.n_free
+    net_h = net.h
+    top_ch_far = top.ch_far
+    top_ch_in = top.ch_in
+    top_ch_lo = top.ch_lo
+    top_ch_n = top.ch_n
+    top_face_a = top.face_a
+    top_face_b = top.face_b
+    top_face_kind = top.face_kind
+    top_n_free = top.n_free
+    m = net_h.shape[0]
+    nf = top_n_free
     lo_ = np.inf
     hi_ = -np.inf
-    for k in range(top.ch_lo.shape[0]):
-        if top.ch_in[k] == j:
-            q = x[top.ch_lo[k]]
+    for k in range(top_ch_lo.shape[0]):
+        if top_ch_in[k] == j:
+            q = x[top_ch_lo[k]]
             lo_ = min(lo_, q)
             hi_ = max(hi_, q)
-        if top.ch_far[k] == j:
-            q = x[top.ch_lo[k] + top.ch_n[k] - 1]
+        if top_ch_far[k] == j:
+            q = x[top_ch_lo[k] + top_ch_n[k] - 1]
             lo_ = min(lo_, q)
             hi_ = max(hi_, q)
-    for e in range(top.face_kind.shape[0]):
+    for e in range(top_face_kind.shape[0]):
         if fopen[e] == 0.0:
             continue
         o = -1
-        if top.face_a[e] == j:
-            o = top.face_b[e]
-        elif top.face_b[e] == j:
-            o = top.face_a[e]
+        if top_face_a[e] == j:
+            o = top_face_b[e]
+        elif top_face_b[e] == j:
+            o = top_face_a[e]
         if o < 0:
             continue
         q = x[m + o] if o < nf else pn[o]
@@ -562,17 +643,36 @@ def _neighbour_range(x, net, top, fopen, pn, j):
     return lo_, hi_
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _settle(x, psi, c, net, top, fopen, mode, w, counters):
     """Settle the zero-volume rows: solve -psi_j - c f_j = 0 for their own pressures, the
     rest of x fixed, by Newton on those rows alone (their faces only), each iterate clipped
     to the range of its neighbours' pressures (at the iterate it starts from), until no
     correction moves one by more than SETTLE_TOL of its absolute pressure or after
     SETTLE_MAX_ITER corrections (the reference's ``_settle``). Held pressures in w.pn."""
-    m = net.h.shape[0]
-    nf = top.n_free
-    pa, mu, h, R, T = net.pa, net.mu, net.h, net.R, net.T
-    pn, J, g, idx = w.pn, w.Gw, w.ry, w.zidx
+    net_R = net.R
+    net_T = net.T
+    net_face_par = net.face_par
+    net_h = net.h
+    net_mu = net.mu
+    net_pa = net.pa
+    top_ch_far = top.ch_far
+    top_ch_in = top.ch_in
+    top_ch_lo = top.ch_lo
+    top_ch_n = top.ch_n
+    top_face_a = top.face_a
+    top_face_b = top.face_b
+    top_face_kind = top.face_kind
+    top_n_free = top.n_free
+    w_Gw = w.Gw
+    w_dq = w.dq
+    w_pn = w.pn
+    w_ry = w.ry
+    w_zidx = w.zidx
+    m = net_h.shape[0]
+    nf = top_n_free
+    pa, mu, h, R, T = net_pa, net_mu, net_h, net_R, net_T
+    pn, J, g, idx = w_pn, w_Gw, w_ry, w_zidx
     nz = 0
     for j in range(nf):
         idx[j] = -1
@@ -588,32 +688,32 @@ def _settle(x, psi, c, net, top, fopen, mode, w, counters):
             g[a] = 0.0
             for b in range(nz):
                 J[a, b] = 0.0
-        for k in range(top.ch_lo.shape[0]):  # channel ends on a settled node
-            lo = top.ch_lo[k]
-            n = top.ch_n[k]
-            j = top.ch_in[k]
+        for k in range(top_ch_lo.shape[0]):  # channel ends on a settled node
+            lo = top_ch_lo[k]
+            n = top_ch_n[k]
+            j = top_ch_in[k]
             if j < nf and idx[j] >= 0:
                 F, dfc, dfn = end_face(R[lo:lo + n], T[lo:lo + n], 0, 0.0, pn[j], x[lo], False, True, pa, mu,
                                        0.5 * h[lo])
                 g[idx[j]] -= F
                 J[idx[j], idx[j]] += c * dfn
-            j = top.ch_far[k]
+            j = top_ch_far[k]
             if 0 <= j < nf and idx[j] >= 0:
                 i = lo + n - 1
                 F, dfc, dfn = end_face(R[lo:lo + n], T[lo:lo + n], n - 1, 0.0, pn[j], x[i], False, False, pa, mu,
                                        0.5 * h[i])
                 g[idx[j]] += F
                 J[idx[j], idx[j]] -= c * dfn
-        for e in range(top.face_kind.shape[0]):
+        for e in range(top_face_kind.shape[0]):
             if fopen[e] == 0.0:
                 continue
-            a = top.face_a[e]
-            b = top.face_b[e]
+            a = top_face_a[e]
+            b = top_face_b[e]
             za = idx[a] if a < nf else -1
             zb = idx[b] if b < nf else -1
             if za < 0 and zb < 0:
                 continue
-            F, da, db = node_face(top.face_kind[e], net.face_par[e], pn[a], pn[b], pa)
+            F, da, db = node_face(top_face_kind[e], net_face_par[e], pn[a], pn[b], pa)
             if za >= 0:
                 g[za] -= F
                 J[za, za] += c * da
@@ -646,59 +746,73 @@ def _settle(x, psi, c, net, top, fopen, mode, w, counters):
             if lo_ <= hi_:
                 q = min(max(q, lo_), hi_)
             moved = max(moved, abs(q - x[m + j]) / (abs(x[m + j]) + pa))
-            w.dq[z] = q
+            w_dq[z] = q
         for j in range(nf):
             if idx[j] >= 0:
-                x[m + j] = w.dq[idx[j]]
+                x[m + j] = w_dq[idx[j]]
         if not moved > SETTLE_TOL:
             return
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _linearise(dx, f, hc, net, top, fopen, w):
     """Correct the fluxes f by their linearisation dF = dF/dp dx, face by face (so they still
     telescope); the held rows' corrections go to hc (kept apart, as the fluid kernel keeps
     its boundary corrections apart)."""
-    m = net.h.shape[0]
-    nf = top.n_free
+    net_h = net.h
+    top_ch_far = top.ch_far
+    top_ch_in = top.ch_in
+    top_ch_lo = top.ch_lo
+    top_ch_n = top.ch_n
+    top_face_a = top.face_a
+    top_face_b = top.face_b
+    top_face_kind = top.face_kind
+    top_n_free = top.n_free
+    w_dfa = w.dfa
+    w_dfb = w.dfb
+    w_ein = w.ein
+    w_eout = w.eout
+    w_nface = w.nface
+    m = net_h.shape[0]
+    nf = top_n_free
     for j in range(hc.shape[0]):
         hc[j] = 0.0
-    for k in range(top.ch_lo.shape[0]):
-        lo = top.ch_lo[k]
-        hi = lo + top.ch_n[k]
+    for k in range(top_ch_lo.shape[0]):
+        lo = top_ch_lo[k]
+        hi = lo + top_ch_n[k]
         for i in range(lo, hi - 1):
-            d = w.dfa[i] * dx[i] + w.dfb[i] * dx[i + 1]
+            d = w_dfa[i] * dx[i] + w_dfb[i] * dx[i + 1]
             f[i] -= d
             f[i + 1] += d
-        j = top.ch_in[k]
-        d = w.ein[k, 1] * dx[lo]
+        j = top_ch_in[k]
+        d = w_ein[k, 1] * dx[lo]
         if j < nf:
-            d += w.ein[k, 2] * dx[m + j]
+            d += w_ein[k, 2] * dx[m + j]
         f[lo] += d
         if j < nf:
             f[m + j] -= d
         else:
             hc[j - nf] -= d
-        j = top.ch_far[k]
+        j = top_ch_far[k]
         if j >= 0:
-            d = w.eout[k, 1] * dx[hi - 1]
+            d = w_eout[k, 1] * dx[hi - 1]
             if j < nf:
-                d += w.eout[k, 2] * dx[m + j]
+                d += w_eout[k, 2] * dx[m + j]
             f[hi - 1] -= d
             if j < nf:
                 f[m + j] += d
             else:
                 hc[j - nf] += d
-    for e in range(top.face_kind.shape[0]):
+    for e in range(top_face_kind.shape[0]):
         if fopen[e] == 0.0:
             continue
-        a = top.face_a[e]
-        b = top.face_b[e]
+        a = top_face_a[e]
+        b = top_face_b[e]
         d = 0.0
         if a < nf:
-            d += w.nface[e, 1] * dx[m + a]
+            d += w_nface[e, 1] * dx[m + a]
         if b < nf:
-            d += w.nface[e, 2] * dx[m + b]
+            d += w_nface[e, 2] * dx[m + b]
         if a < nf:
             f[m + a] -= d
         else:
@@ -775,39 +889,46 @@ def _newton(x, psi, c, f, hc, net, top, part, w, counters, x_lo, x_hi, tol_abs, 
     return -1
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _error_estimate(f_1, f_2, x_2, dm, hstep, atol, rtol, net, top, w):
     """The step's local error in tolerances: ERR_CONST h (f_2 - f_1) (0 at zero-volume
     rows) through the stage-2 Newton matrix (the whole network's, by :func:`solve`) into
     w.est, each unknown weighed by its share of gas capacity dm/dp (0 at a zero-volume node)."""
+    net_h = net.h
+    net_vol = net.vol
+    top_n_free = top.n_free
+    w_est = w.est
+    w_rhs = w.rhs
     n = x_2.shape[0]
-    m = net.h.shape[0]
+    m = net_h.shape[0]
     for i in range(n):
-        w.rhs[i] = ERR_CONST * hstep * (f_2[i] - f_1[i])
-    for j in range(top.n_free):
-        if net.vol[j] == 0.0:
-            w.rhs[m + j] = 0.0
-    if not solve(w.rhs, w.est, top, w):
+        w_rhs[i] = ERR_CONST * hstep * (f_2[i] - f_1[i])
+    for j in range(top_n_free):
+        if net_vol[j] == 0.0:
+            w_rhs[m + j] = 0.0
+    if not solve(w_rhs, w_est, top, w):
         return np.inf
     cmax = 0.0
     for i in range(n):
         cmax = max(cmax, dm[i])
     err = 0.0
     for i in range(n):
-        e = abs(w.est[i]) * (dm[i] / cmax) / (atol + rtol * abs(x_2[i]))
+        e = abs(w_est[i]) * (dm[i] / cmax) / (atol + rtol * abs(x_2[i]))
         if e > err:
             err = e
     return err
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _gassy_range(x, net, top):
     """(lo, hi) of the pressures of the unknowns that hold gas (cells, nodes with a volume)."""
-    m = net.h.shape[0]
+    net_h = net.h
+    net_vol = net.vol
+    m = net_h.shape[0]
     lo_ = np.inf
     hi_ = -np.inf
     for i in range(x.shape[0]):
-        if i >= m and net.vol[i - m] == 0.0:
+        if i >= m and net_vol[i - m] == 0.0:
             continue
         lo_ = min(lo_, x[i])
         hi_ = max(hi_, x[i])
@@ -818,13 +939,17 @@ def _gassy_range(x, net, top):
     return lo_, hi_
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _live_range(net, top, live, t_a, t_b, lo_, hi_):
     """(lo, hi) widened by every live held entry's pressure at times t_a and t_b (s)."""
-    for j in range(top.held_kind.shape[0]):
+    net_held_lag = net.held_lag
+    net_held_p = net.held_p
+    net_held_p0 = net.held_p0
+    top_held_kind = top.held_kind
+    for j in range(top_held_kind.shape[0]):
         if live[j]:
             for t in (t_a, t_b):
-                q = held_pressure(top.held_kind[j], net.held_p[j], net.held_p0[j], net.held_lag[j], t)
+                q = held_pressure(top_held_kind[j], net_held_p[j], net_held_p0[j], net_held_lag[j], t)
                 lo_ = min(lo_, q)
                 hi_ = max(hi_, q)
     return lo_, hi_
@@ -862,6 +987,8 @@ def _advance_copy(x, cm, cl, net, top, part, ctl, t0, t1, jump0, state, inflow, 
     K = top.ch_lo.shape[0]
     w = _new_work(m, nf, nh, K, top.face_kind.shape[0])
     f_1, f_2, dm, psi, p_1, p_2 = w.f_1, w.f_2, w.dm, w.psi, w.p_1, w.p_2
+    hc_1, hc_2, pn = w.hc_1, w.hc_2, w.pn
+    vol = net.vol
     m_n = cm
     memo = np.empty(2)
     span = t1 - t0
@@ -951,8 +1078,8 @@ def _advance_copy(x, cm, cl, net, top, part, ctl, t0, t1, jump0, state, inflow, 
         if not _valid(p_1, net, top):
             for i in range(n):
                 p_1[i] = x[i]
-        _set_held(net, top, w.pn, t0 + t + c)
-        it1 = _newton(p_1, psi, c, f_1, w.hc_1, net, top, (fopen, mode), w, counters, lo_n, hi_n, tol_abs,
+        _set_held(net, top, pn, t0 + t + c)
+        it1 = _newton(p_1, psi, c, f_1, hc_1, net, top, (fopen, mode), w, counters, lo_n, hi_n, tol_abs,
                       tol_rel, memo)
         it2 = -1
         if it1 >= 0:
@@ -962,8 +1089,8 @@ def _advance_copy(x, cm, cl, net, top, part, ctl, t0, t1, jump0, state, inflow, 
             if not _valid(p_2, net, top):
                 for i in range(n):
                     p_2[i] = p_1[i]
-            _set_held(net, top, w.pn, t0 + t + hstep)
-            it2 = _newton(p_2, psi, c, f_2, w.hc_2, net, top, (fopen, mode), w, counters, lo_n, hi_n, tol_abs,
+            _set_held(net, top, pn, t0 + t + hstep)
+            it2 = _newton(p_2, psi, c, f_2, hc_2, net, top, (fopen, mode), w, counters, lo_n, hi_n, tol_abs,
                           tol_rel, memo)
         if it2 < 0:
             counters[N_REJECTED] += 1
@@ -979,7 +1106,7 @@ def _advance_copy(x, cm, cl, net, top, part, ctl, t0, t1, jump0, state, inflow, 
             err = _error_estimate(f_1, f_2, p_2, dm, hstep, atol, rtol, net, top, w)
         over = 0.0
         for i in range(n):
-            if i >= m and net.vol[i - m] == 0.0:
+            if i >= m and vol[i - m] == 0.0:
                 continue
             over = max(over, lo_b - p_2[i], p_2[i] - hi_b)
         if not _valid(p_2, net, top):
@@ -1012,8 +1139,8 @@ def _advance_copy(x, cm, cl, net, top, part, ctl, t0, t1, jump0, state, inflow, 
             state[NS_OVERSHOOT] = over
         state[NS_MAX_NEWTON] = max(state[NS_MAX_NEWTON], it1 + it2)
         for j in range(nh):  # gas from each held entry: minus its row, plus the corrections
-            r1 = (0.0 - f_1[n + j]) + (0.0 - w.hc_1[j])
-            r2 = (0.0 - f_2[n + j]) + (0.0 - w.hc_2[j])
+            r1 = (0.0 - f_1[n + j]) + (0.0 - hc_1[j])
+            r2 = (0.0 - f_2[n + j]) + (0.0 - hc_2[j])
             inflow[j, 0], inflow[j, 1] = dd_add(inflow[j, 0], inflow[j, 1], hstep * (B1 * r1 + B2 * r2))
         for i in range(n):
             x_old[i] = x[i]
@@ -1050,7 +1177,7 @@ def _advance_copy(x, cm, cl, net, top, part, ctl, t0, t1, jump0, state, inflow, 
     if status == OK:  # the zero-volume nodes at the final state, for the read-outs
         for i in range(n):
             psi[i] = 0.0
-        _set_held(net, top, w.pn, t1)
+        _set_held(net, top, pn, t1)
         _settle(x, psi, 1.0, net, top, fopen, mode, w, counters)
     return status
 
