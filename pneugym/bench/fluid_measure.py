@@ -240,6 +240,9 @@ def measure(size: str = "quick", *, progress: bool = True) -> dict:
 
     results["control_loop"] = _control_loop(cfg, gas, progress)
     results["cost_vs_cells"] = _cost_vs_cells(cfg, gas, progress)
+    from pneugym.bench.fluid_network import measure_network
+
+    results["network"] = measure_network(size, progress=progress)
     results["headline"] = head = _headlines(results)
     head["reruns"] = rr = _rerun_headlines(results, cfg, gas, progress)
     # the headline figures: best over the sweep and every rerun, for both sides

@@ -179,8 +179,8 @@ def measure_network(size: str = "quick", *, progress: bool = True) -> dict:
     for lev in tm.progress(cfg.cell_levels, desc="network cost vs cells", enabled=progress):
         n = bench_network(3, lev, 10 * lev)
         g = _actuator_grids(n)
-        rec = _interleaved({"network": lambda n=n: _network_loop(n, seq), "channels": lambda g=g: _channel_loop(g, seq)},
-                           cfg.rounds)
+        rec = _interleaved({"network": lambda n=n: _network_loop(n, seq),
+                            "channels": lambda g=g: _channel_loop(g, seq)}, cfg.rounds)
         pts.append({"cells_per_channel": lev, "line_cells": 10 * lev, "network_cells": rec["network"]["cells"],
                     "channel_cells": rec["channels"]["cells"],
                     "network_per_step_s": rec["network"]["best_s"] / steps,

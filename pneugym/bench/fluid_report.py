@@ -9,6 +9,8 @@ from __future__ import annotations
 import math
 
 from pneugym.bench.fluid_analysis import _label, stepper_work_split
+from pneugym.bench.fluid_network import markdown_lines as network_markdown_lines
+from pneugym.bench.fluid_network import summary_lines as network_summary_lines
 from pneugym.bench.fluid_problems import ERROR_TARGET
 from pneugym.bench.report import figure, markdown_table, save_figure
 
@@ -136,6 +138,8 @@ def summary(results: dict) -> str:
         "  cost slope vs cells: " + ", ".join(f"{k} {v:.2f}" for k, v in h["cost_slope_cells"].items()
                                                if k.endswith("pneugym")),
     ]
+    if "network" in results:
+        lines += network_summary_lines(results["network"])
     return "\n".join(lines)
 
 
@@ -259,4 +263,6 @@ def markdown(results: dict) -> str:
                 + f" at {w['cells'][0]}-{w['cells'][-1]} cells ({w['steps_per_doubling']:+.1f} per "
                 f"doubling); wall time per flux evaluation, log-log slope "
                 f"{w['slope_per_flux_evaluation']:.2f}"]
+    if "network" in results:
+        out += network_markdown_lines(results["network"])
     return "\n".join(out)
