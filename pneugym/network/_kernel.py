@@ -32,7 +32,7 @@ import types
 from collections import namedtuple
 
 import numpy as np
-from numba import njit, prange
+from numba import njit
 
 from pneugym.fluid import _kernel as _fluid
 from pneugym.fluid._kernel import FLUX_MATH, _kirchhoff, _perm, _tube_flux
@@ -1265,21 +1265,15 @@ def _advance_batch(topology, params, parts, settings, memory, t0, t1, jump):
     first chunk of a call."""
     mem = Memory(*memory)
     _save(mem)
-    for b in prange(mem.status.shape[0]):
+    for b in range(mem.status.shape[0]):
         if mem.status[b] == IN_PROGRESS:
             mem.status[b] = _advance_one_copy(b, topology, params, parts, settings, memory, t0, t1, jump)
     return _settle_status(mem)
 
 
-def _compiled_as(fn, name, **options):
-    twin = types.FunctionType(fn.__code__, fn.__globals__, name, fn.__defaults__, fn.__closure__)
-    twin.__qualname__ = name
-    twin.__doc__ = fn.__doc__
-    return njit(cache=True, error_model="numpy", **options)(twin)
-
-
-advance_batch = _compiled_as(_advance_batch, "advance_batch")
-advance_batch_parallel = _compiled_as(_advance_batch, "advance_batch_parallel", parallel=True)
+#: Copies are advanced one after another. (A numba-parallel build of this loop, as the fluid
+#: kernel has, took over 18 CPU-minutes to compile here and was left out.)
+advance_batch = njit(cache=True, error_model="numpy")(_advance_batch)
 
 
 @njit(cache=True, error_model="numpy")

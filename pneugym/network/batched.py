@@ -81,13 +81,11 @@ class BatchedNetworkStepper:
         or (B,)); a tank's node starts at the tank's pressure
     max_steps : step attempts one copy may take in one advance (then SolverError; with fixed
         steps a call that needs more is refused up front)
-    parallel : spread the copies over numba's threads (default False, as FluidStepper)
     """
 
     def __init__(self, networks_or_network, *, batch=None, rtol=1e-4, atol=None, fixed_step=None,
                  initial_pressure=0.0, max_steps: int = sc.MAX_STEPS_PER_CALL,
-                 max_principle_slack: float = MAX_PRINCIPLE_SLACK, rest_tolerance: float = REST_TOLERANCE,
-                 parallel: bool = False):
+                 max_principle_slack: float = MAX_PRINCIPLE_SLACK, rest_tolerance: float = REST_TOLERANCE):
         nets = _networks(networks_or_network, batch)
         self.networks = nets
         self.batch_size = b = len(nets)
@@ -102,9 +100,6 @@ class BatchedNetworkStepper:
         self.max_steps = check_int("max_steps", max_steps, 1, 10**12)
         self.max_principle_slack = check_positive("max_principle_slack", max_principle_slack, scalar=True)
         self.rest_tolerance = check_range("rest_tolerance", rest_tolerance, 0.0, 1.0, scalar=True)
-        if not isinstance(parallel, (bool, np.bool_)):
-            raise ParameterError(f"parallel must be True or False, got {parallel!r}")
-        self.parallel = bool(parallel)
         self._chunk = max(sc.CHUNK_MIN_STEPS, sc.CHUNK_CELL_STEPS // max(n, 1))
         self._mem = kn.new_memory(b, n, lay.n_held)
         p0 = _per_copy("initial_pressure", initial_pressure, b)
@@ -112,9 +107,9 @@ class BatchedNetworkStepper:
         m = lay.n_cells
         tank = ~np.isnan(init)
         x[:, m:][tank] = init[tank]
-        floor = np.concatenate([np.repeat(self._par.floor[:, [k for k, (_, _, n) in enumerate(lay.channels)
-                                                             for _ in range(n)]], 1, axis=1),
-                                np.repeat(-self._par.pa[:, None], lay.n_free, axis=1)], axis=1)
+        cell_channel = np.repeat(np.arange(len(lay.channels)), [n for _, _, n in lay.channels])
+        floor = np.concatenate([self._par.floor[:, cell_channel], np.repeat(-self._par.pa[:, None], lay.n_free,
+                                                                            axis=1)], axis=1)
         if not np.all(x > floor):
             raise ParameterError(f"initial_pressure must be above the floor of every cell and node (-p_atm, and "
                                  f"each channel's collapse pressure, docs/model.md C9), got {show(initial_pressure)}")
@@ -250,7 +245,7 @@ class BatchedNetworkStepper:
         edges = [t0] + self._switch_times(t0, t1) + [t1]
         settings = (self.rtol, self.atol, h, self.max_principle_slack, self.rest_tolerance, self.max_steps,
                     self._chunk)
-        kernel = kn.advance_batch_parallel if self.parallel else kn.advance_batch
+        kernel = kn.advance_batch
         top, par = tuple(self._top), tuple(self._par)
         try:
             for a, b in zip(edges[:-1], edges[1:]):
@@ -266,6 +261,7 @@ class BatchedNetworkStepper:
                 self._last_live = np.where(parts[2], self._held_now(b), np.nan)
                 self.t = b
             self.t = t1
+            self._schedule_positions(t1)  # the read-outs see a switch at t1 (as the reference)
         except BaseException:
             for dst, src in zip(mem, saved[0]):
                 dst[...] = src
@@ -358,6 +354,8 @@ class BatchedNetworkStepper:
     def bladder_pressures(self, name: str) -> np.ndarray:
         """(B, bladders) pressure at each bladder centre of a BladderActuator (Grid.probe)."""
         p = self.channel_pressure(name)
+        if self._grids[0][name].probe_x.size == 0:
+            raise ParameterError(f"BatchedNetworkStepper: {name!r} has no bladders (not a BladderActuator)")
         return np.stack([self._grids[c][name].probe(p[c]) for c in range(self.batch_size)])
 
     def valve_flows(self) -> dict:

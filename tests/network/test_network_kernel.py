@@ -364,6 +364,10 @@ def test_a_schedule_equals_setting_the_position_at_the_switch_time():
     b.advance(0.03 - 0.013)
     np.testing.assert_allclose(a._mem.x[0], b._mem.x[0], rtol=0, atol=1e-9 * 2e5)
     assert a.positions()["valve"] == ["vent"]
+    c = BatchedNetworkStepper(sched)
+    c.advance(0.013)                       # ends on the switch: the read-outs see it
+    assert c.positions()["valve"] == ["vent"]
+    assert c.valve_flows()["valve"][0] < 0  # the manifold venting
     with pytest.raises(ParameterError, match="schedule"):
         a.set_position("valve", "hold")
 
@@ -417,6 +421,10 @@ def test_bad_batches_and_valve_names_are_refused():
         st.set_position("valve", ["vent"] * 3)
     with pytest.raises(ParameterError, match="no channel"):
         st.channel_pressure("manifold")
+    with pytest.raises(ParameterError, match="no bladders"):
+        st.bladder_pressures("line")
+    with pytest.raises(ParameterError, match="no node"):
+        st.node_pressure("nowhere")
 
 
 def test_the_benchmark_network_runs_with_sensors_and_flows():
