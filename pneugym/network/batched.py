@@ -38,10 +38,10 @@ from pneugym.network.description import Network
 
 #: Most unknowns of one batch (copies x (cells + nodes)).
 MAX_BATCH_UNKNOWNS = 10_000_000
-#: Defaults as FluidStepper's: the maximum-principle slack and the rest tolerance, in
-#: units of atol.
-MAX_PRINCIPLE_SLACK = 1.0
-REST_TOLERANCE = 1e-3
+#: Defaults as FluidStepper's (declared once, in the scheme): the maximum-principle slack
+#: and the rest tolerance, in units of atol.
+MAX_PRINCIPLE_SLACK = sc.MAX_PRINCIPLE_SLACK
+REST_TOLERANCE = sc.REST_TOLERANCE
 
 
 def _networks(networks_or_network, batch):
