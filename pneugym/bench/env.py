@@ -49,7 +49,8 @@ from pneugym.bench import _timing as tm
 from pneugym.bench.env_accuracy import accuracy_markdown, measure_accuracy
 from pneugym.bench.report import figure, markdown_table, save_figure
 
-PNEU_IDS = ("PneuGym/BendReach-v0", "PneuGym/ValveReach-v0", "PneuGym/Track-v0", "PneuGym/ArmReach-v0")
+PNEU_IDS = ("PneuGym/BendReach-v0", "PneuGym/ValveReach-v0", "PneuGym/Track-v0", "PneuGym/ArmReach-v0",
+            "PneuGym/BendReachUncertain-v0")
 #: Gymnasium's MuJoCo peers: two reach tasks (Reacher: a 2-link arm; Pusher: a 7-DoF arm)
 #: and a small control task.
 PEER_IDS = ("Reacher-v5", "Pusher-v5", "InvertedPendulum-v5")
@@ -419,6 +420,7 @@ def plot(res: dict, path) -> None:
     fig, ax = figure(1, 5 if acc else 4, figsize=(21 if acc else 16, 3.8))
     colors = {"PneuGym/BendReach-v0": "tab:red", "PneuGym/ValveReach-v0": "tab:purple",
               "PneuGym/Track-v0": "tab:orange", "PneuGym/ArmReach-v0": "tab:brown",
+              "PneuGym/BendReachUncertain-v0": "tab:pink",
               "Reacher-v5": "tab:blue", "Pusher-v5": "tab:cyan", "InvertedPendulum-v5": "tab:green"}
     names = [r["env_id"] for r in res["single"]]
     vals = [r["steps_per_s"] for r in res["single"]]
