@@ -84,7 +84,8 @@ def test_bench_env_tiny(tmp_path, capsys):
     _check_png(png)
     ids = {r["env_id"] for r in d["single"]}
     assert ids == {"PneuGym/BendReach-v0", "PneuGym/ValveReach-v0", "PneuGym/Track-v0",
-                   "PneuGym/ArmReach-v0", "Reacher-v5", "Pusher-v5", "InvertedPendulum-v5"}
+                   "PneuGym/ArmReach-v0", "PneuGym/BendReachUncertain-v0", "Reacher-v5", "Pusher-v5",
+                   "InvertedPendulum-v5"}
     assert all(r["steps_per_s"] > 0 for r in d["single"] + d["bladders"])
     assert all(r["env_steps_per_s"] > 0 for r in d["vector"])
     assert {r["num_envs"] for r in d["vector"] if r["env_id"].startswith("PneuGym/")} >= {1}
