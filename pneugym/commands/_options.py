@@ -80,7 +80,9 @@ def add_grid_options(p):
     p.add_argument("--cells-per-bladder", type=int, default=1, help="resolved model: cells per bladder (default 1)")
     p.add_argument("--longwave-cells", type=int, default=None,
                    help="long-wave model: number of cells (default max(40, 4N))")
-    p.add_argument("--backend", default="auto", help="auto, numba or reference (default auto)")
+    p.add_argument("--backend", default="auto",
+                   help="auto, numba or reference (default auto); with --network: compiled (the default; "
+                        "auto and numba mean it) or reference")
 
 
 def add_config_options(p, config_flag: str = "--config") -> None:
@@ -112,6 +114,23 @@ def warm_up_solver(backend: str) -> None:
         return
     notice = threading.Timer(COMPILE_NOTICE_AFTER_S, lambda: print(
         "compiling the solver (first run only, ~20 s)...", file=sys.stderr, flush=True))
+    notice.daemon = True
+    notice.start()
+    try:
+        warm_up()
+    finally:
+        notice.cancel()
+
+
+def warm_up_network_solver(backend: str) -> None:
+    """Compile (or load from numba's cache) the network kernel before a timed run, saying so
+    on stderr when that takes long (the first run compiles for about a minute)."""
+    if backend != "compiled":
+        return
+    from pneugym.network.batched import warm_up
+
+    notice = threading.Timer(COMPILE_NOTICE_AFTER_S, lambda: print(
+        "compiling the network solver (first run only, about a minute)...", file=sys.stderr, flush=True))
     notice.daemon = True
     notice.start()
     try:

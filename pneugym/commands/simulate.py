@@ -4,8 +4,9 @@ and a plot. The JSON records every actuator, gas, grid and solver setting, so th
 
 ``--network FILE`` runs a network description instead (:mod:`pneugym.network.simulate`):
 from rest or ``--state FILE`` for ``--duration``, sampled every ``--dt-out``; ``--set
-NAME.FIELD=VALUE`` then overrides a component's field. ``--rerun FILE`` repeats the run a
-JSON of either kind records."""
+NAME.FIELD=VALUE`` then overrides a component's field; ``--backend compiled`` (default) or
+``reference`` picks the network stepper. ``--rerun FILE`` repeats the run a JSON of either
+kind records, on the backend it records."""
 
 from pneugym.commands._options import add_actuator_options, add_grid_options
 
@@ -48,7 +49,7 @@ FLUID_ONLY = (("times", None), ("p_in", None), ("outlet", None), ("model", "reso
               ("length", None), ("r_channel", None), ("r_bladder", None), ("wall", None), ("wall_channel", None),
               ("wall_bladder", None), ("channel_fraction", None), ("youngs", None), ("viscosity", None),
               ("p_atm", None), ("config_file", None), ("cells_per_channel", 4), ("cells_per_bladder", 1),
-              ("longwave_cells", None), ("backend", "auto"))
+              ("longwave_cells", None))
 NETWORK_ONLY = ("state", "duration", "dt_out", "fixed_step", "initial_pressure")
 
 
@@ -146,9 +147,10 @@ def _load_state(path):
 
 
 def _run_network(args) -> int:
+    from pneugym.commands._options import warm_up_network_solver
     from pneugym.errors import ParameterError
     from pneugym.network.description import load_network, network_from_dict, network_to_dict
-    from pneugym.network.simulate import NetworkRunSettings, apply_overrides, simulate_network
+    from pneugym.network.simulate import NetworkRunSettings, apply_overrides, network_backend, simulate_network
 
     given = _given(args, FLUID_ONLY)
     if given:
@@ -161,9 +163,10 @@ def _run_network(args) -> int:
                                 f"{args.network} with --set")
     kw = {k: getattr(args, k) for k in ("duration", "dt_out", "fixed_step", "initial_pressure")
           if getattr(args, k) is not None}
-    settings = NetworkRunSettings(rtol=args.rtol, **kw)
+    settings = NetworkRunSettings(rtol=args.rtol, backend=network_backend(args.backend, "--backend"), **kw)
     state = None if args.state is None else _load_state(args.state)
     outputs = _outputs(args)
+    warm_up_network_solver(settings.backend)
     return _report_network(simulate_network(net, settings, initial_state=state), outputs)
 
 
@@ -183,7 +186,8 @@ def _report_network(res, outputs) -> int:
     wrote = ", ".join(str(p) for p in outputs.values())
     s = res.stats
     acts = "; ".join(f"{a} {p[-1].min():.4g}..{p[-1].max():.4g} Pa" for a, p in res.bladders.items())
-    print(f"network: t = {res.t[-1]:g} s, {len(res.t)} samples" + (f"; bladders {acts}" if acts else "")
+    print(f"network ({res.settings.backend}): t = {res.t[-1]:g} s, {len(res.t)} samples"
+          + (f"; bladders {acts}" if acts else "")
           + f"; {s.get('steps', 0)} steps, {s.get('rejected', 0)} rejected, {s.get('newton_iterations', 0)} "
           f"Newton iterations; solver {1e3 * res.solver_seconds:.1f} ms; mass balance error "
           f"{res.mass_balance_error:.1e}" + (f"; wrote {wrote}" if wrote else ""))
@@ -192,12 +196,13 @@ def _report_network(res, outputs) -> int:
 
 def _rerun(args) -> int:
     """Repeat the run a simulate JSON records (a network run or a one-actuator run)."""
+    from pneugym.commands._options import warm_up_network_solver
     from pneugym.errors import ParameterError
     from pneugym.fluid.simulate import simulate_from_settings
     from pneugym.network.simulate import RESULT_KIND, simulate_network_from_settings
 
-    given = _given(args, FLUID_ONLY + tuple((n, None) for n in NETWORK_ONLY + ("network",)) + (("rtol", 1e-4),)) + (
-        ["--set"] if args.set_items else [])
+    given = _given(args, FLUID_ONLY + tuple((n, None) for n in NETWORK_ONLY + ("network",))
+                   + (("rtol", 1e-4), ("backend", "auto"))) + (["--set"] if args.set_items else [])
     if given:
         raise ParameterError(f"--rerun repeats the recorded run as it was; {', '.join(given)} cannot change it")
     data = _read_json(args.rerun, "--rerun")
@@ -205,6 +210,8 @@ def _rerun(args) -> int:
         raise ParameterError(f"--rerun {str(args.rerun)!r}: not a pneugym simulate JSON (no settings table)")
     outputs = _outputs(args)
     if data.get("kind") == RESULT_KIND:
+        run = data["settings"].get("run")
+        warm_up_network_solver(run.get("backend", "reference") if isinstance(run, dict) else "reference")
         return _report_network(simulate_network_from_settings(data["settings"]), outputs)
     return _run_fluid(args, outputs, simulate_from_settings(data["settings"]))
 

@@ -432,7 +432,25 @@ class BatchedNetworkStepper:
                 "linear_solves": int(cnt[:, kn.N_SOLVES].sum()),
                 "flux_evaluations": int(cnt[:, sc.N_FLUXES].sum())}
 
+    def copy_stats(self) -> list:
+        """:meth:`stats` of each copy on its own (a list of B dicts)."""
+        cnt, most = self._mem.counters, self._mem.state[:, kn.NS_MAX_NEWTON]
+        return [{"steps": int(cnt[c, sc.N_STEPS]), "rejected": int(cnt[c, sc.N_REJECTED]),
+                 "newton_iterations": int(cnt[c, sc.N_NEWTON]), "max_newton_per_step": int(most[c]),
+                 "linear_solves": int(cnt[c, kn.N_SOLVES]), "flux_evaluations": int(cnt[c, sc.N_FLUXES])}
+                for c in range(self.batch_size)]
+
     # --- state --------------------------------------------------------------------------
+    def copy_state(self, c: int) -> dict:
+        """The :meth:`get_state` of copy ``c`` alone: the state of a one-copy stepper of its
+        network (JSON-able), which goes on bit for bit from it."""
+        c = check_int("copy", c, 0, self.batch_size - 1)
+        full = self.get_state()
+        out = {k: v[c:c + 1] for k, v in full.items() if k not in ("t", "positions")}
+        out["t"] = full["t"]
+        out["positions"] = {name: p[c:c + 1] for name, p in full["positions"].items()}
+        return out
+
     def get_state(self) -> dict:
         """Everything :meth:`set_state` needs to go on bit for bit (JSON-able)."""
         mem = self._mem
@@ -468,4 +486,20 @@ class BatchedNetworkStepper:
             np.full_like(self._last_live, np.nan)
 
 
-__all__ = ["BatchedNetworkStepper"]
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernel on a small network (a source, an
+    orifice, a node and a 2-cell tube), so that a timed run measures the solver."""
+    from pneugym.network.components import Node, Orifice, PressureSource, Tube
+
+    net = Network()
+    net.add(PressureSource("src", 1e4), Node("supply"), Orifice("orifice", C=1e-9), Node("end", 1e-9),
+            Tube("tube", 0.01, 1e-3, rigid=True, cells=2, far_end="sealed"))
+    net.connect("src.out", "supply").connect("orifice.in", "supply").connect("orifice.out", "end")
+    net.connect("tube.inlet", "end")
+    st = BatchedNetworkStepper(net, batch=2)
+    st.advance(1e-3)
+    st.advance(1e-3, fixed_step=5e-4)
+    st.valve_flows()
+
+
+__all__ = ["BatchedNetworkStepper", "warm_up"]

@@ -1,12 +1,16 @@
 """One network run, from rest or a saved state, sampled every ``dt_out`` (what ``pneugym
 simulate --network FILE`` runs; docs/network.md "Running a network").
 
-:func:`simulate_network` advances a :class:`~pneugym.network.stepper.NetworkStepper` for
-``duration`` seconds and records at t = 0 and every ``dt_out`` (the end last): the pressure
+:func:`simulate_network` advances a network stepper for ``duration`` seconds -- the compiled
+:class:`~pneugym.network.BatchedNetworkStepper` (``backend="compiled"``, the default) or the
+numpy reference :class:`~pneugym.network.stepper.NetworkStepper` (``"reference"``; the two
+agree to round-off) -- and records at t = 0 and every ``dt_out`` (the end last): the pressure
 of every node and tank, every bladder of each actuator (``Grid.probe`` of the bladder
 centres) and the two end cells of every channel, the gas in the network, the cumulative
 inflow per source, every valve's flow and position, and every sensor. The valves' schedules
-come from the network itself (``schedule`` of a Valve22 / Valve32).
+come from the network itself (``schedule`` of a Valve22 / Valve32). :func:`simulate_networks`
+runs B networks of one topology (parameters may differ) as one compiled batch, each copy
+with its own adaptive steps: copy c gives bit for bit what a run of its network alone gives.
 
 :meth:`NetworkResult.to_json` records the whole network (:func:`network_to_dict`), the run
 settings and the initial state, so :func:`simulate_network_from_settings` repeats the run
@@ -26,7 +30,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneugym.errors import ParameterError, PneugymError, check_positive, check_range, show
+from pneugym.errors import ParameterError, PneugymError, check_choice, check_positive, check_range, show
 from pneugym.fluid.geometry import BladderActuator
 from pneugym.fluid.simulate import MAX_CELLS
 from pneugym.network.components import CHANNELS, Actuator, Node, Tank
@@ -39,19 +43,33 @@ MAX_OUTPUT_VALUES = 10_000_000
 MAX_DURATION_S = 1e6
 #: What a run's JSON is (``kind``), so a repeat can tell it from another file.
 RESULT_KIND = "pneugym-network-run"
+#: Network steppers: the compiled kernel (default) and the numpy reference.
+BACKENDS = ("compiled", "reference")
+#: What ``--backend`` may say for a network: the fluid run's names map onto these.
+BACKEND_ALIASES = {"auto": "compiled", "numba": "compiled", "compiled": "compiled", "reference": "reference"}
+
+
+def network_backend(name, option: str = "backend") -> str:
+    """The network backend ``name`` means (``auto`` and ``numba``: ``compiled``)."""
+    if not isinstance(name, str) or name not in BACKEND_ALIASES:
+        raise ParameterError(f"{option} of a network run must be compiled or reference (auto and numba "
+                             f"mean compiled), got {show(name)}")
+    return BACKEND_ALIASES[name]
 
 
 @dataclass(frozen=True)
 class NetworkRunSettings:
     """How to run a network: ``duration`` and ``dt_out`` (s), the stepper's ``rtol``,
-    ``fixed_step`` (s; None: adaptive steps) and ``initial_pressure`` (Pa gauge of every
-    cell and free node at rest; tanks start at their own ``initial_pressure_pa``)."""
+    ``fixed_step`` (s; None: adaptive steps), ``initial_pressure`` (Pa gauge of every
+    cell and free node at rest; tanks start at their own ``initial_pressure_pa``) and the
+    stepper's ``backend`` (:data:`BACKENDS`)."""
 
     duration: float = 1.0
     dt_out: float = 0.01
     rtol: float = 1e-4
     fixed_step: float | None = None
     initial_pressure: float = 0.0
+    backend: str = "compiled"
 
     def __post_init__(self):
         set_ = object.__setattr__
@@ -64,6 +82,7 @@ class NetworkRunSettings:
                                                  low_open=True, unit="s", scalar=True))
         set_(self, "initial_pressure", check_range("initial_pressure", self.initial_pressure, -1e10, 1e10,
                                                    unit="Pa gauge", scalar=True))
+        set_(self, "backend", check_choice("backend", self.backend, BACKENDS))
 
     def to_json(self) -> dict:
         return dataclasses.asdict(self)
@@ -114,33 +133,43 @@ def values_per_sample(net: Network) -> int:
 
 
 class _Reader:
-    """The read-outs of a network stepper (docs/network.md "The network stepper"), as plain
-    floats and dicts for the samples."""
+    """The read-outs of a network stepper (docs/network.md "The network stepper") as plain
+    floats and dicts, one row per copy: the reference stepper holds one network and gives
+    scalars, the compiled one B copies and gives (B, ...) arrays."""
 
-    def __init__(self, stepper, net: Network):
-        self.st, self.net = stepper, net
+    def __init__(self, stepper, nets: list, batched: bool):
+        self.st, self.net, self.batched, self.copies = stepper, nets[0], batched, len(nets)
 
-    def pressure(self, name: str) -> float:
-        return float(self.st.node_pressure(name))
+    def sample(self) -> list[dict]:
+        st, net = self.st, self.net
+        nodes = {c.name: st.node_pressure(c.name) for c in net.of_type(Node, Tank)}
+        bladders = {a.name: np.asarray(st.bladder_pressures(a.name), float) for a in _bladder_channels(net)}
+        ends = {c.name: np.asarray(st.channel_pressure(c.name), float) for c in net.of_type(*CHANNELS)}
+        gas, inflow, inflows = st.total_gas(), st.source_inflow(), st.source_inflows()
+        flows, positions, sensors = st.valve_flows(), st.positions(), st.read_sensors()
+        rows = []
+        for c in range(self.copies):
+            def one(v, c=c):
+                return v[c] if self.batched else v
 
-    def bladders(self, act: Actuator) -> np.ndarray:
-        return np.asarray(self.st.bladder_pressures(act.name), float)
+            rows.append({"nodes": {k: float(one(v)) for k, v in nodes.items()},
+                         "bladders": {k: one(v) for k, v in bladders.items()},
+                         "ends": {k: [float(one(v)[0]), float(one(v)[-1])] for k, v in ends.items()},
+                         "gas": float(one(gas)), "inflow": float(one(inflow)),
+                         "inflows": {k: float(one(v)) for k, v in inflows.items()},
+                         "flows": {k: float(one(v)) for k, v in flows.items()},
+                         "positions": {k: str(one(v)) for k, v in positions.items()},
+                         "sensors": {k: float(one(v)) for k, v in sensors.items()}})
+        return rows
 
-    def valve_flows(self) -> dict:
-        return {k: float(v) for k, v in self.st.valve_flows().items()}
+    def stats(self) -> list[dict]:
+        per = self.st.copy_stats() if self.batched else [self.st.stats()]
+        return [{k: int(v) for k, v in s.items()} for s in per]
 
-    def source_inflows(self) -> dict:
-        return {k: float(v) for k, v in self.st.source_inflows().items()}
-
-    def positions(self) -> dict:
-        return dict(self.st.positions())
-
-    def sensors(self, flows: dict) -> dict:
-        return {k: float(v) for k, v in self.st.read_sensors().items()}
-
-    def stats(self) -> dict:
-        return {k: int(v) for k, v in self.st.stats().items()}
-
+    def final_states(self) -> list[dict]:
+        if self.batched:
+            return [self.st.copy_state(c) for c in range(self.copies)]
+        return [self.st.get_state()]
 
 @dataclass
 class NetworkResult:
@@ -178,7 +207,7 @@ class NetworkResult:
             return {k: np.asarray(v).tolist() for k, v in d.items()}
 
         return {
-            "kind": RESULT_KIND,
+            "kind": RESULT_KIND, "backend": self.settings.backend,
             "t": self.t.tolist(), "nodes": lists(self.nodes), "bladders": lists(self.bladders),
             "channel_ends": lists(self.channel_ends), "gas": self.gas.tolist(), "inflow": self.inflow.tolist(),
             "inflows": lists(self.inflows), "valve_flows": lists(self.valve_flows),
@@ -198,44 +227,76 @@ class NetworkResult:
 def simulate_network(net: Network, settings: NetworkRunSettings = NetworkRunSettings(), *,
                      initial_state: dict | None = None) -> NetworkResult:
     """Run ``net`` for ``settings.duration`` from rest (or from ``initial_state``, a
-    ``get_state()`` dict) and sample it every ``settings.dt_out``."""
-    from pneugym.network.stepper import NetworkStepper
-
+    ``get_state()`` dict of the same backend) and sample it every ``settings.dt_out``."""
     if not isinstance(net, Network):
         raise ParameterError(f"network must be a pneugym.network.Network, got {show(net)}")
-    if not isinstance(settings, NetworkRunSettings):
-        raise ParameterError(f"settings must be a NetworkRunSettings, got {show(settings)}")
-    net.validate()
-    check_network_size(net)
-    sample_count(settings.duration, settings.dt_out, values_per_sample(net))
+    return _run([net], settings, initial_state)[0]
+
+
+def simulate_networks(nets, settings: NetworkRunSettings = NetworkRunSettings()) -> list[NetworkResult]:
+    """Run B networks of one topology from rest as one compiled batch (one kernel call per
+    output interval; ``settings.backend`` must be ``compiled``). Result c is bit for bit
+    what :func:`simulate_network` gives for ``nets[c]``, except ``solver_seconds``: each
+    result holds its share (1/B) of the batch's solver time."""
+    nets = list(nets) if isinstance(nets, (list, tuple)) else None
+    if not nets or not all(isinstance(n, Network) for n in nets):
+        raise ParameterError("networks must be a non-empty list of pneugym.network.Network")
+    if len(nets) > 1 and isinstance(settings, NetworkRunSettings) and settings.backend != "compiled":
+        raise ParameterError(f"a batch of networks runs on the compiled backend, got backend = "
+                             f"{settings.backend!r}")
+    return _run(nets, settings, None)
+
+
+def _stepper(nets: list, settings: NetworkRunSettings):
     kw = {"rtol": settings.rtol, "initial_pressure": settings.initial_pressure}
     if settings.fixed_step is not None:
         kw["fixed_step"] = settings.fixed_step
-    st = NetworkStepper(net, **kw)
+    if settings.backend == "reference":
+        from pneugym.network.stepper import NetworkStepper
+
+        return NetworkStepper(nets[0], **kw)
+    from pneugym.network.batched import BatchedNetworkStepper
+
+    return BatchedNetworkStepper(nets, **kw)
+
+
+def _run(nets: list, settings: NetworkRunSettings, initial_state) -> list[NetworkResult]:
+    if not isinstance(settings, NetworkRunSettings):
+        raise ParameterError(f"settings must be a NetworkRunSettings, got {show(settings)}")
+    for net in nets:
+        net.validate()
+        check_network_size(net)
+        sample_count(settings.duration, settings.dt_out, values_per_sample(net))
+    st = _stepper(nets, settings)
     if initial_state is not None:
-        if not hasattr(st, "set_state"):
-            raise ParameterError("a saved state needs a NetworkStepper with set_state (not in this version)")
-        _set_state(st, initial_state)
-    read = _Reader(st, net)
+        _set_state(st, initial_state, settings.backend)
+    read = _Reader(st, nets, settings.backend == "compiled")
     t0 = float(st.t)
     times = t0 + sample_times(settings.duration, settings.dt_out)
-    rows, solver = [], 0.0
+    rows, solver = [[] for _ in nets], 0.0
     for k, ts in enumerate(times):
         if k:
             c0 = time.perf_counter()
             _advance(st, float(ts) - float(st.t))
             solver += time.perf_counter() - c0
-        rows.append(_sample(read, net))
-    res = _collect(rows)
-    final = st.get_state()
-    return NetworkResult(net, settings, initial_state, times, res["nodes"], res["bladders"], res["ends"],
-                         res["gas"], res["inflow"], res["inflows"], res["flows"], res["positions"],
-                         res["sensors"], read.stats(), final, solver)
+        for out, row in zip(rows, read.sample()):
+            out.append(row)
+    out = []
+    for net, copy_rows, stats, final in zip(nets, rows, read.stats(), read.final_states()):
+        res = _collect(copy_rows)
+        out.append(NetworkResult(net, settings, initial_state, times, res["nodes"], res["bladders"], res["ends"],
+                                 res["gas"], res["inflow"], res["inflows"], res["flows"], res["positions"],
+                                 res["sensors"], stats, final, solver / len(nets)))
+    return out
 
 
-def _set_state(st, state) -> None:
+def _set_state(st, state, backend: str) -> None:
     if not isinstance(state, dict):
         raise ParameterError(f"state must be a table (a get_state() dict), got {show(state)}")
+    saved_by = "compiled" if np.ndim(state.get("x", [])) == 2 else "reference"
+    if saved_by != backend:
+        raise ParameterError(f"the state was saved by the {saved_by} network stepper; continue it with "
+                             f"--backend {saved_by} (this run's backend is {backend})")
     try:
         st.set_state(state)
     except PneugymError:
@@ -250,21 +311,6 @@ def _advance(st, dt: float) -> None:
     st.advance(dt)  # a failed step is a SolverError naming its inputs
 
 
-def _sample(read: _Reader, net: Network) -> dict:
-    flows = read.valve_flows()
-    return {"nodes": {c.name: read.pressure(c.name) for c in net.of_type(Node, Tank)},
-            "bladders": {a.name: read.bladders(a) for a in _bladder_channels(net)},
-            "ends": {c.name: _ends(read.st.channel_pressure(c.name)) for c in net.of_type(*CHANNELS)},
-            "gas": float(read.st.total_gas()), "inflow": float(read.st.source_inflow()),
-            "inflows": read.source_inflows(), "flows": flows, "positions": read.positions(),
-            "sensors": read.sensors(flows)}
-
-
-def _ends(p) -> list[float]:
-    p = np.asarray(p, float)
-    return [float(p[0]), float(p[-1])]
-
-
 def _collect(rows: list[dict]) -> dict:
     out = {}
     for key in ("nodes", "bladders", "ends", "inflows", "flows", "sensors"):
@@ -276,7 +322,8 @@ def _collect(rows: list[dict]) -> dict:
 
 
 def simulate_network_from_settings(settings: dict) -> NetworkResult:
-    """Repeat a run from the ``settings`` recorded in its JSON (``to_json()["settings"]``)."""
+    """Repeat a run from the ``settings`` recorded in its JSON (``to_json()["settings"]``), on
+    the backend it records (a run recorded before backends were recorded: the reference)."""
     if not isinstance(settings, dict) or not {"run", "network"} <= set(settings):
         raise ParameterError("settings are not those of a pneugym network run (they need 'run' and 'network')")
     run = settings["run"]
@@ -286,8 +333,8 @@ def simulate_network_from_settings(settings: dict) -> NetworkResult:
     if bad:
         raise ParameterError(f"settings.run: unknown field(s) {', '.join(bad)}")
     net = network_from_dict(settings["network"], "settings.network")
+    run = {"backend": "reference", **run}
     return simulate_network(net, NetworkRunSettings(**run), initial_state=settings.get("initial_state"))
-
 
 # --- --set overrides on a network dict ----------------------------------------------------
 def apply_overrides(data: dict, overrides) -> dict:
@@ -413,6 +460,7 @@ def _positions_of(valve) -> tuple:
     return valve.positions
 
 
-__all__ = ["MAX_DURATION_S", "MAX_OUTPUT_SAMPLES", "MAX_OUTPUT_VALUES", "RESULT_KIND", "NetworkResult",
-           "NetworkRunSettings", "apply_overrides", "check_network_size", "csv_text", "plot", "sample_count",
-           "sample_times", "set_field", "simulate_network", "simulate_network_from_settings", "values_per_sample"]
+__all__ = ["BACKENDS", "BACKEND_ALIASES", "MAX_DURATION_S", "MAX_OUTPUT_SAMPLES", "MAX_OUTPUT_VALUES",
+           "RESULT_KIND", "NetworkResult", "NetworkRunSettings", "apply_overrides", "check_network_size", "csv_text",
+           "network_backend", "plot", "sample_count", "sample_times", "set_field", "simulate_network",
+           "simulate_network_from_settings", "simulate_networks", "values_per_sample"]

@@ -85,7 +85,7 @@ def test_the_json_records_the_whole_network_and_a_rerun_is_bit_identical(tmp_pat
     a = _run(tmp_path, net_file)
     assert network_from_dict(a["settings"]["network"]) == load_network(net_file)
     assert a["settings"]["run"] == {"duration": 0.05, "dt_out": 0.01, "rtol": 1e-4, "fixed_step": 1e-3,
-                                    "initial_pressure": 0.0}
+                                    "initial_pressure": 0.0, "backend": "compiled"}
     b_path = tmp_path / "again.json"
     assert main(["simulate", "--rerun", str(tmp_path / "run.json"), "--json", str(b_path)]) == 0
     b = json.loads(b_path.read_text())
