@@ -98,6 +98,9 @@ def add_arguments(parser) -> None:
     s.add_argument("--retry-failed", action="store_true",
                    help="compute the points whose earlier result is an error again")
     s.add_argument("--max-points", type=int, default=None, help="stop after this many new points")
+    s.add_argument("--no-batch", action="store_true",
+                   help="with --network: run every point on its own (default: points that differ only in "
+                        "parameters, not in topology or cell counts, run as one compiled batch)")
     s.add_argument("--no-progress", action="store_true", help="no progress bar")
     s.add_argument("--no-plots", action="store_true", help="skip sweep.png")
     s.set_defaults(_experiment=_run_sweep)
@@ -124,12 +127,13 @@ FLUID_ONLY = (("model", "resolved"), ("bladders", None), ("length", None), ("r_c
               ("channel_fraction", None), ("youngs", None), ("viscosity", None), ("p_atm", None),
               ("config_file", None), ("supply", _DEFAULTS["supply"]), ("conductance", None),
               ("compliance", _DEFAULTS["compliance"]), ("cells_per_channel", 4), ("cells_per_bladder", 1),
-              ("longwave_cells", None), ("backend", "auto"), ("video", None))
+              ("longwave_cells", None), ("video", None))
 
 
 def _network_config(args):
     from pneugym.errors import ParameterError
     from pneugym.experiments.network import NetworkValveConfig
+    from pneugym.network.simulate import network_backend
 
     given = ["--" + n.replace("_", "-").replace("config-file", "config") for n, d in FLUID_ONLY
              if getattr(args, n, d) != d]
@@ -137,7 +141,8 @@ def _network_config(args):
         raise ParameterError(f"{', '.join(given)} do not apply with --network (the network file describes "
                              f"the actuators, sources and valves; --set NAME.FIELD=VALUE changes a field)")
     return NetworkValveConfig.load(args.network, args.set_items, valve=args.valve, dt_out=args.dt_out,
-                                   rtol=args.rtol, fixed_step=args.fixed_step)
+                                   rtol=args.rtol, fixed_step=args.fixed_step,
+                                   backend=network_backend(args.backend, "--backend"))
 
 
 def _config(args):
@@ -147,6 +152,8 @@ def _config(args):
     if args.network is not None:
         return _network_config(args)
     extra = [f for f, v in (("--valve", args.valve), ("--fixed-step", args.fixed_step)) if v is not None]
+    if getattr(args, "no_batch", False):
+        extra.append("--no-batch")
     if extra:
         raise ParameterError(f"{', '.join(extra)} go with --network")
     kw = {}
@@ -204,6 +211,7 @@ def _run_valve(args) -> int:
 
 
 def _run_network_valve(args, sched, cfg) -> int:
+    from pneugym.commands._options import warm_up_network_solver
     from pneugym.network.simulate import check_network_size, sample_count, values_per_sample
     from pneugym.outputs import prepare_output
 
@@ -211,6 +219,7 @@ def _run_network_valve(args, sched, cfg) -> int:
     check_network_size(net)
     sample_count(sched.duration, cfg.dt_out, values_per_sample(net))
     out = prepare_output(args.out, "--out", kind="dir")
+    warm_up_network_solver(cfg.backend)
     res = cfg.run(sched)
     paths = res.save(out, plots=not args.no_plots)
     s = res.summary()
@@ -218,14 +227,14 @@ def _run_network_valve(args, sched, cfg) -> int:
                      if k.startswith("response_") and k != "response_s")
     print(f"network {args.network}: {sched.to_text()} ({sched.duration:g} s, {res.run.t.size} samples); "
           f"response time (90 %) {acts or 'no actuators'}; {s['steps']} steps, {s['newton_iterations']} "
-          f"Newton iterations; mass balance error {s['mass_balance_error']:.1e}; solver "
+          f"Newton iterations; mass balance error {s['mass_balance_error']:.1e}; solver ({cfg.backend}) "
           f"{1e3 * res.solver_seconds:.1f} ms")
     print("wrote " + ", ".join(str(p) for p in paths.values()))
     return 0
 
 
 def _run_sweep(args) -> int:
-    from pneugym.commands._options import warm_up_solver
+    from pneugym.commands._options import warm_up_network_solver, warm_up_solver
     from pneugym.errors import ParameterError
     from pneugym.experiments.sweep import check_metric, grid_points, parse_values, run_sweep, write_summary
     from pneugym.outputs import prepare_output
@@ -240,14 +249,23 @@ def _run_sweep(args) -> int:
     if args.metric is not None:
         check_metric(args.metric, cfg)
     out = prepare_output(args.out, "--out", kind="dir")
-    if args.backend != "reference" and not args.ray and args.network is None:
-        warm_up_solver(args.backend)  # once here, not in every worker (they fork from here)
+    if not args.ray:  # once here, not in every worker (they fork from here)
+        if args.network is not None:
+            warm_up_network_solver(cfg.backend)
+        elif args.backend != "reference":
+            warm_up_solver(args.backend)
     rep = run_sweep(points, cfg, sched, out / "sweep.jsonl", workers=args.workers, ray=args.ray,
                     progress=not args.no_progress, fresh=args.fresh, max_points=args.max_points,
-                    retry_failed=args.retry_failed)
+                    retry_failed=args.retry_failed, batch=not args.no_batch)
     paths = write_summary(rep, cfg, sched, out, args.metric, plot=not args.no_plots)
     errors = sum(1 for r in rep.records if r.get("error"))
-    print(f"sweep of {len(points)} points: {rep.computed} computed ({rep.backend}, {rep.workers} "
+    how = ""
+    if args.network is not None:
+        alone = rep.computed - rep.batched
+        how = (f"{cfg.backend}: {rep.batched} in {len(rep.batches)} compiled batch(es) of "
+               f"{', '.join(map(str, rep.batches))}, {alone} one by one; " if rep.batched
+               else f"{cfg.backend}: one by one; ")
+    print(f"sweep of {len(points)} points: {rep.computed} computed ({how}{rep.backend}, {rep.workers} "
           f"workers, {rep.seconds:.2f} s), {rep.skipped} already done"
           + (f", {errors} failed (see 'error' in the lines; --retry-failed computes them again)"
              if errors else "")

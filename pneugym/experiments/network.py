@@ -29,7 +29,14 @@ from pneugym.errors import ParameterError, check_positive, check_range, show
 from pneugym.experiments.schedule import Schedule
 from pneugym.network.components import Actuator, Valve22, Valve32
 from pneugym.network.description import load_network, network_from_dict, network_to_dict
-from pneugym.network.simulate import NetworkResult, NetworkRunSettings, apply_overrides, simulate_network
+from pneugym.network.simulate import (
+    NetworkResult,
+    NetworkRunSettings,
+    apply_overrides,
+    network_backend,
+    simulate_network,
+    simulate_networks,
+)
 from pneugym.outputs import write_text
 
 RESPONSE_FRACTION = 0.9
@@ -37,7 +44,7 @@ RESPONSE_FRACTION = 0.9
 STATE_POSITIONS = {Valve32: {"open": "supply", "hold": "hold", "vent": "vent"},
                    Valve22: {"open": "open", "hold": "closed"}}
 #: The run's own fields :meth:`NetworkValveConfig.with_params` takes besides NAME.FIELD.
-RUN_PARAMETERS = ("dt_out", "rtol", "fixed_step")
+RUN_PARAMETERS = ("dt_out", "rtol", "fixed_step", "backend")
 #: Metrics of every network run (plus response_NAME_s and final_pressure_NAME_pa per actuator).
 BASE_METRICS = ("response_s", "mass_balance_error", "steps", "rejected", "newton_iterations")
 
@@ -46,13 +53,15 @@ BASE_METRICS = ("response_s", "mass_balance_error", "steps", "rejected", "newton
 class NetworkValveConfig:
     """A network (its :func:`network_to_dict` form), the switching ``valve`` the schedule
     drives (None: the only one without a schedule of its own, if any), ``dt_out`` (s),
-    ``rtol`` and ``fixed_step`` (s; None: adaptive)."""
+    ``rtol``, ``fixed_step`` (s; None: adaptive) and the stepper's ``backend``
+    ("compiled" or "reference", :data:`pneugym.network.simulate.BACKENDS`)."""
 
     network: dict = field(repr=False)
     valve: str | None = None
     dt_out: float = 0.01
     rtol: float = 1e-4
     fixed_step: float | None = None
+    backend: str = "compiled"
 
     def __post_init__(self):
         net = network_from_dict(self.network)
@@ -61,6 +70,7 @@ class NetworkValveConfig:
         object.__setattr__(self, "rtol", check_range("rtol", self.rtol, 1e-12, 1.0, scalar=True))
         if self.fixed_step is not None:
             object.__setattr__(self, "fixed_step", check_positive("fixed_step", self.fixed_step, "s", scalar=True))
+        object.__setattr__(self, "backend", network_backend(self.backend))
         self.driven_valve(net)
 
     @classmethod
@@ -95,13 +105,19 @@ class NetworkValveConfig:
                                  f"NAME.FIELD (a component's field, e.g. supply_line.length) and "
                                  f"{', '.join(RUN_PARAMETERS)}")
         data = apply_overrides(self.network, [(k, v) for k, v in params.items()])
-        kw = {"valve": self.valve, "dt_out": self.dt_out, "rtol": self.rtol, "fixed_step": self.fixed_step}
+        kw = {"valve": self.valve, "dt_out": self.dt_out, "rtol": self.rtol, "fixed_step": self.fixed_step,
+              "backend": self.backend}
         kw.update(run)
         return NetworkValveConfig(data, **kw)
 
     def to_json(self) -> dict:
         return {"network": self.network, "valve": self.valve, "dt_out": self.dt_out, "rtol": self.rtol,
-                "fixed_step": self.fixed_step}
+                "fixed_step": self.fixed_step, "backend": self.backend}
+
+    def run_settings(self, schedule: Schedule) -> NetworkRunSettings:
+        """The settings of a run of ``schedule`` (its duration, this config's sampling and solver)."""
+        return NetworkRunSettings(duration=schedule.duration, dt_out=self.dt_out, rtol=self.rtol,
+                                  fixed_step=self.fixed_step, backend=self.backend)
 
     def metrics(self) -> tuple[str, ...]:
         """The metric names of this network's runs (what a sweep can plot)."""
@@ -226,10 +242,38 @@ def run_network_valve(schedule: Schedule, config: NetworkValveConfig) -> Network
     if not isinstance(config, NetworkValveConfig):
         raise ParameterError(f"config must be a NetworkValveConfig, got {show(config)}")
     net = config.scheduled_network(schedule)
-    settings = NetworkRunSettings(duration=schedule.duration, dt_out=config.dt_out, rtol=config.rtol,
-                                  fixed_step=config.fixed_step)
-    return NetworkValveResult(config, schedule, simulate_network(net, settings))
+    return NetworkValveResult(config, schedule, simulate_network(net, config.run_settings(schedule)))
+
+
+def batch_key(schedule: Schedule, config: NetworkValveConfig):
+    """What runs of (``schedule``, ``config``) must share to run as one compiled batch: the
+    network's topology (components, connections, cell counts, far ends, zero-volume nodes,
+    switching-valve laws and the schedule written into them) and the run's duration,
+    sampling and fixed step; None when the run cannot join a batch (the reference backend).
+    Parameters (sizes, conductances, pressures, volumes, the gas, rtol) may differ."""
+    from pneugym.network.batched import topology_key
+
+    if config.backend != "compiled":
+        return None
+    return (topology_key(config.scheduled_network(schedule)), schedule.duration, config.dt_out, config.fixed_step)
+
+
+def run_network_valve_batch(runs) -> list[NetworkValveResult]:
+    """Run every (schedule, config) of ``runs`` as ONE compiled batch (one kernel call per
+    output interval for all of them); they must share their :func:`batch_key` (rtol may
+    differ). Result c equals :func:`run_network_valve` of run c bit for bit, except that
+    each holds its share of the batch's solver time."""
+    runs = list(runs)
+    keys = {batch_key(s, c) for s, c in runs} if runs else {None}
+    if None in keys or len(keys) != 1:
+        raise ParameterError("a batch of network runs needs the compiled backend and one topology, schedule, "
+                             "duration, dt_out and fixed_step (parameters may differ)")
+    nets = [c.scheduled_network(s) for s, c in runs]
+    settings = runs[0][1].run_settings(runs[0][0])
+    rtol = [c.rtol for _, c in runs]
+    results = simulate_networks(nets, settings, rtol=rtol)
+    return [NetworkValveResult(c, s, res) for (s, c), res in zip(runs, results)]
 
 
 __all__ = ["BASE_METRICS", "RESPONSE_FRACTION", "RUN_PARAMETERS", "STATE_POSITIONS", "NetworkValveConfig",
-           "NetworkValveResult", "response_time", "run_network_valve"]
+           "NetworkValveResult", "batch_key", "response_time", "run_network_valve", "run_network_valve_batch"]

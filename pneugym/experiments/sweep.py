@@ -32,6 +32,17 @@ what was kept; pool workers also die with the sweep when it is killed (SIGKILL),
 dies (killed, out of memory) ends the sweep with :class:`SweepError`; the finished points
 are kept.
 
+Network sweeps (a :class:`~pneugym.experiments.network.NetworkValveConfig` on the compiled
+backend) run the points that share a topology, schedule and sampling (only parameters such
+as a tube's length or an orifice's C differ; :func:`~pneugym.experiments.network.batch_key`)
+as one :class:`~pneugym.network.BatchedNetworkStepper` batch: one compiled call per output
+interval for all of them, each point with its own adaptive steps, so its record is bit for
+bit the one a run of that point alone gives. Points whose cell counts (or schedule) differ
+run one by one. A batch is split into ``workers`` parts (at most :data:`MAX_BATCH_POINTS`
+points each) that run like single points; its records are written when it finishes (a
+stopped sweep keeps the batches that finished). A batch that fails (one copy's solve
+fails, so all stop) runs its points one by one, so each failed point records its own error.
+
 Execution: ``workers=1`` runs in this process; ``workers > 1`` on a
 ``concurrent.futures.ProcessPoolExecutor``; ``ray=...`` on a Ray cluster (optional
 dependency): ``"local"`` starts a local instance with ``workers`` CPUs, ``"auto"`` joins
@@ -62,7 +73,7 @@ import numpy as np
 
 from pneugym.bench.report import figure, save_figure
 from pneugym.errors import ParameterError, PneugymError, check_int
-from pneugym.experiments.network import NetworkValveConfig
+from pneugym.experiments.network import NetworkValveConfig, batch_key, run_network_valve_batch
 from pneugym.experiments.schedule import Schedule
 from pneugym.experiments.valve import CONFIG_PARAMETERS, METRICS, ValveConfig, run_valve
 from pneugym.outputs import write_text
@@ -83,6 +94,8 @@ DEFAULT_METRIC = "delay_s"
 MAX_POINTS = 1_000_000
 #: Seconds to wait for Ray to start or join a cluster before giving up.
 RAY_CONNECT_TIMEOUT_S = 60.0
+#: The most points of one compiled batch of a network sweep (results are written per batch).
+MAX_BATCH_POINTS = 64
 
 
 class SweepError(PneugymError, RuntimeError):
@@ -251,6 +264,64 @@ def run_point(config: ValveConfig, schedule: Schedule, params: dict, bid: str = 
     record["pid"] = os.getpid()
     record["finished_at"] = time.time()
     return record
+
+
+def run_unit(config, schedule: Schedule, points: list, bid: str = "") -> list:
+    """Run one unit of a sweep: a single point (:func:`run_point`) or a batch of network
+    points of one :func:`~pneugym.experiments.network.batch_key` (:func:`run_batch`); the
+    records, in the order of ``points`` (top level so it pickles)."""
+    if len(points) == 1:
+        return [run_point(config, schedule, points[0], bid)]
+    return run_batch(config, schedule, points, bid)
+
+
+def run_batch(config: NetworkValveConfig, schedule: Schedule, points: list, bid: str = "") -> list:
+    """Run network ``points`` of one batch key as one compiled batch; each record is the one
+    :func:`run_point` writes (the same metrics, bit for bit) plus ``batch``: the batch's
+    size and wall time. If the batch fails, its points run one by one."""
+    t0 = time.perf_counter()
+    try:
+        runs = [point_setup(config, schedule, p)[::-1] for p in points]
+        results = run_network_valve_batch(runs)
+    except Exception:  # one copy failed (all stop together): each point records its own outcome
+        return [run_point(config, schedule, p, bid) for p in points]
+    elapsed = time.perf_counter() - t0
+    out = []
+    for p, res in zip(points, results):
+        metrics = res.summary()
+        rec = {"key": point_key(p), "base_id": bid, "params": p,
+               "solver_seconds": metrics.pop("solver_seconds"), "metrics": _finite_or_none(metrics),
+               "error": None, "elapsed_s": elapsed / len(points), "pid": os.getpid(),
+               "batch": {"size": len(points), "elapsed_s": elapsed}}
+        rec["finished_at"] = time.time()
+        out.append(rec)
+    return out
+
+
+def sweep_units(todo: list, config, schedule: Schedule, parts: int = 1) -> list:
+    """The units a sweep runs (lists of (key, params)): network points that share a batch key
+    in batches (split into at least ``parts`` of at most :data:`MAX_BATCH_POINTS`), every
+    other point alone."""
+    if not isinstance(config, NetworkValveConfig) or config.backend != "compiled":
+        return [[item] for item in todo]
+    groups = {}
+    for item in todo:
+        try:
+            cfg, sched = point_setup(config, schedule, item[1])
+            key = batch_key(sched, cfg)
+        except Exception:  # the point's own run records the error
+            key = None
+        groups.setdefault(("alone", item[0]) if key is None else key, []).append(item)
+    units = []
+    for items in groups.values():
+        n = max(-(-len(items) // MAX_BATCH_POINTS), min(parts, len(items)))
+        size, extra = divmod(len(items), n)
+        lo = 0
+        for k in range(n):
+            hi = lo + size + (k < extra)
+            units.append(items[lo:hi])
+            lo = hi
+    return units
 
 
 def _finite_or_none(d: dict) -> dict:
@@ -423,6 +494,8 @@ class SweepReport:
     backend: str
     workers: int
     params: list = field(default_factory=list)
+    batches: list = field(default_factory=list)  #: sizes of the compiled batches planned (network sweeps)
+    batched: int = 0  #: points computed in a compiled batch (the rest ran one by one)
 
     def values(self, metric: str) -> list:
         return [None if r.get("metrics") is None else r["metrics"].get(metric) for r in self.records]
@@ -438,12 +511,13 @@ def _default_workers() -> int:
 def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, path, *,
               workers: int | None = None, ray: str | None = None, progress: bool = True,
               fresh: bool = False, max_points: int | None = None, retry_failed: bool = False,
-              on_record: Callable[[dict], None] | None = None) -> SweepReport:
+              on_record: Callable[[dict], None] | None = None, batch: bool = True) -> SweepReport:
     """Run every point not already in the results file ``path``; see the module docstring.
 
     ``max_points`` stops after that many newly computed points (a deliberate interruption,
     for tests and for chunking a long sweep). ``retry_failed`` computes the points whose
     earlier line holds an error again. ``on_record`` is called with each new record.
+    ``batch=False`` runs every network point on its own (no compiled batches).
     """
     if not isinstance(config, (ValveConfig, NetworkValveConfig)):
         raise ParameterError(f"config must be a ValveConfig or NetworkValveConfig, got {type(config).__name__}")
@@ -480,13 +554,14 @@ def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, p
             todo = todo[:max_points]
 
         t0 = time.perf_counter()
-        computed = 0
+        computed = batched = 0
 
         def record(rec):
-            nonlocal computed
+            nonlocal computed, batched
             store.append(rec)
             done[rec["key"]] = rec
             computed += 1
+            batched += "batch" in rec
             if on_record is not None:
                 on_record(rec)
 
@@ -496,17 +571,19 @@ def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, p
                     f"total, are kept in {str(store.path)!r}; run the same command again to resume")
 
         backend = "serial"
+        units = sweep_units(todo, config, schedule, workers) if batch else [[item] for item in todo]
+        batches = [len(u) for u in units if len(u) > 1]
         if todo:
             try:
                 with _stop_on_signals():
                     if ray:
                         backend = "ray"
-                        _run_ray(todo, config, schedule, bid, ray, workers, progress, record)
-                    elif workers > 1 and len(todo) > 1:
+                        _run_ray(units, config, schedule, bid, ray, workers, progress, record)
+                    elif workers > 1 and len(units) > 1:
                         backend = "processes"
-                        _run_processes(todo, config, schedule, bid, workers, progress, record, lock_fd)
+                        _run_processes(units, config, schedule, bid, workers, progress, record, lock_fd)
                     else:
-                        _run_serial(todo, config, schedule, bid, progress, record)
+                        _run_serial(units, config, schedule, bid, progress, record)
             except _Stop as stop:
                 name = signal.Signals(stop.signum).name
                 raise SweepStopped(f"sweep stopped by {name}: the workers were stopped; {kept()}",
@@ -516,7 +593,7 @@ def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, p
                                  f"or out of memory?); the points it was running were not "
                                  f"recorded; {kept()}") from None
     return SweepReport(store.path, [done[k] for k in keys if k in done], computed, skipped,
-                       time.perf_counter() - t0, backend, workers, names)
+                       time.perf_counter() - t0, backend, workers, names, batches, batched)
 
 
 class _Stop(BaseException):
@@ -557,11 +634,16 @@ def _bar(total, progress):
     return tqdm(total=total, disable=not progress, desc="sweep", unit="point", leave=True)
 
 
-def _run_serial(todo, config, schedule, bid, progress, record):
-    with _bar(len(todo), progress) as bar:
-        for _, p in todo:
-            record(run_point(config, schedule, p, bid))
-            bar.update()
+def _points(unit) -> list:
+    return [p for _, p in unit]
+
+
+def _run_serial(units, config, schedule, bid, progress, record):
+    with _bar(sum(map(len, units)), progress) as bar:
+        for unit in units:
+            for rec in run_unit(config, schedule, _points(unit), bid):
+                record(rec)
+                bar.update()
 
 
 def _mp_context():
@@ -618,24 +700,25 @@ def _stop_pool(pool) -> None:
             proc.join(timeout=5)
 
 
-def _run_processes(todo, config, schedule, bid, workers, progress, record, lock_fd=None):
+def _run_processes(units, config, schedule, bid, workers, progress, record, lock_fd=None):
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
     from concurrent.futures.process import BrokenProcessPool
 
-    pool = ProcessPoolExecutor(max_workers=min(workers, len(todo)), mp_context=_mp_context(),
+    pool = ProcessPoolExecutor(max_workers=min(workers, len(units)), mp_context=_mp_context(),
                                initializer=_worker_init, initargs=(os.getpid(), lock_fd))
     try:
-        pending = {pool.submit(run_point, config, schedule, p, bid) for _, p in todo}
-        with _bar(len(todo), progress) as bar:
+        pending = {pool.submit(run_unit, config, schedule, _points(u), bid) for u in units}
+        with _bar(sum(map(len, units)), progress) as bar:
             while pending:
                 finished, pending = wait(pending, return_when=FIRST_COMPLETED)
                 for fut in finished:
                     try:
-                        rec = fut.result()
+                        recs = fut.result()
                     except BrokenProcessPool as exc:
                         raise _WorkerDied(str(exc) or "the pool broke") from None
-                    record(rec)
-                    bar.update()
+                    for rec in recs:
+                        record(rec)
+                        bar.update()
     except BaseException:
         _stop_pool(pool)
         raise
@@ -677,7 +760,7 @@ def _ray_init(ray, address: str, workers: int) -> None:
         raise ParameterError(f"could not start or join Ray at {address!r}: {exc}") from None
 
 
-def _run_ray(todo, config, schedule, bid, address, workers, progress, record):
+def _run_ray(units, config, schedule, bid, address, workers, progress, record):
     try:
         import ray
     except ImportError:
@@ -687,15 +770,16 @@ def _run_ray(todo, config, schedule, bid, address, workers, progress, record):
         _ray_init(ray, address, workers)
         started = True
     try:
-        remote = ray.remote(num_cpus=1)(run_point)
+        remote = ray.remote(num_cpus=1)(run_unit)
         cfg_ref, sched_ref = ray.put(config), ray.put(schedule)
-        pending = [remote.remote(cfg_ref, sched_ref, p, bid) for _, p in todo]
-        with _bar(len(todo), progress) as bar:
+        pending = [remote.remote(cfg_ref, sched_ref, _points(u), bid) for u in units]
+        with _bar(sum(map(len, units)), progress) as bar:
             while pending:
                 finished, pending = ray.wait(pending, num_returns=1)
                 for ref in finished:
-                    record(ray.get(ref))
-                    bar.update()
+                    for rec in ray.get(ref):
+                        record(rec)
+                        bar.update()
     finally:
         if started:
             ray.shutdown()
@@ -713,7 +797,9 @@ def write_summary(report: SweepReport, config: ValveConfig, schedule: Schedule, 
              "points": [{"params": r["params"], "metrics": r.get("metrics"), "error": r.get("error")}
                         for r in report.records],
              "computed": report.computed, "skipped": report.skipped,
-             "backend": report.backend, "workers": report.workers, "seconds": report.seconds}
+             "backend": report.backend, "workers": report.workers, "seconds": report.seconds,
+             "batches": report.batches, "points_in_batches": report.batched,
+             "points_alone": report.computed - report.batched}
     paths = {"json": out / "sweep.json"}
     write_text(paths["json"], json.dumps(table, indent=1))
     if plot and report.records:
@@ -760,7 +846,8 @@ def plot_sweep(report: SweepReport, metric: str, path) -> Path:
     return save_figure(fig, path, dpi=100, tight=True)
 
 
-__all__ = ["ALIASES", "MAX_POINTS", "PARAMETERS", "ResultStore", "SweepError", "SweepReport",
+__all__ = ["ALIASES", "MAX_BATCH_POINTS", "MAX_POINTS", "PARAMETERS", "ResultStore", "SweepError", "SweepReport",
            "SweepStopped", "SweepWarning", "base_id", "canonical_parameter", "check_metric",
            "default_metric", "grid_points", "parse_values", "point_key", "point_setup",
-           "ray_available", "run_point", "run_sweep", "sweep_spec", "write_summary"]
+           "ray_available", "run_batch", "run_point", "run_sweep", "run_unit", "sweep_spec", "sweep_units",
+           "write_summary"]

@@ -233,22 +233,32 @@ def simulate_network(net: Network, settings: NetworkRunSettings = NetworkRunSett
     return _run([net], settings, initial_state)[0]
 
 
-def simulate_networks(nets, settings: NetworkRunSettings = NetworkRunSettings()) -> list[NetworkResult]:
+def simulate_networks(nets, settings: NetworkRunSettings = NetworkRunSettings(), *,
+                      rtol=None) -> list[NetworkResult]:
     """Run B networks of one topology from rest as one compiled batch (one kernel call per
-    output interval; ``settings.backend`` must be ``compiled``). Result c is bit for bit
-    what :func:`simulate_network` gives for ``nets[c]``, except ``solver_seconds``: each
-    result holds its share (1/B) of the batch's solver time."""
+    output interval; ``settings.backend`` must be ``compiled``); ``rtol``: one tolerance per
+    network instead of ``settings.rtol``. Result c is bit for bit what
+    :func:`simulate_network` gives for ``nets[c]`` (at its rtol), except ``solver_seconds``:
+    each result holds its share (1/B) of the batch's solver time."""
     nets = list(nets) if isinstance(nets, (list, tuple)) else None
     if not nets or not all(isinstance(n, Network) for n in nets):
         raise ParameterError("networks must be a non-empty list of pneugym.network.Network")
-    if len(nets) > 1 and isinstance(settings, NetworkRunSettings) and settings.backend != "compiled":
+    if not isinstance(settings, NetworkRunSettings):
+        raise ParameterError(f"settings must be a NetworkRunSettings, got {show(settings)}")
+    if settings.backend != "compiled":
         raise ParameterError(f"a batch of networks runs on the compiled backend, got backend = "
                              f"{settings.backend!r}")
-    return _run(nets, settings, None)
+    per_copy = [settings] * len(nets)
+    if rtol is not None:
+        values = list(rtol) if isinstance(rtol, (list, tuple, np.ndarray)) else []
+        if len(values) != len(nets):
+            raise ParameterError(f"rtol must give one value per network ({len(nets)}), got {show(rtol)}")
+        per_copy = [dataclasses.replace(settings, rtol=v) for v in values]
+    return _run(nets, settings, None, per_copy)
 
 
-def _stepper(nets: list, settings: NetworkRunSettings):
-    kw = {"rtol": settings.rtol, "initial_pressure": settings.initial_pressure}
+def _stepper(nets: list, settings: NetworkRunSettings, rtol):
+    kw = {"rtol": rtol, "initial_pressure": settings.initial_pressure}
     if settings.fixed_step is not None:
         kw["fixed_step"] = settings.fixed_step
     if settings.backend == "reference":
@@ -260,14 +270,18 @@ def _stepper(nets: list, settings: NetworkRunSettings):
     return BatchedNetworkStepper(nets, **kw)
 
 
-def _run(nets: list, settings: NetworkRunSettings, initial_state) -> list[NetworkResult]:
+def _run(nets: list, settings: NetworkRunSettings, initial_state, per_copy=None) -> list[NetworkResult]:
+    """Run ``nets`` (one, or a compiled batch) under ``settings``; ``per_copy``: each
+    network's own settings (their rtol), as its result records them."""
     if not isinstance(settings, NetworkRunSettings):
         raise ParameterError(f"settings must be a NetworkRunSettings, got {show(settings)}")
+    per_copy = per_copy or [settings] * len(nets)
     for net in nets:
         net.validate()
         check_network_size(net)
         sample_count(settings.duration, settings.dt_out, values_per_sample(net))
-    st = _stepper(nets, settings)
+    rtol = per_copy[0].rtol if settings.backend == "reference" else np.array([s.rtol for s in per_copy])
+    st = _stepper(nets, settings, rtol)
     if initial_state is not None:
         _set_state(st, initial_state, settings.backend)
     read = _Reader(st, nets, settings.backend == "compiled")
@@ -282,9 +296,9 @@ def _run(nets: list, settings: NetworkRunSettings, initial_state) -> list[Networ
         for out, row in zip(rows, read.sample()):
             out.append(row)
     out = []
-    for net, copy_rows, stats, final in zip(nets, rows, read.stats(), read.final_states()):
+    for net, own, copy_rows, stats, final in zip(nets, per_copy, rows, read.stats(), read.final_states()):
         res = _collect(copy_rows)
-        out.append(NetworkResult(net, settings, initial_state, times, res["nodes"], res["bladders"], res["ends"],
+        out.append(NetworkResult(net, own, initial_state, times, res["nodes"], res["bladders"], res["ends"],
                                  res["gas"], res["inflow"], res["inflows"], res["flows"], res["positions"],
                                  res["sensors"], stats, final, solver / len(nets)))
     return out
