@@ -264,11 +264,11 @@ def run_network_valve_batch(runs) -> list[NetworkValveResult]:
     differ). Result c equals :func:`run_network_valve` of run c bit for bit, except that
     each holds its share of the batch's solver time."""
     runs = list(runs)
-    keys = {batch_key(s, c) for s, c in runs} if runs else {None}
-    if None in keys or len(keys) != 1:
-        raise ParameterError("a batch of network runs needs the compiled backend and one topology, schedule, "
-                             "duration, dt_out and fixed_step (parameters may differ)")
-    nets = [c.scheduled_network(s) for s, c in runs]
+    shared = {(c.backend, s.duration, c.dt_out, c.fixed_step) for s, c in runs}
+    if len(shared) != 1 or next(iter(shared))[0] != "compiled":
+        raise ParameterError("a batch of network runs needs the compiled backend and one duration, dt_out and "
+                             "fixed_step (parameters may differ)")
+    nets = [c.scheduled_network(s) for s, c in runs]  # the stepper checks they share one topology
     settings = runs[0][1].run_settings(runs[0][0])
     rtol = [c.rtol for _, c in runs]
     results = simulate_networks(nets, settings, rtol=rtol)

@@ -2,12 +2,15 @@
 "Supply-line delay")::
 
     python -m pneugym.network.plot_supply_delay docs/network_supply_delay.png [--json FILE]
+        [--backend compiled|reference]
 
 An ideal 1 bar source feeds the Fig. 4 actuator (:class:`~pneugym.fluid.BladderActuator`
 defaults, far end sealed, from rest) directly, or through 0.3-2 m of 4 mm bore polyurethane
 tubing (rigid, or with its real 1 mm wall and E = 50 MPa; 6 x 4 mm tube). Each run is
 ``pneugym experiment valve --network`` with one 5 s open phase; the response time is the time
 to 90 % of the actuator's mean bladder pressure rise (:mod:`pneugym.experiments.network`).
+The ten tube runs share one topology (rigid and elastic tubes differ only in parameters), so
+on the compiled backend (the default) they run as one batch.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import time
 
 import numpy as np
 
-from pneugym.experiments.network import NetworkValveConfig
+from pneugym.experiments.network import NetworkValveConfig, run_network_valve_batch
 from pneugym.experiments.schedule import Schedule
 from pneugym.fluid import BladderActuator
 from pneugym.network import Actuator, Network, Node, PressureSource, Tube, network_to_dict
@@ -41,23 +44,39 @@ def supply_network(length: float | None, rigid: bool = True) -> Network:
     return net.connect("actuator.inlet", "inlet")
 
 
-def measure(lengths=LENGTHS_M, rtol: float = 1e-4) -> dict:
-    """Response times (s) of the actuator alone and behind each supply line."""
+def measure(lengths=LENGTHS_M, rtol: float = 1e-4, backend: str = "compiled") -> dict:
+    """Response times (s) of the actuator alone and behind each supply line (``seconds``:
+    each run's wall time; in a batch, its share of the batch's)."""
     sched = Schedule.parse(f"open:{OPEN_S}")
+
+    def config(net):
+        return NetworkValveConfig(network_to_dict(net), dt_out=DT_OUT_S, rtol=rtol, backend=backend)
+
+    def row(res, seconds):
+        s = res.summary()
+        return {"response_s": s["response_actuator_s"], "final_pa": s["final_pressure_actuator_pa"],
+                "mass_balance_error": s["mass_balance_error"], "steps": s["steps"], "seconds": seconds,
+                "t": res.run.t.tolist(), "mean_pa": res.signals()["actuator"].tolist()}
 
     def one(net):
         c0 = time.perf_counter()
-        res = NetworkValveConfig(network_to_dict(net), dt_out=DT_OUT_S, rtol=rtol).run(sched)
-        s = res.summary()
-        return {"response_s": s["response_actuator_s"], "final_pa": s["final_pressure_actuator_pa"],
-                "mass_balance_error": s["mass_balance_error"], "steps": s["steps"],
-                "seconds": time.perf_counter() - c0, "t": res.run.t.tolist(),
-                "mean_pa": res.signals()["actuator"].tolist()}
+        res = config(net).run(sched)
+        return row(res, time.perf_counter() - c0)
 
+    tubes = [(kind, L) for kind in ("rigid", "elastic") for L in lengths]
+    nets = [supply_network(L, kind == "rigid") for kind, L in tubes]
+    c0 = time.perf_counter()
+    if backend == "compiled":
+        batch = run_network_valve_batch([(sched, config(net)) for net in nets])
+        share = (time.perf_counter() - c0) / len(nets)
+        rows = [row(res, share) for res in batch]
+    else:
+        rows = [one(net) for net in nets]
     out = {"lengths_m": list(lengths), "radius_m": RADIUS_M, "wall_m": WALL_M, "youngs_pa": YOUNGS_PA,
-           "supply_pa": SUPPLY_PA, "rtol": rtol, "none": one(supply_network(None))}
+           "supply_pa": SUPPLY_PA, "rtol": rtol, "backend": backend, "none": one(supply_network(None)),
+           "tube_seconds": time.perf_counter() - c0}
     for kind in ("rigid", "elastic"):
-        out[kind] = [one(supply_network(L, kind == "rigid")) for L in lengths]
+        out[kind] = [r for (k, _), r in zip(tubes, rows) if k == kind]
     return out
 
 
@@ -93,14 +112,23 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.split("::")[0])
     p.add_argument("out", help="the figure (e.g. docs/network_supply_delay.png)")
     p.add_argument("--json", default=None, help="also write the measured numbers here")
+    p.add_argument("--backend", default="compiled", choices=("compiled", "reference"),
+                   help="network stepper (default compiled: the ten tube runs as one batch)")
     args = p.parse_args(argv)
-    data = measure()
+    if args.backend == "compiled":
+        from pneugym.network.batched import warm_up
+
+        warm_up()
+    c0 = time.perf_counter()
+    data = measure(backend=args.backend)
+    seconds = time.perf_counter() - c0
     plot(data, args.out)
     rows = [("none", None, data["none"])] + [(k, L, r) for k in ("rigid", "elastic")
                                               for L, r in zip(data["lengths_m"], data[k])]
     for kind, L, r in rows:
         print(f"{kind:8s} {'-' if L is None else f'{L:g} m':>6s}: response {r['response_s']:.4f} s, "
-              f"mass balance {r['mass_balance_error']:.1e}, {r['steps']} steps, {r['seconds']:.1f} s")
+              f"mass balance {r['mass_balance_error']:.1e}, {r['steps']} steps, {r['seconds']:.2f} s")
+    print(f"{args.backend}: {seconds:.1f} s in all")
     if args.json:
         from pneugym.outputs import write_text
 
