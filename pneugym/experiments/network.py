@@ -246,16 +246,31 @@ def run_network_valve(schedule: Schedule, config: NetworkValveConfig) -> Network
 
 
 def batch_key(schedule: Schedule, config: NetworkValveConfig):
-    """What runs of (``schedule``, ``config``) must share to run as one compiled batch: the
-    network's topology (components, connections, cell counts, far ends, zero-volume nodes,
-    switching-valve laws and the schedule written into them) and the run's duration,
-    sampling and fixed step; None when the run cannot join a batch (the reference backend).
-    Parameters (sizes, conductances, pressures, volumes, the gas, rtol) may differ."""
-    from pneugym.network.batched import topology_key
-
+    """What runs of (``schedule``, ``config``) share when they can run as one compiled batch
+    (hashable), or None when they cannot (the reference backend): the network's description
+    with every number that is only a parameter left out (sizes, moduli, conductances,
+    pressures, volumes other than zero, the gas), so its components, connections, integer
+    fields (cell counts), texts, flags, zero-volume nodes and valve schedules, plus the
+    schedule, sampling and fixed step. Equal keys mean one topology; the batch's stepper
+    checks it again (ParameterError otherwise)."""
     if config.backend != "compiled":
         return None
-    return (topology_key(config.scheduled_network(schedule)), schedule.duration, config.dt_out, config.fixed_step)
+    return (_shape(config.network), schedule.to_text(), schedule.duration, config.dt_out, config.fixed_step,
+            config.valve)
+
+
+def _shape(value, key: str = ""):
+    if key == "schedule":
+        return json.dumps(value)
+    if key == "volume_m3":
+        return "zero" if value == 0 else "volume"
+    if isinstance(value, dict):
+        return tuple((k, _shape(v, k)) for k, v in value.items() if k != "gas")
+    if isinstance(value, (list, tuple)):
+        return tuple(_shape(v) for v in value)
+    if isinstance(value, float):
+        return float
+    return value
 
 
 def run_network_valve_batch(runs) -> list[NetworkValveResult]:

@@ -486,17 +486,6 @@ class BatchedNetworkStepper:
             np.full_like(self._last_live, np.nan)
 
 
-def topology_key(network: Network):
-    """What the networks of one batch must share (hashable): components, connections, cell
-    counts, far ends, zero-volume nodes, switching-valve laws and schedules; two networks
-    with equal keys can be copies of one BatchedNetworkStepper."""
-    if not isinstance(network, Network):
-        raise ParameterError(f"network must be a pneugym.network.Network, got {show(network)}")
-    from pneugym.network._tables import Layout
-
-    return Layout(network).signature
-
-
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernel on a small network (a source, an
     orifice, a node and a 2-cell tube), so that a timed run measures the solver."""
@@ -513,4 +502,4 @@ def warm_up() -> None:
     st.valve_flows()
 
 
-__all__ = ["BatchedNetworkStepper", "topology_key", "warm_up"]
+__all__ = ["BatchedNetworkStepper", "warm_up"]

@@ -216,6 +216,27 @@ def test_points_of_other_cell_counts_run_in_separate_batches_or_alone(tmp_path):
     assert [len(u) for u in sweep_units([(point_key(p), p) for p in points[:2]], _config(), SCHED, 2)] == [1, 1]
 
 
+def test_the_batch_key_leaves_out_parameters_only():
+    """Runs share a batch key when only numbers that are parameters differ (lengths, C, the
+    gas); a cell count, a zero node volume, another schedule or the reference backend each
+    give another key (None for the reference: it never batches)."""
+    from pneugym.experiments.network import batch_key
+
+    def key(net, sched=SCHED, **kw):
+        return batch_key(sched, NetworkValveConfig(network_to_dict(net), **kw))
+
+    net = _network()
+    other = _network(0.7, C=5e-9)
+    other.gas = type(other.gas)(viscosity=1.9e-5)
+    assert key(net) == key(other)
+    assert key(net) != key(_network(cells=6))
+    zero = _network()
+    zero.components["manifold"] = Node("manifold", 0.0)
+    assert key(net) != key(zero)
+    assert key(net) != key(net, Schedule.parse("open:0.04"))
+    assert key(net, backend="reference") is None
+
+
 def test_a_batched_sweep_resumes_and_a_failed_batch_runs_its_points_alone(tmp_path, monkeypatch):
     """Batches keep the sweep's contracts: max_points stops after a batch of that many, a
     rerun skips the recorded points and batches the rest; a batch whose solve fails runs
