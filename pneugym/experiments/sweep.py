@@ -618,14 +618,28 @@ def _stop_on_signals():
         return
 
     def handler(signum, frame):
+        _STOP_REQUESTED.append(signum)
         raise _Stop(signum)
 
+    _STOP_REQUESTED.clear()
     old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         yield
     finally:
         for sig, h in old.items():
             signal.signal(sig, h)
+        _STOP_REQUESTED.clear()
+
+
+#: Signals the handler of :func:`_stop_on_signals` has seen. Python drops an exception a
+#: signal handler raises while a weakref callback or ``__del__`` runs (e.g. inside the import
+#: machinery), so the runners also check this after each unit and while they wait.
+_STOP_REQUESTED: list = []
+
+
+def _check_stop() -> None:
+    if _STOP_REQUESTED:
+        raise _Stop(_STOP_REQUESTED[0])
 
 
 def _bar(total, progress):
@@ -644,6 +658,7 @@ def _run_serial(units, config, schedule, bid, progress, record):
             for rec in run_unit(config, schedule, _points(unit), bid):
                 record(rec)
                 bar.update()
+            _check_stop()
 
 
 def _mp_context():
@@ -710,7 +725,8 @@ def _run_processes(units, config, schedule, bid, workers, progress, record, lock
         pending = {pool.submit(run_unit, config, schedule, _points(u), bid) for u in units}
         with _bar(sum(map(len, units)), progress) as bar:
             while pending:
-                finished, pending = wait(pending, return_when=FIRST_COMPLETED)
+                _check_stop()
+                finished, pending = wait(pending, timeout=0.2, return_when=FIRST_COMPLETED)
                 for fut in finished:
                     try:
                         recs = fut.result()
@@ -775,6 +791,7 @@ def _run_ray(units, config, schedule, bid, address, workers, progress, record):
         pending = [remote.remote(cfg_ref, sched_ref, _points(u), bid) for u in units]
         with _bar(sum(map(len, units)), progress) as bar:
             while pending:
+                _check_stop()
                 finished, pending = ray.wait(pending, num_returns=1)
                 for ref in finished:
                     for rec in ray.get(ref):

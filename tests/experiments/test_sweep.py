@@ -429,3 +429,25 @@ def test_a_killed_sweep_leaves_no_orphan_workers(tmp_path):
     proc.wait(timeout=10)
     assert _wait_gone(workers, timeout=5) == []  # PR_SET_PDEATHSIG: they die with the sweep, not
     # after their > 10 s point
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")  # the dropped _Stop
+def test_a_stop_signal_that_python_drops_still_stops_the_sweep():
+    """Python drops an exception raised in a weakref callback or __del__ (there a signal
+    handler's _Stop is only printed as "Exception ignored"): a SIGTERM arriving while a
+    SIGINT/SIGTERM-stoppable sweep's parent imports a module got lost that way and the sweep
+    ran on. The handler also records the signal, and the runners check it."""
+    import pneugym.experiments.sweep as sw
+
+    class SignalsWhileFinalised:
+        def __del__(self):
+            os.kill(os.getpid(), signal.SIGTERM)
+            for _ in range(1000):  # the handler runs between these bytecodes; its raise is dropped
+                pass
+
+    with pytest.raises(sw._Stop) as stop:
+        with sw._stop_on_signals():
+            obj = SignalsWhileFinalised()
+            del obj  # the _Stop raised inside __del__ is dropped by Python
+            sw._check_stop()
+    assert stop.value.signum == signal.SIGTERM and sw._STOP_REQUESTED == []
