@@ -153,6 +153,10 @@ def test_every_baseline_runs(env_id, name):
         with pytest.raises(ParameterError, match="regulator"):
             make_policy(name, env)
         return
+    if name == "pid_ik":  # ArmReach's (tests/test_control_arm.py): refused here, by name
+        with pytest.raises(ParameterError, match="pid_ik"):
+            make_policy(name, env)
+        return
     policy = make_policy(name, env)
     obs, info = env.reset(seed=0)
     policy.reset(0)
