@@ -242,6 +242,8 @@ class NetworkStepper:
             return x
         x = x.copy()
         low, high = np.full(z.size, -np.inf), np.full(z.size, np.inf)  # sign brackets
+        link = self._zero_links(part)
+        coupled = np.asarray(link.sum(axis=1)).ravel() > 0
         for _ in range(SETTLE_MAX_ITER):
             ev = self._evaluate(x, held, c, part)
             g = -psi[z] - c * ev.f[z]
@@ -249,27 +251,51 @@ class NetworkStepper:
                 break
             low = np.where(g < 0, np.maximum(low, x[z]), low)
             high = np.where(g > 0, np.minimum(high, x[z]), high)
-            lo, hi = self._neighbour_range(np.concatenate([x, held]), part)
-            lo, hi = np.maximum(lo, low), np.minimum(hi, high)
+            nlo, nhi = self._neighbour_range(np.concatenate([x, held]), part)
+            lo, hi = np.maximum(nlo, low), np.minimum(nhi, high)
             empty = ~(lo <= hi)  # a group's neighbours moved past an old sign: drop that
             lo, hi = np.where(empty, np.minimum(lo, hi), lo), np.where(empty, np.maximum(lo, hi), hi)
             dz = self._solve(ev.A[z][:, z], -g)
             cand = x[z] + (dz if dz is not None else np.nan)
-            newton = (ev.diag[z] != 0.0) & (cand >= lo) & (cand <= hi)
+            # a row joined to another settled row: its sign bracket assumed that row fixed,
+            # but Newton moves both, so its candidate need only lie within its neighbours
+            near_lo, near_hi = np.where(coupled, nlo, lo), np.where(coupled, nhi, hi)
+            newton = (ev.diag[z] != 0.0) & (cand >= near_lo) & (cand <= near_hi)
             new = np.where(newton, cand, 0.5 * (lo + hi))
-            moved = float(np.max(np.abs(new - x[z]) / (np.abs(x[z]) + self.p_atm)))
+            step = np.abs(new - x[z]) / (np.abs(x[z]) + self.p_atm)
+            moved = float(np.max(step))
             x[z] = new
             if not moved > SETTLE_TOL:
                 break
+            # a sign seen at the old pressures of a row's settled neighbours says nothing now
+            stale = coupled & (link @ (step > SETTLE_TOL).astype(float) > 0)
+            low, high = np.where(stale, -np.inf, low), np.where(stale, np.inf, high)
         return x
+
+    def _zero_links(self, part: Interval):
+        """(k, k) 0/1 matrix over the settled rows: 1 where two share an open face."""
+        n = self.layout.n_unknowns
+        on = part.flags > 0
+        a, b = self.layout.face_a[on], self.layout.face_b[on]
+        pos = np.full(n + self.layout.n_held, -1)
+        pos[part.settle] = np.arange(part.settle.size)
+        k = (pos[a] >= 0) & (pos[b] >= 0)
+        m = part.settle.size
+        link = sp.coo_matrix((np.ones(2 * int(k.sum())), (np.concatenate([pos[a[k]], pos[b[k]]]),
+                                                           np.concatenate([pos[b[k]], pos[a[k]]]))), shape=(m, m))
+        return (link.tocsr() > 0).astype(float)
 
     # --- Newton ------------------------------------------------------------------------
     def _norm(self, r, x, psi, c, ev: Evaluation, tol, part: Interval) -> float:
         """Largest residual in tolerances: |r| / (w (tol_abs + tol_rel |x|) + round-off
-        floor), w the gas capacity dm/dx (a zero-volume row: the Newton matrix's diagonal);
+        floor), w the gas capacity dm/dx (a zero-volume row: the Newton matrix's diagonal,
+        1 where it vanishes);
         pinned rows do not count."""
         mval, dm = masses(self.layout, x)
-        w = np.where(part.zero, np.abs(ev.diag), dm)
+        # a zero-volume row whose faces pass nothing (all closed, a check valve shut) weighs
+        # 1, its Newton matrix's diagonal: its residual, the round-off gas it carries, can
+        # no longer be moved by any pressure (the compiled kernel's weight)
+        w = np.where(part.zero, np.where(ev.diag == 0.0, 1.0, np.abs(ev.diag)), dm)
         floor = sc.ROUNDOFF_FLOOR * (mval + np.abs(psi) + c * ev.gross[:x.size])
         with np.errstate(all="ignore"):
             q = np.abs(r) / (w * (tol[0] + tol[1] * np.abs(x)) + floor)

@@ -79,3 +79,41 @@ def test_many_random_networks_keep_every_invariant():
     rng = np.random.default_rng([0, 16])
     bad = [r for r in (run_network_case(random_network_case(rng, 20)) for _ in range(20)) if r.violations]
     assert not bad, [(r.label, r.violations[:2]) for r in bad]
+
+
+def _stress_command_case(k, n_steps):
+    """Network case k of ``pneugym bench stress --networks 40 --steps 20 --seed 0``, cut
+    to n_steps control steps."""
+    import dataclasses
+
+    rng = np.random.default_rng([0, 16])
+    cases = [random_network_case(rng, 20) for _ in range(k + 1)]
+    return dataclasses.replace(cases[k], n_steps=n_steps)
+
+
+def test_coupled_zero_volume_nodes_settle():
+    """Regression (stress run, network 20: a regulator, a zero-volume manifold joined to the
+    zero-volume node of act5 by an open 2/2 valve): the inflows of each zero-volume node sum
+    to zero (Kirchhoff) only if settling does not bracket one node by the signs it saw
+    before its neighbour moved; that stale bracket left them unsettled and Newton failed at
+    every step size."""
+    case = _stress_command_case(20, 4)
+    assert "regulator actuators=6" in case.label()
+    r = run_network_case(case)
+    assert r.solver_error is None, r.solver_error
+    assert not r.violations, r.violations
+    assert r.steps_run == 4 and r.mass_balance <= 1e-10
+
+
+def test_a_shut_zero_volume_node_keeps_its_round_off_gas():
+    """Regression (stress run, network 27: the 3/2 valve goes to hold, so the zero-volume
+    manifold's only open face is a check valve that shuts): the node's carried gas is
+    round-off (-5e-25 Pa m^3) that no pressure can pass on, so its row must count in the
+    Newton norm with weight 1, not its vanishing diagonal (an unsatisfiable 1/round-off
+    residual); the gas balance stays exact (<= 1e-10)."""
+    case = _stress_command_case(27, 16)
+    assert "pressure actuators=1" in case.label()
+    r = run_network_case(case)
+    assert r.solver_error is None, r.solver_error
+    assert not r.violations, r.violations
+    assert r.steps_run == 16 and r.mass_balance <= 1e-10
