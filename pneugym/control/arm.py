@@ -22,6 +22,7 @@ import time
 
 import numpy as np
 
+from pneugym.control.pid import episode_scores
 from pneugym.errors import ParameterError, check_int, check_nonnegative
 
 #: (Kp, Ki [1/s], Kd [s]) from :func:`tune_arm` on seeds 5000..5029 (docs/arm.md).
@@ -162,18 +163,7 @@ def tune_arm(env, episodes: int = 30, seed: int = 5000, grid=None, log=None, inv
     rows = []
     for kp, ki, kd in itertools.product(grid["kp"], grid["ki"], grid["kd"]):
         policy = ArmPID(env, (kp, ki, kd), inverse)
-        returns, distances = [], []
-        for i in range(episodes):
-            obs, info = env.reset(seed=seed + i)
-            policy.reset(seed + i)
-            ret, dist, done = 0.0, [], False
-            while not done:
-                obs, reward, terminated, truncated, info = env.step(policy(obs, info))
-                ret += float(reward)
-                dist.append(info["distance"])
-                done = terminated or truncated
-            returns.append(ret)
-            distances.append(float(np.mean(dist)))
+        returns, distances = episode_scores(env, policy, episodes, seed)
         rows.append({"kp": kp, "ki": ki, "kd": kd, "return_mean": float(np.mean(returns)),
                      "distance_mean": float(np.mean(distances))})
         if log is not None:

@@ -132,6 +132,24 @@ def default_feedforward(env) -> str:
     return "nominal" if tuple(env.unwrapped.config.randomize_compliance) != (1.0, 1.0) else "target_pressure"
 
 
+def episode_scores(env, policy, episodes: int, seed: int):
+    """(returns, mean distances) of ``policy`` over episodes ``seed`` .. ``seed + episodes - 1``
+    (one reset seed each): what the gain searches score."""
+    returns, distances = [], []
+    for i in range(episodes):
+        obs, info = env.reset(seed=seed + i)
+        policy.reset(seed + i)
+        ret, dist, done = 0.0, [], False
+        while not done:
+            obs, reward, terminated, truncated, info = env.step(policy(obs, info))
+            ret += float(reward)
+            dist.append(info["distance"])
+            done = terminated or truncated
+        returns.append(ret)
+        distances.append(float(np.mean(dist)))
+    return returns, distances
+
+
 def tune(env, episodes: int = 30, seed: int = 5000, grid=None, log=None):
     """Grid search of (Kp, Ki, Kd, lead) by mean return over episodes ``seed`` ..
     ``seed + episodes - 1`` (disjoint from the evaluation seeds 0..99). Returns (best row,
@@ -140,18 +158,7 @@ def tune(env, episodes: int = 30, seed: int = 5000, grid=None, log=None):
     rows = []
     for kp, ki, kd, lead in itertools.product(grid["kp"], grid["ki"], grid["kd"], grid["lead"]):
         policy = PIDFeedForward(env, (kp, ki, kd, lead), default_feedforward(env))
-        returns, distances = [], []
-        for i in range(episodes):
-            obs, info = env.reset(seed=seed + i)
-            policy.reset(seed + i)
-            ret, dist, done = 0.0, [], False
-            while not done:
-                obs, reward, terminated, truncated, info = env.step(policy(obs, info))
-                ret += float(reward)
-                dist.append(info["distance"])
-                done = terminated or truncated
-            returns.append(ret)
-            distances.append(np.mean(dist))
+        returns, distances = episode_scores(env, policy, episodes, seed)
         rows.append({"kp": kp, "ki": ki, "kd": kd, "lead": lead,
                      "return_mean": float(np.mean(returns)), "distance_mean": float(np.mean(distances))})
         if log is not None:
