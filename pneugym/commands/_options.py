@@ -103,6 +103,18 @@ def cli_settings(args) -> dict:
     return settings_from_cli(args.config_file, args.set_items)
 
 
+def _compile_with_notice(warm_up, message: str) -> None:
+    """Run ``warm_up`` (compile, or load from numba's cache), printing ``message`` on
+    stderr once if it takes longer than :data:`COMPILE_NOTICE_AFTER_S`."""
+    notice = threading.Timer(COMPILE_NOTICE_AFTER_S, lambda: print(message, file=sys.stderr, flush=True))
+    notice.daemon = True
+    notice.start()
+    try:
+        warm_up()
+    finally:
+        notice.cancel()
+
+
 def warm_up_solver(backend: str) -> None:
     """Compile (or load from numba's cache) the solver kernel before a timed run, and say so
     on stderr, once, when that takes long: the first run compiles for ~20 s."""
@@ -112,14 +124,7 @@ def warm_up_solver(backend: str) -> None:
         from pneugym.fluid._kernel import warm_up
     except ImportError:  # no numba: the reference backend runs, nothing to compile
         return
-    notice = threading.Timer(COMPILE_NOTICE_AFTER_S, lambda: print(
-        "compiling the solver (first run only, ~20 s)...", file=sys.stderr, flush=True))
-    notice.daemon = True
-    notice.start()
-    try:
-        warm_up()
-    finally:
-        notice.cancel()
+    _compile_with_notice(warm_up, "compiling the solver (first run only, ~20 s)...")
 
 
 def warm_up_network_solver(backend: str) -> None:
@@ -129,11 +134,4 @@ def warm_up_network_solver(backend: str) -> None:
         return
     from pneugym.network.batched import warm_up
 
-    notice = threading.Timer(COMPILE_NOTICE_AFTER_S, lambda: print(
-        "compiling the network solver (first run only, about a minute)...", file=sys.stderr, flush=True))
-    notice.daemon = True
-    notice.start()
-    try:
-        warm_up()
-    finally:
-        notice.cancel()
+    _compile_with_notice(warm_up, "compiling the network solver (first run only, about a minute)...")
