@@ -47,7 +47,8 @@ from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, FluidStepp
 from pneugym.fluid.dimensionless import p_atm_for_pi_P, youngs_for_pi_E
 from pneugym.fluid.geometry import LONGWAVE_FORMS, MODELS
 from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA
-from pneugym.fluid.simulate import MAX_OUTPUT_VALUES, check_cell_count
+from pneugym.fluid.simulate import MAX_OUTPUT_TIMES, MAX_TIME_S, check_cell_count, sample_count
+from pneugym.fluid.simulate import sample_times as _sample_times
 from pneugym.fluid.valve import set_valve
 from pneugym.mechanics import (
     DEFAULT_COMPLIANCE_DEG_PER_BAR,
@@ -62,9 +63,9 @@ STATE_CODES = {"open": 0, "hold": 1, "vent": 2}
 DELAY_FRACTION = 0.9
 #: Bounds checked before anything is allocated: samples per run (t = 0 to the end every
 #: dt_out), stored pressures (samples x bladders, MAX_OUTPUT_VALUES = 10^7, 80 MB per
-#: array) and the run time, s (11.6 days of simulated time).
-MAX_OUTPUT_SAMPLES = 1_000_000
-MAX_DURATION_S = 1e6
+#: array) and the run time, s (11.6 days of simulated time); declared once, in
+#: pneugym.fluid.simulate.
+MAX_OUTPUT_SAMPLES, MAX_DURATION_S = MAX_OUTPUT_TIMES, MAX_TIME_S
 #: The scalar results of :meth:`ValveResult.summary` (what a sweep can plot).
 METRICS = ("final_heading_deg", "final_tip_x_m", "final_tip_y_m", "max_heading_deg",
            "final_mean_pressure_pa", "final_mass_kg", "steady_heading_deg", "steady_tip_y_m",
@@ -404,27 +405,13 @@ def check_sampling(duration: float, dt_out: float, bladders: int = 1) -> int:
     dt_out = check_positive("dt_out", dt_out, "s")
     if duration > MAX_DURATION_S:
         raise ParameterError(f"the schedule lasts {duration:g} s; at most {MAX_DURATION_S:g} s per run")
-    count = math.floor(duration / dt_out * (1 + 1e-12)) + 2  # the end may add a sample
-    if count > MAX_OUTPUT_SAMPLES:
-        smallest = duration / (MAX_OUTPUT_SAMPLES - 2)
-        raise ParameterError(f"dt_out = {dt_out:g} s over {duration:g} s gives {count} samples; at most "
-                             f"{MAX_OUTPUT_SAMPLES} per run (dt_out >= {smallest:.3g} s)")
-    if count * bladders > MAX_OUTPUT_VALUES:
-        raise ParameterError(f"{count} samples x {bladders} bladders = {count * bladders} pressures; at "
-                             f"most {MAX_OUTPUT_VALUES} per run (raise dt_out)")
-    return int(count)
+    return sample_count(duration, dt_out, bladders, ("bladders", "pressures"))
 
 
 def sample_times(duration: float, dt_out: float) -> np.ndarray:
     """0, dt_out, 2 dt_out, ... up to ``duration``, with ``duration`` itself last."""
     check_sampling(duration, dt_out)
-    n = int(math.floor(duration / dt_out * (1 + 1e-12)))
-    t = np.arange(n + 1) * dt_out
-    if duration - t[-1] > 1e-9 * max(1.0, duration):
-        t = np.append(t, duration)
-    else:
-        t[-1] = duration
-    return t
+    return _sample_times(duration, dt_out)
 
 
 def run_valve(schedule: Schedule, config: ValveConfig = ValveConfig()) -> ValveResult:

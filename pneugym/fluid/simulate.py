@@ -7,6 +7,7 @@ defaults), far end sealed, inlet stepped to 1 bar gauge at t = 0 from rest at 0 
 from __future__ import annotations
 
 import dataclasses
+import math
 import time
 from dataclasses import dataclass, field
 
@@ -26,6 +27,32 @@ MAX_TIME_S = 1e6
 MAX_CELLS = 100_000
 MAX_OUTPUT_VALUES = 10_000_000
 
+
+
+def sample_count(duration: float, dt_out: float, per_sample: int = 1, what=("values", "stored values")) -> int:
+    """Samples of a run sampled at t = 0, every ``dt_out`` s and at ``duration`` (the end
+    may add one), after checking them against :data:`MAX_OUTPUT_TIMES` and the stored
+    values (samples x ``per_sample``, named by ``what``: (per-sample name, total name))
+    against :data:`MAX_OUTPUT_VALUES`, before anything is allocated."""
+    count = math.floor(duration / dt_out * (1 + 1e-12)) + 2
+    if count > MAX_OUTPUT_TIMES:
+        raise ParameterError(f"dt_out = {dt_out:g} s over {duration:g} s gives {count} samples; at most "
+                             f"{MAX_OUTPUT_TIMES} per run (dt_out >= {duration / (MAX_OUTPUT_TIMES - 2):.3g} s)")
+    if count * per_sample > MAX_OUTPUT_VALUES:
+        raise ParameterError(f"{count} samples x {per_sample} {what[0]} = {count * per_sample} {what[1]}; at "
+                             f"most {MAX_OUTPUT_VALUES} per run (raise dt_out)")
+    return int(count)
+
+
+def sample_times(duration: float, dt_out: float) -> np.ndarray:
+    """0, dt_out, 2 dt_out, ... up to ``duration``, with ``duration`` itself last (s)."""
+    n = int(math.floor(duration / dt_out * (1 + 1e-12)))
+    t = np.arange(n + 1) * dt_out
+    if duration - t[-1] > 1e-9 * max(1.0, duration):
+        t = np.append(t, duration)
+    else:
+        t[-1] = duration
+    return t
 
 @dataclass
 class SimulationResult:

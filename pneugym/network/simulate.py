@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import time
 from dataclasses import dataclass
 
@@ -32,15 +31,20 @@ import numpy as np
 
 from pneugym.errors import ParameterError, PneugymError, check_choice, check_positive, check_range, show
 from pneugym.fluid.geometry import BladderActuator
-from pneugym.fluid.simulate import MAX_CELLS
+from pneugym.fluid.simulate import (
+    MAX_CELLS,
+    MAX_OUTPUT_TIMES,
+    MAX_OUTPUT_VALUES,
+    MAX_TIME_S,
+    sample_count,
+    sample_times,
+)
 from pneugym.network.components import CHANNELS, Actuator, Node, Tank
 from pneugym.network.description import Network, network_from_dict, network_to_dict
 
-#: Bounds checked before any work (as ``experiment valve``): samples per run, stored values
-#: (samples x values per sample) and the run time, s.
-MAX_OUTPUT_SAMPLES = 1_000_000
-MAX_OUTPUT_VALUES = 10_000_000
-MAX_DURATION_S = 1e6
+#: Bounds checked before any work (as ``experiment valve``, declared once in
+#: pneugym.fluid.simulate): samples per run, stored values and the run time, s.
+MAX_OUTPUT_SAMPLES, MAX_DURATION_S = MAX_OUTPUT_TIMES, MAX_TIME_S
 #: What a run's JSON is (``kind``), so a repeat can tell it from another file.
 RESULT_KIND = "pneugym-network-run"
 #: Network steppers: the compiled kernel (default) and the numpy reference.
@@ -88,31 +92,6 @@ class NetworkRunSettings:
         return dataclasses.asdict(self)
 
 
-def sample_count(duration: float, dt_out: float, values_per_sample: int = 1) -> int:
-    """Samples of a run (t = 0, every ``dt_out``, the end), after checking them and the
-    stored values against :data:`MAX_OUTPUT_SAMPLES` and :data:`MAX_OUTPUT_VALUES`."""
-    count = math.floor(duration / dt_out * (1 + 1e-12)) + 2  # the end may add a sample
-    if count > MAX_OUTPUT_SAMPLES:
-        raise ParameterError(f"dt_out = {dt_out:g} s over {duration:g} s gives {count} samples; at most "
-                             f"{MAX_OUTPUT_SAMPLES} per run (dt_out >= {duration / (MAX_OUTPUT_SAMPLES - 2):.3g} s)")
-    if count * values_per_sample > MAX_OUTPUT_VALUES:
-        raise ParameterError(f"{count} samples x {values_per_sample} values = {count * values_per_sample} "
-                             f"stored values; at most {MAX_OUTPUT_VALUES} per run (raise dt_out)")
-    return count
-
-
-def sample_times(duration: float, dt_out: float) -> np.ndarray:
-    """0, dt_out, 2 dt_out, ... up to ``duration``, with ``duration`` itself last (s)."""
-    n = int(math.floor(duration / dt_out * (1 + 1e-12)))
-    t = np.arange(n + 1) * dt_out
-    if duration - t[-1] > 1e-9 * max(1.0, duration):
-        t = np.append(t, duration)
-    else:
-        t[-1] = duration
-    return t
-
-
-# --- the network's parts, as the run reads them ------------------------------------------
 def _bladder_channels(net: Network) -> list[Actuator]:
     return [c for c in net.of_type(Actuator) if isinstance(c.channel, BladderActuator)]
 
