@@ -81,14 +81,9 @@ class Layout:
         held_by = {}
         for c in net.of_type(PressureSource, Atmosphere):
             held_by[net.node_of(c.name, "out")] = c
-        tank_at = {}
+        tank_at = {}  # (a tank on a held node is refused by net.validate())
         for c in net.of_type(Tank):
-            node = net.node_of(c.name, "out")
-            if node in held_by:
-                raise ParameterError(f"tank {c.name!r}: its node {node!r} is held by {held_by[node].kind} "
-                                     f"{held_by[node].name!r}, so the tank's gas would never change; join it "
-                                     f"through a valve or a tube")
-            tank_at.setdefault(node, []).append(c.name)
+            tank_at.setdefault(net.node_of(c.name, "out"), []).append(c.name)
         self.tank_at = tank_at
         # channels
         self.channels = []          # (name, lo, n)
