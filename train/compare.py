@@ -23,9 +23,15 @@ def load(paths) -> dict:
     """{policy: summary} of every file; ParameterError-like SystemExit on mismatched seeds."""
     policies, seeds = {}, None
     for path in paths:
-        with open(path) as f:
-            data = json.load(f)
-        for name, summary in data["policies"].items():
+        try:
+            with open(path) as f:
+                data = json.load(f)
+            items = data["policies"].items()
+        except OSError as exc:
+            raise SystemExit(f"compare: {path}: cannot read it ({exc.strerror})") from None
+        except (ValueError, KeyError, TypeError, AttributeError):
+            raise SystemExit(f"compare: {path}: not a train/evaluate.py JSON file (no 'policies' table)") from None
+        for name, summary in items:
             s = [e["seed"] for e in summary["per_episode"]]
             if seeds is None:
                 seeds = s

@@ -86,6 +86,15 @@ def main(argv=None) -> int:
     parser.add_argument("--tail", type=int, default=10, help="steps averaged for the steady command")
     parser.add_argument("--json", default=None, metavar="FILE")
     args = parser.parse_args(argv)
+    from pneugym.errors import ParameterError, check_int
+
+    try:
+        check_int("--episodes", args.episodes, low=2)  # a slope and an interval need two
+        check_int("--seed", args.seed, low=0)
+        check_int("--tail", args.tail, low=1, high=120)
+    except ParameterError as exc:
+        print(f"infer_c: {exc}", file=sys.stderr)
+        return 2
     import torch
 
     torch.set_num_threads(1)

@@ -40,3 +40,12 @@ def test_files_with_other_seeds_are_refused(tmp_path):
     p2.write_text(json.dumps({"policies": {"y": _summary([1.0, 2.0], [5, 6])}}))
     with pytest.raises(SystemExit, match="other seeds"):
         compare.load([p1, p2])
+
+
+def test_a_missing_or_foreign_file_is_one_line(tmp_path):
+    with pytest.raises(SystemExit, match="cannot read it"):
+        compare.load([tmp_path / "none.json"])
+    other = tmp_path / "other.json"
+    other.write_text("[1, 2]")
+    with pytest.raises(SystemExit, match="not a train/evaluate.py JSON"):
+        compare.load([other])
