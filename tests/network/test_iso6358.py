@@ -63,7 +63,9 @@ def test_laminar_branch_is_the_hermite_quadratic(b):
         assert q == pytest.approx(K * P1 * (s0 * d + s1 * d * d), rel=1e-12, abs=1e-18)
     iso_linear_at_rlam = K * P1 * f_l * (1 - R_LAMINAR) / (1 - R_LAMINAR)
     assert iso6358_flow_scalar(P1, R_LAMINAR * P1, K, b)[0] == pytest.approx(iso_linear_at_rlam, rel=1e-12)
-    assert iso6358_laminar_slope(b) == pytest.approx(s0, rel=1e-14)
+    # s0 is a difference of O(1/(1 - r_lam)) terms: the last-bit rounding of f_l and g_l,
+    # which a compiled kernel may contract differently on another CPU, grows ~1000-fold.
+    assert iso6358_laminar_slope(b) == pytest.approx(s0, rel=1e-12)
     # linear in dp as dp -> 0: q / dp -> k s0
     dp = 1e-3
     assert iso6358_flow_scalar(P1, P1 - dp, K, b)[0] / dp == pytest.approx(K * s0, rel=1e-6)
