@@ -30,6 +30,8 @@ from collections import namedtuple
 import numpy as np
 
 from pneugym.errors import ParameterError
+from pneugym.network._assembly import FACE_PATH, REGULATOR_DROOP, build_layout
+from pneugym.network._assembly import FACE_REGULATOR as FACE_REGULATOR_PATH
 from pneugym.network.components import (
     CHANNELS,
     SENSORS,
@@ -50,8 +52,6 @@ from pneugym.network.iso6358 import flow_coefficient
 FACE_LINEAR, FACE_ISO, FACE_CHECK, FACE_REGULATOR = 0, 1, 2, 3
 #: Held-node kinds (Topology.held_kind): a fixed pressure, or a regulator's lagged set point.
 HELD_FIXED, HELD_REGULATOR = 0, 1
-#: Droop of a regulator at full flow, as a fraction of its absolute set pressure (spec).
-REGULATOR_DROOP = 0.01
 #: Parameters per node face (Params.face_par columns).
 N_FACE_PAR = 4
 
@@ -69,70 +69,46 @@ Params = namedtuple("Params", "h A S R T same pa mu floor vol held_p held_p0 hel
 
 
 class Layout:
-    """Names -> indices of one network topology (see the module docstring)."""
+    """Names -> indices of one network topology (see the module docstring), read off the
+    reference's :func:`~pneugym.network._assembly.build_layout`: node ``j`` here is entry
+    ``n_cells + j`` of its P, and its lumped faces are the node faces, in the same order."""
 
     def __init__(self, net):
         net.validate()
-        comps = net.components
-        for c in comps.values():
+        for c in net.components.values():
             if not isinstance(c, (Node, PressureSource, Atmosphere, Regulator, Tank, LinearValve, Orifice,
                                   CheckValve, Valve22, Valve32) + CHANNELS + SENSORS):
                 raise ParameterError(f"BatchedNetworkStepper: {c.kind} {c.name!r} is not supported")
-        held_by = {}
-        for c in net.of_type(PressureSource, Atmosphere):
-            held_by[net.node_of(c.name, "out")] = c
-        tank_at = {}  # (a tank on a held node is refused by net.validate())
-        for c in net.of_type(Tank):
-            tank_at.setdefault(net.node_of(c.name, "out"), []).append(c.name)
-        self.tank_at = tank_at
-        # channels
-        self.channels = []          # (name, lo, n)
-        m = 0
-        for c in net.of_type(*CHANNELS):
-            n = c.grid().n_cells
-            self.channels.append((c.name, m, n))
-            m += n
-        self.n_cells = m
-        # nodes
-        self.free_nodes = [n.name for n in net.nodes if n.name not in held_by]
-        self.held = []              # (label, kind, component name): label is the node or the regulator
-        for c in net.of_type(PressureSource, Atmosphere):
-            self.held.append((net.node_of(c.name, "out"), HELD_FIXED, c.name))
-        for r in net.of_type(Regulator):
-            self.held.append((r.name, HELD_REGULATOR, r.name))
-        self.node_id = {name: j for j, name in enumerate(self.free_nodes)}
-        nf = len(self.free_nodes)
-        for j, (label, _, _) in enumerate(self.held):
-            self.node_id[label] = nf + j
-        for node, tanks in tank_at.items():
-            for t in tanks:
-                self.node_id[t] = self.node_id[node]
-        self.n_free, self.n_held = nf, len(self.held)
-        self.n_unknowns = m + nf
-        self.ch_in = [self.node_id[net.node_of(name, "inlet")] for name, _, _ in self.channels]
-        self.ch_far = [self.node_id[net.node_of(name, "far")] if "far" in comps[name].ports else -1
-                       for name, _, _ in self.channels]
+        ref = build_layout(net)
+        m = self.n_cells = ref.n_cells
+        self.channels = [(c.name, c.lo, c.n) for c in ref.channels]   # (name, lo, n)
+        self.grids = {c.name: c.grid for c in ref.channels}
+        self.floor = [c.floor for c in ref.channels]   # Pa gauge: no cell at or below
+        self.free_nodes = list(ref.free_nodes)
+        # (label, kind, component name): label is the node or the regulator
+        self.held = [(h.name, HELD_REGULATOR if h.lag >= 0.0 else HELD_FIXED, h.source) for h in ref.held]
+        self.node_id = {name: i - m for name, i in ref.index.items()}
+        self.n_free, self.n_held = len(self.free_nodes), len(self.held)
+        self.n_unknowns = ref.n_unknowns
+        self.ch_in = [c.inlet - m for c in ref.channels]
+        self.ch_far = [-1 if c.far is None else c.far - m for c in ref.channels]
+        self.volume = ref.volume   # m^3 per free node (the node's plus its tanks')
+        self.start = ref.start     # free node -> its tanks' initial pressure (Pa gauge)
         # node faces: (component, from port, to port, law)
-        self.faces = []
-        self.switching = {}         # valve name -> {(from, to): face index}
-        for v in net.of_type(LinearValve, Orifice, CheckValve, Valve22, Valve32, Regulator):
-            if isinstance(v, Regulator):
-                self.faces.append((v.name, "internal", "out", FACE_REGULATOR))
-                continue
-            law = {LinearValve: FACE_LINEAR, Orifice: FACE_ISO, CheckValve: FACE_CHECK}.get(type(v))
-            if law is not None:
-                self.faces.append((v.name, "in", "out", law))
-                continue
-            law = FACE_LINEAR if v.conductance_m3 is not None else FACE_ISO
-            pairs = (("supply", "work"), ("work", "vent")) if isinstance(v, Valve32) else (("in", "out"),)
-            self.switching[v.name] = {}
-            for a, b in pairs:
-                self.switching[v.name][(a, b)] = len(self.faces)
-                self.faces.append((v.name, a, b, law))
-        self.face_a, self.face_b = [], []
-        for name, a, b, _ in self.faces:
-            for port, out in ((a, self.face_a), (b, self.face_b)):
-                out.append(self.node_id[name] if port == "internal" else self.node_id[net.node_of(name, port)])
+        self.faces, self.switching = [], {}  # switching: valve name -> {(from, to): face index}
+        for f in ref.lumped:
+            comp = f.comp
+            if f.kind == FACE_REGULATOR_PATH:
+                self.faces.append((comp.name, "internal", "out", FACE_REGULATOR))
+            elif f.kind == FACE_PATH:
+                self.switching.setdefault(comp.name, {})[f.path] = len(self.faces)
+                law = FACE_LINEAR if comp.conductance_m3 is not None else FACE_ISO
+                self.faces.append((comp.name, *f.path, law))
+            else:
+                law = {LinearValve: FACE_LINEAR, Orifice: FACE_ISO, CheckValve: FACE_CHECK}[type(comp)]
+                self.faces.append((comp.name, "in", "out", law))
+        self.face_a = [f.a - m for f in ref.lumped]
+        self.face_b = [f.b - m for f in ref.lumped]
         self.signature = self._signature(net)
 
     @staticmethod
@@ -180,15 +156,15 @@ def _face_parameters(comp, law, gas) -> list:
 def build(networks):
     """(Layout, Topology, Params, node initial pressures (B, NF) with NaN where none is set,
     grids per copy: a list of {channel name: Grid}) for a list of networks of one topology."""
-    layout = Layout(networks[0])
-    for k, net in enumerate(networks[1:], start=1):
-        other = Layout(net)
+    layouts = [Layout(net) for net in networks]
+    layout = layouts[0]
+    for k, other in enumerate(layouts[1:], start=1):
         if other.signature != layout.signature:
             raise ParameterError(f"network {k} of the batch has another topology than network 0 (components, "
                                  f"connections, cell counts, far ends, zero-volume nodes, switching-valve "
                                  f"laws and schedules must agree; parameters may differ)")
     b, m, nf, nh, ne = len(networks), layout.n_cells, layout.n_free, layout.n_held, len(layout.faces)
-    grids = [{name: net.components[name].grid() for name, _, _ in layout.channels} for net in networks]
+    grids = [lay.grids for lay in layouts]
     jmax = max([g.laws.area_coef.shape[1] for gs in grids for g in gs.values()] + [1])
     h = np.zeros((b, m))
     laws = np.zeros((4, b, m, jmax))
@@ -202,7 +178,7 @@ def build(networks):
     for c, net in enumerate(networks):
         gas = net.gas
         pa[c], mu[c] = gas.p_atm, gas.viscosity
-        for k, (name, lo, n) in enumerate(layout.channels):
+        for name, lo, n in layout.channels:
             g = grids[c][name]
             h[c, lo:lo + n] = g.widths
             for q, field in enumerate(("area_coef", "area_comp", "res_coef", "res_comp")):
@@ -210,14 +186,10 @@ def build(networks):
                 laws[q, c, lo:lo + n, :arr.shape[1]] = arr
             if n > 1:
                 same[c, lo:lo + n - 1] = g.same_law
-            floor[c, k] = max(-gas.p_atm, g.laws.collapse_limit())
-        for j, name in enumerate(layout.free_nodes):
-            vol[c, j] = net.components[name].volume_m3
-            tanks = [net.components[t] for t in layout.tank_at.get(name, ())]
-            if tanks:  # the node starts at its tanks' volume-weighted pressure
-                v = sum(t.volume_m3 for t in tanks)
-                vol[c, j] += v
-                init[c, j] = sum(t.volume_m3 * t.initial_pressure_pa for t in tanks) / v
+        floor[c] = layouts[c].floor
+        vol[c] = layouts[c].volume
+        for j, name in enumerate(layout.free_nodes):  # (a node with tanks starts at their pressure)
+            init[c, j] = layouts[c].start.get(name, np.nan)
         for j, (_, kind, src) in enumerate(layout.held):
             comp = net.components[src]
             if kind == HELD_REGULATOR:
