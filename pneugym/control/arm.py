@@ -42,10 +42,19 @@ def is_arm(env) -> bool:
 
 
 def arm_core(env):
-    """The ArmCore of an ArmReach env; ParameterError naming the env otherwise."""
+    """The ArmCore of an ArmReach env whose actions are pressures (or an ArmCore itself);
+    ParameterError naming the env otherwise."""
+    from pneugym.envs.arm import ArmCore
+
+    if isinstance(env, ArmCore):
+        return env
     core = getattr(env.unwrapped, "_core", None)
     if not is_arm(env):
         raise ParameterError(f"env must be PneuGym/ArmReach, got {env.unwrapped!r}")
+    if core.residual_scale is not None:
+        raise ParameterError(f"the arm baselines command pressures; this env's actions are "
+                             f"residuals (residual_scale={core.residual_scale:g}): make it "
+                             f"without residual_scale")
     return core
 
 
@@ -130,6 +139,44 @@ class ArmPID:
 
     def __call__(self, obs, info):
         return segment_actions(self.command(info), self.sides)
+
+
+class ResidualBase:
+    """The base controller of ``ArmReach(residual_scale=s)``: one :class:`ArmPID` with
+    ``inverse="ik"`` (:data:`ARM_IK_GAINS`: the ``pid_ik`` baseline) per arm of an ArmCore.
+    An action a in [-1, 1]^S becomes the segment set points
+
+        u_k = clip(u_pid,k + s a_k, low, 1)   (fractions of p_max; a pair: net, low = -1),
+
+    so a = 0 is exactly ``pid_ik`` and a policy learns only the correction to it.
+    """
+
+    def __init__(self, core, scale: float):
+        self.core, self.scale = core, float(scale)
+        self.pids = [ArmPID(core, inverse="ik") for _ in range(core.batch_size)]
+
+    def reset(self, arms) -> None:
+        for k in arms:
+            self.pids[k].reset()
+
+    def commands(self, residual: np.ndarray) -> np.ndarray:
+        """(B, C) regulator commands (Pa) of (B, S) residuals in [-1, 1]."""
+        core, out = self.core, []
+        for k, pid in enumerate(self.pids):
+            u = pid.command({"target_m": core.target[k], "bladder_pressure_pa": core.bladder_p[k]})
+            u = np.clip(u + self.scale * residual[k], pid.low, 1.0)
+            out.append(segment_actions(u, core.sides))
+        return (np.asarray(out, dtype=float) + 1.0) * (0.5 * core.config.p_max_pa)
+
+    def get_state(self) -> list:
+        return [(p.integral.copy(), None if p.last_error is None else p.last_error.copy(),
+                 None if p._ik is None else (p._ik[0].copy(), p._ik[1].copy())) for p in self.pids]
+
+    def set_state(self, state) -> None:
+        for p, (integral, last_error, ik) in zip(self.pids, state):
+            p.integral = integral.copy()
+            p.last_error = None if last_error is None else last_error.copy()
+            p._ik = None if ik is None else (ik[0].copy(), ik[1].copy())
 
 
 def solve_ik(core, target_m, low: float = 0.0) -> np.ndarray:

@@ -48,20 +48,24 @@ class ArmTask:
 
     Action a in [-1, 1]^(S sides) -> command p_j = (a_j + 1) / 2 * p_max (Pa gauge), held
     over the control period (clipped; non-finite or mis-shaped actions raise ParameterError).
+    With a ``residual`` base controller (:class:`~pneugym.control.arm.ResidualBase`) the
+    action is instead one residual per segment, a in [-1, 1]^S, added to the base's command.
     """
 
     name = "arm"
 
-    def __init__(self, n_segments: int, p_max_pa: float, sides: int = 1):
+    def __init__(self, n_segments: int, p_max_pa: float, sides: int = 1, residual=None):
         self.n_segments, self.p_max_pa, self.sides = n_segments, p_max_pa, sides
         self.n_channels = n_segments * sides
+        self.residual = residual
+        self.n_actions = self.n_channels if residual is None else n_segments
 
     def action_space(self) -> spaces.Box:
-        return spaces.Box(-1.0, 1.0, shape=(self.n_channels,), dtype=np.float32)
+        return spaces.Box(-1.0, 1.0, shape=(self.n_actions,), dtype=np.float32)
 
     def check_action(self, actions, batch: int | None) -> np.ndarray:
         """(B, S sides) regulator commands (Pa) of checked actions."""
-        s = self.n_channels
+        s = self.n_actions
         want = (s,) if batch is None else (batch, s)
         try:
             a = np.asarray(actions, dtype=float)
@@ -71,7 +75,10 @@ class ArmTask:
             raise ParameterError(f"action must have shape {want}, got shape {a.shape}")
         if not np.isfinite(a).all():
             raise ParameterError(f"action must be finite, got {actions!r}")
-        return (np.clip(a.reshape(-1, s), -1.0, 1.0) + 1.0) * (0.5 * self.p_max_pa)
+        a = np.clip(a.reshape(-1, s), -1.0, 1.0)
+        if self.residual is not None:
+            return self.residual.commands(a)
+        return (a + 1.0) * (0.5 * self.p_max_pa)
 
 
 class ArmCore:
@@ -89,7 +96,7 @@ class ArmCore:
     """
 
     def __init__(self, config: PneuConfig, segment_lengths_m, batch_size: int,
-                 actuation: str = "single"):
+                 actuation: str = "single", residual_scale: float | None = None):
         if config.regulator_lag_s != 0.0:
             raise ParameterError(f"regulator_lag_s must be 0 for ArmReach (ideal regulators), "
                                  f"got {config.regulator_lag_s:g} s")
@@ -102,7 +109,13 @@ class ArmCore:
         self.n_segments = s = len(self.lengths)
         self.n_channels = ch = s * sides
         self.n_bladders = n = config.n_bladders
-        self.task = ArmTask(s, config.p_max_pa, sides)
+        self.residual_scale = check_residual_scale(residual_scale)
+        residual = None
+        if self.residual_scale is not None:
+            from pneugym.control.arm import ResidualBase
+
+            residual = ResidualBase(self, self.residual_scale)
+        self.task = ArmTask(s, config.p_max_pa, sides, residual)
         self._grid_kwargs = {"model": config.fluid_model, "cells_per_channel": config.cells_per_channel}
         self.segment_grids = [dataclasses.replace(config.actuator, length=L).grid(**self._grid_kwargs)
                               for L in self.lengths]
@@ -234,6 +247,8 @@ class ArmCore:
         if self.scenes is not None:
             for k in idx:
                 self.scenes[k].reset()
+        if self.task.residual is not None:
+            self.task.residual.reset(idx)
         active = np.zeros(self.batch_size, bool)
         active[idx] = True
         self._read_out(active, advance_chain=False)
@@ -367,14 +382,17 @@ class ArmCore:
         grids and gases, MuJoCo arms)."""
         return {"task": "arm", "batch_size": self.batch_size, "lengths": self.lengths,
                 "actuation": self.actuation, "observation_size": self.observation_size,
+                "residual_scale": self.residual_scale,
+                "residual": None if self.task.residual is None else self.task.residual.get_state(),
                 "stepper": _copy_stepper(self.stepper), "skipped_solves": self.skipped_solves,
                 "arrays": {k: getattr(self, k).copy() for k in self._ARRAYS},
                 "grids": list(self.grids), "gases": list(self.gases),
                 "scenes": None if self.scenes is None else [sc.get_state() for sc in self.scenes]}
 
     def set_state(self, state: dict) -> None:
-        want = ("arm", self.batch_size, self.lengths, self.actuation, self.observation_size)
-        keys = ("task", "batch_size", "lengths", "actuation", "observation_size")
+        want = ("arm", self.batch_size, self.lengths, self.actuation, self.observation_size,
+                self.residual_scale)
+        keys = ("task", "batch_size", "lengths", "actuation", "observation_size", "residual_scale")
         if not isinstance(state, dict) or tuple(state.get(k) for k in keys) != want:
             raise ParameterError(f"state does not fit this arm simulation ({', '.join(keys)}) = {want}")
         self.stepper = _copy_stepper(state["stepper"])
@@ -382,6 +400,8 @@ class ArmCore:
         for k in self._ARRAYS:
             np.copyto(getattr(self, k), state["arrays"][k])
         self.grids, self.gases = list(state["grids"]), list(state["gases"])
+        if self.task.residual is not None:
+            self.task.residual.set_state(state["residual"])
         if self.scenes is not None:
             for sc, st, c in zip(self.scenes, state["scenes"], self.compliance):
                 sc.set_compliance(float(c))
@@ -419,6 +439,17 @@ class ArmCore:
         self.view = None
 
 
+def check_residual_scale(value) -> float | None:
+    """``residual_scale``: None (actions are pressures) or a number in (0, 1]."""
+    if value is None:
+        return None
+    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
+    if not ok or not 0.0 < float(value) <= 1.0:
+        raise ParameterError(f"residual_scale must be None or a number in (0, 1] (a fraction of "
+                             f"p_max), got {value!r}")
+    return float(value)
+
+
 def _make(config, config_file, segment_lengths_m, settings):
     lengths = check_segment_lengths(segment_lengths_m)
     if not 2 <= len(lengths) <= 3:
@@ -453,6 +484,13 @@ class ArmReachEnv(PneuReachEnv):
     ways, joint angle = c (p_a,n - p_b,n) (Eq. 19 of the pressure difference). Equal
     pressures leave the segment straight; side b alone mirrors side a alone. All 2 S B
     channels advance in the same batched solver call.
+
+    With `residual_scale=s` (a number in (0, 1]; default None: the pressure actions above)
+    the action is `Box(-1, 1, (S,), float32)`, one residual per segment on top of the
+    `pid_ik` baseline (:class:`~pneugym.control.arm.ResidualBase`): segment k's set point
+    is u_k = clip(u_pid,k + s a_k, 0, 1) (a pair: net, in [-1, 1]), where u_pid,k is the
+    per-segment P controller Kp = 6 around the inverse kinematics of the target's position.
+    a = 0 is exactly `pid_ik`, so a policy learns only the correction (residual RL).
 
     ## Observation Space
 
@@ -535,9 +573,10 @@ class ArmReachEnv(PneuReachEnv):
     ## Arguments
 
     `gym.make("PneuGym/ArmReach-v0", segment_lengths_m=(0.10, 0.07, 0.05),
-    actuation="single", **settings)`: `segment_lengths_m` holds 2 or 3 lengths (m, each
-    within the actuator's length range); `actuation` is `"single"` (one channel per
-    segment) or `"antagonistic"` (a pair); `settings` are
+    actuation="single", residual_scale=None, **settings)`: `segment_lengths_m` holds 2 or
+    3 lengths (m, each within the actuator's length range); `actuation` is `"single"` (one
+    channel per segment) or `"antagonistic"` (a pair); `residual_scale` makes the actions
+    residuals on `pid_ik` (see Action Space); `settings` are
     :class:`~pneugym.envs.config.PneuConfig` fields as for BendReach (`actuator` gives
     every segment its cross-section and bladder count, its `length` is replaced by the
     segment's; `fluid_model`, `cells_per_channel`, `rtol`, `mechanics`,
@@ -558,17 +597,18 @@ class ArmReachEnv(PneuReachEnv):
 
     * v0: initial release; later, with the same default trajectories (bit for bit,
       tests/envs/test_arm_options.py): domain randomisation, the "tip" and "supply"
-      observation sets, `frame_stack`, `actuation="antagonistic"`, `info["domain_factors"]`.
+      observation sets, `frame_stack`, `actuation="antagonistic"`, `info["domain_factors"]`,
+      `residual_scale`.
     """
 
     def __init__(self, config: PneuConfig | None = None, render_mode: str | None = None,
                  config_file=None, segment_lengths_m=DEFAULT_SEGMENT_LENGTHS_M,
-                 actuation: str = "single", **settings):
+                 actuation: str = "single", residual_scale: float | None = None, **settings):
         utils.EzPickle.__init__(self, config, render_mode, config_file, segment_lengths_m,
-                                actuation, **settings)
+                                actuation, residual_scale, **settings)
         self.config, lengths = _make(config, config_file, segment_lengths_m, settings)
         self.render_mode = check_render_mode(render_mode)
-        self._attach_core(ArmCore(self.config, lengths, 1, actuation))
+        self._attach_core(ArmCore(self.config, lengths, 1, actuation, residual_scale))
 
 
 class ArmReachVectorEnv(PneuReachVectorEnv):
@@ -578,13 +618,14 @@ class ArmReachVectorEnv(PneuReachVectorEnv):
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = DEFAULT_EPISODE_STEPS,
                  render_mode: str | None = None, config: PneuConfig | None = None,
                  config_file=None, segment_lengths_m=DEFAULT_SEGMENT_LENGTHS_M,
-                 actuation: str = "single", **settings):
+                 actuation: str = "single", residual_scale: float | None = None, **settings):
         self.num_envs = check_int("num_envs", num_envs, low=1)
         self.max_episode_steps = (None if max_episode_steps is None
                                   else check_int("max_episode_steps", max_episode_steps, low=1))
         self.config, self.segment_lengths_m = _make(config, config_file, segment_lengths_m, settings)
         self.render_mode = check_render_mode(render_mode, ("rgb_array",))
-        self._core = ArmCore(self.config, self.segment_lengths_m, self.num_envs, actuation)
+        self._core = ArmCore(self.config, self.segment_lengths_m, self.num_envs, actuation,
+                             residual_scale)
         low, high = self._core.observation_bounds()
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = self._core.task.action_space()
@@ -598,7 +639,7 @@ class ArmReachVectorEnv(PneuReachVectorEnv):
 
     def __getstate__(self):
         out = {"args": (self.num_envs, self.max_episode_steps, self.render_mode, self.config, None,
-                        self.segment_lengths_m, self._core.actuation)}
+                        self.segment_lengths_m, self._core.actuation, self._core.residual_scale)}
         if not self._needs_reset:
             out["simulation_state"] = self.get_state()
         return out
