@@ -95,6 +95,7 @@ from pneugym.fluid.scheme import (
     newton_verdict,
     predictor_weights,
     rejected_step_factor,
+    weighted_error,
 )
 
 _X0, _X1, _X2 = GL_X
@@ -772,15 +773,7 @@ def _error_estimate(f_1, f_2, p_2, dm, hstep, atol, rtol, lo, di, up, rhs, est, 
     for i in range(m):
         rhs[i] = ERR_CONST * hstep * (f_2[i] - f_1[i])
     _thomas(lo, di, up, rhs, est, cp, dq)
-    cmax = 0.0
-    for i in range(m):
-        cmax = max(cmax, dm[i])
-    err = 0.0
-    for i in range(m):
-        e = abs(est[i]) * (dm[i] / cmax) / (atol + rtol * abs(p_2[i]))
-        if e > err:
-            err = e
-    return err
+    return weighted_error(est, dm, p_2, atol, rtol)
 
 
 @njit(cache=True, error_model="numpy")

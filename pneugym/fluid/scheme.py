@@ -191,6 +191,23 @@ def linear_accept(theta, clipped, norm):
     return theta > 0.0 and not clipped and theta * norm <= NEWTON_LINEAR_ACCEPT
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def weighted_error(est, dm, x, atol, rtol):
+    """The local error in tolerances, max_i |est_i| (dm_i / max dm) / (atol + rtol |x_i|):
+    the error estimate ``est`` (Pa) of each unknown weighed by its share of the gas
+    capacity dm/dp (m^3; 0 at a zero-volume node), at the new pressures ``x`` (Pa)."""
+    n = x.shape[0]
+    cmax = 0.0
+    for i in range(n):
+        cmax = max(cmax, dm[i])
+    err = 0.0
+    for i in range(n):
+        e = abs(est[i]) * (dm[i] / cmax) / (atol + rtol * abs(x[i]))
+        if e > err:
+            err = e
+    return err
+
+
 @njit(cache=True)
 def accepted_step_factor(err):
     """Factor of the next step after an accepted one with error ``err`` (in tolerances)."""

@@ -88,6 +88,7 @@ from pneugym.fluid.scheme import (
     newton_verdict,
     predictor_weights,
     rejected_step_factor,
+    weighted_error,
 )
 from pneugym.network import iso6358
 from pneugym.network._tables import FACE_ISO, FACE_LINEAR, FACE_REGULATOR, HELD_REGULATOR, Params, Topology
@@ -908,15 +909,7 @@ def _error_estimate(f_1, f_2, x_2, dm, hstep, atol, rtol, net, top, w):
             w_rhs[m + j] = 0.0
     if not solve(w_rhs, w_est, top, w):
         return np.inf
-    cmax = 0.0
-    for i in range(n):
-        cmax = max(cmax, dm[i])
-    err = 0.0
-    for i in range(n):
-        e = abs(w_est[i]) * (dm[i] / cmax) / (atol + rtol * abs(x_2[i]))
-        if e > err:
-            err = e
-    return err
+    return weighted_error(w_est, dm, x_2, atol, rtol)
 
 
 @njit(cache=True, error_model="numpy", inline="always")
