@@ -11,28 +11,16 @@ import json
 
 import numpy as np
 import pytest
+from _nettools import P_SRC, small_network
 
 from pneugym.cli import main
 from pneugym.errors import ParameterError
 from pneugym.experiments.network import NetworkValveConfig, run_network_valve_batch
 from pneugym.experiments.schedule import Schedule
 from pneugym.experiments.sweep import ResultStore, grid_points, point_key, run_sweep, sweep_units
-from pneugym.fluid import BladderActuator
-from pneugym.network import (
-    Actuator,
-    FlowSensor,
-    Network,
-    Node,
-    Orifice,
-    PressureSensor,
-    PressureSource,
-    Tube,
-    network_to_dict,
-    save_network,
-)
+from pneugym.network import Node, network_to_dict
 from pneugym.network.simulate import NetworkRunSettings, simulate_network, simulate_networks
 
-P_SRC = 1e5
 #: The kernel's agreement with the reference (test_network_kernel.py): 1e-8 of 1 bar.
 ROUND_OFF_PA = 1e-8 * P_SRC
 RUN = ["--duration", "0.05", "--dt-out", "0.01"]
@@ -41,21 +29,8 @@ SERIES = ("nodes", "bladders", "channel_ends", "valve_flows", "sensors", "inflow
 SAME_WORK = ("steps", "rejected", "newton_iterations", "max_newton_per_step")
 
 
-def _network(length=0.2, cells=8, C=2e-9):
-    """source (1 bar) -> orifice -> manifold (2 uL) -> tube -> fitting -> 3-bladder actuator."""
-    net = Network()
-    net.add(PressureSource("src", P_SRC), Node("supply"), Orifice("orifice", C=C, b=0.3),
-            Node("manifold", 2e-6), Tube("line", length, 1e-3, 3e-4, 5e7, cells=cells), Node("fitting", 1e-7),
-            Actuator("act", BladderActuator(n_bladders=3)), PressureSensor("p_tip", "act", bladder=2),
-            FlowSensor("q_orifice", "orifice"))
-    net.connect("src.out", "supply").connect("orifice.in", "supply").connect("orifice.out", "manifold")
-    net.connect("line.inlet", "manifold").connect("line.far", "fitting").connect("act.inlet", "fitting")
-    return net
 
 
-@pytest.fixture
-def net_file(tmp_path):
-    return save_network(_network(), tmp_path / "net.toml")
 
 
 def _simulate(tmp_path, name, *argv):
@@ -156,7 +131,7 @@ def test_a_batch_of_networks_equals_each_network_run_alone():
     """Each copy of a BatchedNetworkStepper takes its own adaptive steps at its own rtol, so
     simulate_networks on three networks of one topology (other tube lengths, orifice sizes
     and tolerances) gives, copy by copy, every number a run of that network alone gives."""
-    nets = [_network(0.1, C=1e-9), _network(0.3), _network(0.6, C=4e-9)]
+    nets = [small_network(0.1, C=1e-9), small_network(0.3), small_network(0.6, C=4e-9)]
     rtols = [1e-4, 3e-4, 1e-5]
     settings = NetworkRunSettings(duration=0.05, dt_out=0.01)
     batch = simulate_networks(nets, settings, rtol=rtols)
@@ -165,13 +140,13 @@ def test_a_batch_of_networks_equals_each_network_run_alone():
         assert _without_timing(res.to_json()) == _without_timing(alone.to_json())
     assert batch[0].stats != batch[2].stats  # the copies did take their own steps
     with pytest.raises(ParameterError, match="another topology"):
-        simulate_networks([_network(cells=8), _network(cells=6)], settings)
+        simulate_networks([small_network(cells=8), small_network(cells=6)], settings)
     with pytest.raises(ParameterError, match="compiled backend"):
         simulate_networks(nets, NetworkRunSettings(duration=0.05, backend="reference"))
 
 
 def _config(**kw):
-    return NetworkValveConfig(network_to_dict(_network()), dt_out=0.01, **kw)
+    return NetworkValveConfig(network_to_dict(small_network()), dt_out=0.01, **kw)
 
 
 def _metrics(rep):
@@ -225,12 +200,12 @@ def test_the_batch_key_leaves_out_parameters_only():
     def key(net, sched=SCHED, **kw):
         return batch_key(sched, NetworkValveConfig(network_to_dict(net), **kw))
 
-    net = _network()
-    other = _network(0.7, C=5e-9)
+    net = small_network()
+    other = small_network(0.7, C=5e-9)
     other.gas = type(other.gas)(viscosity=1.9e-5)
     assert key(net) == key(other)
-    assert key(net) != key(_network(cells=6))
-    zero = _network()
+    assert key(net) != key(small_network(cells=6))
+    zero = small_network()
     zero.components["manifold"] = Node("manifold", 0.0)
     assert key(net) != key(zero)
     assert key(net) != key(net, Schedule.parse("open:0.04"))

@@ -9,43 +9,13 @@ import json
 
 import numpy as np
 import pytest
+from _nettools import P_SRC
 
 from pneugym.cli import main
-from pneugym.fluid import BladderActuator
-from pneugym.network import (
-    Actuator,
-    FlowSensor,
-    Network,
-    Node,
-    Orifice,
-    PressureSensor,
-    PressureSource,
-    Tube,
-    load_network,
-    network_from_dict,
-    save_network,
-)
+from pneugym.network import load_network, network_from_dict
 from pneugym.network.stepper import NetworkStepper
 
-P_SRC = 1e5
 RUN = ["--duration", "0.05", "--dt-out", "0.01", "--fixed-step", "1e-3"]
-
-
-def _network():
-    """source (1 bar) -> orifice -> manifold (2 uL) -> 20 cm tube -> fitting -> actuator."""
-    net = Network()
-    net.add(PressureSource("src", P_SRC), Node("supply"), Orifice("orifice", C=2e-9, b=0.3),
-            Node("manifold", 2e-6), Tube("line", 0.2, 1e-3, 3e-4, 5e7, cells=8), Node("fitting", 1e-7),
-            Actuator("act", BladderActuator(n_bladders=3)), PressureSensor("p_tip", "act", bladder=2),
-            FlowSensor("q_orifice", "orifice"))
-    net.connect("src.out", "supply").connect("orifice.in", "supply").connect("orifice.out", "manifold")
-    net.connect("line.inlet", "manifold").connect("line.far", "fitting").connect("act.inlet", "fitting")
-    return net
-
-
-@pytest.fixture
-def net_file(tmp_path):
-    return save_network(_network(), tmp_path / "net.toml")
 
 
 def _run(tmp_path, net_file, *extra, name="run"):
