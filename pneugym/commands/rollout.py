@@ -97,18 +97,25 @@ def run(args) -> int:
         record = _run_episode(env, policy, seed, args.video)
     finally:
         env.close()
+    length = reach_length_m(env)
     if args.plot is not None:
-        _plot(record, args.plot, env.unwrapped.config)
+        _plot(record, args.plot, length)
     final = record["infos"][-1]
-    length = env.unwrapped.config.length_m
-    work = final["fluid_work"]
+    work = final.get("fluid_work")  # (ArmReach's info has no solver counters)
     print(f"{env_id} policy={args.policy} seed={seed} steps={len(record['rewards'])} "
           f"return={float(np.sum(record['rewards'])):.4f} "
-          f"final_distance={final['distance']:.4g} L ({final['distance'] * length * 1e3:.3g} mm) "
-          f"solver_steps={work['steps']}"
+          f"final_distance={final['distance']:.4g} L ({final['distance'] * length * 1e3:.3g} mm)"
+          + (f" solver_steps={work['steps']}" if work is not None else "")
           + (f" video={args.video}" if args.video else "")
           + (f" plot={args.plot}" if args.plot else ""))
     return 0
+
+
+def reach_length_m(env) -> float:
+    """The length L (m) that ``info["distance"]`` is measured in: the actuator's, or the
+    whole arm's (ArmReach)."""
+    unwrapped = env.unwrapped
+    return float(getattr(unwrapped._core, "length_m", unwrapped.config.length_m))
 
 
 def _run_episode(env, policy, seed, video_path):
@@ -150,20 +157,28 @@ VALVE_LABELS = ("valve supply", "valve hold", "valve vent")
 
 def _frame(env, info, p_max, action):
     """The rendered chain with the pressure panel: time, and the valve position (ValveReach)
-    or the inlet pressure (BendReach)."""
+    or the inlet pressure (BendReach); an arm's bladders channel by channel, base first,
+    with every inlet's pressure."""
     import gymnasium as gym
+    import numpy as np
 
-    from pneugym.video import compose_with_panel
+    from pneugym.video import compose_with_panel, pressure_unit
 
     if action is not None and isinstance(env.action_space, gym.spaces.Discrete):
         inlet = VALVE_LABELS[int(action)]
     else:
-        inlet = info["inlet_pressure_pa"]
-    return compose_with_panel(env.render(), info["bladder_pressure_pa"], p_max, time_s=info["time_s"],
-                              inlet=inlet)
+        inlet = np.asarray(info["inlet_pressure_pa"], dtype=float)
+        if inlet.size > 1:  # in the panel's unit (its first line); one decimal for a pair
+            _, scale = pressure_unit(p_max)
+            digits = 2 if inlet.size <= 3 else 1
+            inlet = ("in " if inlet.size <= 3 else "") + " ".join(f"{v / scale:.{digits}f}" for v in inlet)
+        else:
+            inlet = float(inlet)
+    p = np.asarray(info["bladder_pressure_pa"], dtype=float).reshape(-1)
+    return compose_with_panel(env.render(), p, p_max, time_s=info["time_s"], inlet=inlet)
 
 
-def _plot(record, path, config) -> None:
+def _plot(record, path, length_m: float) -> None:
     from pathlib import Path
 
     import numpy as np
@@ -176,20 +191,15 @@ def _plot(record, path, config) -> None:
     inlet = np.array([i["inlet_pressure_pa"] for i in infos]) / 1e5
     tip = np.array([i["tip_m"] for i in infos]) * 1e3
     target = np.array([i["target_m"] for i in infos]) * 1e3
-    dist = np.array([i["distance"] for i in infos]) * config.length_m * 1e3
-    n = p.shape[1]
+    dist = np.array([i["distance"] for i in infos]) * length_m * 1e3
 
     fig = Figure(figsize=(8.0, 8.0), layout="constrained")
     FigureCanvasAgg(fig)
     ax1, ax2, ax3 = fig.subplots(3, 1, sharex=True)
-    from matplotlib import colormaps
-
-    colours = colormaps["viridis"](np.linspace(0.0, 0.9, n))  # inlet side dark, far end light
-    for k in range(n):
-        ax1.plot(t, p[:, k], color=colours[k], lw=1.2, label=f"bladder {k + 1}" if k in (0, n - 1) else None)
-    ax1.plot(t, inlet, "k--", lw=1.0, label="inlet")
-    ax1.axhline(infos[-1]["target_pressure_pa"] / 1e5, color="r", ls=":", lw=1.0,
-                label="target pressure")
+    if p.ndim == 3:
+        _plot_channels(ax1, t, p, inlet, np.atleast_1d(infos[-1]["target_pressure_pa"]) / 1e5)
+    else:
+        _plot_bladders(ax1, t, p, inlet, infos[-1]["target_pressure_pa"] / 1e5)
     ax1.set_ylabel("gauge pressure (bar)")
     ax1.legend(loc="lower right", fontsize=8)
     ax1.grid(alpha=0.3)
@@ -209,3 +219,32 @@ def _plot(record, path, config) -> None:
 
     with atomic_output(Path(path)) as tmp:
         fig.savefig(tmp, dpi=110)
+
+
+def _plot_bladders(ax, t, p, inlet, target_bar) -> None:
+    """One actuator: every bladder (bar; inlet side dark), its inlet and the target pressure."""
+    import numpy as np
+    from matplotlib import colormaps
+
+    n = p.shape[1]
+    colours = colormaps["viridis"](np.linspace(0.0, 0.9, n))
+    for k in range(n):
+        ax.plot(t, p[:, k], color=colours[k], lw=1.2, label=f"bladder {k + 1}" if k in (0, n - 1) else None)
+    ax.plot(t, inlet, "k--", lw=1.0, label="inlet")
+    ax.axhline(target_bar, color="r", ls=":", lw=1.0, label="target pressure")
+
+
+def _plot_channels(ax, t, p, inlet, target_bar) -> None:
+    """An arm: each channel's mean bladder pressure (bar) and inlet (dashed), each segment's
+    target pressure (dotted; net, p_a - p_b, for an antagonistic pair)."""
+    channels, segments = p.shape[1], target_bar.size
+    sides = channels // segments
+    for j in range(channels):
+        colour = f"C{j}"
+        name = f"segment {j // sides + 1}" + ("ab"[j % sides] if sides == 2 else "")
+        ax.plot(t, p[:, j].mean(axis=1), color=colour, lw=1.4, label=f"{name} mean")
+        ax.plot(t, inlet[:, j], color=colour, ls="--", lw=0.9)
+    for k, value in enumerate(target_bar):
+        ax.axhline(value, color=f"C{k * sides}", ls=":", lw=1.0)
+    ax.plot([], [], "k--", lw=0.9, label="inlets")
+    ax.plot([], [], "k:", lw=1.0, label="target pressures")

@@ -38,6 +38,23 @@ def test_video_and_plot_are_written(tmp_path, capsys):
     assert frames.shape[0] == 7 and frames.shape[1] == 48  # reset + 6 steps; panel beside
 
 
+@pytest.mark.parametrize("env_id", ["PneuGym/ArmReach-v0", "PneuGym/Track-v0", "PneuGym/BendReachUncertain-v0"])
+def test_every_task_rolls_out_with_video_and_plot(env_id, tmp_path, capsys):
+    """Each registered task writes its video (the arm: all its bladders in the panel) and
+    plot; the distance in mm is in the task's own length (the arm: the whole arm's)."""
+    video, plot = tmp_path / "r.gif", tmp_path / "r.png"
+    assert main(["rollout", "--env", env_id, "--policy", "pid", "--steps", "4", "--video", str(video),
+                 "--plot", str(plot), "--set", "render_width=64", "--set", "render_height=48"]) == 0
+    line = _summary(capsys)
+    assert line.startswith(f"{env_id} policy=pid seed=0 steps=4 ")
+    assert video.stat().st_size > 1000 and plot.stat().st_size > 10_000
+    env = gym.make(env_id)
+    _, info = env.reset(seed=0)
+    length = env.unwrapped._core.length_m if "Arm" in env_id else env.unwrapped.config.length_m
+    final, mm = map(float, re.search(r"final_distance=(\S+) L \((\S+) mm\)", line).groups())
+    assert mm == pytest.approx(final * length * 1e3, rel=2e-3)
+
+
 def test_mp4_by_suffix(tmp_path, capsys):
     video = tmp_path / "r.mp4"
     assert main(["rollout", "--policy", "random", "--steps", "3", "--video", str(video),
