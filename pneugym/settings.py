@@ -14,6 +14,10 @@ actuator in air; units SI, pressures in Pa gauge unless named absolute)::
     p_max_pa = 2e5
     target_pressure_range = [0.2, 0.8]
 
+    [arm]               # PneuGym/ArmReach's own arguments (pneugym.envs.arm.ARM_ARGUMENTS)
+    segment_lengths_m = [0.10, 0.05]
+    actuation = "antagonistic"
+
 Every field is documented in docs/configuration.md. The API:
 
 * :func:`load_settings` -- a file -> ``{"actuator": {...}, "gas": {...}, "env": {...}}``;
@@ -42,7 +46,9 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover - Python 3.10
     import tomli as tomllib
 
-SECTIONS = ("actuator", "gas", "env")
+#: The tables of a PneuConfig, and then ArmReach's own arguments.
+CONFIG_SECTIONS = ("actuator", "gas", "env")
+SECTIONS = CONFIG_SECTIONS + ("arm",)
 #: PneuConfig fields that have their own table instead of an [env] entry.
 _OWN_TABLE = ("actuator", "gas")
 
@@ -56,6 +62,10 @@ def _section_class(section: str):
 
 def section_fields(section: str) -> tuple[str, ...]:
     """The valid field names of a table, in declaration order."""
+    if section == "arm":
+        from pneugym.envs.arm import ARM_ARGUMENTS
+
+        return ARM_ARGUMENTS
     names = tuple(f.name for f in dataclasses.fields(_section_class(section)))
     return tuple(n for n in names if n not in _OWN_TABLE) if section == "env" else names
 
@@ -70,8 +80,11 @@ def _check_section(section: str, table, where: str) -> dict:
     valid = section_fields(section)
     for name in table:
         if name not in valid:
-            hint = (f" (it has its own [{name}] section)" if section == "env" and name in _OWN_TABLE
-                    else "")
+            hint = ""
+            if section == "env" and name in _OWN_TABLE:
+                hint = f" (it has its own [{name}] section)"
+            elif section == "env" and name in section_fields("arm"):
+                hint = f" (it is ArmReach's: [arm] {name}, --set arm.{name}=...)"
             raise ParameterError(f"{where}: unknown setting {name!r} (no such field in [{section}]){hint}; "
                                  f"valid fields: {', '.join(valid)}")
     return table
@@ -152,10 +165,10 @@ def settings_from_cli(config_path=None, set_list=None) -> dict:
 
 
 def make_kwargs(settings: dict) -> dict:
-    """``gym.make`` keyword arguments of ``settings``: the [env] fields, and the [actuator]
-    and [gas] tables as dicts (PneuConfig builds their objects)."""
+    """``gym.make`` keyword arguments of ``settings``: the [env] and [arm] fields, and the
+    [actuator] and [gas] tables as dicts (PneuConfig builds their objects)."""
     check_settings(settings)
-    out = dict(settings.get("env", {}))
+    out = {**settings.get("env", {}), **settings.get("arm", {})}
     out.update({name: dict(settings[name]) for name in _OWN_TABLE if name in settings})
     return out
 

@@ -21,7 +21,7 @@ def test_the_shipped_example_is_exactly_the_defaults_and_lists_every_field():
     """models/fig4_actuator.toml documents every field, each at its default."""
     loaded = settings.load_settings(EXAMPLE)
     assert settings.config_from_settings(loaded) == PneuConfig() == PneuConfig.from_file(EXAMPLE)
-    for section in settings.SECTIONS:
+    for section in settings.CONFIG_SECTIONS:
         assert tuple(loaded[section]) == settings.section_fields(section), section
     assert loaded == settings.settings_of(PneuConfig())
 
@@ -133,3 +133,19 @@ def test_a_config_round_trips_through_its_tables():
     assert settings.config_from_settings(settings.settings_of(cfg)) == cfg
     assert dataclasses.asdict(cfg)["actuator"]["n_bladders"] == 4
     assert np.isfinite(cfg.compliance)
+
+
+def test_the_arm_table_passes_armreach_its_own_arguments(tmp_path):
+    """[arm] (segment_lengths_m, actuation, residual_scale) reaches ArmReach's constructor
+    from a file or --set; a bare field names the table; another task refuses it by name."""
+    path = tmp_path / "arm.toml"
+    path.write_text('[arm]\nsegment_lengths_m = [0.10, 0.05]\nactuation = "antagonistic"\n')
+    kwargs = settings.make_kwargs(settings.settings_from_cli(path, ["arm.residual_scale=0.5"]))
+    assert kwargs == {"segment_lengths_m": [0.10, 0.05], "actuation": "antagonistic", "residual_scale": 0.5}
+    env = gym.make("PneuGym/ArmReach-v0", **kwargs)
+    assert env.unwrapped._core.lengths == (0.10, 0.05) and env.unwrapped._core.sides == 2
+    assert env.action_space.shape == (2,)  # one residual per segment
+    with pytest.raises(ParameterError, match=r"\[arm\] actuation, --set arm.actuation"):
+        settings.apply_overrides({}, ["actuation=antagonistic"])
+    with pytest.raises(ParameterError, match="actuation: an argument of PneuGym/ArmReach only"):
+        gym.make("PneuGym/BendReach-v0", actuation="antagonistic")

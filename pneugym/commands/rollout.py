@@ -29,8 +29,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--policy", default=DEFAULT_POLICY, metavar="NAME|PATH",
                         help="random, static (= constant: the static-inverse pressure), bangbang "
                              "(fill, then hold; default), pid (static pressure plus a PID on the "
-                             "bend) or the path of a saved stable-baselines3 model, e.g. "
-                             "train/models/bendreach_ppo.zip")
+                             "bend), mpc (model-predictive, pneugym's solver as its model), pid_ik "
+                             "(ArmReach: the PID's set point from inverse kinematics) or the path "
+                             "of a saved stable-baselines3 model, e.g. train/models/bendreach_ppo.zip")
     parser.add_argument("--algo", default="auto",
                         choices=("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn"),
                         help="algorithm of a saved model (auto: the one recorded beside it, else "

@@ -40,6 +40,9 @@ ARM_INFO_KEYS = ("time_s", "tip_m", "tip_heading_rad", "target_m", "target_press
 ARM_REWARD_KEYS = ("reward_distance", "reward_gas")
 #: ``actuation``: one channel per segment, or an antagonistic pair (one per side).
 ACTUATIONS = ("single", "antagonistic")
+#: ArmReach's own keyword arguments beside the PneuConfig settings (the [arm] table of a
+#: settings file, docs/configuration.md).
+ARM_ARGUMENTS = ("segment_lengths_m", "actuation", "residual_scale")
 
 
 class ArmTask:

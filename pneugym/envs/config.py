@@ -318,6 +318,9 @@ def make_config(config: PneuConfig | None = None, config_file=None, **overrides)
             base = dataclasses.asdict(getattr(config, name))
             overrides[name] = settings.check_settings({name: overrides[name]}, "gym.make")[name]
             overrides[name] = {**base, **overrides[name]}
+    arm_only = [n for n in unknown if n in settings.section_fields("arm")]
+    if arm_only:
+        raise ParameterError(f"{', '.join(arm_only)}: an argument of PneuGym/ArmReach only ([arm] table)")
     if unknown:
         raise ParameterError(f"unknown setting(s) {', '.join(unknown)}; valid settings: "
                              f"{', '.join(sorted(names))}")
