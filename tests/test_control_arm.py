@@ -27,6 +27,25 @@ def test_pid_without_gains_is_the_static_inverse(arm):
         obs, _, _, _, info = arm.step(a)
 
 
+def test_static_inverse_of_an_antagonistic_pair_bends_both_ways():
+    """A pair holds |u*_k| p_max on the side of the net target's sign, the other side vented
+    (so a segment bent toward -y is not left straight), and reaches the target as the
+    single-channel arm does; the PID without gains commands the same."""
+    env = gym.make("PneuGym/ArmReach-v0", actuation="antagonistic")
+    p_max = env.unwrapped.config.p_max_pa
+    for seed in range(6):
+        obs, info = env.reset(seed=seed)
+        static, pid = ArmStatic(env), ArmPID(env, (0.0, 0.0, 0.0))
+        a = static(obs, info)
+        u = info["target_pressure_pa"] / p_max
+        np.testing.assert_allclose((a[0::2] + 1) / 2, np.maximum(u, 0), atol=1e-7)
+        np.testing.assert_allclose((a[1::2] + 1) / 2, np.maximum(-u, 0), atol=1e-7)
+        np.testing.assert_array_equal(a, pid(obs, info))
+    for _ in range(120):
+        obs, _, _, _, info = env.step(static(obs, info))
+    assert (info["target_pressure_pa"] < 0).any() and info["distance"] < 0.02
+
+
 def test_pid_law_is_feedforward_plus_proportional_bend_error(arm):
     """u_k = clip(u*_k + Kp (u*_k - mean_n p_kn / p_max)) (Eq. 19: a segment's bend is
     c sum p_kn, so its mean pressure measures the bend)."""

@@ -87,8 +87,9 @@ class ArmStatic:
         pass
 
     def __call__(self, obs, info):
-        u = np.clip(np.asarray(info["target_pressure_pa"], float) / self.p_max, self.sides - 2.0, 1.0)
-        return segment_actions(u, self.sides)
+        from pneugym.envs.arm import static_inverse_actions
+
+        return static_inverse_actions(info["target_pressure_pa"], self.p_max, self.sides)
 
 
 class ArmPID:
