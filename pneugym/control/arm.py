@@ -115,6 +115,19 @@ class ArmPID:
         self.last_error = None
         self._ik = None  # (target, u*) of the last inverse-kinematics solve
 
+    def get_memory(self) -> tuple:
+        """A copy of what the controller remembers between steps (integral, last error, the
+        last inverse-kinematics solve)."""
+        ik = None if self._ik is None else (self._ik[0].copy(), self._ik[1].copy())
+        return (self.integral.copy(), None if self.last_error is None else self.last_error.copy(), ik)
+
+    def set_memory(self, memory: tuple) -> None:
+        """Restore a :meth:`get_memory` copy."""
+        integral, last_error, ik = memory
+        self.integral = integral.copy()
+        self.last_error = None if last_error is None else last_error.copy()
+        self._ik = None if ik is None else (ik[0].copy(), ik[1].copy())
+
     def set_point(self, info) -> np.ndarray:
         """u*_k: the target's segment pressures / p_max, or (``inverse="ik"``) the
         inverse kinematics of the target's position (:func:`solve_ik`, nominal c)."""
@@ -170,14 +183,11 @@ class ResidualBase:
         return (np.asarray(out, dtype=float) + 1.0) * (0.5 * core.config.p_max_pa)
 
     def get_state(self) -> list:
-        return [(p.integral.copy(), None if p.last_error is None else p.last_error.copy(),
-                 None if p._ik is None else (p._ik[0].copy(), p._ik[1].copy())) for p in self.pids]
+        return [p.get_memory() for p in self.pids]
 
     def set_state(self, state) -> None:
-        for p, (integral, last_error, ik) in zip(self.pids, state):
-            p.integral = integral.copy()
-            p.last_error = None if last_error is None else last_error.copy()
-            p._ik = None if ik is None else (ik[0].copy(), ik[1].copy())
+        for p, memory in zip(self.pids, state):
+            p.set_memory(memory)
 
 
 def solve_ik(core, target_m, low: float = 0.0) -> np.ndarray:
