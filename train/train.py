@@ -41,7 +41,8 @@ The config (JSON, or TOML when ``tomllib`` is available: Python >= 3.11) holds:
 
 Output: the model zip, <model>.env.json, <model>.vecnormalize.json (if used), and
 <log_dir>/summary.json (steps, wall time, final eval). A bad config is one line naming the
-key (exit status 2).
+key (exit status 2). Ctrl-C or SIGTERM stops training after the current step and still
+writes all of these (the summary names the signal); a second Ctrl-C stops at once.
 """
 
 from __future__ import annotations
@@ -233,6 +234,33 @@ def make_callbacks(cfg, log_dir: Path, vec_norm):
                 return False
             return True
 
+    class Interrupt(BaseCallback):
+        """SIGINT (Ctrl-C) or SIGTERM stops training after the current step, so the model
+        and its record are still written (a second Ctrl-C stops at once)."""
+
+        def __init__(self):
+            super().__init__()
+            self.signal, self._previous = None, {}
+
+        def _on_training_start(self):
+            import signal
+
+            def request(signum, frame):
+                self.signal = signal.Signals(signum).name
+                signal.signal(signal.SIGINT, signal.default_int_handler)  # the second Ctrl-C
+
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                self._previous[sig] = signal.signal(sig, request)
+
+        def _on_step(self):
+            return self.signal is None
+
+        def _on_training_end(self):
+            import signal
+
+            for sig, handler in self._previous.items():
+                signal.signal(sig, handler)
+
     class FixedEval(BaseCallback):
         def __init__(self, freq):
             super().__init__()
@@ -263,7 +291,8 @@ def make_callbacks(cfg, log_dir: Path, vec_norm):
                 if vec_norm is not None:
                     save_normalization(vec_norm, normalization_path(log_dir / "best_model.zip"))
 
-    cbs = {"wall": WallClock(cfg["max_wall_s"]), "eval": FixedEval(int(cfg["eval_freq"]))}
+    cbs = {"wall": WallClock(cfg["max_wall_s"]), "eval": FixedEval(int(cfg["eval_freq"])),
+           "interrupt": Interrupt()}
     if cfg["progress_bar"]:
         cbs["bar"] = TqdmBar()
     if cfg["checkpoint_freq"]:
@@ -329,7 +358,8 @@ def train(cfg: dict) -> dict:
     model.learn(total_timesteps=int(cfg["total_timesteps"]), callback=list(cbs.values()),
                 tb_log_name=cfg["algo"])
     wall = time.time() - t0
-    cbs["eval"].evaluate() if cfg["eval_freq"] else None
+    if cfg["eval_freq"] and cbs["interrupt"].signal is None:  # (a signal asks for a quick exit)
+        cbs["eval"].evaluate()
     out = Path(cfg["output"])
     out.parent.mkdir(parents=True, exist_ok=True)
     kept = "last"
@@ -350,7 +380,8 @@ def train(cfg: dict) -> dict:
         policy_kwargs=cfg["policy_kwargs"]))
     summary = {"timesteps": int(model.num_timesteps), "wall_s": wall,
                "steps_per_s": model.num_timesteps / max(wall, 1e-9),
-               "stopped_by_wall_clock": cbs["wall"].stopped, "output": str(out), "kept": kept,
+               "stopped_by_wall_clock": cbs["wall"].stopped, "stopped_by_signal": cbs["interrupt"].signal,
+               "output": str(out), "kept": kept,
                "best_eval_timesteps": None if not cbs["eval"].rows else max(
                    cbs["eval"].rows, key=lambda r: r["return_mean"])["timesteps"],
                "final_eval": cbs["eval"].rows[-1] if cbs["eval"].rows else None,

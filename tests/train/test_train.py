@@ -248,3 +248,36 @@ def test_evaluate_bad_input_is_one_line_naming_the_parameter(capsys, argv, match
     assert main(argv) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and match in err
+
+
+@pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
+def test_a_signal_stops_training_and_still_writes_the_model(tmp_path, signame):
+    """An interrupted or killed run loses no finished work: SIGTERM or Ctrl-C stops after the
+    current step, and the model, its record and the summary are written (exit status 0)."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    cfg = json.loads(SMOKE.read_text())
+    cfg.update(total_timesteps=10**8, log_dir=str(tmp_path / "run"), output=str(tmp_path / "model.zip"),
+               checkpoint_freq=0)
+    config = tmp_path / "long.json"
+    config.write_text(json.dumps(cfg))
+    env = {**os.environ, "NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1"}
+    proc = subprocess.Popen([sys.executable, str(TRAIN_DIR / "train.py"), "--config", str(config)],
+                            env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
+                            cwd=TRAIN_DIR.parent)
+    try:
+        deadline = time.time() + 240
+        while not (tmp_path / "run" / "eval.csv").is_file():  # the first evaluation: it trains
+            assert proc.poll() is None and time.time() < deadline, proc.communicate()
+            time.sleep(0.2)
+        proc.send_signal(getattr(signal, signame))
+        out, err = proc.communicate(timeout=120)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    summary = json.loads((tmp_path / "run" / "summary.json").read_text())
+    assert summary["stopped_by_signal"] == signame and summary["timesteps"] < 10**8
+    assert (tmp_path / "model.zip").is_file() and (tmp_path / "model.env.json").is_file()
