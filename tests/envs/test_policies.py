@@ -213,3 +213,19 @@ def test_a_bad_model_record_is_refused_naming_the_field(tmp_path, record, match)
     sb3.record_path(model).write_text(json.dumps(record))
     with pytest.raises(ParameterError, match=match):
         load_model_policy(model)
+
+
+@pytest.mark.parametrize("path", sorted(MODELS.glob("*.zip")), ids=lambda p: p.stem)
+def test_every_shipped_model_loads_on_its_recorded_env_and_acts(path):
+    """Each model in train/models runs on the env id and settings of its record (for the
+    residual arm agent: one residual per segment) and gives actions of that env's space."""
+    env_id, kwargs = policy_env(str(path))
+    env = gym.make(env_id, **kwargs)
+    policy = make_policy(str(path), env)
+    obs, info = env.reset(seed=0)
+    policy.reset(0)
+    for _ in range(3):
+        action = policy(obs, info)
+        assert env.action_space.contains(np.asarray(action, dtype=env.action_space.dtype))
+        obs, _, _, _, info = env.step(action)
+    env.close()
