@@ -27,7 +27,7 @@ from pneugym.envs.reach import PneuReachEnv, render_fps
 from pneugym.envs.rendering import check_render_mode, draw_target
 from pneugym.envs.tasks import FLOW_OBS_BOUND_FILLS, POSITION_OBS_BOUND, PRESSURE_OBS_BOUNDS
 from pneugym.envs.vector import PneuReachVectorEnv
-from pneugym.errors import ParameterError, check_choice, check_int
+from pneugym.errors import ParameterError, check_choice, check_int, check_range, show
 from pneugym.fluid import FluidStepper
 
 #: Segment lengths of the registered arm, base first (m): 10, 7 and 5 cm actuators of 10
@@ -446,11 +446,11 @@ def check_residual_scale(value) -> float | None:
     """``residual_scale``: None (actions are pressures) or a number in (0, 1]."""
     if value is None:
         return None
-    ok = isinstance(value, (int, float, np.floating, np.integer)) and not isinstance(value, bool)
-    if not ok or not 0.0 < float(value) <= 1.0:
+    try:
+        return check_range("residual_scale", value, 0.0, 1.0, low_open=True, scalar=True)
+    except ParameterError:  # (one message, which also names None)
         raise ParameterError(f"residual_scale must be None or a number in (0, 1] (a fraction of "
-                             f"p_max), got {value!r}")
-    return float(value)
+                             f"p_max), got {show(value)}") from None
 
 
 def _make(config, config_file, segment_lengths_m, settings):
