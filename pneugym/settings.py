@@ -37,9 +37,9 @@ import copy
 import dataclasses
 import json
 import sys
-from pathlib import Path
 
 from pneugym.errors import ParameterError
+from pneugym.resources import resolve
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -101,8 +101,9 @@ def check_settings(settings: dict, where: str = "settings") -> dict:
 
 
 def load_settings(path) -> dict:
-    """The tables of the TOML file ``path`` (checked names; see the module docstring)."""
-    path = Path(path)
+    """The tables of the TOML file ``path``, or of the shipped example of that name
+    (``fig4_actuator.toml``: :mod:`pneugym.resources`); names checked (module docstring)."""
+    path = resolve(path, "model")
     try:
         with path.open("rb") as fh:
             data = tomllib.load(fh)

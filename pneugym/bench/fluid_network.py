@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 
 from pneugym.bench import _timing as tm
+from pneugym.resources import shipped
 
 #: The issue's benchmark network (models/).
 NETWORK_FILE = "network_manifold.toml"
@@ -60,10 +61,8 @@ NETWORK_SIZES = {
 
 
 def network_path() -> Path:
-    """Absolute path of models/network_manifold.toml (the package is installed editable)."""
-    import pneugym
-
-    return Path(pneugym.__file__).resolve().parent.parent / "models" / NETWORK_FILE
+    """Absolute path of the shipped models/network_manifold.toml."""
+    return shipped("model", NETWORK_FILE)
 
 
 def bench_network(n_actuators: int = 3, cells_per_channel: int = 4, line_cells: int = 40):

@@ -21,8 +21,8 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-import pneugym
 from pneugym.errors import ParameterError, check_choice, check_finite, check_int, check_nonnegative, check_positive
+from pneugym.resources import shipped
 
 MODES = ("kinematic", "dynamic")
 TEMPLATE_NAME = "chain.xml"
@@ -43,8 +43,8 @@ BEND_VIEW_HALF = 0.7 * 1.05
 
 
 def template_path() -> Path:
-    """Absolute path of ``models/chain.xml`` (the package is installed editable)."""
-    return Path(pneugym.__file__).resolve().parent.parent / "models" / TEMPLATE_NAME
+    """Absolute path of the shipped ``models/chain.xml``."""
+    return shipped("model", TEMPLATE_NAME)
 
 
 @dataclass(frozen=True)
@@ -182,10 +182,7 @@ def build_spec(config: ChainConfig) -> mujoco.MjSpec:
     """The MjSpec of the chain described by ``config`` (not compiled)."""
     if not isinstance(config, ChainConfig):
         raise ParameterError(f"config must be a ChainConfig, got {type(config).__name__}")
-    path = template_path()
-    if not path.is_file():  # pragma: no cover - broken install
-        raise FileNotFoundError(f"chain template not found at {path}")
-    spec = mujoco.MjSpec.from_file(str(path))
+    spec = mujoco.MjSpec.from_file(str(template_path()))
     length = config.chain_length_m
     _scale_template(spec, length)
     spec.option.timestep = config.timestep_s

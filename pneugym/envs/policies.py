@@ -55,6 +55,7 @@ from pathlib import Path
 import numpy as np
 
 from pneugym.errors import ParameterError
+from pneugym.resources import resolve, shipped_names
 
 SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc")
 #: "auto" and the SB3 algorithms of :data:`pneugym.sb3.ALGORITHMS` (kept here: no SB3 import)
@@ -209,15 +210,17 @@ class ModelPolicy:
 
 
 def model_file(path) -> Path:
-    """The model zip named by ``path`` (``.zip`` may be left out)."""
+    """The model zip named by ``path`` (``.zip`` may be left out), or the shipped agent of
+    that name (``bendreach_ppo``: :mod:`pneugym.resources`)."""
     text = str(path)
-    p = Path(text)
+    p = resolve(text, "agent", (".zip",)) if text.strip() else Path(text)
     if text.strip() and p.is_file():
         return p
     if text.strip() and p.name and p.with_suffix(".zip").is_file():
         return p.with_suffix(".zip")
-    raise ParameterError(f"policy must be one of {', '.join(SCRIPTED)} or the path of a saved "
-                         f"model zip; {text!r} is neither")
+    raise ParameterError(f"policy must be one of {', '.join(SCRIPTED)}, the path of a saved "
+                         f"model zip or a shipped agent ({', '.join(shipped_names('agent', '.zip'))}); "
+                         f"{text!r} is none of these")
 
 
 def vecnormalize_path(model_path) -> Path:

@@ -47,6 +47,7 @@ from pneugym.network.components import (
     Valve22,
     Valve32,
 )
+from pneugym.resources import resolve
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -473,8 +474,9 @@ def network_from_dict(data, where: str = "network") -> Network:
 
 
 def load_network(path) -> Network:
-    """The network of a TOML (``.toml``) or JSON (any other suffix) file."""
-    path = Path(path)
+    """The network of a TOML (``.toml``) or JSON (any other suffix) file, or of the shipped
+    example of that name (``network_manifold.toml``: :mod:`pneugym.resources`)."""
+    path = resolve(path, "model")
     try:
         if path.suffix == ".toml":
             with path.open("rb") as fh:

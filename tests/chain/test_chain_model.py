@@ -21,11 +21,12 @@ from pneugym.chain.builder import CAMERA_FOVY_DEG, CAMERA_MARGIN
 from pneugym.errors import ParameterError
 
 
-def test_template_is_found_next_to_the_package():
+def test_template_is_shipped_inside_the_package():
+    """Inside the package (a wheel installs it), and the clone's models/ is the same folder."""
     path = template_path()
     assert path.name == "chain.xml"
-    assert path.parent.parent == Path(pneugym.__file__).resolve().parent.parent
-    assert path.parent.name == "models" and path.is_file()
+    assert path.parent == Path(pneugym.__file__).resolve().parent / "data" / "models"
+    assert path.is_file() and (Path(pneugym.__file__).resolve().parent.parent / "models").resolve() == path.parent
     text = path.read_text()
     assert 'shadowsize="1024"' in text and 'offsamples="0"' in text and "<visual>" in text
 

@@ -192,7 +192,7 @@ def test_a_model_is_refused_on_spaces_it_was_not_trained_with():
 @pytest.mark.parametrize("argv, match", [
     (["--env", VALVE, "--policy", str(MODELS / "bendreach_ppo.zip")], "is not the env"),
     (["--policy", ""], "policy must be one of"),
-    (["--policy", "missing.zip"], "'missing.zip' is neither"),
+    (["--policy", "missing.zip"], "'missing.zip' is none of these"),
     (["--seed", "-1"], "--seed must be an integer >= 0"),
     (["--env", "CartPole-v1"], "--env must be one of PneuGym/BendReach-v0"),
 ])
