@@ -132,3 +132,41 @@ def check_choice(name: str, value, choices):
     if not ok:
         raise ParameterError(f"{name} must be one of {', '.join(map(str, choices))}; got {show(value)}")
     return value
+
+
+#: The value-list grammar of every command: ``"a,b,c"``, ``"lin:A,B,N"`` or ``"geom:A,B,N"``.
+VALUE_LIST_FORMS = "a comma list, lin:A,B,N or geom:A,B,N"
+
+
+def parse_value_list(name: str, text, max_count: int = 100_000) -> list:
+    """The entries of ``text`` in the one value-list grammar (:data:`VALUE_LIST_FORMS`):
+    ``lin``/``geom`` give N floats evenly or geometrically spaced from A to B; a comma list
+    gives its entries as stripped strings (the caller converts them). At most ``max_count``."""
+    if not isinstance(text, str) or not text.strip():
+        raise ParameterError(f"{name} must be {VALUE_LIST_FORMS}; got {show(text)}")
+    text = text.strip()
+    kind, sep, rest = text.partition(":")
+    if sep and kind in ("lin", "geom"):
+        parts = [p.strip() for p in rest.split(",")]
+        try:
+            if len(parts) != 3:
+                raise ValueError
+            a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
+        except ValueError:
+            raise ParameterError(f"{name}: {kind}:A,B,N needs two numbers and a count, got "
+                                 f"{show(text)}") from None
+        n = check_int(f"number of values of {name}", n, 1, max_count)
+        if not (math.isfinite(a) and math.isfinite(b)):
+            raise ParameterError(f"{name}: {kind}:A,B,N needs finite A and B, got {show(text)}")
+        if kind == "geom":
+            if not (a > 0 and b > 0):
+                raise ParameterError(f"{name}: geom:A,B,N needs A, B > 0, got {show(text)}")
+            return np.geomspace(a, b, n).tolist()
+        return np.linspace(a, b, n).tolist()
+    items = text.split(",")
+    if len(items) > max_count:
+        raise ParameterError(f"{name}: at most {max_count} values, got {len(items)}")
+    raw = [v.strip() for v in items]
+    if any(not v for v in raw):
+        raise ParameterError(f"{name}: empty entry in {show(text)}")
+    return raw

@@ -72,7 +72,7 @@ from typing import Callable, Sequence
 import numpy as np
 
 from pneugym.bench.report import figure, save_figure
-from pneugym.errors import ParameterError, PneugymError, check_int
+from pneugym.errors import ParameterError, PneugymError, check_int, parse_value_list
 from pneugym.experiments.network import NetworkValveConfig, batch_key, run_network_valve_batch
 from pneugym.experiments.schedule import Schedule
 from pneugym.experiments.valve import CONFIG_PARAMETERS, METRICS, ValveConfig, run_valve
@@ -139,34 +139,7 @@ def canonical_parameter(name: str) -> str:
 def parse_values(name: str, text) -> list:
     """Values of parameter ``name`` from ``"a,b,c"``, ``"lin:A,B,N"`` or ``"geom:A,B,N"``."""
     name = canonical_parameter(name)
-    if isinstance(text, (list, tuple)):
-        raw = list(text)
-    else:
-        if not isinstance(text, str) or not text.strip():
-            raise ParameterError(f"values of {name} must be a comma list, lin:A,B,N or geom:A,B,N; "
-                                 f"got {text!r}")
-        text = text.strip()
-        kind, sep, rest = text.partition(":")
-        if sep and kind in ("lin", "geom"):
-            parts = [p.strip() for p in rest.split(",")]
-            try:
-                a, b, n = float(parts[0]), float(parts[1]), int(parts[2])
-                if len(parts) != 3:
-                    raise ValueError
-            except (ValueError, IndexError):
-                raise ParameterError(f"values of {name}: {kind}:A,B,N needs two numbers and a "
-                                     f"count, got {text!r}") from None
-            n = check_int(f"number of values of {name}", n, 1, 100_000)
-            if kind == "geom":
-                if not (a > 0 and b > 0):
-                    raise ParameterError(f"values of {name}: geom:A,B,N needs A, B > 0, got {text!r}")
-                raw = np.geomspace(a, b, n).tolist()
-            else:
-                raw = np.linspace(a, b, n).tolist()
-        else:
-            raw = [v.strip() for v in text.split(",")]
-            if any(not v for v in raw):
-                raise ParameterError(f"values of {name}: empty entry in {text!r}")
+    raw = list(text) if isinstance(text, (list, tuple)) else parse_value_list(f"values of {name}", text)
     return [_convert(name, v) for v in raw]
 
 
@@ -575,7 +548,9 @@ def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, p
         batches = [len(u) for u in units if len(u) > 1]
         if todo:
             try:
-                with _stop_on_signals():
+                # a pool or Ray run polls for the stop: a handler that raised would fire inside
+                # fork hooks and finalisers while workers start, where Python drops the raise
+                with _stop_on_signals(raise_now=not ray and not (workers > 1 and len(units) > 1)):
                     if ray:
                         backend = "ray"
                         _run_ray(units, config, schedule, bid, ray, workers, progress, record)
@@ -610,16 +585,20 @@ class _WorkerDied(Exception):
 
 
 @contextlib.contextmanager
-def _stop_on_signals():
+def _stop_on_signals(raise_now: bool = True):
     """Turn SIGINT and SIGTERM into :class:`_Stop` while the block runs (main thread only;
-    elsewhere signals cannot be handled and the block runs as it is)."""
+    elsewhere signals cannot be handled and the block runs as it is).
+
+    ``raise_now``: the handler raises at once (a serial run, interrupted mid-point); else it
+    only records the signal and the runner's :func:`_check_stop` raises at its next poll."""
     if threading.current_thread() is not threading.main_thread():
         yield
         return
 
     def handler(signum, frame):
         _STOP_REQUESTED.append(signum)
-        raise _Stop(signum)
+        if raise_now:
+            raise _Stop(signum)
 
     _STOP_REQUESTED.clear()
     old = {sig: signal.signal(sig, handler) for sig in (signal.SIGINT, signal.SIGTERM)}
@@ -792,7 +771,7 @@ def _run_ray(units, config, schedule, bid, address, workers, progress, record):
         with _bar(sum(map(len, units)), progress) as bar:
             while pending:
                 _check_stop()
-                finished, pending = ray.wait(pending, num_returns=1)
+                finished, pending = ray.wait(pending, num_returns=1, timeout=0.2)
                 for ref in finished:
                     for rec in ray.get(ref):
                         record(rec)

@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pneugym.errors import ParameterError, check_finite, check_int
+from pneugym.errors import VALUE_LIST_FORMS, ParameterError, check_finite, check_int, parse_value_list, show
 from pneugym.fluid.geometry import BladderActuator, default_longwave_cells
 from pneugym.fluid.stepper import FluidStepper, Gas
 
@@ -215,17 +215,14 @@ def check_cell_count(actuator: BladderActuator, model: str, cells_per_channel, c
 
 
 def parse_times(text: str) -> list[float]:
-    """'0.5,1,2' -> [0.5, 1.0, 2.0] with a clear error for anything else."""
-    if not isinstance(text, str) or not text.strip():
-        raise ParameterError(f"times must be a comma list of seconds, e.g. '0.5,1,2', got {text!r}")
-    items = text.split(",")
-    if len(items) > MAX_OUTPUT_TIMES:
-        raise ParameterError(f"times: at most {MAX_OUTPUT_TIMES} output times per run, got {len(items)}")
+    """Output times, s, in the value-list grammar of every command: ``'0.5,1,2'``,
+    ``'lin:0,5,201'`` or ``'geom:1e-3,5,50'`` (:func:`pneugym.errors.parse_value_list`).
+    A time 0 is left out: the first output row of a run is its state at t = 0 anyway."""
+    vals = parse_value_list("times", text, MAX_OUTPUT_TIMES)
     try:
-        vals = [float(v) for v in items if v.strip()]
+        return [t for t in map(float, vals) if t != 0.0]
     except ValueError:
-        raise ParameterError(f"times must be a comma list of seconds, got {text!r}") from None
-    return vals
+        raise ParameterError(f"times must be seconds ({VALUE_LIST_FORMS}), got {show(text)}") from None
 
 
 __all__ = ["DEFAULT_TIMES", "MAX_CELLS", "MAX_OUTPUT_TIMES", "MAX_OUTPUT_VALUES", "MAX_TIME_S",

@@ -196,7 +196,7 @@ class _FakeRay:
     def get(self, ref):
         return ref[1]
 
-    def wait(self, refs, num_returns=1):
+    def wait(self, refs, num_returns=1, timeout=None):  # as ray.wait
         return refs[:num_returns], refs[num_returns:]
 
     def remote(self, **opts):
