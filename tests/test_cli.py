@@ -123,6 +123,28 @@ def test_simulate_json_records_every_setting_and_repeats_the_run(tmp_path):
     assert png.read_bytes()[:4] == b"\x89PNG" and png.stat().st_size > 5000
 
 
+@pytest.mark.parametrize("text, times", [
+    ("lin:0,0.2,5", [0.05, 0.1, 0.15, 0.2]),       # t = 0 is the rest row already
+    ("geom:0.01,1,3", [0.01, 0.1, 1.0]),
+    ("0.1, 0.3", [0.1, 0.3]),
+])
+def test_simulate_times_take_the_value_grammar_of_every_command(tmp_path, text, times):
+    out = tmp_path / "t.json"
+    assert main(["simulate", "--json", str(out), "--times", text]) == 0
+    assert json.loads(out.read_text())["t"] == pytest.approx([0.0, *times], rel=1e-12)
+
+
+def test_simulate_samples_densely_by_default_and_plots_a_few_profiles(tmp_path):
+    from pneugym.commands.simulate import PLOT_PROFILES, profile_rows
+
+    out = tmp_path / "d.json"
+    assert main(["simulate", "--json", str(out), "--plot", str(tmp_path / "d.png")]) == 0
+    t = json.loads(out.read_text())["t"]
+    assert len(t) == 201 and t[-1] == 5.0 and max(b - a for a, b in zip(t, t[1:])) <= 0.025 + 1e-12
+    rows = profile_rows(t, PLOT_PROFILES)
+    assert 1 < len(rows) <= PLOT_PROFILES and rows[-1] == 200 and 0 not in rows
+
+
 def test_simulate_times_must_be_a_sequence():
     from pneugym.errors import ParameterError
     from pneugym.fluid.simulate import simulate

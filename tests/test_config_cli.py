@@ -1,5 +1,6 @@
 """The configuration file (docs/configuration.md) reaches every command that makes an env:
-``--config FILE`` and nested ``--set section.field=value`` (issue 19.6)."""
+``--config FILE`` and nested ``--set section.field=value``; a setting a command takes is
+applied, one it does not take is refused by name."""
 
 from __future__ import annotations
 
@@ -77,11 +78,8 @@ def test_bad_config_is_one_line_naming_the_field(tmp_path, capsys, argv, words):
 
 
 def test_train_config_takes_an_env_file_and_nested_sets(tmp_path):
-    sys.path.insert(0, str(ROOT / "train"))
-    try:
-        from train import load_config
-    finally:
-        sys.path.pop(0)
+    from pneugym.training import load_config
+
     cfg_path = tmp_path / "c.json"
     cfg_path.write_text(json.dumps({"env_config": str(_six_bladders(tmp_path)),
                                     "env_kwargs": {"actuator": {"youngs": 7e6}}}))
@@ -123,6 +121,45 @@ def test_simulate_takes_a_config_file_and_flags_win(tmp_path):
     assert json.loads(js.read_text())["settings"]["gas"]["viscosity"] == 2e-5
 
 
+def test_simulate_applies_the_solver_settings_of_a_file_and_of_set(tmp_path, capsys):
+    """[env] rtol, cells_per_channel and fluid_model reach simulate (the example file's
+    1e-3 and 2 cells), --set wins over the file, and a flag over both."""
+    js = tmp_path / "s.json"
+    assert main(["simulate", "--times", "0.05", "--config", str(EXAMPLE), "--json", str(js)]) == 0
+    s = json.loads(js.read_text())["settings"]
+    assert (s["solver"]["rtol"], s["grid"]["cells_per_channel"], s["grid"]["model"]) == (1e-3, 2, "resolved")
+    capsys.readouterr()
+    assert main(["simulate", "--times", "0.05", "--set", "rtol=1e-2", "--set", "env.fluid_model=longwave",
+                 "--json", str(js)]) == 0
+    s = json.loads(js.read_text())["settings"]
+    assert (s["solver"]["rtol"], s["grid"]["model"]) == (1e-2, "longwave")
+    assert capsys.readouterr().out.startswith("longwave:")
+    assert main(["simulate", "--times", "0.05", "--set", "rtol=1e-2", "--rtol", "1e-5", "--json", str(js)]) == 0
+    assert json.loads(js.read_text())["settings"]["solver"]["rtol"] == 1e-5
+
+
+@pytest.mark.parametrize("argv, words", [
+    (["simulate", "--set", "mechanics=dynamic"], "--set env.mechanics: simulate does not use this setting"),
+    (["simulate", "--set", "arm.actuation=antagonistic"], "--set arm.actuation: simulate does not use"),
+    (["experiment", "valve", "--set", "p_max_pa=2e5"], "--set env.p_max_pa: experiment valve does not use"),
+])
+def test_a_set_item_a_command_would_ignore_is_refused_by_name(capsys, argv, words):
+    assert main(argv) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and words in err[0], err
+
+
+def test_experiment_valve_applies_the_compliance_of_set(tmp_path):
+    """Eq. 19: the heading is c * (sum of bladder pressures), so doubling c doubles it."""
+    headings = []
+    for extra in ([], ["--set", "compliance_rad_per_pa=1.0471975511965977e-06"]):
+        out = tmp_path / f"v{len(headings)}"
+        assert main(["experiment", "valve", "--schedule", "open:0.1", "--no-plots", "--out", str(out),
+                     *extra]) == 0
+        headings.append(json.loads((out / "valve.json").read_text())["summary"]["final_heading_deg"])
+    assert headings[1] == pytest.approx(2 * headings[0], rel=1e-9)
+
+
 def test_experiment_valve_takes_a_config_file(tmp_path):
     out = tmp_path / "v"
     assert main(["experiment", "valve", "--schedule", "open:0.1", "--no-plots", "--out", str(out),
@@ -138,12 +175,8 @@ def test_experiment_valve_takes_a_config_file(tmp_path):
 ])
 def test_train_config_numbers_are_checked_naming_the_key(tmp_path, item, words):
     """A --set value of the wrong type is refused at load time, not deep inside training."""
-    sys.path.insert(0, str(ROOT / "train"))
-    try:
-        from train import load_config
-    finally:
-        sys.path.pop(0)
     from pneugym.errors import ParameterError
+    from pneugym.training import load_config
 
     cfg_path = tmp_path / "c.json"
     cfg_path.write_text("{}")

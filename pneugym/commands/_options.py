@@ -29,8 +29,9 @@ def add_actuator_options(p, wall_help="wall thickness of channels and bladders, 
     The flags default to None: a given flag wins over ``--set``, which wins over the
     ``--config`` file, which wins over the Fig. 4 defaults (:func:`actuator_and_gas`)."""
     d = ACTUATOR_DEFAULTS
-    p.add_argument("--model", default="resolved",
-                   help="resolved (Eq. 11/17) or longwave (Eq. 20); default resolved")
+    p.add_argument("--model", default=None,
+                   help="resolved (Eq. 11/17) or longwave (Eq. 20); default: env.fluid_model of "
+                        "--config/--set, else resolved")
     p.add_argument("--bladders", type=int, default=None,
                    help=f"number of bladders N (default {d['bladders']})")
     p.add_argument("--length", type=float, default=None,
@@ -75,8 +76,9 @@ def actuator_and_gas(args):
 
 def add_grid_options(p):
     """--cells-per-channel, --cells-per-bladder, --longwave-cells, --backend."""
-    p.add_argument("--cells-per-channel", type=int, default=4,
-                   help="resolved model: cells per connecting channel (default 4)")
+    p.add_argument("--cells-per-channel", type=int, default=None,
+                   help="resolved model: cells per connecting channel (default: env.cells_per_channel of "
+                        "--config/--set, else 4)")
     p.add_argument("--cells-per-bladder", type=int, default=1, help="resolved model: cells per bladder (default 1)")
     p.add_argument("--longwave-cells", type=int, default=None,
                    help="long-wave model: number of cells (default max(40, 4N))")
@@ -101,6 +103,36 @@ def cli_settings(args) -> dict:
     from pneugym.settings import settings_from_cli
 
     return settings_from_cli(args.config_file, args.set_items)
+
+
+#: The [env] fields of a configuration file that a one-actuator fluid command takes, each
+#: with the flag (argparse dest) it fills when the flag is not given.
+SOLVER_ENV_FIELDS = {"fluid_model": "model", "rtol": "rtol", "cells_per_channel": "cells_per_channel"}
+
+
+def fill_from_settings(args, fields: dict, defaults: dict, command: str) -> None:
+    """Give each flag of ``fields`` ({[env] field: argparse dest}) that the command line left
+    out (None) its value from ``--config``/``--set``, else from ``defaults`` ({dest: value});
+    a field whose dest is None is taken, but read by the caller (it needs a conversion).
+
+    A ``--set`` of an [env] or [arm] field that ``command`` does not take is refused by name
+    (it would be ignored); a configuration file's other [env] fields are the envs' and are
+    left alone."""
+    from pneugym.errors import ParameterError
+    from pneugym.settings import apply_overrides
+
+    touched = apply_overrides({}, args.set_items)
+    unused = [f"env.{name}" for name in touched.get("env", {}) if name not in fields]
+    unused += [f"arm.{name}" for name in touched.get("arm", {})]
+    if unused:
+        takes = ", ".join(f"env.{name}" for name in fields)
+        raise ParameterError(f"--set {', '.join(unused)}: {command} does not use "
+                             f"{'this setting' if len(unused) == 1 else 'these settings'}; it takes "
+                             f"the [actuator] and [gas] fields and {takes}")
+    env = cli_settings(args).get("env", {})
+    for name, dest in fields.items():
+        if dest is not None and getattr(args, dest) is None:
+            setattr(args, dest, env.get(name, defaults[dest]))
 
 
 def _compile_with_notice(warm_up, message: str) -> None:

@@ -7,8 +7,19 @@
 The code lives in :mod:`pneugym.experiments`; this module only parses arguments.
 """
 
-from pneugym.commands._options import ACTUATOR_DEFAULTS, actuator_and_gas, add_actuator_options, add_grid_options
-from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR
+import numpy as np
+
+from pneugym.commands._options import (
+    ACTUATOR_DEFAULTS,
+    SOLVER_ENV_FIELDS,
+    actuator_and_gas,
+    add_actuator_options,
+    add_grid_options,
+    cli_settings,
+    fill_from_settings,
+)
+from pneugym.errors import check_positive
+from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR, PA_PER_BAR
 
 NAME = "experiment"
 HELP = "valve-timing experiments (valve) and parallel, resumable parameter sweeps (sweep)"
@@ -35,8 +46,9 @@ def _valve_arguments(p):
     a.add_argument("--conductance", default=None,
                    help="valve conductance, m^3 (default: pneugym.fluid.DEFAULT_VALVE_CONDUCTANCE, "
                         "a 1 mm x 0.3 mm tube), or 'ideal' (the inlet face takes the valve pressure)")
-    a.add_argument("--compliance", type=float, default=d["compliance"],
-                   help="bend per bladder, degrees per bar (Eq. 19; default 3)")
+    a.add_argument("--compliance", type=float, default=None,
+                   help="bend per bladder, degrees per bar (Eq. 19; default: env.compliance_rad_per_pa of "
+                        "--config/--set, else 3)")
     n = p.add_argument_group("network (docs/network.md, 'Running a network')")
     n.add_argument("--network", metavar="FILE", default=None,
                    help="run the schedule on this network description instead of one actuator: it drives "
@@ -49,7 +61,8 @@ def _valve_arguments(p):
                    help="network stepper: fixed time step, s (default: adaptive steps)")
     o = p.add_argument_group("solver and output")
     o.add_argument("--dt-out", type=float, default=d["dt_out"], help="output interval, s (default 0.01)")
-    o.add_argument("--rtol", type=float, default=d["rtol"], help="solver relative tolerance (default 1e-4)")
+    o.add_argument("--rtol", type=float, default=None,
+                   help="solver relative tolerance (default: env.rtol of --config/--set, else 1e-4)")
     add_grid_options(o)
 
 
@@ -122,11 +135,11 @@ def _schedule(args):
 
 
 #: options (dest, default) of the one-actuator experiment that a network run refuses when given
-FLUID_ONLY = (("model", "resolved"), ("bladders", None), ("length", None), ("r_channel", None),
+FLUID_ONLY = (("model", None), ("bladders", None), ("length", None), ("r_channel", None),
               ("r_bladder", None), ("wall", None), ("wall_channel", None), ("wall_bladder", None),
               ("channel_fraction", None), ("youngs", None), ("viscosity", None), ("p_atm", None),
               ("config_file", None), ("supply", _DEFAULTS["supply"]), ("conductance", None),
-              ("compliance", _DEFAULTS["compliance"]), ("cells_per_channel", 4), ("cells_per_bladder", 1),
+              ("compliance", None), ("cells_per_channel", None), ("cells_per_bladder", 1),
               ("longwave_cells", None), ("video", None))
 
 
@@ -141,7 +154,8 @@ def _network_config(args):
         raise ParameterError(f"{', '.join(given)} do not apply with --network (the network file describes "
                              f"the actuators, sources and valves; --set NAME.FIELD=VALUE changes a field)")
     return NetworkValveConfig.load(args.network, args.set_items, valve=args.valve, dt_out=args.dt_out,
-                                   rtol=args.rtol, fixed_step=args.fixed_step,
+                                   rtol=_DEFAULTS["rtol"] if args.rtol is None else args.rtol,
+                                   fixed_step=args.fixed_step,
                                    backend=network_backend(args.backend, "--backend"))
 
 
@@ -156,9 +170,18 @@ def _config(args):
         extra.append("--no-batch")
     if extra:
         raise ParameterError(f"{', '.join(extra)} go with --network")
+    fields = {**SOLVER_ENV_FIELDS, "compliance_rad_per_pa": None, "valve_conductance_m3": "conductance"}
+    fill_from_settings(args, fields, {"model": "resolved", "rtol": _DEFAULTS["rtol"], "cells_per_channel": 4,
+                                      "conductance": None}, f"experiment {args.experiment}")
     kw = {}
     if args.conductance is not None:
         kw["conductance_m3"] = args.conductance
+    rad_per_pa = cli_settings(args).get("env", {}).get("compliance_rad_per_pa")
+    if args.compliance is None and rad_per_pa is not None:  # [env]'s rad/Pa in degrees per bar
+        args.compliance = float(np.rad2deg(check_positive("env.compliance_rad_per_pa", rad_per_pa,
+                                                          "rad/Pa", scalar=True))) * PA_PER_BAR
+    elif args.compliance is None:
+        args.compliance = DEFAULT_COMPLIANCE_DEG_PER_BAR
     actuator, gas = actuator_and_gas(args)
     return ValveConfig(actuator=actuator, gas=gas).with_params(
                                    model=args.model, supply_pa=args.supply,

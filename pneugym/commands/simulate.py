@@ -19,12 +19,15 @@ def add_arguments(p):
     p.add_argument("--csv", metavar="FILE", help="write one row per output time here")
     p.add_argument("--plot", metavar="FILE",
                    help="plot pressure profiles and bladder pressures against time here (PNG)")
-    p.add_argument("--times", default=None, help=f"output times, s, comma list (default {DEFAULT_TIMES})")
+    p.add_argument("--times", default=None,
+                   help=f"output times, s: a comma list, lin:A,B,N or geom:A,B,N (default {DEFAULT_TIMES}, "
+                        "every 25 ms to 5 s; the plot draws profiles at up to 8 of them)")
     add_actuator_options(p)
     p.add_argument("--p-in", type=float, default=None,
                    help="inlet gauge pressure after the step at t=0, Pa (default 1e5)")
     p.add_argument("--outlet", default=None, help="far end: 'sealed' or a gauge pressure in Pa (default sealed)")
-    p.add_argument("--rtol", type=float, default=1e-4, help="relative tolerance per step (default 1e-4)")
+    p.add_argument("--rtol", type=float, default=None,
+                   help="relative tolerance per step (default: env.rtol of --config/--set, else 1e-4)")
     add_grid_options(p)
     n = p.add_argument_group("network (docs/network.md, 'Running a network')")
     n.add_argument("--network", metavar="FILE", default=None,
@@ -43,12 +46,15 @@ def add_arguments(p):
                    help="repeat the run recorded in this simulate JSON (its settings; bit-identical)")
 
 
-DEFAULT_TIMES = "0.1,0.25,0.5,1,2,3,4,5"
+DEFAULT_TIMES = "lin:0,5,201"
+DEFAULT_RTOL = 1e-4
+#: at most this many pressure profiles in the plot's left panel
+PLOT_PROFILES = 8
 #: options of the one-actuator run (dest, default) that a network run refuses when given
-FLUID_ONLY = (("times", None), ("p_in", None), ("outlet", None), ("model", "resolved"), ("bladders", None),
+FLUID_ONLY = (("times", None), ("p_in", None), ("outlet", None), ("model", None), ("bladders", None),
               ("length", None), ("r_channel", None), ("r_bladder", None), ("wall", None), ("wall_channel", None),
               ("wall_bladder", None), ("channel_fraction", None), ("youngs", None), ("viscosity", None),
-              ("p_atm", None), ("config_file", None), ("cells_per_channel", 4), ("cells_per_bladder", 1),
+              ("p_atm", None), ("config_file", None), ("cells_per_channel", None), ("cells_per_bladder", 1),
               ("longwave_cells", None))
 NETWORK_ONLY = ("state", "duration", "dt_out", "fixed_step", "initial_pressure")
 
@@ -84,11 +90,13 @@ def run(args) -> int:
 def _run_fluid(args, outputs, res=None) -> int:
     import json
 
-    from pneugym.commands._options import actuator_and_gas, warm_up_solver
+    from pneugym.commands._options import SOLVER_ENV_FIELDS, actuator_and_gas, fill_from_settings, warm_up_solver
     from pneugym.fluid.simulate import parse_times, simulate
     from pneugym.outputs import write_text
 
     if res is None:
+        fill_from_settings(args, SOLVER_ENV_FIELDS, {"model": "resolved", "rtol": DEFAULT_RTOL,
+                                                     "cells_per_channel": 4}, "simulate")
         act, gas = actuator_and_gas(args)
         times = parse_times(DEFAULT_TIMES if args.times is None else args.times)
         warm_up_solver(args.backend)
@@ -163,7 +171,8 @@ def _run_network(args) -> int:
                                 f"{args.network} with --set")
     kw = {k: getattr(args, k) for k in ("duration", "dt_out", "fixed_step", "initial_pressure")
           if getattr(args, k) is not None}
-    settings = NetworkRunSettings(rtol=args.rtol, backend=network_backend(args.backend, "--backend"), **kw)
+    rtol = DEFAULT_RTOL if args.rtol is None else args.rtol
+    settings = NetworkRunSettings(rtol=rtol, backend=network_backend(args.backend, "--backend"), **kw)
     state = None if args.state is None else _load_state(args.state)
     outputs = _outputs(args)
     warm_up_network_solver(settings.backend)
@@ -202,7 +211,7 @@ def _rerun(args) -> int:
     from pneugym.network.simulate import RESULT_KIND, simulate_network_from_settings
 
     given = _given(args, FLUID_ONLY + tuple((n, None) for n in NETWORK_ONLY + ("network",))
-                   + (("rtol", 1e-4), ("backend", "auto"))) + (["--set"] if args.set_items else [])
+                   + (("rtol", None), ("backend", "auto"))) + (["--set"] if args.set_items else [])
     if given:
         raise ParameterError(f"--rerun repeats the recorded run as it was; {', '.join(given)} cannot change it")
     data = _read_json(args.rerun, "--rerun")
@@ -227,6 +236,19 @@ def csv_text(res) -> str:
     return "\n".join(rows) + "\n"
 
 
+def profile_rows(t, count: int) -> list[int]:
+    """Rows of the output times ``t`` (s; row 0 at rest) whose profiles a plot draws: every
+    row after the first when there are at most ``count``, else the rows nearest to
+    ``count`` geometrically spaced times (a filling front moves as sqrt(t))."""
+    import numpy as np
+
+    t = np.asarray(t, dtype=float)
+    if t.size - 1 <= count:
+        return list(range(1, t.size)) or [0]
+    wanted = np.geomspace(t[1], t[-1], count)
+    return sorted({int(np.abs(t - w).argmin()) for w in wanted})
+
+
 def plot(res, path) -> None:
     """Left: pressure along the actuator at each output time; right: each bladder's pressure
     against time (bar gauge)."""
@@ -241,14 +263,14 @@ def plot(res, path) -> None:
     ax1, ax2 = fig.subplots(1, 2)
     x_cm = res.x_bladder * 100.0
     cmap = colormaps["viridis"]
-    for k in range(res.t.size):
-        ax1.plot(x_cm, res.p_bladder[k] / 1e5, "o-", ms=3, color=cmap(k / max(1, res.t.size - 1)),
-                 label=f"t = {res.t[k]:g} s" if res.t.size <= 10 else None)
+    rows = profile_rows(res.t, PLOT_PROFILES)
+    for j, k in enumerate(rows):
+        ax1.plot(x_cm, res.p_bladder[k] / 1e5, "o-", ms=3, color=cmap(j / max(1, len(rows) - 1)),
+                 label=f"t = {res.t[k]:.3g} s")
     ax1.set_xlabel("bladder position x (cm)")
     ax1.set_ylabel("bladder pressure (bar gauge)")
     ax1.set_title("pressure profiles", fontsize=9)
-    if res.t.size <= 10:
-        ax1.legend(fontsize=7)
+    ax1.legend(fontsize=7)
     n = res.p_bladder.shape[1]
     for i in range(n):
         ax2.plot(res.t, res.p_bladder[:, i] / 1e5, "-", color=cmap(i / max(1, n - 1)),
