@@ -25,7 +25,7 @@ from pneugym.envs.config import DEFAULT_EPISODE_STEPS, DOMAIN_FACTORS, PneuConfi
 from pneugym.envs.physics import _copy_stepper, uniform_mass
 from pneugym.envs.reach import PneuReachEnv, render_fps
 from pneugym.envs.rendering import check_render_mode, draw_target
-from pneugym.envs.tasks import FLOW_OBS_BOUND_FILLS, POSITION_OBS_BOUND, PRESSURE_OBS_BOUNDS
+from pneugym.envs.tasks import FLOW_OBS_BOUND_FILLS, POSITION_OBS_BOUND, PRESSURE_OBS_BOUNDS, SUCCESS_DISTANCE
 from pneugym.envs.vector import PneuReachVectorEnv
 from pneugym.errors import ParameterError, check_choice, check_int, check_range, show
 from pneugym.fluid import FluidStepper
@@ -36,7 +36,7 @@ DEFAULT_SEGMENT_LENGTHS_M = (0.10, 0.07, 0.05)
 #: The keys of every reset and step ``info`` (then, after a step, the reward terms).
 ARM_INFO_KEYS = ("time_s", "tip_m", "tip_heading_rad", "target_m", "target_pressure_pa",
                  "distance", "inlet_pressure_pa", "end_pressure_pa", "bladder_pressure_pa",
-                 "gas_mass_pa_m3", "domain_factors")
+                 "gas_mass_pa_m3", "domain_factors", "is_success")
 ARM_REWARD_KEYS = ("reward_distance", "reward_gas")
 #: ``actuation``: one channel per segment, or an antagonistic pair (one per side).
 ACTUATIONS = ("single", "antagonistic")
@@ -362,7 +362,8 @@ class ArmCore:
                 "end_pressure_pa": self.stepper.end_pressure().reshape(b, ch)[k].copy(),
                 "bladder_pressure_pa": self.bladder_p[k].copy(),
                 "gas_mass_pa_m3": self.mass_rest[k] + self.inflow[k],
-                "domain_factors": self.factors[k].copy()}
+                "domain_factors": self.factors[k].copy(),
+                "is_success": bool(self.distance[k] < SUCCESS_DISTANCE)}
 
     def infos(self) -> dict:
         """Every key of :meth:`info` as an array over arms."""
@@ -373,7 +374,8 @@ class ArmCore:
                 "inlet_pressure_pa": self.stepper.in_p.reshape(b, ch).copy(),
                 "end_pressure_pa": self.stepper.end_pressure().reshape(b, ch),
                 "bladder_pressure_pa": self.bladder_p.copy(),
-                "gas_mass_pa_m3": self.mass_rest + self.inflow, "domain_factors": self.factors.copy()}
+                "gas_mass_pa_m3": self.mass_rest + self.inflow, "domain_factors": self.factors.copy(),
+                "is_success": self.distance < SUCCESS_DISTANCE}
 
     # -- state ------------------------------------------------------------------------------
     _ARRAYS = ("bladder_p", "tip", "target", "target_pressure", "distance", "inflow", "last_flow",
@@ -594,7 +596,7 @@ class ArmReachEnv(PneuReachEnv):
 
     `render_mode="rgb_array"`: the MuJoCo arm (:mod:`pneugym.chain.arm`), links coloured by
     bladder pressure (viridis, 0 to p_max; a pair: by p_a - p_b), the target as a red ring. `"human"` needs a
-    display. `metadata["render_fps"]` = 1 / `control_period_s`.
+    display (its first frame raises `DisplayError` without one). `metadata["render_fps"]` = 1 / `control_period_s`.
 
     ## Version History
 

@@ -23,7 +23,7 @@ from pneugym.envs import _poststep
 from pneugym.envs.config import PneuConfig
 from pneugym.envs.physics import WORK_NAMES, PneuPhysics
 from pneugym.envs.rendering import Frames, draw_target, project_to_pixels  # noqa: F401 - re-exported
-from pneugym.envs.tasks import INFO_KEYS, TASKS, ReachTask
+from pneugym.envs.tasks import INFO_KEYS, SUCCESS_DISTANCE, TASKS, ReachTask
 from pneugym.errors import ParameterError
 
 #: How :meth:`ReachCore.info` reads an ``info`` entry of channel k from its array.
@@ -166,6 +166,7 @@ class ReachCore:
                 out[key] = values[k].copy()
             else:
                 out[key] = dict(zip(WORK_NAMES, values[k].tolist()))
+        out["is_success"] = bool(self.task.distance[k] < SUCCESS_DISTANCE)
         return out
 
     def infos(self) -> dict:
@@ -176,6 +177,7 @@ class ReachCore:
                 out[key] = {name: values[:, j].copy() for j, name in enumerate(WORK_NAMES)}
             else:
                 out[key] = values.copy()
+        out["is_success"] = self.task.distance < SUCCESS_DISTANCE
         return out
 
     def distance(self) -> np.ndarray:

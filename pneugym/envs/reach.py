@@ -64,6 +64,17 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
 
     # -- the Gymnasium API ----------------------------------------------------------------------
     @property
+    def model(self):
+        """The MuJoCo model (``mujoco.MjModel``) of the scene: in dynamic mode the simulated
+        chain, in kinematic mode the chain posed by Eq. 19 (made on first use)."""
+        return self._core.scene_for(0).model
+
+    @property
+    def data(self):
+        """The ``mujoco.MjData`` of :attr:`model`, posed at the current state."""
+        return self._core.scene_for(0).data
+
+    @property
     def dt(self) -> float:
         """Simulated seconds per ``step`` (= ``config.control_period_s``)."""
         return self.config.control_period_s
@@ -236,7 +247,8 @@ _COMMON_DOC = r"""
     `gas_mass_pa_m3` (gas in the actuator), `target_gas_mass_pa_m3` (gas at the target's
     uniform pressure), `domain_factors` (Pi_E, Pi_P, mu, c scale factors of the episode),
     `fluid_work` (the solver's counters this episode: steps, rejected_steps,
-    newton_iterations, jacobians, flux_evaluations) and, after a step, the reward terms.
+    newton_iterations, jacobians, flux_evaluations), `is_success` (the tip within
+    `SUCCESS_DISTANCE` = 0.02 L of the target) and, after a step, the reward terms.
 
     ## Arguments
 
@@ -283,7 +295,11 @@ _COMMON_DOC = r"""
     by bladder pressure (viridis, 0 to p_max), the target as a red ring; the MuJoCo scene and
     its GL context are made only when the first frame is asked for. `render_mode="human"`
     opens a MuJoCo viewer window and needs a display: without one (no DISPLAY or
-    WAYLAND_DISPLAY) the constructor raises `DisplayError`. `metadata["render_fps"]` =
+    WAYLAND_DISPLAY) the env is made, and its first frame (`render()`, which `reset()` and
+    `step()` call in this mode) raises `DisplayError`. Headless, Gymnasium's `check_env`
+    needs `skip_render_check=True` (it makes an env of every declared mode and renders it).
+    `env.unwrapped.model` and `env.unwrapped.data` are the MuJoCo scene's `MjModel` and
+    `MjData`. `metadata["render_fps"]` =
     1 / `control_period_s` (20).
 
     ## Version History

@@ -36,17 +36,17 @@ def require_display() -> None:
         raise DisplayError(
             "render_mode='human' needs a display, but neither DISPLAY nor WAYLAND_DISPLAY is "
             "set (headless machine). Use render_mode='rgb_array' and write the frames to a "
-            "video, e.g. `pneugym rollout --video out/rollout.mp4`.")
+            "video, e.g. `pneugym rollout --video out/rollout.mp4`; Gymnasium's check_env "
+            "renders every mode: pass skip_render_check=True there.")
 
 
 def check_render_mode(render_mode, allowed=RENDER_MODES):
-    """``render_mode`` after checking it is None or one of ``allowed`` (and, for "human",
-    that a display exists)."""
+    """``render_mode`` after checking it is None or one of ``allowed``. A "human" env is
+    made even without a display (Gymnasium's ``check_env`` makes one of every declared
+    mode): its first frame, :meth:`HumanViewer.show`, raises :class:`DisplayError`."""
     if render_mode is not None and render_mode not in allowed:
         raise ParameterError(
             f"render_mode must be None or one of {', '.join(allowed)}; got {render_mode!r}")
-    if render_mode == "human":
-        require_display()
     return render_mode
 
 

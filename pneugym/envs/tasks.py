@@ -36,6 +36,9 @@ INFO_KEYS = ("time_s", "tip_m", "tip_heading_rad", "target_m", "target_pressure_
              "inlet_pressure_pa", "end_pressure_pa", "bladder_pressure_pa", "gas_mass_pa_m3",
              "target_gas_mass_pa_m3", "domain_factors", "fluid_work")
 REWARD_KEYS = ("reward_distance", "reward_gas")
+#: The success band: ``info["is_success"]`` while the tip is within this distance of the
+#: target, in actuator lengths (the band of the training runs' settling time).
+SUCCESS_DISTANCE = 0.02
 #: The per-channel scalars of a task, the rows of its ``channel`` array (each attribute of
 #: that name is its row): in one array, the compiled post-step takes them as one.
 CHANNEL_ROWS = ("target_pressure", "mass_target", "distance", "inlet", "end", "reward_distance",

@@ -67,3 +67,45 @@ def test_observation_layout_matches_the_manual(observation, size):
         expected.extend(info["bladder_pressure_pa"] / p_max)
     np.testing.assert_allclose(obs, np.array(expected, np.float32), rtol=1e-6)
     assert info["inlet_pressure_pa"] == pytest.approx(0.75 * p_max)  # (a + 1) / 2 * p_max
+
+
+IDS = ["PneuGym/BendReach-v0", "PneuGym/ValveReach-v0", "PneuGym/Track-v0", "PneuGym/ArmReach-v0",
+       "PneuGym/BendReachUncertain-v0"]
+
+
+@pytest.mark.parametrize("env_id", IDS)
+def test_info_says_is_success_within_the_success_band_single_and_vector(env_id):
+    """SB3's success rate reads info["is_success"]: the tip within SUCCESS_DISTANCE of the
+    target (in actuator lengths), the same in the single and the vector env."""
+    import numpy as np
+
+    from pneugym.envs.tasks import SUCCESS_DISTANCE
+
+    env = gym.make(env_id)
+    _, info = env.reset(seed=3)
+    assert info["is_success"] is (info["distance"] < SUCCESS_DISTANCE)
+    for _ in range(3):
+        _, _, _, _, info = env.step(env.action_space.sample())
+        assert isinstance(info["is_success"], bool)
+        assert info["is_success"] == (info["distance"] < SUCCESS_DISTANCE)
+    vec = gym.make_vec(env_id, num_envs=2, vectorization_mode="vector_entry_point")
+    _, infos = vec.reset(seed=3)
+    assert infos["is_success"].dtype == bool and infos["_is_success"].all()
+    np.testing.assert_array_equal(infos["is_success"], infos["distance"] < SUCCESS_DISTANCE)
+    vec.close()
+    env.close()
+
+
+def test_unwrapped_model_and_data_are_the_mujoco_scene():
+    """As in Gymnasium's MuJoCo envs: env.unwrapped.model / .data, posed by Eq. 19 in
+    kinematic mode, the simulated chain in dynamic mode."""
+    import mujoco
+
+    for mechanics in ("kinematic", "dynamic"):
+        env = gym.make(BEND, mechanics=mechanics)
+        env.reset(seed=0)
+        env.step(env.action_space.high)
+        model, data = env.unwrapped.model, env.unwrapped.data
+        assert isinstance(model, mujoco.MjModel) and isinstance(data, mujoco.MjData)
+        assert model.body("link0") is not None and data.site("tip").xpos.shape == (3,)
+        env.close()

@@ -65,15 +65,36 @@ def test_render_without_mode_warns_and_returns_none(recwarn):
 
 
 @pytest.mark.parametrize("cls", [BendReachEnv, ValveReachEnv])
-def test_human_mode_without_display_raises_a_clear_error(cls, monkeypatch):
+def test_human_mode_without_display_is_made_and_fails_clearly_at_its_first_frame(cls, monkeypatch):
+    """Gymnasium's check_env makes an env of every declared render mode: "human" must be
+    made on a headless machine; its first frame (render, or reset in that mode) says why not."""
     monkeypatch.delenv("DISPLAY", raising=False)
     monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = cls(render_mode="human")
+    with pytest.raises(DisplayError, match="needs a display.*skip_render_check=True"):
+        env.reset(seed=0)
     with pytest.raises(DisplayError, match="needs a display"):
-        cls(render_mode="human")
+        env.render()
+    env.close()
+    made = gym.make(BEND, render_mode="human")
     with pytest.raises(DisplayError, match="needs a display"):
-        gym.make(BEND, render_mode="human")
+        made.reset(seed=0)
+    made.close()
     with pytest.raises(ValueError, match="render_mode"):  # vector: frames only
         gym.make_vec(BEND, num_envs=2, render_mode="human")
+
+
+def test_gymnasium_check_env_runs_headless_up_to_the_human_frame(monkeypatch):
+    """The default check_env (render checks included) gets through every other check and
+    fails only at the human mode's frame, with the DisplayError that says what to do."""
+    from gymnasium.utils.env_checker import check_env
+
+    monkeypatch.delenv("DISPLAY", raising=False)
+    monkeypatch.delenv("WAYLAND_DISPLAY", raising=False)
+    env = gym.make(BEND, render_mode="rgb_array")
+    with pytest.raises(DisplayError, match="skip_render_check=True"):
+        check_env(env.unwrapped)
+    check_env(env.unwrapped, skip_render_check=True)
 
 
 UNCLOSED_SCRIPT = """
