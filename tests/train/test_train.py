@@ -34,7 +34,7 @@ def _one_thread():
 
 
 def _smoke_cfg(tmp_path, **changes):
-    from train import load_config
+    from pneugym.training import load_config
 
     cfg = load_config(SMOKE)
     cfg.update(log_dir=str(tmp_path / "run"), output=str(tmp_path / "model.zip"), **changes)
@@ -42,15 +42,15 @@ def _smoke_cfg(tmp_path, **changes):
 
 
 def test_every_config_loads():
-    from train import load_config
+    from pneugym.training import load_config, output_path
 
     for path in sorted((TRAIN_DIR / "configs").glob("*.json")):
         cfg = load_config(path)
-        assert cfg["algo"] in ("ppo", "sac") and cfg["output"].endswith(".zip"), path
+        assert cfg["algo"] in ("ppo", "sac") and output_path(cfg).suffix == ".zip", path
 
 
 def test_smoke_training_saves_a_model_that_loads_and_acts(tmp_path):
-    from train import train
+    from pneugym.training import train
 
     summary = train(_smoke_cfg(tmp_path))
     assert summary["timesteps"] >= 512
@@ -68,7 +68,7 @@ def test_smoke_training_saves_a_model_that_loads_and_acts(tmp_path):
 
 
 def test_smoke_training_with_vecnormalize_saves_and_applies_the_statistics(tmp_path):
-    from train import train
+    from pneugym.training import train
 
     train(_smoke_cfg(tmp_path, vecnormalize={"norm_obs": True, "norm_reward": True},
                      total_timesteps=256, eval_freq=0, checkpoint_freq=128))
@@ -83,10 +83,43 @@ def test_smoke_training_with_vecnormalize_saves_and_applies_the_statistics(tmp_p
     assert not np.allclose(policy.normalize(obs), obs)
 
 
+def test_an_empty_vecnormalize_table_is_vecnormalize_with_its_defaults(tmp_path):
+    """{} is not 'off' (null is): the run normalises and saves its statistics."""
+    from pneugym.training import load_config, train
+
+    cfg = load_config(SMOKE, ["vecnormalize={}", f"log_dir={str(tmp_path / 'run')!r}",
+                              f"output={str(tmp_path / 'model.zip')!r}", "total_timesteps=128",
+                              "eval_freq=0", "checkpoint_freq=0"])
+    assert cfg["vecnormalize"] == {}
+    train(cfg)
+    stats = json.loads(vecnormalize_path(tmp_path / "model.zip").read_text())
+    assert stats["norm_obs"] and stats["norm_reward"]  # VecNormalize's defaults
+
+
+def test_pneugym_train_refuses_to_overwrite_a_shipped_agent_without_force(capsys):
+    """The shipped configs write the shipped agents: a rerun must say so before training."""
+    from pneugym.cli import main
+
+    assert main(["train", "--config", "bendreach_ppo"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "is a shipped agent; pass --force" in err
+
+
+def test_pneugym_train_trains_from_a_shipped_config_by_name(tmp_path, capsys):
+    from pneugym.cli import main
+
+    assert main(["train", "--config", "smoke", "--set", f"log_dir={str(tmp_path / 'run')!r}",
+                 "--set", "total_timesteps=64", "--set", "eval_freq=0", "--set", "checkpoint_freq=0",
+                 "--no-progress"]) == 0
+    summary = json.loads(capsys.readouterr().out)
+    assert summary["output"] == str(tmp_path / "run" / "model.zip") and summary["timesteps"] >= 64
+    assert (tmp_path / "run" / "model.env.json").is_file()
+
+
 def test_evaluate_writes_valid_json_for_scripted_and_saved_policies(tmp_path):
     from evaluate import main
 
-    from train import train
+    from pneugym.training import train
 
     train(_smoke_cfg(tmp_path, total_timesteps=256, eval_freq=0, checkpoint_freq=0))
     out = tmp_path / "eval.json"
@@ -198,17 +231,17 @@ def test_the_shipped_default_agent_beats_the_static_inverse():
 
 
 def test_a_malformed_config_is_one_line_naming_it(tmp_path, capsys):
-    from train import main
+    from pneugym.cli import main
 
     bad = tmp_path / "bad.json"
     bad.write_text('{"algo": ')
-    assert main(["--config", str(bad)]) == 2
+    assert main(["train", "--config", str(bad)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "--config" in err and "not valid JSON" in err
 
 
 def test_an_algorithm_that_does_not_fit_the_action_space_is_refused_before_training(tmp_path):
-    from train import train
+    from pneugym.training import train
 
     with pytest.raises(ParameterError, match="algo=dqn needs a Discrete action space"):
         train(_smoke_cfg(tmp_path, algo="dqn"))
@@ -221,7 +254,7 @@ def test_dqn_trains_on_valvereach_and_loading_needs_no_guessing(tmp_path):
     from evaluate import main
 
     from pneugym.sb3 import read_model_record
-    from train import train
+    from pneugym.training import train
 
     train(_smoke_cfg(tmp_path, algo="dqn", env_id=VALVE, total_timesteps=128, eval_freq=0,
                      checkpoint_freq=0, algo_kwargs={"learning_starts": 32, "batch_size": 16}))
@@ -236,7 +269,7 @@ def test_dqn_trains_on_valvereach_and_loading_needs_no_guessing(tmp_path):
 
 
 @pytest.mark.parametrize("argv, match", [
-    (["--policy", "missing.zip"], "'missing.zip' is neither"),
+    (["--policy", "missing.zip"], "'missing.zip' is none of these"),
     (["--policy", ""], "policy must be one of"),
     (["--policy", "static", "--episodes", "0"], "--episodes must be an integer >= 1"),
     (["--policy", "static", "--env", "CartPole-v1"], "--env must be one of"),
@@ -253,7 +286,8 @@ def test_evaluate_bad_input_is_one_line_naming_the_parameter(capsys, argv, match
 @pytest.mark.parametrize("signame", ["SIGTERM", "SIGINT"])
 def test_a_signal_stops_training_and_still_writes_the_model(tmp_path, signame):
     """An interrupted or killed run loses no finished work: SIGTERM or Ctrl-C stops after the
-    current step, and the model, its record and the summary are written (exit status 0)."""
+    current step, and the model, its record and the summary are written; the exit status is
+    128 + the signal (143, 130), so a scheduler sees a preempted run as not finished."""
     import os
     import signal
     import subprocess
@@ -277,7 +311,7 @@ def test_a_signal_stops_training_and_still_writes_the_model(tmp_path, signame):
         out, err = proc.communicate(timeout=120)
     finally:
         proc.kill()
-    assert proc.returncode == 0, err
+    assert proc.returncode == 128 + getattr(signal, signame), err
     summary = json.loads((tmp_path / "run" / "summary.json").read_text())
     assert summary["stopped_by_signal"] == signame and summary["timesteps"] < 10**8
     assert (tmp_path / "model.zip").is_file() and (tmp_path / "model.env.json").is_file()
