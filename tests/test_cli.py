@@ -309,7 +309,7 @@ def test_a_slow_solver_warm_up_says_it_is_compiling_once(monkeypatch, capsys):
     (["rollout", "--video", "/proc/x/v.mp4"], "--video '/proc/x/v.mp4'"),
 ])
 def test_rollout_checks_its_outputs_before_the_episode(tmp_path, monkeypatch, capsys, argv, words):
-    """Issue 15.5: a rollout must not run an episode whose video or plot cannot be written."""
+    """A rollout must not run an episode whose video or plot cannot be written."""
     import gymnasium
 
     def boom(*a, **k):

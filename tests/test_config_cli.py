@@ -101,7 +101,7 @@ def test_evaluate_takes_a_config_file(tmp_path):
 
 
 def test_evaluate_checks_its_outputs_before_the_episodes(tmp_path):
-    """Issue 15.5: a bad --json path is one line before any episode runs."""
+    """A bad --json path is one line before any episode runs."""
     (tmp_path / "file.txt").write_text("x")
     proc = subprocess.run([sys.executable, str(ROOT / "train" / "evaluate.py"), "--policy", "static",
                            "--episodes", "1", "--json", str(tmp_path / "file.txt" / "e.json")],

@@ -1,4 +1,4 @@
-"""The configuration file (TOML), --set overrides and dict actuators/gases (issue 19.6)."""
+"""The configuration file (TOML), --set overrides and dict actuators/gases."""
 
 import dataclasses
 import pickle
@@ -97,7 +97,7 @@ def test_bad_overrides_name_the_key(item, words):
 
 
 def test_pneuconfig_and_gym_make_take_tables_for_actuator_and_gas():
-    """The failure of issue 19.6: 'actuator must be a BladderActuator, got dict'."""
+    """The failure this guards: 'actuator must be a BladderActuator, got dict'."""
     cfg = PneuConfig(actuator={"n_bladders": 6}, gas={"viscosity": 2e-5})
     assert cfg.actuator == BladderActuator(n_bladders=6) and cfg.gas == Gas(viscosity=2e-5)
     env = gym.make("PneuGym/BendReach-v0", actuator={"n_bladders": 6}, gas={"viscosity": 2e-5})

@@ -24,7 +24,7 @@ numba compilation and probing are outside the timer):
   step ends against the stepper at rtol ``ref_rtol_temporal`` on the same sequence.
 * **Cost against cells** at rtol 1e-4: wall seconds per simulated second as the resolved
   grid (cells per connecting channel) and the long-wave grid are refined; log-log slopes.
-* **Network** (:mod:`~pneugym.bench.fluid_network`): the issue-16 network
+* **Network** (:mod:`~pneugym.bench.fluid_network`): the benchmark network
   (models/network_manifold.toml) per 50 ms control step with its 3/2 valve switching,
   against three independent channels of its actuators, interleaved; cost against cells
   and against the number of actuators.

@@ -1,7 +1,7 @@
 """The network section of ``pneugym bench fluid``: the compiled network kernel against
 independent channels, per 50 ms control step.
 
-* **Network against channels.** The issue's network, ``models/network_manifold.toml`` (a
+* **Network against channels.** The benchmark network, ``models/network_manifold.toml`` (a
   regulator, a 1 m supply line of 40 cells, a 3/2 valve, a manifold and three 10-bladder
   actuators of 50 cells each), advanced by :class:`~pneugym.network.BatchedNetworkStepper`
   one 50 ms control step at a time, the valve set each step to a seeded random position
@@ -31,12 +31,12 @@ import numpy as np
 from pneugym.bench import _timing as tm
 from pneugym.resources import shipped
 
-#: The issue's benchmark network (models/).
+#: The benchmark network (models/).
 NETWORK_FILE = "network_manifold.toml"
 #: Control step, s; supply pressure of the channels' valve, Pa gauge (the regulator's).
 CONTROL_STEP_S = 0.05
 SUPPLY_PA = 1e5
-#: Targets (issue 16): network cost per control step at most this many times the channels';
+#: Targets: network cost per control step at most this many times the channels';
 #: cost against cells and against actuators linear.
 TARGETS = {"network_over_channels": 3.0, "cost_slope_cells": 1.0, "cost_slope_actuators": 1.0}
 
@@ -163,7 +163,7 @@ def measure_network(size: str = "quick", *, progress: bool = True) -> dict:
     warm = bench_network(1, 1, 10)
     _network_loop(warm, seq[:2])
     _channel_loop(_actuator_grids(warm), seq[:2])
-    # 1. the issue's network against three independent channels
+    # 1. the benchmark network against three independent channels
     net = bench_network()
     grids = _actuator_grids(net)
     main = _interleaved({"network": lambda: _network_loop(net, seq), "channels": lambda: _channel_loop(grids, seq)},

@@ -1,4 +1,4 @@
-"""Numerical stability stress runs of the fluid stepper and the environments (issue 8).
+"""Numerical stability stress runs of the fluid stepper and the environments.
 
 The run is split in layers: :mod:`~pneugym.bench.stress_cases` (the *cases*: one random
 actuator, gas, grid, control step and inlet schedule; the env scenarios),
@@ -71,9 +71,9 @@ valve to atmosphere, sealed; alternating extremes; suction runs; fill/vent block
 :func:`long_case` is a small grid for 1e5-step runs; :func:`through_flow_case` (the last
 long run when there are two or more) holds 1 bar at the inlet of the Fig. 4 actuator with
 1 mm channels and its far end at 0, so the gas passing it every control step is 10^4 times
-what it holds: the mass balance over a long run (issue 15).
+what it holds: the mass balance over a long run.
 
-Networks (issue 16, ``--networks N``; group *networks*): :func:`random_network_case` draws a
+Networks (``--networks N``; group *networks*): :func:`random_network_case` draws a
 pressure source, a lagged regulator or a small tank (which runs empty), a supply tube of
 1 cm - 2 m (0.5-2 mm bore, rigid or with a polyurethane wall), a 3/2 valve with a random
 schedule (ISO 6358 C and b, choked at bar-level drops and laminar near equilibrium, or a

@@ -177,7 +177,7 @@ def random_schedule(rng, n_steps: int, style: str | None = None) -> tuple:
 
 def random_case(rng, n_steps: int, *, max_cells: int = 2000, reference: bool | None = None
                 ) -> StressCase:
-    """A case drawn over the whole parameter space of issue 8 (see the module docstring)."""
+    """A case drawn over the whole parameter space of the stress run (see the module docstring)."""
     model = MODELS[rng.integers(len(MODELS))]
     n_b = int(round(_log_uniform(rng, 1, 100)))
     cells = int(round(_log_uniform(rng, 10, max_cells)))
@@ -216,8 +216,8 @@ def long_case(rng, n_steps: int) -> StressCase:
 
 
 def through_flow_case(n_steps: int, backend: str = "numba") -> StressCase:
-    """Gas flowing through the Fig. 4 actuator with 1 mm connecting channels (issue 15 item
-    4): inlet held at 1 bar, far end held at 0, ``n_steps`` control steps of 50 ms. About
+    """Gas flowing through the Fig. 4 actuator with 1 mm connecting channels: inlet held
+    at 1 bar, far end held at 0, ``n_steps`` control steps of 50 ms. About
     10^4 times the gas in the channel passes it every control step, so a bookkeeping sum
     that loses digits shows as a mass-balance drift growing with the steps (it reached
     4.4e-9 after 2e4 steps before the compensated sums and the separate linearised
@@ -304,7 +304,7 @@ def bad_actions(space):
 
 
 
-# --- random networks (issue 16) ------------------------------------------------------------
+# --- random networks ------------------------------------------------------------
 
 #: Source kinds of a random network: an ideal pressure, a lagged regulator, a finite tank.
 NETWORK_SOURCES = ("pressure", "regulator", "tank")

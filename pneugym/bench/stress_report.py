@@ -182,7 +182,7 @@ def markdown_report(summary: dict) -> str:
               "`|mass balance|` is round-off of those additions. (Up to commit 3e777cb the gas "
               "was recomputed from the pressures after every step, and the Newton residual "
               "left in the stiff channel cells added up to 1.1e-7 in soft tubes and with "
-              "through-flow.) Since issue 15 the cell gas and the inflow are compensated "
+              "through-flow.) Since then the cell gas and the inflow are compensated "
               "(double-double) sums, and a Newton update accepted on linearised fluxes hands "
               "its boundary corrections on apart from the boundary fluxes (added to an inlet "
               "flux 10^4 times the channel's gas they were rounded away: a drift of 4.4e-9 "

@@ -10,7 +10,7 @@ from __future__ import annotations
 import sys
 
 HELP = "stress runs: every invariant of the fluid stepper over random cases, long runs, env rollouts"
-DESCRIPTION = ("Numerical stability stress runs of the fluid stepper and the environments (issue 8): "
+DESCRIPTION = ("Numerical stability stress runs of the fluid stepper and the environments: "
                "random cases over the whole parameter space, 1e5-step runs and environment rollouts, "
                "each checked after every step (pneugym.testing.check_stepper; docs/stress.md).")
 

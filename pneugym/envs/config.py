@@ -31,7 +31,7 @@ COMPLIANCE_SCALINGS = ("fixed", "inverse_stiffness")
 
 #: Largest total bend N c p_max (rad) a config may ask for, with the largest compliance its
 #: randomisation allows: two full turns. Beyond it a chain of links winds over itself, and a
-#: huge c would put inf in the observation bounds (issue 15.7).
+#: huge c would put inf in the observation bounds.
 MAX_TOTAL_BEND_RAD = 4.0 * math.pi
 #: Wall of the Fig. 4 actuator, E w (Pa m): the stiffness that c = 3 deg/bar belongs to.
 REFERENCE_WALL_STIFFNESS_PA_M = 10e6 * 5e-6

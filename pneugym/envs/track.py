@@ -333,7 +333,7 @@ _MANUAL = r"""
 
     ## Version History
 
-    * v0: initial release (pneugym 0.2.0, issue 17).
+    * v0: initial release (pneugym 0.2.0).
 """
 
 

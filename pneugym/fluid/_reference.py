@@ -129,7 +129,7 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
     or None (failed). The boundary fluxes are F_in + dF_in and F_out + dF_out: the d's are
     the linearised corrections of an update accepted without evaluating (else 0), kept
     apart because through a wide channel F_in ~ F_out >> the gas in it, and F_in + d would
-    round d away at the scale of F_in (the mass balance drifted by that every step, issue 15).
+    round d away at the scale of F_in (the mass balance drifted by that every step).
 
     Converged (after at least one correction: a predictor inside the tolerance is not a
     solution -- the relaxation below the tolerance would stall, and a settled channel never
@@ -190,7 +190,7 @@ def _newton(ch, p, psi, c, bc, counters, box, tol_abs, tol_rel, memo):
             # ... provided the carried gas holds the new pressures to the tolerance: the
             # contraction of the last solve can be far off where the mass law bends (near
             # collapse), so check m(p) - psi - c f, which costs no flux evaluation, and
-            # iterate on from here when it is too wide (issue 18)
+            # iterate on from here when it is too wide
             mval, dm = ch.mass(p)
             with np.errstate(all="ignore"):
                 gap = float(np.max(np.abs(mval - psi - c * f)

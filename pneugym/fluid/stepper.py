@@ -258,7 +258,7 @@ class FluidStepper:
         self._init_limits(atol, max_steps)
 
     def _init_limits(self, atol, max_steps) -> None:
-        """Step bounds, the atol range, the cells' floor and the kernel's scratch (issue 15)."""
+        """Step bounds, the atol range, the cells' floor and the kernel's scratch."""
         from pneugym.errors import check_int
 
         m = self.n_cells
@@ -504,7 +504,7 @@ class FluidStepper:
 
     def _solver_error(self, k, t0, t1, p_start, p_end, atol) -> SolverError:
         """The SolverError of channel k's failure: where, why, the numbers that drove it and
-        what would help (issue 15 item 8)."""
+        what would help."""
         rs = self._resume[k]
         code = int(self._status[k])
         t_reached = t0 + float(rs[sc.RS_T])

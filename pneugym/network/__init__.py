@@ -1,6 +1,6 @@
 """Pneumatic networks: tubes and actuators joined at nodes, with sources, valves, sensors.
 
-The parts of issue 16 that come before stepping (docs/network.md):
+The parts of a network that come before stepping (docs/network.md):
 
 * :mod:`~pneugym.network.iso6358` -- the ISO 6358 flow law (C¹, with analytic derivatives);
 * :mod:`~pneugym.network.components` -- validated, frozen component dataclasses;

@@ -1,5 +1,5 @@
 """The readable reference stepper of a network (numpy): the specification the compiled
-network kernel transcribes (issue 16; docs/network.md, "The network stepper").
+network kernel transcribes (docs/network.md, "The network stepper").
 
 **Unknowns and faces** (:mod:`pneugym.network._assembly`): x holds every channel's cell
 pressures, then every free node's pressure (Pa gauge); held entries (sources, the

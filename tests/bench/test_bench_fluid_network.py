@@ -6,7 +6,7 @@ from pneugym.bench.fluid_network import TARGETS, bench_network, markdown_lines, 
 from pneugym.network.components import Actuator
 
 
-def test_bench_network_scales_the_issue_network():
+def test_bench_network_scales_the_benchmark_network():
     """bench_network(k, c, l) is models/network_manifold.toml with k actuators of c cells per
     connecting channel on the manifold and an l-cell supply line (cost-vs-size series)."""
     net = bench_network(5, 2, 20)

@@ -1,4 +1,4 @@
-"""Options of PneuGym/ArmReach-v0 (issue 17): per-arm domain randomisation, the "tip" and
+"""Options of PneuGym/ArmReach-v0: per-arm domain randomisation, the "tip" and
 "supply" observation sets, frame stacks and antagonistic pairs."""
 
 import copy

@@ -1,4 +1,4 @@
-"""get_state / set_state, deepcopy and pickle of a running env (issue 19.10): a restored
+"""get_state / set_state, deepcopy and pickle of a running env: a restored
 simulation continues bit for bit as the original did."""
 
 import copy

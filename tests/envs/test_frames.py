@@ -1,5 +1,5 @@
 """Observation options of BendReach and ValveReach: "tip" and "supply" sets, frame stacks,
-and the uncertain-compliance variant PneuGym/BendReachUncertain-v0 (issue 17)."""
+and the uncertain-compliance variant PneuGym/BendReachUncertain-v0."""
 
 import math
 

@@ -268,7 +268,7 @@ def test_one_actuator_description_and_one_pi_mapping():
     ("dt_out", "0.01", "dt_out must be a real number"),
 ])
 def test_valve_config_scalars_are_converted_or_refused(field, value, words):
-    """Issue 15.9: a checked value is stored converted, or refused naming the field."""
+    """A checked value is stored converted, or refused naming the field."""
     from pneugym.errors import ParameterError
 
     with pytest.raises(ParameterError) as info:

@@ -1,4 +1,4 @@
-"""The mass balance over long runs with gas flowing through (issue 15 item 4).
+"""The mass balance over long runs with gas flowing through.
 
 Inlet held at 1 bar, far end held at 0, ``BladderActuator(r_channel=1e-3)``: about 10^4
 times the gas in the channel passes it every 50 ms control step. Before the fix the
@@ -97,7 +97,7 @@ def test_stress_through_flow_case_is_clean():
 
 @pytest.mark.slow
 def test_through_flow_keeps_the_balance_over_1e6_control_steps():
-    # 10^6 control steps (about 10^6 accepted steps, ~15 s): the issue's bound, 1e-10 of
+    # 10^6 control steps (about 10^6 accepted steps, ~15 s): the required bound, 1e-10 of
     # the gas in the channel (before the fix: -3.3e-7 after 1.5 M)
     st = _through_flow()
     for k in range(1_000_000):

@@ -1,4 +1,4 @@
-"""Bounds of the stepper (issue 15 items 3, 6 and 8): step counts, interruptible compiled
+"""Bounds of the stepper: step counts, interruptible compiled
 work, the atol range, the rest test, the cells' floor, and what a SolverError says."""
 
 from __future__ import annotations
@@ -157,7 +157,7 @@ def test_the_rest_test_is_unchanged_with_the_automatic_atol():
 
 @pytest.mark.parametrize("backend", ["numba", "reference"])
 def test_no_cell_goes_below_the_collapse_pressure(backend):
-    # The issue's case was youngs=1e-3 (collapse at -5e-6 Pa; E below 1 Pa is now refused at
+    # The reported case was youngs=1e-3 (collapse at -5e-6 Pa; E below 1 Pa is now refused at
     # construction). With youngs=1 the bladders collapse at -5e-3 Pa, still far inside the
     # maximum-principle slack (atol = 20 Pa): hold -4.5e-3 Pa, then a valve to 2 bar. A step
     # that leaves a cell below the floor is retried smaller.
@@ -179,7 +179,7 @@ def test_no_cell_goes_below_the_collapse_pressure(backend):
 # --- item 8: what a SolverError says -----------------------------------------------------------
 
 def test_a_viscosity_no_solver_can_follow_is_refused_before_any_step():
-    # Issue 15.8 drove the solver into a SolverError with a viscosity of 1e-300 Pa s (a
+    # A hostile run drove the solver into a SolverError with a viscosity of 1e-300 Pa s (a
     # relaxation time far below the time resolution). Gas now refuses it, naming the range;
     # the lowest allowed viscosity still advances.
     with pytest.raises(ParameterError, match=r"viscosity must be in \[1e-07, 1\] Pa s"):

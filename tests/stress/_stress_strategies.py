@@ -1,7 +1,7 @@
 """Hypothesis strategies for :class:`pneugym.bench.stress.StressCase` (shared by the stress tests).
 
 Every draw is a *valid* case: boundary pressures above max(-p_atm, collapse), cells and
-bladders in the issue-8 ranges. Exponents are drawn uniformly, so each decade of Π_E
+bladders in the stress ranges. Exponents are drawn uniformly, so each decade of Π_E
 (1e-2..1e4), Π_P (1e-2..1e3), p_in (1e3..1e6 Pa) and dt (1e-5..10 s) is equally likely.
 """
 

@@ -1,4 +1,4 @@
-"""The reach environments under random and adversarial actions (issue 8).
+"""The reach environments under random and adversarial actions.
 
 Each scenario of :data:`pneugym.bench.stress.ENV_SCENARIOS` (both envs; random,
 alternating-extreme, out-of-range and held-supply actions; default, long-wave, 10 bar,

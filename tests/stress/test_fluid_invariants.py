@@ -1,4 +1,4 @@
-"""Property tests of the fluid stepper over the issue-8 parameter space (pneugym.bench.stress).
+"""Property tests of the fluid stepper over the stress run's parameter space (pneugym.bench.stress).
 
 Each example is one :class:`StressCase`; :func:`run_case` checks after every control step
 (the first seven with :func:`pneugym.testing.check_stepper`):

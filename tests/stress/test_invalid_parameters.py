@@ -161,7 +161,7 @@ def test_non_numeric_inlet_settings_name_the_parameter_and_change_nothing(channe
 @given(pi_E=st.floats(1e-2, 1e4), pi_P=st.floats(1e-2, 1e3), p_in=st.floats(1e3, 1e6),
        frac=st.floats(1e-6, 10.0))
 def test_floor_check_over_the_parameter_space(pi_E, pi_P, p_in, frac):
-    """Everywhere in the issue-8 space: at/below the floor rejected, just above accepted."""
+    """Everywhere in the stress space: at/below the floor rejected, just above accepted."""
     act = BladderActuator(youngs=pi_E * p_in * 1e-3 / 5e-6)   # Π_E of the bladder
     gas = Gas(p_atm=pi_P * p_in)
     floor = _floor(act, gas)
@@ -171,7 +171,7 @@ def test_floor_check_over_the_parameter_space(pi_E, pi_P, p_in, frac):
     st.set_inlet("pressure", pressure=floor * (1 - 1e-6))
 
 
-# --- hostile inputs (issue 15, items 2, 6, 7, 9, 10) ------------------------------------
+# --- hostile inputs (items 2, 6, 7, 9, 10) ------------------------------------
 # Each raised something other than a ParameterError naming the parameter (a numba
 # TypingError, a TypeError or IndexError from numpy, a segfault), or was silently
 # accepted ('1e5' as 10^5 s, True as 1, a complex number without its imaginary part, a

@@ -1,4 +1,4 @@
-"""Minimal reproducers of the stepper bugs the stress runs found (issue 8).
+"""Minimal reproducers of the stepper bugs the stress runs found.
 
 Each test asserts the documented behaviour. Bugs 1-10 failed on the code as the stress
 work found it (fluid at fe06e09, envs at a0984e4; the comments give the numbers measured
@@ -242,7 +242,7 @@ def test_bug14_end_point_derivatives_of_a_long_wave_face_near_collapse():
     assert result.violations == [] and result.gas_gap_rel <= 0.2, result.violations
 
 
-# --- issue 15 (numerics robustness), found on 9a2ff9e; more in tests/fluid/test_solver_bounds.py
+# --- numerics robustness, found on 9a2ff9e; more in tests/fluid/test_solver_bounds.py
 # and tests/fluid/test_mass_balance_long.py
 
 
@@ -303,7 +303,7 @@ def test_bug15_solver_error_names_no_input():
         st.advance(0.05)
 
 
-# --- issue 18, found on 71544c9 by tests/stress/test_fluid_invariants.py
+# --- found on 71544c9 by tests/stress/test_fluid_invariants.py
 
 
 @pytest.mark.parametrize("backend", ["numba", "reference"])

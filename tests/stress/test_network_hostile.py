@@ -1,4 +1,4 @@
-"""Hostile network descriptions (issue 16): whatever a file holds, loading it either gives a
+"""Hostile network descriptions: whatever a file holds, loading it either gives a
 valid network or a ParameterError that names the component (or connection) and the field;
 never another exception, never a network that breaks a rule of Network.validate.
 

@@ -1,4 +1,4 @@
-"""The network family of ``pneugym bench stress`` (issue 16): random networks keep every
+"""The network family of ``pneugym bench stress``: random networks keep every
 invariant, and the checker flags a stepper that breaks one."""
 
 from __future__ import annotations
@@ -20,7 +20,7 @@ def _case(seed, n_steps=3, max_actuators=3):
 
 def test_the_generator_draws_every_source_and_branch():
     """Over 60 draws every source kind and every branch kind appears, tubes span 1 cm - 2 m,
-    and the valves get schedules (the family covers what issue 16 asks for)."""
+    and the valves get schedules (the family covers every component)."""
     rng = np.random.default_rng(0)
     cases = [random_network_case(rng, 10) for _ in range(60)]
     assert {c.source for c in cases} == set(NETWORK_SOURCES)
