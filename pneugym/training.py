@@ -3,7 +3,8 @@
     pneugym train --config bendreach_ppo          # a shipped config (train/configs/ in a clone)
     pneugym train --config train/configs/smoke.json --set total_timesteps=512
 
-The config (JSON, or TOML when ``tomllib`` is available: Python >= 3.11) holds:
+The config (JSON, TOML when ``tomllib`` is available: Python >= 3.11, or an RL Baselines3
+Zoo hyperparameter file ``ppo.yml``, see :mod:`pneugym.zoo`) holds:
 
   algo               ppo, a2c (any action space), sac, td3, ddpg (Box: BendReach) or
                      dqn (Discrete: ValveReach); a mismatch is refused before training
@@ -59,6 +60,7 @@ import numpy as np
 
 from pneugym.errors import ParameterError
 from pneugym.resources import folder, resolve
+from pneugym.zoo import config_from_zoo, is_zoo_file
 
 DEFAULTS = {
     "algo": "ppo", "env_id": "PneuGym/BendReach-v0", "env_kwargs": {}, "max_episode_steps": None,
@@ -141,10 +143,16 @@ def check_output(cfg: dict, force: bool = False) -> Path:
 
 
 def load_config(path, overrides=()) -> dict:
-    """The config in ``path`` (JSON/TOML; or a shipped config by name, ``bendreach_ppo``) over
-    DEFAULTS, with ``KEY=VALUE`` overrides, checked."""
+    """The config in ``path`` (JSON/TOML, an RL Zoo ``.yml`` file: :mod:`pneugym.zoo`; or a
+    shipped config by name, ``bendreach_ppo``) over DEFAULTS, with ``KEY=VALUE`` overrides,
+    checked."""
     path = resolve(path, "train_config", (".json",))
-    data = _read_config_file(path)
+    if is_zoo_file(path):  # the env id may come from a --set, before the others are applied
+        chosen = [item.partition("=")[2].strip().strip("'\"") for item in overrides
+                  if item.partition("=")[0].strip() == "env_id"]
+        data = config_from_zoo(path, chosen[-1] if chosen else None)
+    else:
+        data = _read_config_file(path)
     unknown = sorted(set(data) - set(DEFAULTS))
     if unknown:
         raise ParameterError(f"--config {path}: unknown config key(s) {unknown}; valid: {sorted(DEFAULTS)}")

@@ -13,8 +13,8 @@ HELP = "train an SB3 agent on a PneuGym task from a JSON/TOML config; write the 
 
 def add_arguments(p) -> None:
     p.add_argument("--config", required=True, metavar="FILE|NAME",
-                   help="training config (JSON, or TOML): a path, or the name of a shipped one "
-                        "(bendreach_ppo, track_sac, ...; train/configs/ in a clone)")
+                   help="training config (JSON, TOML, or an RL Zoo hyperparameter file ppo.yml): a path, "
+                        "or the name of a shipped one (bendreach_ppo, track_sac, ...; train/configs/ in a clone)")
     p.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
                    help="override a config key (repeatable), e.g. --set total_timesteps=2e5 --set seed=1; "
                         "actuator.X, gas.X, env.X and arm.X set one env setting")

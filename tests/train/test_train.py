@@ -2,6 +2,7 @@
 
 import json
 import math
+import re
 import sys
 from pathlib import Path
 
@@ -114,6 +115,57 @@ def test_pneugym_train_trains_from_a_shipped_config_by_name(tmp_path, capsys):
     summary = json.loads(capsys.readouterr().out)
     assert summary["output"] == str(tmp_path / "run" / "model.zip") and summary["timesteps"] >= 64
     assert (tmp_path / "run" / "model.env.json").is_file()
+
+
+ZOO = """
+PneuGym/BendReach-v0:
+  n_envs: 4
+  n_timesteps: !!float 64
+  policy: 'MlpPolicy'
+  normalize: "{'norm_obs': True, 'norm_reward': False}"
+  n_steps: 16
+  batch_size: 32
+  learning_rate: lin_3e-4
+  frame_stack: 2
+  policy_kwargs: "dict(net_arch=[16, 16], log_std_init=-1)"
+PneuGym/Track-v0:
+  n_envs: 2
+"""
+
+
+def test_an_rl_zoo_hyperparameter_file_trains_like_the_json_config(tmp_path):
+    """RL Zoo's ppo.yml: the table of the chosen env id, renamed keys, lin_ schedules,
+    normalize and policy_kwargs read as literals (nothing run), frame_stack to the env."""
+    from pneugym.training import load_config, train
+
+    zoo = tmp_path / "ppo.yml"
+    zoo.write_text(ZOO)
+    cfg = load_config(zoo, ["env_id=PneuGym/BendReach-v0", f"log_dir={str(tmp_path / 'run')!r}",
+                            "eval_freq=0", "checkpoint_freq=0", "progress_bar=False"])
+    assert (cfg["algo"], cfg["num_envs"], cfg["total_timesteps"]) == ("ppo", 4, 64)
+    assert cfg["algo_kwargs"] == {"n_steps": 16, "batch_size": 32, "learning_rate": "linear:3e-4"}
+    assert cfg["vecnormalize"] == {"norm_obs": True, "norm_reward": False}
+    assert cfg["policy_kwargs"] == {"net_arch": [16, 16], "log_std_init": -1}
+    assert cfg["env_kwargs"] == {"frame_stack": 2}
+    summary = train(cfg)
+    assert summary["timesteps"] >= 64 and vecnormalize_path(tmp_path / "run" / "model.zip").is_file()
+
+
+@pytest.mark.parametrize("text, words", [
+    (ZOO, "it has tables for PneuGym/BendReach-v0, PneuGym/Track-v0; pick one with --set env_id=ID"),
+    ("PneuGym/BendReach-v0:\n  env_wrapper: sb3_contrib.Foo\n", "env_wrapper: pneugym has no equivalent"),
+    ("PneuGym/BendReach-v0:\n  policy_kwargs: \"dict(activation_fn=nn.ReLU)\"\n", "classes such as nn.ReLU"),
+    ("PneuGym/BendReach-v0:\n  clip_range: lin_0.2\n", "a linear schedule is read for learning_rate only"),
+    ("PneuGym/BendReach-v0:\n  n_timesteps: 1.5\n", "must be a whole number of steps"),
+    ("[1, 2", "not a readable YAML file"),
+])
+def test_a_bad_zoo_file_is_refused_naming_the_key(tmp_path, text, words):
+    from pneugym.training import load_config
+
+    zoo = tmp_path / "ppo.yml"
+    zoo.write_text(text)
+    with pytest.raises(ParameterError, match=re.escape(words)):
+        load_config(zoo)
 
 
 def test_evaluate_writes_valid_json_for_scripted_and_saved_policies(tmp_path):
