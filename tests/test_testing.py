@@ -118,6 +118,6 @@ def test_the_docs_example_runs():
     doc = (Path(__file__).resolve().parents[1] / "docs" / "stress.md").read_text()
     assert CHECKING_YOUR_STEPPER in doc
     code = CHECKING_YOUR_STEPPER.split("```python\n", 1)[1].split("```", 1)[0]
-    stepper = _stepper()
-    exec(code, {"stepper": stepper, "inlet_pressures": [1e5, 0.0, 0.3e5], "dt": 0.05})
-    assert stepper.work()["steps"] > 0
+    names = {}
+    exec(code, names)
+    assert names["stepper"].work()["steps"] > 0

@@ -31,13 +31,15 @@ Stable-Baselines3's `check_env`: one small check per law, each with a message na
 Take a snapshot before a step, advance, and check:
 
 ```python
+from pneugym.fluid import BladderActuator, FluidStepper
 from pneugym.testing import GasLedger, StepperSnapshot, check_stepper
 
+stepper = FluidStepper([BladderActuator().grid()] * 4, rtol=1e-4)   # the stepper to check
 ledger = GasLedger.start(stepper)            # optional: mass balance over the gas handled
-for p in inlet_pressures:
+for p in (5e4, 1e5, 0.0):                    # inlet pressures, Pa gauge
     stepper.set_inlet("pressure", pressure=p)
     before = StepperSnapshot.take(stepper)
-    stepper.advance(dt)
+    stepper.advance(0.05)                    # s
     check_stepper(stepper, before, ledger=ledger)   # raises InvariantError naming each law
 ```
 

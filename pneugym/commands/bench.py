@@ -81,6 +81,9 @@ def _finish(results, summary_text, outs, module) -> int:
     if "markdown" in outs:
         write_text(outs["markdown"], module.markdown(results) + "\n")
     print(summary_text)
+    if results.get("size") != "full":
+        print(f"(size {results.get('size')}: fewer steps and rounds than the full run, so its ratios "
+              f"are noisier and not the figures of docs/benchmarks.md, which come from the full size)")
     print("wrote " + ", ".join(str(p) for p in outs.values()))
     return 0
 
