@@ -16,7 +16,9 @@ Zoo hyperparameter file ``ppo.yml``, see :mod:`pneugym.zoo`) holds:
                      (or gas.*, env.*) sets one of its fields
   max_episode_steps  null = the registration's 120
   num_envs           channels of the pneugym vector env (one batched fluid solve per step)
-  seed               seeds torch/SB3 and the training env (channel i: seed + i)
+  seed               seeds torch/SB3 and the training env (channel i resets first with
+                     pneugym.seeds.training_reset_seed(seed) + i: training seeds, disjoint
+                     from the test, tuning and validation episodes)
   total_timesteps    environment steps (all channels together)
   max_wall_s         stop early after this many seconds (null = no limit); the run's
                      summary says whether it stopped early
@@ -60,13 +62,14 @@ import numpy as np
 
 from pneugym.errors import ParameterError
 from pneugym.resources import folder, resolve
+from pneugym.seeds import TEST, VALIDATION, training_reset_seed
 from pneugym.zoo import config_from_zoo, is_zoo_file
 
 DEFAULTS = {
     "algo": "ppo", "env_id": "PneuGym/BendReach-v0", "env_kwargs": {}, "max_episode_steps": None,
     "num_envs": 16, "seed": 0, "total_timesteps": 100_000, "max_wall_s": None,
     "policy": "MlpPolicy", "algo_kwargs": {}, "policy_kwargs": {}, "vecnormalize": None,
-    "checkpoint_freq": 0, "eval_freq": 0, "eval_episodes": 16, "eval_seed": 100_000,
+    "checkpoint_freq": 0, "eval_freq": 0, "eval_episodes": 16, "eval_seed": VALIDATION.start,
     "log_dir": "train/runs/default", "output": None, "progress_bar": True,
     "keep": "last", "env_config": None,
 }
@@ -173,6 +176,11 @@ def load_config(path, overrides=()) -> dict:
         except (ValueError, SyntaxError):
             cfg[key] = parse_value(text)  # JSON/TOML literals (null, true, ...), else the text
     _check_numbers(cfg)
+    training_reset_seed(cfg["seed"], cfg["num_envs"])  # in range
+    if cfg["eval_seed"] < TEST.stop and cfg["eval_freq"]:
+        raise ParameterError(f"eval_seed {cfg['eval_seed']}: the evaluation episodes during training must not be "
+                             f"test episodes (seeds {TEST.start}..{TEST.stop - 1}); use the validation seeds "
+                             f"from {VALIDATION.start}")
     if cfg["keep"] not in ("last", "best"):
         raise ParameterError(f"keep must be last or best, got {cfg['keep']!r}")
     if cfg["algo"] not in ALGOS:
@@ -379,7 +387,7 @@ def train(cfg: dict) -> dict:
     (log_dir / "config.json").write_text(json.dumps(cfg, indent=1))
     seed = int(cfg["seed"])
     set_random_seed(seed)
-    venv = make_sb3_vec_env(cfg["env_id"], int(cfg["num_envs"]), seed=seed,
+    venv = make_sb3_vec_env(cfg["env_id"], int(cfg["num_envs"]), seed=training_reset_seed(seed, cfg["num_envs"]),
                             max_episode_steps=cfg["max_episode_steps"], **cfg["env_kwargs"])
     cls = check_algorithm(cfg["algo"], venv.action_space)  # before any training: dqn needs Discrete
     env = VecMonitor(venv, str(log_dir / "monitor.csv"))

@@ -33,6 +33,7 @@ import numpy as np
 from pneugym.commands._options import add_config_options
 from pneugym.envs.policies import ALGOS
 from pneugym.errors import ParameterError, check_int, check_positive
+from pneugym.seeds import TEST
 
 DEFAULT_ENV = "PneuGym/BendReach-v0"
 DEFAULT_BAND = 0.02
@@ -142,7 +143,8 @@ def main(argv=None) -> int:
     parser.add_argument("--env", default=None, metavar="ID",
                         help=f"environment id (default: a model's recorded one, else {DEFAULT_ENV})")
     parser.add_argument("--episodes", type=int, default=100)
-    parser.add_argument("--seed", type=int, default=0, help="episode i uses reset seed seed+i")
+    parser.add_argument("--seed", type=int, default=TEST.start,
+                        help="episode i uses reset seed seed+i (default: the test episodes, pneugym.seeds)")
     parser.add_argument("--band", type=float, default=DEFAULT_BAND, help="settle band (L)")
     parser.add_argument("--algo", default="auto", choices=ALGOS,
                         help="algorithm of a saved model (auto: the one recorded beside it)")

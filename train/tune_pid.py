@@ -26,6 +26,8 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from pneugym.seeds import TUNING  # noqa: E402
+
 GRID = {"kp": (1.0, 2.0, 4.0, 8.0, 16.0, 32.0), "ki": (0.0, 1.0, 4.0), "kd": (0.0, 0.05, 0.2)}
 
 
@@ -33,7 +35,7 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser()
     parser.add_argument("--env", default="PneuGym/BendReach-v0")
     parser.add_argument("--episodes", type=int, default=30)
-    parser.add_argument("--seed", type=int, default=5000)
+    parser.add_argument("--seed", type=int, default=TUNING.start)
     parser.add_argument("--json", default=None)
     for k, values in GRID.items():
         parser.add_argument(f"--{k}", type=float, nargs="+", default=list(values))

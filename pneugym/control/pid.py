@@ -28,6 +28,7 @@ import math
 import numpy as np
 
 from pneugym.errors import ParameterError, check_nonnegative
+from pneugym.seeds import TUNING
 
 #: (Kp, Ki [1/s], Kd [s], lead [s]) per task, from :func:`tune` on seeds 5000..5029
 #: (``train/tune_pid.py --env PneuGym/Track-v0``, docs/tracking.md; "bend_nominal": the
@@ -150,7 +151,7 @@ def episode_scores(env, policy, episodes: int, seed: int):
     return returns, distances
 
 
-def tune(env, episodes: int = 30, seed: int = 5000, grid=None, log=None):
+def tune(env, episodes: int = 30, seed: int = TUNING.start, grid=None, log=None):
     """Grid search of (Kp, Ki, Kd, lead) by mean return over episodes ``seed`` ..
     ``seed + episodes - 1`` (disjoint from the evaluation seeds 0..99). Returns (best row,
     rows), each row a dict of the gains and ``return_mean``, ``distance_mean``."""
