@@ -221,8 +221,6 @@ def _check_pressures(path, name, values, p_atm) -> None:
 
 def write_experiment(path, exp: Experiment, predicted: dict | None = None) -> Path:
     """Write ``exp`` (or its ``predicted`` columns in place of the measured ones) as CSV."""
-    from pneugym.outputs import write_text
-
     columns = predicted if predicted is not None else exp.measured
     header = [TIME] + ([INLET] if exp.inlet_pa is not None else [])
     header += [POSITION_PREFIX + v for v in exp.positions] + list(columns)
@@ -234,7 +232,9 @@ def write_experiment(path, exp: Experiment, predicted: dict | None = None) -> Pa
         row += [p[k] for p in exp.positions.values()]
         row += [repr(float(v[k])) for v in columns.values()]
         lines.append(",".join(row))
-    return write_text(Path(path), "\n".join(lines) + "\n")
+    path = Path(path)
+    path.write_text("\n".join(lines) + "\n")
+    return path
 
 
 __all__ = ["Experiment", "INLET", "INLET_MODES", "POSITION_PREFIX", "TIME", "read_experiment",

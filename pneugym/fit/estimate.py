@@ -44,7 +44,8 @@ MAX_REWEIGHTS = 4
 @dataclass(frozen=True)
 class FitOptions:
     """How to fit: ``sigma`` (None: estimate every column; a number: every column; a dict
-    column -> number, the rest estimated; in the columns' units), ``fd_step`` (finite
+    column -> number, ``"*"`` for every other column, the rest estimated; in the columns'
+    units), ``fd_step`` (finite
     difference step of the fit variables: relative for log-scale parameters),
     ``max_evaluations`` (model evaluations of the optimiser, each fit), ``xtol``, ``ftol``
     (scipy's tolerances)."""
@@ -95,6 +96,7 @@ class FitResult:
     success: bool
     message: str
     reweights: int = 0
+    kinds: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
 
     @property
@@ -251,7 +253,7 @@ def _sigmas(options: FitOptions, experiments) -> tuple:
     for e, exp in enumerate(experiments):
         for c in exp.columns:
             if isinstance(spec, dict):
-                v = spec.get(c)
+                v = spec.get(c, spec.get("*"))
             else:
                 v = spec
             given[(e, c)] = None if v is None else float(v)
@@ -259,7 +261,7 @@ def _sigmas(options: FitOptions, experiments) -> tuple:
     if isinstance(spec, dict):
         known = {c for exp in experiments for c in exp.columns}
         for c in spec:
-            if c not in known:
+            if c != "*" and c not in known:
                 raise ParameterError(f"--sigma {c}=...: no data file has a column {c} (columns: "
                                      f"{', '.join(sorted(known))})")
     return given, estimated
@@ -351,7 +353,8 @@ def fit(model, experiments, free, options: FitOptions = FitOptions()) -> FitResu
     predictions = [{c: preds[e][c][0] for c in exp.columns} for e, exp in enumerate(experiments)]
     return FitResult(free, values, std, corr, chi2, dof, rms, sig, est, cond, s, warns, predictions, experiments,
                      prob.evaluations, prob.jacobians, time.perf_counter() - t0, bool(sol.success),
-                     str(sol.message), reweights)
+                     str(sol.message), reweights,
+                     {c: model.column_kind(c) for exp in experiments for c in exp.columns})
 
 
 __all__ = ["FitOptions", "FitResult", "FreeParameter", "fit", "identifiability"]

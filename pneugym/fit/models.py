@@ -18,7 +18,6 @@ import copy
 import json
 import math
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 
@@ -238,12 +237,10 @@ class ActuatorModel:
                     "of the three"]
         return []
 
-    def save(self, path, names, values) -> Path:
-        """Write the settings with the fitted ``values`` as a TOML file (``--config`` input)."""
-        from pneugym.outputs import write_text
-
-        return write_text(Path(path), settings_toml(self.settings_with(names, values),
-                                                    f"fitted by pneugym fit from {self.source or 'the defaults'}"))
+    def saved_text(self, names, values, suffix: str = ".toml") -> str:
+        """The settings with the fitted ``values`` as the TOML text of a ``--config`` file."""
+        return settings_toml(self.settings_with(names, values),
+                             f"fitted by pneugym fit from {self.source or 'the default settings'}")
 
 
 def _toml_value(value) -> str:
@@ -398,16 +395,13 @@ class NetworkModel:
     def non_separable(self, names) -> list:
         return []
 
-    def save(self, path, names, values) -> Path:
-        """Write the network with the fitted values (TOML for .toml, else JSON)."""
+    def saved_text(self, names, values, suffix: str = ".toml") -> str:
+        """The network with the fitted ``values``: TOML text for a ``.toml`` suffix, else JSON."""
         from pneugym.network import network_from_dict, network_to_dict
         from pneugym.network.description import network_to_toml
-        from pneugym.outputs import write_text
 
         net = network_from_dict(self.data_with(names, values), "fit")
-        path = Path(path)
-        text = network_to_toml(net) if path.suffix == ".toml" else json.dumps(network_to_dict(net), indent=1) + "\n"
-        return write_text(path, text)
+        return network_to_toml(net) if suffix == ".toml" else json.dumps(network_to_dict(net), indent=1) + "\n"
 
 
 __all__ = ["ACTUATOR_FREE", "ActuatorModel", "DEFAULT_RTOL", "FreeParameter", "NetworkModel", "check_free_set",
