@@ -91,14 +91,29 @@ def parse_free(text: str, model) -> FreeParameter:
     else:
         if not initial > 0:
             raise ParameterError(f"{where}: the initial value is {initial:g}; give bounds NAME=LOW:HIGH")
-        low, high = initial / DEFAULT_BOUND_FACTOR, initial * DEFAULT_BOUND_FACTOR
-        low, high = model.clip_bounds(name, low, high)
+        low, high = _default_bounds(model, name, initial)
     if not low <= initial <= high:
         raise ParameterError(f"{where}: the initial value {initial:g} {unit} (from the model file or --set) "
                              f"is outside the bounds [{low:g}, {high:g}]")
     for bound in (low, high):
         model.check_value(name, bound, f"{where}: bound {bound:g}")
     return FreeParameter(name, float(initial), (float(low), float(high)), unit)
+
+
+def _default_bounds(model, name, initial) -> tuple:
+    """initial / 100 to initial * 100 within the field's range (the factor shrinks, down to
+    1.1, on a side the field refuses)."""
+    out = []
+    for side in (-1, 1):
+        for factor in (DEFAULT_BOUND_FACTOR, 30.0, 10.0, 3.0, 1.5, 1.1):
+            value = initial * factor ** side
+            try:
+                model.check_value(name, value, "")
+            except ParameterError:
+                continue
+            break
+        out.append(value)
+    return out[0], out[1]
 
 
 def check_free_set(free) -> list:
@@ -170,12 +185,6 @@ class ActuatorModel:
         section, field = name.split(".")
         obj = {"actuator": self.config.actuator, "gas": self.config.gas, "env": self.config}[section]
         return float(getattr(obj, field)), ACTUATOR_FREE[name]
-
-    def clip_bounds(self, name: str, low: float, high: float) -> tuple:
-        if name == "actuator.channel_fraction":
-            x = self.config.actuator.channel_fraction
-            return low, min(high, 1.0 - (1.0 - x) / DEFAULT_BOUND_FACTOR)
-        return low, high
 
     def check_value(self, name: str, value: float, where: str) -> None:
         try:
@@ -347,9 +356,6 @@ class NetworkModel:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
             raise ParameterError(f"--free {name}: not a number ({show(value)})")
         return float(value), ""
-
-    def clip_bounds(self, name, low, high) -> tuple:
-        return low, high
 
     def check_value(self, name, value, where) -> None:
         try:
