@@ -9,7 +9,7 @@ stress options are :mod:`pneugym.commands._bench_stress`'s).
 from __future__ import annotations
 
 NAME = "bench"
-HELP = "benchmarks: fluid stepper vs scipy, env steps/s vs Gymnasium MuJoCo envs, stress runs"
+HELP = "benchmarks: fluid stepper vs scipy, env steps/s vs Gymnasium MuJoCo envs, stress runs, fit time"
 
 
 def _common(p, what: str) -> None:
@@ -46,6 +46,12 @@ def add_arguments(parser) -> None:
                         "envs' fluid error against its cost (both models, tolerances, grids).")
     _common(en, "env")
     en.set_defaults(_bench=_run_env)
+    fi = sub.add_parser("fit", help="seconds per fit: 2 parameters from a 7 s run at 100 Hz, and the time "
+                        "against free parameters and experiments",
+                        description="Wall time of pneugym fit on synthetic data of the Fig. 4 actuator: the "
+                        "headline case, then 1-5 free parameters and 1-4 experiments.")
+    _common(fi, "fit")
+    fi.set_defaults(_bench=_run_fit)
     from pneugym.commands import _bench_stress as stress
 
     st = sub.add_parser("stress", help=stress.HELP, description=stress.DESCRIPTION)
@@ -99,3 +105,18 @@ def _run_env(args) -> int:
 
     res = env.measure(args.size, progress=args.progress)
     return _finish(res, env.summary(res), outs, env)
+
+
+def _run_fit(args) -> int:
+    outs = _outputs(args)
+    import sys
+
+    from pneugym.bench._timing import machine_info
+    from pneugym.commands._options import warm_up_solver
+    from pneugym.fit import bench
+
+    warm_up_solver("auto")
+    say = (lambda text: print(f"bench fit: {text}", file=sys.stderr, flush=True)) if args.progress else None
+    res = bench.measure(args.size, progress=say)
+    res["machine"] = machine_info()
+    return _finish(res, bench.summary(res), outs, bench)

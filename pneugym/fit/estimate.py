@@ -350,6 +350,10 @@ def fit(model, experiments, free, options: FitOptions = FitOptions()) -> FitResu
         if x - lo <= 1e-6 * (hi - lo) or hi - x <= 1e-6 * (hi - lo):
             warns.append(f"{p.name} = {v:.6g} {p.unit} ended at a bound [{p.bounds[0]:g}, {p.bounds[1]:g}]: its "
                          f"standard error means little; widen the bounds (--free {p.name}=LOW:HIGH)")
+    if sol.status == 0:
+        warns.append(f"the optimiser stopped after {options.max_evaluations} evaluations without meeting its "
+                     f"tolerances: the estimate may not be the minimum (raise --max-evaluations, or free fewer "
+                     f"parameters)")
     predictions = [{c: preds[e][c][0] for c in exp.columns} for e, exp in enumerate(experiments)]
     return FitResult(free, values, std, corr, chi2, dof, rms, sig, est, cond, s, warns, predictions, experiments,
                      prob.evaluations, prob.jacobians, time.perf_counter() - t0, bool(sol.success),

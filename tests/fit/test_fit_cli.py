@@ -111,3 +111,17 @@ def test_fit_layer_imports_only_what_it_may_and_only_commands_import_it():
     for path in root.rglob("*.py"):
         if path.parent.name not in ("fit", "commands"):
             assert "fit" not in _pneugym_imports(path), path
+
+
+def test_bench_fit_tiny_writes_its_tables(tmp_path, capsys):
+    """``pneugym bench fit --size tiny``: the headline, parameter and experiment cases, each
+    recovering the truth within 3 standard errors."""
+    rc = main(["bench", "fit", "--size", "tiny", "--json", str(tmp_path / "b.json"), "--no-plot",
+               "--no-progress"])
+    assert rc == 0
+    res = json.loads((tmp_path / "b.json").read_text())
+    assert len(res["headline"]) == 2 and res["headline"][0]["sigma_given"]
+    assert [len(c["parameters"]) for c in res["parameters"]] == [1, 2]
+    assert [c["experiments"] for c in res["experiments"]] == [1, 2]
+    assert all(all(c["within_3_std_errors"]) for c in res["parameters"] + res["experiments"])
+    assert "machine" in res and "| free parameters |" in capsys.readouterr().out
