@@ -8,13 +8,16 @@ second one), and the timing is the wall time of :func:`pneugym.fit.fit` alone (t
 ``repeats``; set-up, data generation and numba's cache load are outside it):
 
 * **headline**: two parameters (``actuator.youngs``, ``actuator.r_channel``) of the paper's
-  Fig. 4 actuator from one 7 s run at 100 Hz of bladders 0 and 9 (the issue's target: at
+  Fig. 4 actuator from one 7 s run at 100 Hz of bladders 0 and 9 (the target: at
   most 1 s), with sigma given and with sigma estimated per column;
 * **parameters**: 1 to 5 free parameters (the headline's, then ``actuator.r_bladder``,
   ``env.compliance_rad_per_pa``, ``actuator.w_bladder``) on the same run with the tip
   heading measured too;
 * **experiments**: the two headline parameters from 1, 2 and 4 runs of 7 s (steps to
-  different pressures) fitted together.
+  different pressures) fitted together;
+* **coverage** (:func:`coverage`): over 100 noise draws, how often the estimate of each of
+  the two headline parameters is within 1, 2 and 3 standard errors of the truth, on a cheap
+  3-bladder actuator (sigma given) and on the headline case (sigma estimated).
 
 Each point records the fit's model evaluations and Jacobians and the channel-runs they
 cost (an evaluation runs 1 channel per experiment, a Jacobian P), so time per channel-run
@@ -55,13 +58,21 @@ class Size:
     parameter_counts: tuple
     experiment_counts: tuple
     repeats: int
+    coverage: tuple = ()
 
 
 SIZES = {
     "tiny": Size({"actuator": {"n_bladders": 3, "length": 0.03}, "env": {"cells_per_channel": 1}}, 1.0, 50.0,
-                 ("bladder_0_pa", "bladder_2_pa"), (1, 2), (1, 2), 1),
-    "quick": Size({}, 7.0, 100.0, ("bladder_0_pa", "bladder_9_pa"), (1, 2, 3), (1, 2), 2),
-    "full": Size({}, 7.0, 100.0, ("bladder_0_pa", "bladder_9_pa"), (1, 2, 3, 4, 5), (1, 2, 4), 3),
+                 ("bladder_0_pa", "bladder_2_pa"), (1, 2), (1, 2), 1, (("cheap", 10),)),
+    "quick": Size({}, 7.0, 100.0, ("bladder_0_pa", "bladder_9_pa"), (1, 2, 3), (1, 2), 2, (("cheap", 100),)),
+    "full": Size({}, 7.0, 100.0, ("bladder_0_pa", "bladder_9_pa"), (1, 2, 3, 4, 5), (1, 2, 4), 3,
+                 (("cheap", 100), ("headline", 100))),
+}
+#: the coverage cases: (settings, duration s, rate Hz, columns, inlet steps, noise Pa, sigma given)
+COVERAGE = {
+    "cheap": ({"actuator": {"n_bladders": 3, "length": 0.03}, "env": {"cells_per_channel": 1}}, 1.0, 50.0,
+              ("bladder_0_pa", "bladder_2_pa"), [(0.0, 1e5), (0.5, 2e4)], 500.0, True),
+    "headline": ({}, 7.0, 100.0, ("bladder_0_pa", "bladder_9_pa"), INLETS[0], 300.0, False),
 }
 
 
@@ -116,11 +127,41 @@ def measure(size: str = "full", progress=None) -> dict:
     for e in s.experiment_counts:
         say(f"{e} experiments")
         out["experiments"].append(_case(s, PARAMETERS[:2], e, s.columns, True))
+    out["coverage"] = []
+    for name, draws in s.coverage:
+        say(f"coverage, {name}: {draws} noise draws")
+        out["coverage"].append(coverage(name, draws))
     out["slopes"] = {"parameters": _slope([c["parameters"].__len__() for c in out["parameters"]],
                                           [c["seconds"] for c in out["parameters"]]),
                      "experiments": _slope([c["experiments"] for c in out["experiments"]],
                                            [c["seconds"] for c in out["experiments"]])}
     return out
+
+
+def coverage(case: str, draws: int) -> dict:
+    """How often |estimate - truth| <= 3 (and 1, 2) standard errors over ``draws`` noise
+    draws (seeds 0..draws-1) of a :data:`COVERAGE` case, youngs and r_channel free, started
+    30 % off. The Gaussian law gives 68.3, 95.4 and 99.7 %."""
+    settings, duration, rate, columns, inlet, noise, given = COVERAGE[case]
+    names = PARAMETERS[:2]
+    truth = ActuatorModel(settings)
+    values = np.array([truth.free_initial(n)[0] for n in names])
+    model = _start(settings, names)
+    free = [parse_free(n, model) for n in names]
+    run = template(duration, rate, columns, inlet=inlet)
+    hits = np.zeros((3, len(names)), int)
+    seconds = []
+    for seed in range(draws):
+        data = synthetic(truth, run, noise, seed)
+        t0 = time.perf_counter()
+        res = fit(model, [data], free, FitOptions(sigma=noise if given else None))
+        seconds.append(time.perf_counter() - t0)
+        z = np.abs(res.values - values) / res.std_errors
+        hits += z[None, :] <= np.array([1.0, 2.0, 3.0])[:, None]
+    return {"case": case, "draws": draws, "parameters": list(names), "sigma_given": given, "noise": noise,
+            "duration_s": duration, "rate_hz": rate, "columns": list(columns),
+            "within_1_se": hits[0].tolist(), "within_2_se": hits[1].tolist(), "within_3_se": hits[2].tolist(),
+            "median_fit_seconds": float(np.median(seconds))}
 
 
 def _slope(x, y) -> float:
@@ -151,6 +192,12 @@ def markdown(res: dict) -> str:
                  + [("estimated",) + r[1:] for r in _rows(h[1:], "parameters")]),
            "", table(("free parameters",) + head[1:], _rows(res["parameters"], "parameters")),
            "", table(("experiments",) + head[1:], _rows(res["experiments"], "experiments")),
+           "", table(("coverage case", "draws", "sigma", "within 1 SE", "within 2 SE", "within 3 SE",
+                      "median fit s"),
+                     [(f"{c['case']}: {c['duration_s']:g} s at {c['rate_hz']:g} Hz, {len(c['columns'])} bladders",
+                       c["draws"], "given" if c["sigma_given"] else "estimated",
+                       *(" / ".join(str(h) for h in c[k]) for k in ("within_1_se", "within_2_se", "within_3_se")),
+                       f"{c['median_fit_seconds']:.3f}") for c in res.get("coverage", [])]),
            "", f"log-log slope of time: {res['slopes']['parameters']:.2f} against parameters, "
                f"{res['slopes']['experiments']:.2f} against experiments."]
     return "\n".join(out)

@@ -18,7 +18,7 @@ def _cheap_run():
 
 
 def test_recovers_youngs_and_r_channel_of_fig4_from_7_s_of_two_bladders():
-    """The issue's case: 7 s at 100 Hz of bladders 0 and 9 with 300 Pa noise, started 50 % and
+    """The target case: 7 s at 100 Hz of bladders 0 and 9 with 300 Pa noise, started 50 % and
     20 % off; the estimate lands within 3 standard errors and within 1 % of the truth."""
     truth = ActuatorModel({})
     exp = template(7.0, 100, ["bladder_0_pa", "bladder_9_pa"], inlet=[(0.0, 1e5), (3.5, 3e4)])
