@@ -43,6 +43,11 @@ points each) that run like single points; its records are written when it finish
 stopped sweep keeps the batches that finished). A batch that fails (one copy's solve
 fails, so all stop) runs its points one by one, so each failed point records its own error.
 
+Sweeps of other work: a *sweep task* (:func:`is_task`: ``to_json``, ``sweep_check``,
+``sweep_run``) in place of the valve configuration, with no schedule, runs its points on the
+same back ends, with the same results file, resume, lock and stop (``pneugym fit --each``
+runs many fits so).
+
 Execution: ``workers=1`` runs in this process; ``workers > 1`` on a
 ``concurrent.futures.ProcessPoolExecutor``; ``ray=...`` on a Ray cluster (optional
 dependency): ``"local"`` starts a local instance with ``workers`` CPUs, ``"auto"`` joins
@@ -216,6 +221,15 @@ def grid_points(axes: Sequence[tuple[str, Sequence]]) -> list[dict]:
     return out
 
 
+def is_task(config) -> bool:
+    """True for a sweep task: an object other than a valve configuration that a sweep runs point
+    by point, with ``to_json()`` (the base every point shares, hashed into the base id),
+    ``sweep_check(params)`` (ParameterError for a bad point, before anything runs) and
+    ``sweep_run(params) -> dict`` (the point's metrics; JSON-able). It is pickled to process
+    workers and Ray, so it must pickle; its schedule is None."""
+    return callable(getattr(config, "sweep_run", None)) and callable(getattr(config, "sweep_check", None))
+
+
 def point_key(params: dict) -> str:
     """Canonical JSON of a point's parameters: its identity in the results file."""
     return json.dumps(params, sort_keys=True, separators=(",", ":"))
@@ -223,13 +237,16 @@ def point_key(params: dict) -> str:
 
 def base_id(config: ValveConfig, schedule: Schedule) -> str:
     """12-hex hash of the base configuration and schedule (what every point shares)."""
-    text = json.dumps({"config": config.to_json(), "schedule": schedule.to_text()},
+    text = json.dumps({"config": config.to_json(), "schedule": None if schedule is None else schedule.to_text()},
                       sort_keys=True, default=str)
     return hashlib.sha1(text.encode()).hexdigest()[:12]
 
 
 def point_setup(config: ValveConfig, schedule: Schedule, params: dict):
     """(config, schedule) of one point; ParameterError for a bad value."""
+    if is_task(config):
+        config.sweep_check(params)
+        return config, schedule
     sched = schedule
     repeat = 1
     cfg_params = {}
@@ -252,8 +269,12 @@ def run_point(config: ValveConfig, schedule: Schedule, params: dict, bid: str = 
     record = {"key": point_key(params), "base_id": bid, "params": params}
     try:
         cfg, sched = point_setup(config, schedule, params)
-        res = cfg.run(sched) if isinstance(cfg, NetworkValveConfig) else run_valve(sched, cfg)
-        metrics = res.summary()
+        if is_task(cfg):
+            metrics = dict(cfg.sweep_run(params))
+            metrics.setdefault("solver_seconds", None)
+        else:
+            res = cfg.run(sched) if isinstance(cfg, NetworkValveConfig) else run_valve(sched, cfg)
+            metrics = res.summary()
         record["solver_seconds"] = metrics.pop("solver_seconds")  # keep metrics deterministic
         record["metrics"] = _finite_or_none(metrics)
         record["error"] = None
@@ -465,7 +486,7 @@ def sweep_spec(config: ValveConfig, schedule: Schedule, params: Sequence[str]) -
     """What a sweep is, apart from its values: parameter names, base configuration, schedule."""
     return {"params": sorted(params), "base_id": base_id(config, schedule),
             "config": json.loads(json.dumps(config.to_json(), default=str)),
-            "schedule": schedule.to_text()}
+            "schedule": None if schedule is None else schedule.to_text()}
 
 
 def _spec_difference(old: dict, new: dict) -> str:
@@ -519,9 +540,11 @@ def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, p
     earlier line holds an error again. ``on_record`` is called with each new record.
     ``batch=False`` runs every network point on its own (no compiled batches).
     """
-    if not isinstance(config, (ValveConfig, NetworkValveConfig)):
-        raise ParameterError(f"config must be a ValveConfig or NetworkValveConfig, got {type(config).__name__}")
-    if not isinstance(schedule, Schedule):
+    task = is_task(config)
+    if not task and not isinstance(config, (ValveConfig, NetworkValveConfig)):
+        raise ParameterError(f"config must be a ValveConfig, a NetworkValveConfig or a sweep task, got "
+                             f"{type(config).__name__}")
+    if not task and not isinstance(schedule, Schedule):
         raise ParameterError(f"schedule must be a Schedule, got {type(schedule).__name__}")
     workers = _default_workers() if workers is None else check_int("workers", workers, 1, 4096)
     if ray is not None and ray not in ("local", "auto") and ":" not in str(ray):
@@ -535,7 +558,7 @@ def run_sweep(points: Sequence[dict], config: ValveConfig, schedule: Schedule, p
         raise ParameterError(f"a sweep may have at most {MAX_POINTS} points, got {len(points)}")
     for p in points:  # validate every point before anything runs
         point_setup(config, schedule, p)
-    names = list(dict.fromkeys(canonical_parameter(n) for p in points for n in p))
+    names = list(dict.fromkeys(n if task else canonical_parameter(n) for p in points for n in p))
     bid = base_id(config, schedule)
     spec = sweep_spec(config, schedule, names)
     store = ResultStore(path)
@@ -865,6 +888,6 @@ def plot_sweep(report: SweepReport, metric: str, path) -> Path:
 
 __all__ = ["ALIASES", "MAX_BATCH_POINTS", "MAX_POINTS", "PARAMETERS", "ResultStore", "SweepError", "SweepReport",
            "SweepStopped", "SweepWarning", "base_id", "canonical_parameter", "check_metric",
-           "default_metric", "grid_points", "parse_values", "point_key", "point_setup",
+           "default_metric", "grid_points", "is_task", "parse_values", "point_key", "point_setup",
            "ray_available", "run_batch", "run_point", "run_sweep", "run_unit", "sweep_spec", "sweep_units",
            "write_summary"]
