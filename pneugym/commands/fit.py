@@ -43,6 +43,20 @@ def add_arguments(p):
     p.add_argument("--save", metavar="FILE", default=None,
                    help="write the input file with the fitted values here (TOML; a network: .toml or .json), "
                         "usable as --config (or --network) by every command")
+    s = p.add_argument_group("many fits as one sweep (resumable; docs/fit.md)")
+    s.add_argument("--each", metavar="CSV", action="append", default=[],
+                   help="one fit per file (repeatable): e.g. one run of each actuator of a batch")
+    s.add_argument("--starts", metavar="NAME=V1,V2,...", action="append", default=[],
+                   help="one fit from each starting value of a free NAME (repeatable: the values are crossed, "
+                        "and crossed with --each)")
+    s.add_argument("--out", metavar="DIR", default=None,
+                   help="the sweep's folder: DIR/fits.jsonl (one line per finished fit; the same command again "
+                        "resumes), DIR/fits.json (the table)")
+    s.add_argument("--workers", type=int, default=1, help="fits in parallel, process pool (default 1)")
+    s.add_argument("--ray", metavar="ADDRESS", default=None,
+                   help="run the fits on Ray: local, auto or HOST:PORT (optional dependency)")
+    s.add_argument("--fresh", action="store_true", help="discard the folder's earlier fits")
+    s.add_argument("--retry-failed", action="store_true", help="fit again the points whose line holds an error")
 
 
 def _sigma(items):
@@ -77,6 +91,8 @@ def run(args) -> int:
     from pneugym.fit.report import parameter_table, plot
     from pneugym.outputs import atomic_output, check_suffix, prepare_output, write_text
 
+    if args.each or args.starts or args.out is not None:
+        return _run_sweep(args)
     if not args.data:
         raise ParameterError("give at least one --data RUN.csv")
     if not args.free:
@@ -113,4 +129,83 @@ def run(args) -> int:
     print(parameter_table(res))
     if outs:
         print("wrote " + ", ".join(str(p) for p in outs.values()))
+    return 0
+
+
+def _starts(items) -> dict:
+    from pneugym.errors import ParameterError
+
+    out = {}
+    for item in items:
+        name, sep, text = item.partition("=")
+        try:
+            values = [float(v) for v in text.split(",") if v.strip()]
+        except ValueError:
+            values = []
+        if not sep or not values:
+            raise ParameterError(f"--starts {item!r}: expected NAME=V1,V2,... (numbers)")
+        out[name.strip()] = values
+    return out
+
+
+def _run_sweep(args) -> int:
+    """--each / --starts: many fits as one resumable sweep (pneugym.fit.sweep)."""
+    import json
+    import sys
+    from pathlib import Path
+
+    from pneugym.errors import ParameterError
+    from pneugym.experiments.sweep import run_sweep
+    from pneugym.fit.models import DEFAULT_RTOL, ActuatorModel, NetworkModel
+    from pneugym.fit.sweep import START, FitTask, sweep_points
+    from pneugym.outputs import DIR, prepare_output, write_text
+
+    if args.out is None:
+        raise ParameterError("--each and --starts run many fits as a sweep: give its folder, --out DIR")
+    given = [o for o in ("json", "plot", "save") if getattr(args, o) is not None]
+    if given:
+        raise ParameterError(f"--{', --'.join(given)}: one fit's outputs; a sweep writes DIR/fits.jsonl and "
+                             f"DIR/fits.json (--out)")
+    if not args.free:
+        raise ParameterError("give at least one --free NAME (e.g. --free actuator.youngs)")
+    out = prepare_output(args.out, "--out", DIR)
+    rtol = DEFAULT_RTOL if args.rtol is None else args.rtol
+    if args.network is not None:
+        kind, source = "network", NetworkModel.from_file(args.network, args.set_items, rtol=rtol).data
+    else:
+        kind, source = "actuator", ActuatorModel.from_file(args.config_file, args.set_items, rtol=rtol).settings
+    task = FitTask(kind, source, tuple(args.free), _sigma(args.sigma), args.inlet, args.initial_pressure, rtol,
+                   args.fd_step, args.max_evaluations)
+    names = [p.name for p in task.parameters()]
+    starts = _starts(args.starts)
+    for n in starts:
+        if n not in names:
+            raise ParameterError(f"--starts {n}: not a --free parameter ({', '.join(names)})")
+    points = sweep_points(args.each, args.data, starts)
+    report = run_sweep(points, task, None, out / "fits.jsonl", workers=args.workers, ray=args.ray,
+                       progress=sys.stderr.isatty(), fresh=args.fresh, retry_failed=args.retry_failed)
+    rows = []
+    for rec in report.records:
+        m = rec.get("metrics") or {}
+        rows.append({"data": rec["params"]["data"],
+                     "start": {k[len(START):]: v for k, v in rec["params"].items() if k.startswith(START)},
+                     "parameters": {n: {"value": m.get(f"value.{n}"), "std_error": m.get(f"std_error.{n}")}
+                                    for n in names},
+                     "chi2_per_dof": m.get("chi2_per_dof"), "condition_number": m.get("condition_number"),
+                     "warnings": m.get("warnings"), "seconds": m.get("solver_seconds"), "error": rec.get("error")})
+    table = {"kind": "pneugym-fit-sweep", "task": task.to_json(), "fits": rows, "computed": report.computed,
+             "skipped": report.skipped, "backend": report.backend, "workers": report.workers,
+             "seconds": report.seconds}
+    write_text(Path(out) / "fits.json", json.dumps(table, indent=1) + "\n")
+    for row in rows:
+        where = ", ".join(Path(d).name for d in row["data"])
+        start = "".join(f" from {k}={v:g}" for k, v in row["start"].items())
+        if row["error"]:
+            print(f"{where}{start}: error: {row['error']}")
+            continue
+        vals = ", ".join(f"{n} = {p['value']:.6g} +- {p['std_error']:.3g}" for n, p in row["parameters"].items())
+        warn = f"; {len(row['warnings'])} warning(s)" if row["warnings"] else ""
+        print(f"{where}{start}: {vals}; chi2/dof {row['chi2_per_dof']:.4g}{warn}")
+    print(f"{report.computed} fit(s) computed, {report.skipped} already in {out / 'fits.jsonl'} "
+          f"({report.backend}, {report.seconds:.3g} s); wrote {out / 'fits.json'}")
     return 0
