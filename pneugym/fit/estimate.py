@@ -29,7 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pneugym.errors import ParameterError, check_int, check_positive, check_range
+from pneugym.errors import ParameterError, SolverError, check_int, check_positive, check_range
 from pneugym.fit.models import FreeParameter, check_free_set
 
 #: A singular value below this fraction of the largest is a direction the data cannot see.
@@ -37,6 +37,8 @@ SINGULAR_RATIO = 1e-4
 #: A direction whose fit-variable standard error exceeds this (1: a factor of e for
 #: log-scale parameters) is not determined by the data.
 MAX_DIRECTION_STD = 1.0
+#: The residual (in sigma) of a trial point the model cannot run (the step is rejected).
+FAILED_RESIDUAL = 1e4
 #: Most re-estimations of sigma from the residuals (each a refit from the last solution).
 MAX_REWEIGHTS = 4
 
@@ -164,7 +166,8 @@ class _Problem:
         self.keys = [(e, c) for e in range(len(experiments)) for c in experiments[e].columns]
         self.weights = {k: 1.0 for k in self.keys}
         self.cache = {}
-        self.evaluations = self.jacobians = 0
+        self.evaluations = self.jacobians = self.failed = 0
+        self.n_residuals = sum(experiments[e].n_samples for e, _ in self.keys)
 
     def values(self, U) -> np.ndarray:
         U = np.atleast_2d(U)
@@ -183,7 +186,16 @@ class _Problem:
         key = np.asarray(u, dtype=float).tobytes()
         if key not in self.cache:
             self.evaluations += 1
-            self.cache = {key: self.predict(u)}  # keep the last point only
+            try:
+                preds = self.predict(u)
+            except (SolverError, ParameterError) as exc:
+                if self.evaluations == 1:
+                    raise ParameterError(f"the model cannot run at the starting point: {exc}") from None
+                # a trial step into parameters the model cannot run: a residual so large that the
+                # optimiser rejects the step and shrinks its trust region
+                self.failed += 1
+                return np.full(self.n_residuals, FAILED_RESIDUAL)
+            self.cache = {key: preds}  # keep the last point only
         return self.raw(self.cache[key], 0)
 
     def jacobian(self, u) -> np.ndarray:
@@ -194,7 +206,16 @@ class _Problem:
         steps[u + steps > self.hi] *= -1.0  # step inward at an upper bound
         U = np.repeat(u[None, :], p, axis=0) + np.diag(steps)
         self.jacobians += 1
-        preds = self.predict(U)
+        try:
+            preds = self.predict(U)
+        except (SolverError, ParameterError):
+            U = np.repeat(u[None, :], p, axis=0) - np.diag(steps)  # the other side
+            steps = -steps
+            try:
+                preds = self.predict(U)
+            except (SolverError, ParameterError) as exc:
+                raise ParameterError(f"the model cannot run next to {dict(zip(self.names, self.values(u)[0]))} "
+                                     f"for the finite-difference Jacobian: {exc}") from None
         return np.stack([(self.raw(preds, j) - r0) / steps[j] for j in range(p)], axis=1)
 
 
@@ -350,6 +371,9 @@ def fit(model, experiments, free, options: FitOptions = FitOptions()) -> FitResu
         if x - lo <= 1e-6 * (hi - lo) or hi - x <= 1e-6 * (hi - lo):
             warns.append(f"{p.name} = {v:.6g} {p.unit} ended at a bound [{p.bounds[0]:g}, {p.bounds[1]:g}]: its "
                          f"standard error means little; widen the bounds (--free {p.name}=LOW:HIGH)")
+    if prob.failed:
+        warns.append(f"{prob.failed} trial point(s) of the optimiser could not be run (solver failure or a "
+                     f"parameter out of the model's range) and were rejected")
     if sol.status == 0:
         warns.append(f"the optimiser stopped after {options.max_evaluations} evaluations without meeting its "
                      f"tolerances: the estimate may not be the minimum (raise --max-evaluations, or free fewer "

@@ -100,3 +100,31 @@ def test_youngs_with_both_walls_is_flagged_as_not_separable():
     res2 = fit(model, [data], free[:2], FitOptions(sigma=500.0))
     assert res2.warnings == []
     assert res2.condition_number < 1e3
+
+
+def test_a_trial_point_the_solver_cannot_run_is_rejected_not_fatal():
+    """A solver failure at a trial point is a rejected step (the trust region shrinks); at the
+    starting point it is a clear error."""
+    from pneugym.errors import ParameterError, SolverError
+
+    class Fragile(ActuatorModel):
+        """Fails below 5.5 MPa, at its first Jacobian (one side) and at the first trial step."""
+
+        calls = 0
+
+        def simulate(self, names, values, exp):
+            values = np.asarray(values)
+            self.calls += values.shape[0] == 1
+            if self.calls in (2, 4) or np.any(values[:, 0] < 5.5e6):
+                raise SolverError("too soft for this test")
+            return super().simulate(names, values, exp)
+
+    data = synthetic(ActuatorModel(CHEAP), _cheap_run(), 500.0, 0)
+    model = Fragile({"actuator": {**CHEAP["actuator"], "youngs": 3e7}, "env": CHEAP["env"]})
+    free = [parse_free("actuator.youngs=6e6:1e8", model)]
+    res = fit(model, [data], free, FitOptions(sigma=500.0))
+    assert abs(res.value("actuator.youngs") - 1e7) <= 3 * res.std_error("actuator.youngs")
+    assert any("could not be run" in w for w in res.warnings), res.warnings
+    low = Fragile({"actuator": {**CHEAP["actuator"], "youngs": 5e6}, "env": CHEAP["env"]})
+    with pytest.raises(ParameterError, match="starting point"):
+        fit(low, [data], [parse_free("actuator.youngs", low)], FitOptions(sigma=500.0))
