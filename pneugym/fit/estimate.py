@@ -149,9 +149,12 @@ def _noise_guess(y: np.ndarray) -> float:
     """Noise sigma of a smooth signal from its second differences (median absolute deviation)."""
     d2 = np.diff(y, 2)
     mad = float(np.median(np.abs(d2 - np.median(d2)))) if d2.size else 0.0
-    guess = mad / 0.6745 / math.sqrt(6.0)
-    floor = 1e-9 * max(float(np.max(np.abs(y))), 1e-300)
-    return max(guess, floor, 1e-300)
+    return max(mad / 0.6745 / math.sqrt(6.0), _sigma_floor(y))
+
+
+def _sigma_floor(y: np.ndarray) -> float:
+    """The smallest sigma a column is given (noise-free data: 1e-6 of its largest value)."""
+    return max(1e-6 * float(np.max(np.abs(y))), 1e-12)
 
 
 class _Problem:
@@ -335,7 +338,8 @@ def fit(model, experiments, free, options: FitOptions = FitOptions()) -> FitResu
             e, c = k
             res = preds[e][c][0] - experiments[e].measured[c]
             n = res.size
-            new = max(math.sqrt(float(res @ res) / (n - n_par * n / n_total)), 1e-300)
+            new = max(math.sqrt(float(res @ res) / (n - n_par * n / n_total)),
+                      _sigma_floor(experiments[e].measured[c]))
             change = max(change, abs(math.log(new / prob.weights[k])))
             prob.weights[k] = new
         reweights += 1
