@@ -125,3 +125,14 @@ def test_bench_fit_tiny_writes_its_tables(tmp_path, capsys):
     assert [c["experiments"] for c in res["experiments"]] == [1, 2]
     assert all(all(c["within_3_std_errors"]) for c in res["parameters"] + res["experiments"])
     assert "machine" in res and "| free parameters |" in capsys.readouterr().out
+
+
+def test_outputs_are_checked_before_the_fit(files, capsys, monkeypatch):
+    import pneugym.fit
+
+    monkeypatch.setattr(pneugym.fit, "fit", lambda *a, **k: (_ for _ in ()).throw(AssertionError("fitted")))
+    (files / "afile").write_text("")
+    for opt, path in (("--json", files / "afile" / "fit.json"), ("--plot", files / "fit.txt")):
+        assert main(["fit", "--config", str(files / "act.toml"), "--data", str(files / "run.csv"), "--free",
+                     "actuator.youngs", opt, str(path)]) == 2
+        assert opt in capsys.readouterr().err
