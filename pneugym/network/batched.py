@@ -27,12 +27,14 @@ from pneugym.errors import (
     show,
 )
 from pneugym.fluid import scheme as sc
+from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA
 from pneugym.network import _kernel as kn
-from pneugym.network._tables import build
+from pneugym.network._tables import HELD_FIXED, build
 from pneugym.network.components import (
     CHANNELS,
     FlowSensor,
     PressureSensor,
+    PressureSource,
 )
 from pneugym.network.description import Network
 
@@ -316,6 +318,25 @@ class BatchedNetworkStepper:
         items = [check_choice(f"{v.kind} {valve_name!r} position", p, v.positions) for p in items]
         self._position[valve_name] = items
         self._apply_positions()
+
+    def set_source_pressure(self, source_name: str, pressures) -> None:
+        """Set a pressure source's gauge pressure, Pa (one for every copy, or B of them): a step
+        that acts from the next :meth:`advance` (whose first step is shortened as after any
+        boundary jump). The new pressure is not part of :meth:`get_state`."""
+        comp = self.networks[0].components.get(source_name)
+        js = [j for j, (_, kind, src) in enumerate(self.layout.held) if src == source_name and kind == HELD_FIXED]
+        if not isinstance(comp, PressureSource) or not js:
+            names = [c.name for c in self.networks[0].of_type(PressureSource)]
+            raise ParameterError(f"set_source_pressure: no pressure_source named {source_name!r}; pressure "
+                                 f"sources: {', '.join(names) or 'none'}")
+        p = _per_copy(f"pressure_source {source_name!r} pressure_pa", pressures, self.batch_size)
+        bad = ~((p > -self._par.pa) & (p <= MAX_GAUGE_PRESSURE_PA))
+        if bad.any():
+            c = int(np.flatnonzero(bad)[0])
+            raise ParameterError(f"pressure_source {source_name!r} pressure_pa must be in (-p_atm = "
+                                 f"{-float(self._par.pa[c]):g}, {MAX_GAUGE_PRESSURE_PA:g}] Pa gauge, got {p[c]:g}")
+        for j in js:
+            self._par.held_p[:, j] = p
 
     def positions(self) -> dict:
         """Each switching valve's position per copy (a list of B names)."""
