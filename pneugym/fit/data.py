@@ -9,9 +9,10 @@ One file is one experiment, one row per sample::
 * ``time_s`` (s), strictly increasing; the model starts at rest at the first time.
 * ``inlet_pa`` (Pa gauge): the applied inlet pressure, held from its sample to the next
   (``inlet="hold"``) or ramped linearly between samples (``inlet="linear"``). A network
-  takes no inlet column: its sources hold their pressures; its action-driven valves take
-  ``position_VALVE`` columns (``supply``, ``hold``, ``vent``, ``open``, ``closed``), held
-  from their sample to the next.
+  takes no inlet column: its action-driven valves take ``position_VALVE`` columns
+  (``supply``, ``hold``, ``vent``, ``open``, ``closed``) and its pressure sources
+  ``source_NAME_pa`` columns (Pa gauge), each held from its sample to the next; a source
+  without a column holds the pressure of the description.
 * measured columns: ``bladder_K_pa`` (gauge pressure at the centre of 0-based bladder K,
   Pa), ``tip_angle_rad`` (the tip's heading of Eq. 19, rad), or, for a network, the name of
   any pressure sensor (Pa gauge) or flow sensor (Pa m^3/s).
@@ -34,6 +35,7 @@ from pneugym.errors import ParameterError, check_choice
 TIME = "time_s"
 INLET = "inlet_pa"
 POSITION_PREFIX = "position_"
+SOURCE_PREFIX, SOURCE_SUFFIX = "source_", "_pa"
 INLET_MODES = ("hold", "linear")
 #: Most rows of one data file (10^7 samples of a 1 kHz sensor is almost 3 hours).
 MAX_ROWS = 10_000_000
@@ -51,7 +53,8 @@ class Experiment:
     """One measured run: sample times (s), the applied inputs and the measured columns.
 
     ``inlet_pa`` (Pa gauge, one per sample; None for a network), ``positions`` (valve ->
-    one position name per sample), ``measured`` (column -> values per sample, in the
+    one position name per sample), ``sources`` (a network's pressure source -> Pa gauge per
+    sample), ``measured`` (column -> values per sample, in the
     column's unit), ``inlet`` ("hold" or "linear"), ``initial_pressure_pa`` (the rest
     pressure at the first sample, Pa gauge), ``name`` (the file, for messages)."""
 
@@ -62,6 +65,7 @@ class Experiment:
     inlet: str = "hold"
     initial_pressure_pa: float = 0.0
     name: str = "experiment"
+    sources: dict = field(default_factory=dict)
 
     def __post_init__(self):
         check_choice("inlet", self.inlet, INLET_MODES)
@@ -160,14 +164,15 @@ def read_experiment(path, model, *, inlet: str = "hold", initial_pressure_pa: fl
         raise ParameterError(f"{path}: the run lasts {t[-1] - t[0]:g} s, shorter than the control period "
                              f"{model.min_duration_s:g} s (env.control_period_s)")
     inlet_pa = None
-    positions, measured = {}, {}
+    positions, measured, sources = {}, {}, {}
     for name in header:
         if name == TIME:
             continue
         if name == INLET:
             if not model.takes_inlet:
-                raise ParameterError(f"{_where(path, None, INLET)}: a network's sources hold their own pressures; "
-                                     f"drive its valves with {POSITION_PREFIX}VALVE columns")
+                raise ParameterError(f"{_where(path, None, INLET)}: a network takes {SOURCE_PREFIX}NAME{SOURCE_SUFFIX} "
+                                     f"columns for its pressure sources and {POSITION_PREFIX}VALVE columns for its "
+                                     f"valves")
             inlet_pa = np.array([_number(path, i, name, v) for i, v in enumerate(cols[name], start=1)])
             _check_pressures(path, name, inlet_pa, model.p_atm)
             continue
@@ -179,6 +184,12 @@ def read_experiment(path, model, *, inlet: str = "hold", initial_pressure_pa: fl
                     raise ParameterError(f"{_where(path, i, name)}: position {v!r}; valve {valve} takes "
                                          f"{', '.join(allowed)}")
             positions[valve] = tuple(cols[name])
+            continue
+        if name.startswith(SOURCE_PREFIX) and name.endswith(SOURCE_SUFFIX) and model.is_source(
+                name[len(SOURCE_PREFIX):-len(SOURCE_SUFFIX)]):
+            values = np.array([_number(path, i, name, v) for i, v in enumerate(cols[name], start=1)])
+            _check_pressures(path, name, values, model.p_atm)
+            sources[name[len(SOURCE_PREFIX):-len(SOURCE_SUFFIX)]] = values
             continue
         kind = model.column_kind(name, str(path))
         values = np.array([_number(path, i, name, v) for i, v in enumerate(cols[name], start=1)])
@@ -203,7 +214,7 @@ def read_experiment(path, model, *, inlet: str = "hold", initial_pressure_pa: fl
         if scale >= MIN_INLET_PA and model.column_kind(name) == "pressure" and 0.0 < big < 1e-3 * scale:
             raise ParameterError(f"{_where(path, None, name)}: the largest value is {big:g} for an inlet of "
                                  f"{scale:g} Pa; that is bar or MPa, not Pa")
-    return Experiment(t, measured, inlet_pa, positions, inlet, float(initial_pressure_pa), str(path))
+    return Experiment(t, measured, inlet_pa, positions, inlet, float(initial_pressure_pa), str(path), sources)
 
 
 def _check_pressures(path, name, values, p_atm) -> None:
@@ -223,13 +234,15 @@ def write_experiment(path, exp: Experiment, predicted: dict | None = None) -> Pa
     """Write ``exp`` (or its ``predicted`` columns in place of the measured ones) as CSV."""
     columns = predicted if predicted is not None else exp.measured
     header = [TIME] + ([INLET] if exp.inlet_pa is not None else [])
-    header += [POSITION_PREFIX + v for v in exp.positions] + list(columns)
+    header += [POSITION_PREFIX + v for v in exp.positions]
+    header += [SOURCE_PREFIX + v + SOURCE_SUFFIX for v in exp.sources] + list(columns)
     lines = [",".join(header)]
     for k in range(exp.n_samples):
         row = [repr(float(exp.t[k]))]
         if exp.inlet_pa is not None:
             row.append(repr(float(exp.inlet_pa[k])))
         row += [p[k] for p in exp.positions.values()]
+        row += [repr(float(p[k])) for p in exp.sources.values()]
         row += [repr(float(v[k])) for v in columns.values()]
         lines.append(",".join(row))
     path = Path(path)

@@ -173,6 +173,9 @@ class ActuatorModel:
     def column_help(self) -> str:
         return f"bladder_K_pa (K = 0 to {self.n_bladders - 1}) and tip_angle_rad"
 
+    def is_source(self, name: str) -> bool:
+        return False
+
     def valve_positions(self, valve: str, where: str) -> tuple:
         raise ParameterError(f"{where}: an actuator has no valve (its inlet_pa column is the applied pressure)")
 
@@ -338,6 +341,12 @@ class NetworkModel:
 
         return {v.name: v for v in self.network.of_type(Valve22, Valve32) if v.driven_by == "action"}
 
+    def is_source(self, name: str) -> bool:
+        """True for the name of one of the network's pressure sources."""
+        from pneugym.network import PressureSource
+
+        return isinstance(self.network.components.get(name), PressureSource)
+
     def valve_positions(self, valve: str, where: str) -> tuple:
         driven = self.driven_valves()
         if valve not in driven:
@@ -394,6 +403,9 @@ class NetworkModel:
             for valve, pos in exp.positions.items():
                 if k == 0 or pos[k] != pos[k - 1]:
                     st.set_position(valve, pos[k])
+            for source, p in exp.sources.items():
+                if k == 0 or p[k] != p[k - 1]:
+                    st.set_source_pressure(source, float(p[k]))
             st.advance(float(exp.t[k + 1] - exp.t[k]))
             read(k + 1)
         return out

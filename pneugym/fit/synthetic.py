@@ -7,7 +7,8 @@ so the estimate can be checked against the truth. As a command::
         --inlet 0:1e5,3.5:3e4 --columns bladder_0_pa,bladder_9_pa --noise 300 --seed 1 --out run.csv
 
 (``--config FILE`` or ``--network FILE`` as for ``pneugym fit``; for a network, ``--positions
-VALVE=0:closed,0.1:open`` drives an action-driven valve instead of ``--inlet``.)
+VALVE=0:closed,0.1:open`` drives an action-driven valve and ``--sources SOURCE=0:0,0.1:1e5``
+a pressure source, instead of ``--inlet``.)
 """
 
 from __future__ import annotations
@@ -45,10 +46,11 @@ def held(t: np.ndarray, schedule: list):
     return [schedule[i][1] for i in idx]
 
 
-def template(duration_s: float, rate_hz: float, columns, *, inlet=None, positions=None,
+def template(duration_s: float, rate_hz: float, columns, *, inlet=None, positions=None, sources=None,
              initial_pressure_pa: float = 0.0, name: str = "synthetic") -> Experiment:
     """An experiment of ``duration_s`` sampled at ``rate_hz`` with zero data in ``columns``:
-    the inputs (``inlet`` steps [(t, Pa)], ``positions`` {valve: [(t, position)]}) to simulate."""
+    the inputs (``inlet`` steps [(t, Pa)], ``positions`` {valve: [(t, position)]}, a network's
+    ``sources`` {source: [(t, Pa)]}) to simulate."""
     duration_s = check_range("duration", duration_s, 1e-3, 1e5, unit="s", scalar=True)
     rate_hz = check_positive("rate", rate_hz, "Hz", scalar=True)
     n = int(round(duration_s * rate_hz))
@@ -57,8 +59,9 @@ def template(duration_s: float, rate_hz: float, columns, *, inlet=None, position
     t = np.arange(n + 1) / rate_hz
     inlet_pa = None if inlet is None else np.array([float(v) for v in held(t, inlet)])
     pos = {v: tuple(held(t, s)) for v, s in (positions or {}).items()}
+    src = {v: np.array([float(x) for x in held(t, s)]) for v, s in (sources or {}).items()}
     return Experiment(t, {c: np.zeros_like(t) for c in columns}, inlet_pa, pos,
-                      initial_pressure_pa=initial_pressure_pa, name=name)
+                      initial_pressure_pa=initial_pressure_pa, name=name, sources=src)
 
 
 def synthetic(model, exp: Experiment, noise, seed: int = 0, names=(), values=()) -> Experiment:
@@ -72,7 +75,8 @@ def synthetic(model, exp: Experiment, noise, seed: int = 0, names=(), values=())
         s = noise.get(c, 0.0) if isinstance(noise, dict) else noise
         s = check_range(f"noise of {c}", s, 0.0, np.inf, scalar=True)
         out[c] = pred[c][0] + (rng.normal(0.0, s, exp.n_samples) if s > 0 else 0.0)
-    return Experiment(exp.t, out, exp.inlet_pa, exp.positions, exp.inlet, exp.initial_pressure_pa, exp.name)
+    return Experiment(exp.t, out, exp.inlet_pa, exp.positions, exp.inlet, exp.initial_pressure_pa, exp.name,
+                      exp.sources)
 
 
 def main(argv=None) -> int:
@@ -87,6 +91,7 @@ def main(argv=None) -> int:
     p.add_argument("--rate", type=float, default=100.0, help="samples per second (default 100)")
     p.add_argument("--inlet", default="0:1e5", help="inlet steps TIME:PA,... (default 0:1e5)")
     p.add_argument("--positions", action="append", default=[], help="VALVE=TIME:POSITION,... (network)")
+    p.add_argument("--sources", action="append", default=[], help="SOURCE=TIME:PA,... (network pressure source)")
     p.add_argument("--columns", default="bladder_0_pa", help="measured columns, comma list")
     p.add_argument("--noise", action="append", default=[], help="VALUE or COLUMN=VALUE (repeatable; default 0)")
     p.add_argument("--seed", type=int, default=0)
@@ -101,6 +106,10 @@ def main(argv=None) -> int:
         for item in args.positions:
             valve, _, text = item.partition("=")
             positions[valve.strip()] = steps(text, "--positions")
+        sources = {}
+        for item in args.sources:
+            name, _, text = item.partition("=")
+            sources[name.strip()] = steps(text, "--sources")
         noise = {}
         for item in args.noise:
             key, sep, value = item.partition("=")
@@ -110,7 +119,7 @@ def main(argv=None) -> int:
             model.column_kind(c)
         noise = {c: noise.get(c, noise.get("*", 0.0)) for c in cols}
         exp = template(args.duration, args.rate, cols, inlet=None if args.network else steps(args.inlet),
-                       positions=positions)
+                       positions=positions, sources=sources)
         write_experiment(args.out, synthetic(model, exp, noise, args.seed))
     except (PneugymError, ValueError) as exc:
         print(f"pneugym.fit.synthetic: error: {exc}", file=sys.stderr)

@@ -67,10 +67,16 @@ def test_missing_file_and_network_columns(tmp_path):
              ("time_s,position_valve,p_tank\n0,open,0\n0.05,half,5e4\n0.1,open,8e4\n",
               r"row 2 .*column position_valve"),
              ("time_s,position_pump,p_tank\n0,open,0\n0.05,open,5e4\n0.1,open,8e4\n", "no action-driven"),
-             ("time_s,p_nowhere\n0,0\n0.05,5e4\n0.1,8e4\n", "no sensor of that name")]
+             ("time_s,p_nowhere\n0,0\n0.05,5e4\n0.1,8e4\n", "no sensor of that name"),
+             ("time_s,source_src_pa,p_tank\n0,0,0\n0.05,-3e5,5e4\n0.1,1e5,8e4\n", r"row 2 .*source_src_pa.*-p_atm"),
+             ("time_s,source_tank_pa,p_tank\n0,0,0\n0.05,1e5,5e4\n0.1,1e5,8e4\n", "no sensor of that name")]
     for text, words in cases:
         with pytest.raises(ParameterError, match=words):
             read_experiment(_write(tmp_path, text), net)
+    exp = read_experiment(_write(tmp_path, "time_s,source_src_pa,p_tank\n0,0,0\n0.05,1e5,5e4\n0.1,1e5,8e4\n"), net)
+    assert list(exp.sources["src"]) == [0.0, 1e5, 1e5] and exp.columns == ["p_tank"]
+    back = read_experiment(write_experiment(tmp_path / "w.csv", exp), net)
+    assert (back.sources["src"] == exp.sources["src"]).all()
 
 
 def test_written_experiment_reads_back_bit_for_bit(tmp_path, model):
