@@ -132,3 +132,83 @@ def check_choice(name: str, value, choices):
     if not ok:
         raise ParameterError(f"{name} must be one of {', '.join(map(str, choices))}; got {show(value)}")
     return value
+
+
+# --- saved states ---------------------------------------------------------------------
+#: The largest count a state may hold (an int64 counter).
+MAX_COUNT = 2**63 - 1
+
+
+def check_table(where: str, table, keys, optional=()) -> dict:
+    """Return ``table`` after checking it is a dict holding every one of ``keys``, and no
+    key that is neither in ``keys`` nor in ``optional``."""
+    if not isinstance(table, dict):
+        raise ParameterError(f"{where} must be a table (dict), got {show(table)}")
+    missing = [str(k) for k in keys if k not in table]
+    if missing:
+        raise ParameterError(f"{where}: missing field(s) {', '.join(missing)}")
+    unknown = [show(k) for k in table if k not in keys and k not in optional]
+    if unknown:
+        raise ParameterError(f"{where}: unknown field(s) {', '.join(unknown)}; valid: "
+                             f"{', '.join(map(str, (*keys, *optional)))}")
+    return table
+
+
+def _index(arr: np.ndarray, ok: np.ndarray) -> tuple:
+    return tuple(int(i) for i in np.argwhere(~ok)[0]) if arr.ndim else ()
+
+
+def check_array(name: str, value, shape, low=-math.inf, high=math.inf, *, low_open=False,
+                unit: str = "") -> np.ndarray:
+    """Return ``value`` as a float array of ``shape`` after checking every entry is a
+    finite real number with ``low <= v <= high`` (``low`` may be an array of ``shape``;
+    ``low_open``: ``v > low``); the error names the first bad entry."""
+    if isinstance(value, _NOT_NUMBERS):
+        raise ParameterError(f"{name} must be an array of real numbers, got {show(value)}")
+    try:  # a list element by element: numpy would read [True, 2] as [1, 2]
+        arr = np.asarray(value, dtype=object) if isinstance(value, (list, tuple)) else np.asarray(value)
+        if arr.dtype.kind == "O" and not all(_is_real(v) for v in arr.flat):
+            raise TypeError
+        if arr.dtype.kind not in _REAL_KINDS + "O":
+            raise TypeError
+        arr = arr.astype(float)
+    except (TypeError, ValueError, OverflowError):
+        raise ParameterError(f"{name} must be an array of real numbers, got {show(value)}") from None
+    if arr.shape != tuple(shape):
+        raise ParameterError(f"{name} must have shape {tuple(shape)}, got {arr.shape}")
+    low = np.broadcast_to(np.asarray(low, float), arr.shape)
+    with np.errstate(invalid="ignore"):
+        ok = np.isfinite(arr) & ((arr > low) if low_open else (arr >= low)) & (arr <= high)
+    if not ok.all():
+        i = _index(arr, ok)
+        where = f"{name}[{', '.join(map(str, i))}]" if i else name
+        rng = f"{'>' if low_open else '>='} {low[i]:g}" if np.isfinite(low[i]) else ""
+        rng += (" and " if rng and high < math.inf else "") + (f"<= {high:g}" if high < math.inf else "")
+        u = f" {unit}" if unit else ""
+        raise ParameterError(f"{where} must be finite{' and ' + rng if rng else ''}{u}, got {float(arr[i])!r}")
+    return arr
+
+
+def check_counts(name: str, value, shape) -> np.ndarray:
+    """Return ``value`` as an int64 array of ``shape`` after checking every entry is an
+    integer in [0, :data:`MAX_COUNT`] (no bools, strings or fractions)."""
+    flat = np.asarray(value, dtype=object) if not isinstance(value, _NOT_NUMBERS) else None
+    if flat is None or flat.shape != tuple(shape):
+        got = show(value) if flat is None else f"shape {flat.shape}"
+        raise ParameterError(f"{name} must be an array of counts of shape {tuple(shape)}, got {got}")
+    for i, v in np.ndenumerate(flat):
+        if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)):
+            ok = isinstance(v, (float, np.floating)) and float(v).is_integer() and 0 <= v <= MAX_COUNT
+        else:
+            ok = 0 <= int(v) <= MAX_COUNT
+        if not ok:
+            where = f"{name}[{', '.join(map(str, i))}]" if i else name
+            raise ParameterError(f"{where} must be an integer in [0, 2^63 - 1], got {show(v)}")
+    return flat.astype(np.int64)
+
+
+def check_generator(name: str, value):
+    """Return ``value`` after checking it is a numpy random Generator."""
+    if not isinstance(value, np.random.Generator):
+        raise ParameterError(f"{name} must be a numpy random Generator, got {show(value)}")
+    return value

@@ -135,6 +135,15 @@ N_RESUME = 14
  ST_INFLOW_LO) = range(7)
 N_STATE = 7
 
+#: A saved state (FluidStepper, the network steppers) is refused when its time is past
+#: MAX_STATE_TIME_S (s), when its carried gas differs from the gas its pressures hold by
+#: more than STATE_GAS_TOL of it (Newton's tolerance is below rtol of it), or when gas -
+#: gas at the start - inflow exceeds STATE_BALANCE_TOL of the gas (those sums are exact to
+#: round-off): such a state was changed by hand.
+MAX_STATE_TIME_S = 1e9
+STATE_GAS_TOL = 1e-3
+STATE_BALANCE_TOL = 1e-9
+
 # work counters, columns of the counters array
 N_STEPS, N_REJECTED, N_NEWTON, N_JACOBIANS, N_FLUXES = range(5)
 COUNTER_NAMES = ("steps", "rejected_steps", "newton_iterations", "jacobians", "flux_evaluations")
