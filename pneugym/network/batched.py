@@ -19,11 +19,14 @@ import numpy as np
 from pneugym.errors import (
     ParameterError,
     SolverError,
+    check_array,
     check_choice,
+    check_counts,
     check_finite,
     check_int,
     check_positive,
     check_range,
+    check_table,
     show,
 )
 from pneugym.fluid import scheme as sc
@@ -38,6 +41,10 @@ from pneugym.network.description import Network
 
 #: Most unknowns of one batch (copies x (cells + nodes)).
 MAX_BATCH_UNKNOWNS = 10_000_000
+#: The fields of a :meth:`BatchedNetworkStepper.get_state` (counters and last_live may be
+#: left out).
+STATE_FIELDS = ("t", "x", "gas", "gas_lo", "state", "inflow", "gas0", "positions")
+MAX_STATE_TIME_S, STATE_GAS_TOL, STATE_BALANCE_TOL = sc.MAX_STATE_TIME_S, sc.STATE_GAS_TOL, sc.STATE_BALANCE_TOL
 #: Defaults as FluidStepper's (declared once, in the scheme): the maximum-principle slack
 #: and the rest tolerance, in units of atol.
 MAX_PRINCIPLE_SLACK = sc.MAX_PRINCIPLE_SLACK
@@ -110,6 +117,7 @@ class BatchedNetworkStepper:
         cell_channel = np.repeat(np.arange(len(lay.channels)), [n for _, _, n in lay.channels])
         floor = np.concatenate([self._par.floor[:, cell_channel], np.repeat(-self._par.pa[:, None], lay.n_free,
                                                                             axis=1)], axis=1)
+        self._floor = floor
         if not np.all(x > floor):
             raise ParameterError(f"initial_pressure must be above the floor of every cell and node (-p_atm, and "
                                  f"each channel's collapse pressure, docs/model.md C9), got {show(initial_pressure)}")
@@ -460,31 +468,84 @@ class BatchedNetworkStepper:
                 "last_live": [[None if np.isnan(v) else float(v) for v in row] for row in self._last_live]}
 
     def set_state(self, state: dict) -> None:
-        """Restore a :meth:`get_state` dict of a stepper of the same networks."""
+        """Restore a :meth:`get_state` dict of a stepper of the same networks, after
+        checking every field; ParameterError naming the field."""
+        arrays, counters, positions, last = self._checked_state(state)
         mem = self._mem
-        try:
-            arrays = {k: np.asarray(state[k], dtype=float) for k in ("x", "gas", "gas_lo", "state", "inflow", "gas0")}
-            for k, ref in (("x", mem.x), ("gas", mem.gas), ("gas_lo", mem.gas_lo), ("state", mem.state),
-                           ("inflow", mem.inflow), ("gas0", self._gas0)):
-                if arrays[k].shape != ref.shape:
-                    raise ParameterError(f"set_state: {k} must have shape {ref.shape}, got {arrays[k].shape}")
-            positions = state["positions"]
-            t = float(state["t"])
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ParameterError(f"set_state: not a state of this stepper ({exc})") from None
-        for name in self._switching:
-            if name not in positions:
-                raise ParameterError(f"set_state: no position for valve {name!r}")
         mem.x[:], mem.gas[:], mem.gas_lo[:] = arrays["x"], arrays["gas"], arrays["gas_lo"]
         mem.state[:], mem.inflow[:], self._gas0[:] = arrays["state"], arrays["inflow"], arrays["gas0"]
-        mem.counters[:] = np.asarray(state.get("counters", mem.counters), dtype=np.int64)
-        self.t = t
-        self._position = {name: list(positions[name]) for name in self._switching}
+        if counters is not None:
+            mem.counters[:] = counters
+        self.t = arrays["t"]
+        self._position = positions
         self._apply_positions()
-        last = np.array([[np.nan if v is None else v for v in row] for row in state.get("last_live", [])], float)
-        self._last_live = last.reshape(self._last_live.shape) if last.size == self._last_live.size else \
-            np.full_like(self._last_live, np.nan)
+        self._last_live = last
 
+    def _checked_state(self, state):
+        """The fields of ``state`` as arrays, each checked: finite, of this stepper's shape,
+        pressures above the floor, gas positive and held by the pressures, counts integers."""
+        mem, n = self._mem, self.n_unknowns
+        check_table("state", state, STATE_FIELDS, ("counters", "last_live"))
+        out = {"t": check_range("state t", state["t"], 0.0, MAX_STATE_TIME_S, unit="s", scalar=True),
+               "x": check_array("state x", state["x"], mem.x.shape, self._floor, low_open=True, unit="Pa gauge")}
+        vol = np.ones(n, bool)
+        vol[self.layout.n_cells:] = self._par.vol[0] > 0
+        # a cell or a node with a volume holds gas; a zero-volume node's is round-off
+        out["gas"] = check_array("state gas", state["gas"], mem.gas.shape, np.where(vol, 0.0, -math.inf),
+                                 low_open=True, unit="Pa m^3")
+        for k, shape, low in (("gas_lo", mem.gas_lo.shape, -math.inf), ("state", mem.state.shape, 0.0),
+                              ("inflow", mem.inflow.shape, -math.inf), ("gas0", self._gas0.shape, 0.0)):
+            out[k] = check_array(f"state {k}", state[k], shape, low, low_open=k == "gas0")
+        counters = None if "counters" not in state else check_counts("state counters", state["counters"],
+                                                                      mem.counters.shape)
+        self._check_gas(out, vol)
+        return out, counters, self._checked_positions(state["positions"]), self._checked_last(state)
+
+    def _check_gas(self, out, vol) -> None:
+        """The carried gas against the pressures (:data:`STATE_GAS_TOL`) and against the
+        start and the inflow (:data:`STATE_BALANCE_TOL`)."""
+        for c in range(self.batch_size):
+            mval, dm = np.empty(self.n_unknowns), np.empty(self.n_unknowns)
+            kn.copy_masses(out["x"][c], tuple(self._par), tuple(self._top), c, mval, dm)
+            gas = out["gas"][c]
+            gap = np.abs(mval - gas)[vol] / gas[vol]
+            if gap.size and not gap.max() <= STATE_GAS_TOL:
+                raise ParameterError(f"state: copy {c}'s carried gas does not match its pressures x (relative "
+                                     f"gap {gap.max():.3g}, at most {STATE_GAS_TOL:g}): gas or x was changed")
+            if np.any(np.abs(out["gas_lo"][c]) > 1e-6 * np.abs(gas) + 1e-300):
+                raise ParameterError(f"state gas_lo: copy {c}'s compensation terms must be below 1e-6 of its "
+                                     f"gas (they are round-off)")
+            now = math.fsum([*gas, *out["gas_lo"][c]])
+            imbalance = math.fsum([now, -out["gas0"][c], *(-out["inflow"][c].ravel())])
+            if not abs(imbalance) <= STATE_BALANCE_TOL * max(out["gas0"][c], now):
+                raise ParameterError(f"state: copy {c}'s gas - gas0 - inflow = {imbalance:.3g} Pa m^3, more than "
+                                     f"{STATE_BALANCE_TOL:g} of its gas: gas0 or inflow was changed")
+
+    def _checked_positions(self, positions) -> dict:
+        check_table("state positions", positions, tuple(self._switching))
+        out = {}
+        for name, v in self._switching.items():
+            items = positions[name]
+            if not isinstance(items, list) or len(items) != self.batch_size:
+                raise ParameterError(f"state positions.{name} must be a list of {self.batch_size} positions, "
+                                     f"got {show(items)}")
+            out[name] = [check_choice(f"state positions.{name}[{c}]", p, v.positions) for c, p in enumerate(items)]
+        return out
+
+    def _checked_last(self, state) -> np.ndarray:
+        rows = state.get("last_live")
+        if rows is None:
+            return np.full_like(self._last_live, np.nan)
+        shape = self._last_live.shape
+        if not isinstance(rows, list) or len(rows) != shape[0] or not all(
+                isinstance(r, list) and len(r) == shape[1] for r in rows):
+            raise ParameterError(f"state last_live must be {shape[0]} lists of {shape[1]} pressures (Pa "
+                                 f"gauge) or nulls, got {show(rows)}")
+        nulls = np.array([[v is None for v in r] for r in rows], bool).reshape(shape)
+        vals = [[0.0 if v is None else v for v in r] for r in rows]
+        out = check_array("state last_live", vals, shape, unit="Pa gauge")
+        out[nulls] = np.nan
+        return out
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernel on a small network (a source, an

@@ -29,8 +29,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneugym.errors import ParameterError, PneugymError, check_choice, check_positive, check_range, show
+from pneugym.errors import ParameterError, PneugymError, check_choice, check_positive, check_range, check_table, show
 from pneugym.fluid.geometry import BladderActuator
+from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA
 from pneugym.fluid.simulate import (
     MAX_CELLS,
     MAX_OUTPUT_TIMES,
@@ -84,8 +85,8 @@ class NetworkRunSettings:
         if self.fixed_step is not None:
             set_(self, "fixed_step", check_range("fixed_step", self.fixed_step, 0.0, MAX_DURATION_S,
                                                  low_open=True, unit="s", scalar=True))
-        set_(self, "initial_pressure", check_range("initial_pressure", self.initial_pressure, -1e10, 1e10,
-                                                   unit="Pa gauge", scalar=True))
+        set_(self, "initial_pressure", check_range("initial_pressure", self.initial_pressure, -1e10,
+                                                   MAX_GAUGE_PRESSURE_PA, unit="Pa gauge", scalar=True))
         set_(self, "backend", check_choice("backend", self.backend, BACKENDS))
 
     def to_json(self) -> dict:
@@ -317,14 +318,9 @@ def _collect(rows: list[dict]) -> dict:
 def simulate_network_from_settings(settings: dict) -> NetworkResult:
     """Repeat a run from the ``settings`` recorded in its JSON (``to_json()["settings"]``), on
     the backend it records (a run recorded before backends were recorded: the reference)."""
-    if not isinstance(settings, dict) or not {"run", "network"} <= set(settings):
-        raise ParameterError("settings are not those of a pneugym network run (they need 'run' and 'network')")
-    run = settings["run"]
-    if not isinstance(run, dict):
-        raise ParameterError(f"settings.run must be a table, got {show(run)}")
-    bad = sorted(set(run) - {f.name for f in dataclasses.fields(NetworkRunSettings)})
-    if bad:
-        raise ParameterError(f"settings.run: unknown field(s) {', '.join(bad)}")
+    check_table("settings", settings, ("run", "network"), ("initial_state",))
+    run = check_table("settings.run", settings["run"], (),
+                      tuple(f.name for f in dataclasses.fields(NetworkRunSettings)))
     net = network_from_dict(settings["network"], "settings.network")
     run = {"backend": "reference", **run}
     return simulate_network(net, NetworkRunSettings(**run), initial_state=settings.get("initial_state"))

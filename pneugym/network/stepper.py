@@ -43,7 +43,18 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.sparse.linalg import spsolve
 
-from pneugym.errors import ParameterError, SolverError, check_choice, check_finite, check_int, check_range
+from pneugym.errors import (
+    MAX_COUNT,
+    ParameterError,
+    SolverError,
+    check_array,
+    check_choice,
+    check_finite,
+    check_int,
+    check_positive,
+    check_range,
+    check_table,
+)
 from pneugym.fluid import scheme as sc
 from pneugym.network._assembly import (
     FACE_PATH,
@@ -65,6 +76,9 @@ SETTLE_MAX_ITER = 50
 #: Attempts, accepted and rejected steps, ... kept by :meth:`NetworkStepper.stats`.
 STAT_NAMES = ("steps", "rejected", "newton_iterations", "max_newton_per_step", "linear_solves",
               "flux_evaluations")
+#: The fields of a :meth:`NetworkStepper.get_state`.
+STATE_FIELDS = ("t", "x", "gas", "gas_lo", "gas0", "inflow", "total_inflow", "positions", "h_last",
+                "jump_const", "overshoot", "last_live", "stats")
 
 #: One evaluation of the network: faces (F, dF/dp_a, dF/dp_b), net inflow f and gross
 #: flux over P, the Newton matrix A (sparse, over x) and its diagonal.
@@ -667,27 +681,55 @@ class NetworkStepper:
                 "stats": dict(self._stats)}
 
     def set_state(self, state: dict) -> None:
-        """Restore a :meth:`get_state` of this network (ParameterError if it does not fit)."""
+        """Restore a :meth:`get_state` of this network, after checking every field (finite,
+        of this network's shape, pressures above the floor, gas positive and held by the
+        pressures, counts integers); ParameterError naming the field."""
         n, m = self.layout.n_unknowns, self.layout.n_held
-        try:
-            x = np.array(state["x"], float)
-            gas, lo = np.array(state["gas"], float), np.array(state["gas_lo"], float)
-            inflow = np.array(state["inflow"], float).reshape(m, 2)
-            positions = dict(state["positions"])
-            fields = (float(state["t"]), float(state["gas0"]), [float(v) for v in state["total_inflow"]],
-                      float(state["h_last"]), float(state["jump_const"]), float(state["overshoot"]),
-                      {int(k): float(v) for k, v in state["last_live"].items()}, dict(state["stats"]))
-        except (KeyError, TypeError, ValueError) as exc:
-            raise ParameterError(f"NetworkStepper.set_state: not a state of this stepper ({exc})") from None
-        if x.shape != (n,) or gas.shape != (n,) or lo.shape != (n,) or set(positions) != set(self._action):
-            raise ParameterError(f"NetworkStepper.set_state: the state is of another network ({x.size} unknowns, "
-                                 f"valves {sorted(positions)}; this one has {n} and {sorted(self._action)})")
+        check_table("state", state, STATE_FIELDS)
+        t = check_range("state t", state["t"], 0.0, sc.MAX_STATE_TIME_S, unit="s", scalar=True)
+        x = check_array("state x", state["x"], (n,), self._floor, low_open=True, unit="Pa gauge")
+        gas = check_array("state gas", state["gas"], (n,), np.where(self._zero, -math.inf, 0.0), low_open=True,
+                          unit="Pa m^3")  # a zero-volume node's gas is round-off
+        lo = check_array("state gas_lo", state["gas_lo"], (n,))
+        inflow = check_array("state inflow", state["inflow"], (m, 2), unit="Pa m^3")
+        total = check_array("state total_inflow", state["total_inflow"], (2,), unit="Pa m^3")
+        gas0 = check_positive("state gas0", state["gas0"], "Pa m^3", scalar=True)
+        steps = [check_range(f"state {k}", state[k], 0.0, unit=u, scalar=True)
+                 for k, u in (("h_last", "s"), ("jump_const", ""), ("overshoot", "Pa"))]
+        self._check_gas(x, gas, lo, math.fsum([gas0, *total]))
+        positions = self._checked_positions(state["positions"])
+        last = self._checked_last(state["last_live"])
+        check_table("state stats", state["stats"], (), STAT_NAMES)
+        stats = {k: check_int(f"state stats.{k}", state["stats"].get(k, 0), 0, MAX_COUNT) for k in STAT_NAMES}
         self.x, self._gas, self._gas_lo, self._inflow = x, gas, lo, inflow
         self._action = positions
-        (self.t, self._gas0, self._total, self._h_last, self._jump_const, self._overshoot, self._last_live,
-         stats) = fields
-        self._stats = {k: int(stats.get(k, 0)) for k in STAT_NAMES}
+        self.t, self._gas0, self._total, self._last_live, self._stats = t, gas0, list(total), last, stats
+        self._h_last, self._jump_const, self._overshoot = steps
 
+    def _check_gas(self, x, gas, lo, start) -> None:
+        """The carried gas against the pressures and against ``start`` (gas0 - inflow)."""
+        held = ~self._zero
+        gap = np.abs(masses(self.layout, x)[0] - gas)[held] / gas[held]
+        if gap.size and not gap.max() <= sc.STATE_GAS_TOL:
+            raise ParameterError(f"state: the carried gas does not match its pressures x (relative gap "
+                                 f"{gap.max():.3g}, at most {sc.STATE_GAS_TOL:g}): gas or x was changed")
+        if np.any(np.abs(lo) > 1e-6 * np.abs(gas) + 1e-300):
+            raise ParameterError("state gas_lo: the compensation terms must be below 1e-6 of the gas (round-off)")
+        now = math.fsum([*gas, *lo])
+        if not abs(now - start) <= sc.STATE_BALANCE_TOL * now:
+            raise ParameterError(f"state: gas - gas0 - total_inflow = {now - start:.3g} Pa m^3, more than "
+                                 f"{sc.STATE_BALANCE_TOL:g} of the gas: gas0 or total_inflow was changed")
+
+    def _checked_positions(self, positions) -> dict:
+        check_table("state positions", positions, tuple(self._action))
+        valves = {v.name: v for v in self.layout.switching}
+        return {k: check_choice(f"state positions.{k}", positions[k], valves[k].positions) for k in self._action}
+
+    def _checked_last(self, last) -> dict:
+        m = self.layout.n_held
+        check_table("state last_live", last, (), tuple(str(j) for j in range(m)))
+        return {int(k): check_range(f"state last_live.{k}", v, unit="Pa gauge", scalar=True)
+                for k, v in last.items()}
 
 #: One interval's settings: start t0 (s), span (s), first step h (s), atol (Pa), the
 #: boundary jump (Pa), Newton's (tol_abs, tol_rel), the interval's parts, the fixed step (0:
