@@ -27,7 +27,16 @@ from pneugym.envs.reach import PneuReachEnv, render_fps
 from pneugym.envs.rendering import check_render_mode, draw_target
 from pneugym.envs.tasks import FLOW_OBS_BOUND_FILLS, POSITION_OBS_BOUND, PRESSURE_OBS_BOUNDS
 from pneugym.envs.vector import PneuReachVectorEnv
-from pneugym.errors import ParameterError, check_choice, check_int, check_range, show
+from pneugym.errors import (
+    MAX_COUNT,
+    ParameterError,
+    check_array,
+    check_choice,
+    check_int,
+    check_range,
+    check_table,
+    show,
+)
 from pneugym.fluid import FluidStepper
 
 #: Segment lengths of the registered arm, base first (m): 10, 7 and 5 cm actuators of 10
@@ -380,6 +389,9 @@ class ArmCore:
                "_seen_inflow", "elapsed", "reward_distance", "reward_gas", "obs", "factors",
                "compliance", "mass_rest", "mass_span")
 
+    _STATE_KEYS = ("task", "batch_size", "lengths", "actuation", "observation_size", "residual_scale", "residual",
+                   "stepper", "skipped_solves", "arrays", "grids", "gases", "scenes")
+
     def get_state(self) -> dict:
         """A snapshot to restore bit for bit (the stepper copied, arrays, the episode's
         grids and gases, MuJoCo arms)."""
@@ -398,6 +410,7 @@ class ArmCore:
         keys = ("task", "batch_size", "lengths", "actuation", "observation_size", "residual_scale")
         if not isinstance(state, dict) or tuple(state.get(k) for k in keys) != want:
             raise ParameterError(f"state does not fit this arm simulation ({', '.join(keys)}) = {want}")
+        self._check_state(state)
         self.stepper = _copy_stepper(state["stepper"])
         self.skipped_solves = state["skipped_solves"]
         for k in self._ARRAYS:
@@ -409,6 +422,20 @@ class ArmCore:
             for sc, st, c in zip(self.scenes, state["scenes"], self.compliance):
                 sc.set_compliance(float(c))
                 sc.set_state(st)
+
+    def _check_state(self, state: dict) -> None:
+        """ParameterError naming the field unless the arrays have this simulation's shapes
+        and are finite, and the stepper is a sound FluidStepper of its shape."""
+        check_table("state", state, self._STATE_KEYS)
+        arrays = check_table("state arrays", state["arrays"], self._ARRAYS)
+        for k in self._ARRAYS:
+            check_array(f"state {k}", arrays[k], getattr(self, k).shape)
+        st = state["stepper"]
+        if not isinstance(st, FluidStepper) or st.batch_size != len(self.grids):
+            raise ParameterError(f"state stepper must be a FluidStepper of {len(self.grids)} channels, got "
+                                 f"{show(st)}")
+        st.check_state("state stepper")
+        check_int("state skipped_solves", state["skipped_solves"], 0, MAX_COUNT)
 
     # -- frames -----------------------------------------------------------------------------
     def scene_for(self, k: int) -> ArmScene:

@@ -24,7 +24,7 @@ from pneugym.envs.config import PneuConfig
 from pneugym.envs.physics import WORK_NAMES, PneuPhysics
 from pneugym.envs.rendering import Frames, draw_target, project_to_pixels  # noqa: F401 - re-exported
 from pneugym.envs.tasks import INFO_KEYS, TASKS, ReachTask
-from pneugym.errors import ParameterError
+from pneugym.errors import ParameterError, check_array, check_table, show
 
 #: How :meth:`ReachCore.info` reads an ``info`` entry of channel k from its array.
 SCALAR, ROW, COUNTERS = "scalar", "row", "counters"
@@ -121,13 +121,20 @@ class ReachCore:
         settings), the episode's draws (targets, domain factors, per-channel grids, gases
         and mechanics), the read-outs and, in dynamic mode, each MuJoCo chain's state.
         A plain dict of numpy arrays and frozen objects (copyable, picklable)."""
-        return {"task": self.task.name, "batch_size": self.batch_size,
+        return {"task": self.task.name, "batch_size": self.batch_size, "observation": self._layout(),
                 "physics": self.physics.get_state(), "task_state": self.task.get_state(),
                 "obs": self._arrays.obs.copy(), "rewards": (self.task.reward_distance.copy(),
                                                             self.task.reward_gas.copy())}
 
+    def _layout(self) -> dict:
+        """What decides the shape of the state: the observation mode and frames."""
+        cfg = self.config
+        return {"observation": cfg.observation, "frame_stack": cfg.frame_stack,
+                "observation_size": self.task.observation_size}
+
     def set_state(self, state: dict) -> None:
-        """Restore a :meth:`get_state` of a core of the same task, batch size and grid."""
+        """Restore a :meth:`get_state` of a core of the same task, batch size, grid and
+        observation, after checking every field (ParameterError naming it)."""
         want = (self.task.name, self.batch_size)
         try:
             got = (state["task"], state["batch_size"])
@@ -136,12 +143,24 @@ class ReachCore:
         if got != want:
             raise ParameterError(f"state of a (task, batch) = {got} simulation does not fit "
                                  f"this {want} one")
+        check_table("state core", state, ("task", "batch_size", "observation", "physics", "task_state", "obs",
+                                          "rewards"))
+        if state["observation"] != self._layout():
+            raise ParameterError(f"state of an env with observation {show(state['observation'])} does not fit "
+                                 f"this one's {self._layout()}")
         self.physics.check_state(state["physics"])
+        self.task.check_state(state["task_state"])
+        b = self.batch_size
+        obs = check_array("state obs", state["obs"], self._arrays.obs.shape)
+        rewards = state["rewards"]
+        if not isinstance(rewards, (tuple, list)) or len(rewards) != 2:
+            raise ParameterError(f"state rewards must be (distance, gas) reward arrays, got {show(rewards)}")
+        rewards = [check_array(f"state rewards[{i}]", r, (b,)) for i, r in enumerate(rewards)]
         self.physics.set_state(state["physics"])
         self.task.set_state(state["task_state"])
-        np.copyto(self._arrays.obs, state["obs"])
-        np.copyto(self.task.reward_distance, state["rewards"][0])
-        np.copyto(self.task.reward_gas, state["rewards"][1])
+        np.copyto(self._arrays.obs, obs)
+        np.copyto(self.task.reward_distance, rewards[0])
+        np.copyto(self.task.reward_gas, rewards[1])
 
     # -- read-outs ----------------------------------------------------------------------------
     def observations(self) -> np.ndarray:

@@ -19,7 +19,7 @@ import dataclasses
 import numpy as np
 
 from pneugym.envs.config import DOMAIN_FACTORS, PneuConfig
-from pneugym.errors import ParameterError
+from pneugym.errors import MAX_COUNT, ParameterError, check_array, check_counts, check_int, check_table, show
 from pneugym.fluid import FluidStepper
 from pneugym.fluid import scheme as _sc
 from pneugym.mechanics import Mechanics, linear_tip_poses
@@ -232,22 +232,59 @@ class PneuPhysics:
                 "scenes": None if self.scenes is None else [s.get_state() for s in self.scenes]}
 
     def set_state(self, state: dict) -> None:
-        """Restore a :meth:`get_state` (arrays copied in place: the post-step keeps them)."""
+        """Restore a :meth:`get_state` (arrays copied in place: the post-step keeps them),
+        after :meth:`check_state`."""
+        self.check_state(state)
         for name in STATE_ARRAYS:
             np.copyto(getattr(self, name), state["arrays"][name])
         self.grids, self.gases, self.mechs = (list(state[k]) for k in ("grids", "gases", "mechs"))
-        self.skipped_solves = state["skipped_solves"]
+        self.skipped_solves = int(state["skipped_solves"])
         self.stepper = _copy_stepper(state["stepper"])  # the state stays reusable
         if self.scenes is not None:
             for scene, s in zip(self.scenes, state["scenes"]):
                 scene.set_state(s)
 
     def check_state(self, state: dict) -> None:
-        """ParameterError unless ``state`` fits this physics' grid."""
-        if state.get("n_cells") != self.base_grid.n_cells:
-            raise ParameterError(f"state of a {state.get('n_cells')}-cell simulation does not fit "
+        """ParameterError naming the field unless ``state`` is a :meth:`get_state` of this
+        physics' grid and batch: every array of its shape and finite, the counts
+        non-negative integers, the domain factors within the config's ranges, one grid,
+        gas and mechanics per channel and a sound stepper (FluidStepper.check_state)."""
+        check_table("state physics", state, ("n_cells", "arrays", "grids", "gases", "mechs", "skipped_solves",
+                                             "stepper", "scenes"))
+        if state["n_cells"] != self.base_grid.n_cells:
+            raise ParameterError(f"state of a {show(state['n_cells'])}-cell simulation does not fit "
                                  f"this {self.base_grid.n_cells}-cell one")
-
+        arrays = check_table("state physics.arrays", state["arrays"], STATE_ARRAYS)
+        for name in STATE_ARRAYS:
+            ref = getattr(self, name)
+            if name == "counts":
+                check_counts("state counts", arrays[name], ref.shape)
+            else:
+                check_array(f"state {name}", arrays[name], ref.shape)
+        lo, hi = (np.array([getattr(self.config, f"randomize_{n}")[i] for n in DOMAIN_FACTORS]) for i in (0, 1))
+        f = np.asarray(arrays["factors"], float)
+        bad = np.argwhere(~((f >= lo * (1 - 1e-9)) & (f <= hi * (1 + 1e-9))))
+        if bad.size:
+            c, k = bad[0]
+            raise ParameterError(f"state factors[{c}, {k}] ({DOMAIN_FACTORS[k]}) must be in the config's range "
+                                 f"[{lo[k]:g}, {hi[k]:g}], got {f[c, k]:g}")
+        for key, cls in (("grids", type(self.base_grid)), ("gases", type(self.config.gas)), ("mechs", Mechanics)):
+            items = state[key]
+            if not isinstance(items, list) or len(items) != self.batch_size or not all(
+                    isinstance(v, cls) for v in items):
+                raise ParameterError(f"state {key} must be a list of {self.batch_size} {cls.__name__}, "
+                                     f"got {show(items)}")
+        check_int("state skipped_solves", state["skipped_solves"], 0, MAX_COUNT)
+        st = state["stepper"]
+        if not isinstance(st, FluidStepper) or (st.batch_size, st.n_cells) != (self.batch_size,
+                                                                               self.base_grid.n_cells):
+            raise ParameterError(f"state stepper must be a FluidStepper of {self.batch_size} channels of "
+                                 f"{self.base_grid.n_cells} cells, got {show(st)}")
+        st.check_state("state stepper")
+        if (state["scenes"] is None) != (self.scenes is None) or (
+                self.scenes is not None and len(state["scenes"]) != len(self.scenes)):
+            raise ParameterError(f"state scenes must be {'None' if self.scenes is None else len(self.scenes)} "
+                                 f"(mechanics {self.config.mechanics!r}), got {show(state['scenes'])}")
 
 def _copy_stepper(stepper: FluidStepper) -> FluidStepper:
     """A copy of ``stepper`` that advances exactly as the original would, bit for bit."""

@@ -19,7 +19,7 @@ from pneugym.envs.config import PneuConfig, make_config
 from pneugym.envs.core import ReachCore
 from pneugym.envs.rendering import HumanViewer, check_render_mode
 from pneugym.envs.tasks import BendTask, ReachTask, ValveTask
-from pneugym.errors import ParameterError
+from pneugym.errors import ParameterError, check_generator, check_table
 
 
 def render_fps(control_period_s: float):
@@ -122,6 +122,8 @@ class PneuReachEnv(gym.Env, utils.EzPickle):
         """Restore a :meth:`get_state` of an env of the same task and config shape."""
         if not isinstance(state, dict) or state.get("env") != type(self).__name__:
             raise ParameterError(f"state must come from {type(self).__name__}.get_state()")
+        check_table("state", state, ("env", "core", "np_random"))
+        check_generator("state np_random", state["np_random"])
         self._core.set_state(state["core"])
         self._np_random = copy.deepcopy(state["np_random"])
         self._needs_reset = False

@@ -20,7 +20,7 @@ from numba import njit
 
 from pneugym.envs import physics as ph
 from pneugym.envs.config import PneuConfig, sample_domain
-from pneugym.errors import ParameterError
+from pneugym.errors import ParameterError, check_array, check_table
 from pneugym.fluid import valve
 from pneugym.fluid.valve import set_valves
 
@@ -204,9 +204,22 @@ class ReachTask:
         return {name: getattr(self, name).copy() for name in names}
 
     def set_state(self, state: dict) -> None:
-        names = STATE_ARRAYS + (("stack",) if self.framed else ())
-        for name in names:
+        self.check_state(state)
+        for name in self._state_names():
             np.copyto(getattr(self, name), state[name])
+
+    def _state_names(self) -> tuple:
+        return STATE_ARRAYS + (("stack",) if self.framed else ())
+
+    def check_state(self, state: dict) -> None:
+        """ParameterError naming the field unless ``state`` holds this task's arrays, each
+        of its shape and finite, the targets within the observation's position bound (m)."""
+        names = self._state_names()
+        check_table("state task_state", state, names)
+        for name in names:
+            check_array(f"state {name}", state[name], getattr(self, name).shape)
+        check_array("state target", state["target"], self.target.shape, -POSITION_OBS_BOUND, POSITION_OBS_BOUND,
+                    unit="m")
 
 
 class BendTask(ReachTask):

@@ -147,7 +147,11 @@ class TrackTask(BendTask):
     def get_state(self) -> dict:
         return {name: getattr(self, name).copy() for name in self._STATE}
 
+    def _state_names(self) -> tuple:
+        return self._STATE
+
     def set_state(self, state: dict) -> None:
+        self.check_state(state)
         for name in self._STATE:
             np.copyto(getattr(self, name), state[name])
 

@@ -29,7 +29,7 @@ from pneugym.envs.core import ReachCore
 from pneugym.envs.reach import check_seed, render_fps
 from pneugym.envs.rendering import check_render_mode
 from pneugym.envs.tasks import REWARD_KEYS, BendTask, ReachTask, ValveTask
-from pneugym.errors import ParameterError, check_int
+from pneugym.errors import ParameterError, check_counts, check_generator, check_int, check_table, show
 
 
 def _masked(info: dict, mask: np.ndarray) -> dict:
@@ -169,11 +169,22 @@ class PneuReachVectorEnv(VectorEnv):
         """Restore a :meth:`get_state` of a vector env of the same task, size and grid."""
         if not isinstance(state, dict) or state.get("env") != type(self).__name__:
             raise ParameterError(f"state must come from {type(self).__name__}.get_state()")
+        check_table("state", state, ("env", "core", "rngs", "np_random", "steps", "prev_done"))
+        check_generator("state np_random", state["np_random"])
+        rngs, b = state["rngs"], self.num_envs
+        if not isinstance(rngs, list) or len(rngs) != b:
+            raise ParameterError(f"state rngs must be a list of {b} numpy Generators, got {show(rngs)}")
+        for k, rng in enumerate(rngs):
+            check_generator(f"state rngs[{k}]", rng)
+        steps = check_counts("state steps", state["steps"], self._steps.shape)
+        done = state["prev_done"]
+        if not (isinstance(done, np.ndarray) and done.dtype == bool and done.shape == (b,)):
+            raise ParameterError(f"state prev_done must be a ({b},) bool array, got {show(done)}")
         self._core.set_state(state["core"])
-        self._rngs = copy.deepcopy(state["rngs"])
+        self._rngs = copy.deepcopy(rngs)
         self._np_random = copy.deepcopy(state["np_random"])
-        self._steps = state["steps"].copy()
-        self._prev_done = state["prev_done"].copy()
+        self._steps = steps.astype(self._steps.dtype)
+        self._prev_done = done.copy()
         self._needs_reset = False
 
     def __getstate__(self):

@@ -37,7 +37,17 @@ from typing import Sequence
 import numpy as np
 from numba import njit
 
-from pneugym.errors import ParameterError, SolverError, check_choice, check_finite, check_positive, check_range, show
+from pneugym.errors import (
+    ParameterError,
+    SolverError,
+    check_array,
+    check_choice,
+    check_counts,
+    check_finite,
+    check_positive,
+    check_range,
+    show,
+)
 from pneugym.fluid import scheme as sc
 from pneugym.fluid._kernel import (
     advance_batch,
@@ -625,6 +635,29 @@ class FluidStepper:
         atol = self._auto_atol if self.atol is None else self.atol
         return all_at_rest(self._p, self.in_kind, self.in_p, self.in_p, self._g_kernel,
                            self.out_kind, self.out_p, self.rtol, atol, self.rest_tolerance)
+
+    # --- a saved state ---------------------------------------------------------------------
+    def check_state(self, where: str = "stepper") -> "FluidStepper":
+        """Return self after checking its state is one the stepper could have reached: t
+        in [0, MAX_STATE_TIME_S] s, every cell pressure finite and above its channel's floor,
+        the cell gas positive and held by the pressures (to STATE_GAS_TOL, scheme), the
+        inlet and outlet settings and the integrator memory finite, the counters
+        non-negative; else a ParameterError naming ``where`` and the field."""
+        b, m = self.batch_size, self.n_cells
+        check_range(f"{where} t", self.t, 0.0, sc.MAX_STATE_TIME_S, unit="s", scalar=True)
+        p = check_array(f"{where} p", self._p, (b, m), self.cell_floor[:, None], MAX_GAUGE_PRESSURE_PA,
+                        low_open=True, unit="Pa gauge")
+        gas = check_array(f"{where} cell gas", self._cell_gas, (b, m), 0.0, low_open=True, unit="Pa m^3")
+        for name in ("in_p", "out_p", "_state", "_cell_lo"):
+            value = getattr(self, name)
+            check_array(f"{where} {name.strip('_')}", value, np.shape(value))
+        check_counts(f"{where} counters", self.counters, (b, len(sc.COUNTER_NAMES)))
+        for k, g in enumerate(self.grids):
+            gap = float(np.max(np.abs(g.cell_gas(p[k], self.p_atm[k]) - gas[k]) / gas[k]))
+            if not gap <= sc.STATE_GAS_TOL:
+                raise ParameterError(f"{where}: channel {k}'s cell gas does not match its pressures (relative gap "
+                                     f"{gap:.3g}, at most {sc.STATE_GAS_TOL:g}): the state was changed")
+        return self
 
     # --- read-outs ---------------------------------------------------------------------
     def mass(self) -> np.ndarray:

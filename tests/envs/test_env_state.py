@@ -120,3 +120,53 @@ def test_a_state_of_another_env_is_refused():
     other.reset(seed=0)
     with pytest.raises(ParameterError, match="does not fit"):
         bend.set_state(other.get_state())
+
+
+def _tampered(env, change):
+    state = copy.deepcopy(env.get_state())
+    change(state)
+    return state
+
+
+TAMPERED_ENV_STATES = {
+    "NaN target": (lambda s: s["core"]["task_state"]["target"].__setitem__((0, 0), np.nan), "state target[0, 0]"),
+    "1e300 target": (lambda s: s["core"]["task_state"]["target"].__setitem__((0, 0), 1e300), "<= 1.1 m"),
+    "NaN domain factor": (lambda s: s["core"]["physics"]["arrays"]["factors"].__setitem__((0, 1), np.nan),
+                          "state factors[0, 1]"),
+    "domain factor off the range": (lambda s: s["core"]["physics"]["arrays"]["factors"].__setitem__((0, 3), 2.0),
+                                    "(compliance) must be in the config's range"),
+    "negative count": (lambda s: s["core"]["physics"]["arrays"]["counts"].__setitem__((0, 0, 0), -3),
+                       "state counts[0, 0, 0] must be an integer"),
+    "np_random = 5": (lambda s: s.update(np_random=5), "np_random must be a numpy random Generator"),
+    "obs of another shape": (lambda s: s["core"].update(obs=np.zeros((1, 99), np.float32)), "state obs must have"),
+    "NaN cell pressure": (lambda s: s["core"]["physics"]["stepper"]._p.__setitem__((0, 0), np.nan),
+                          "state stepper p[0, 0]"),
+    "cell gas off its pressure": (lambda s: s["core"]["physics"]["stepper"]._cell_gas.__setitem__((0, 0), 1e3),
+                                  "cell gas does not match its pressures"),
+    "negative stepper counter": (lambda s: s["core"]["physics"]["stepper"].counters.__setitem__((0, 0), -1),
+                                 "state stepper counters[0, 0]"),
+    "unknown field": (lambda s: s["core"].update(extra=1), "unknown field(s) 'extra'"),
+}
+
+
+@pytest.mark.parametrize("case", TAMPERED_ENV_STATES)
+def test_a_tampered_env_state_is_refused_naming_the_field(case):
+    change, words = TAMPERED_ENV_STATES[case]
+    env = BendReachEnv()
+    env.reset(seed=0)
+    env.step(env.action_space.sample())
+    with pytest.raises(ParameterError) as err:
+        env.set_state(_tampered(env, change))
+    assert words in str(err.value)
+
+
+@pytest.mark.parametrize("kwargs", [{"frame_stack": 4}, {"randomize_compliance": (0.5, 2.0),
+                                                         "observation": "supply", "frame_stack": 8}])
+def test_a_state_of_another_observation_layout_is_refused(kwargs):
+    """A BendReach state into a frame_stack 4 env, or into BendReachUncertain's settings,
+    is refused naming the observation (it raised KeyError: 'stack')."""
+    plain, other = BendReachEnv(), BendReachEnv(**kwargs)
+    plain.reset(seed=0)
+    other.reset(seed=0)
+    with pytest.raises(ParameterError, match="does not fit this one's"):
+        other.set_state(plain.get_state())

@@ -445,3 +445,24 @@ def test_a_copy_advances_as_the_original_and_keeps_its_own_views():
         s.advance(0.2)
     assert np.array_equal(twin.p, st.p) and np.array_equal(twin.mass(), st.mass())
     assert np.array_equal(twin.mass_balance_error(), st.mass_balance_error())
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda st: st._p.__setitem__((0, 1), np.nan), "stepper p[0, 1] must be finite"),
+    (lambda st: st._p.__setitem__((0, 1), -2e5), "stepper p[0, 1] must be finite and >"),
+    (lambda st: st._cell_gas.__setitem__((0, 1), 1.0), "cell gas does not match its pressures"),
+    (lambda st: setattr(st, "t", float("inf")), "stepper t must be finite"),
+    (lambda st: st.counters.__setitem__((0, 0), -1), "stepper counters[0, 0] must be an integer"),
+    (lambda st: st._state.__setitem__((0, sc.ST_INFLOW), np.nan), "stepper state[0, 1] must be finite"),
+])
+def test_check_state_refuses_a_state_the_stepper_cannot_reach(change, words):
+    """check_state passes a stepper after steps and names the field of one changed by hand
+    (non-finite, below the floor, gas off its pressures, a negative counter)."""
+    st = FluidStepper(ACT.grid("resolved"))
+    st.set_inlet("pressure", 1e5)
+    st.advance(0.01)
+    assert st.check_state() is st
+    change(st)
+    with pytest.raises(ParameterError) as err:
+        st.check_state()
+    assert words in str(err.value)
