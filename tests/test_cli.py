@@ -308,3 +308,26 @@ def test_rollout_writes_its_plot_and_video_atomically(tmp_path):
                  "--video", str(video)]) == 0
     assert plot.stat().st_size > 0 and video.stat().st_size > 0
     assert sorted(p.name for p in tmp_path.rglob("*") if p.is_file()) == ["r.png", "v.gif"]
+
+
+@pytest.mark.parametrize("change, words", [
+    (lambda s: s["grid"].update(cells=float("nan")), "settings.grid.cells must be an integer"),
+    (lambda s: s["grid"].update(cells="20"), "settings.grid.cells must be an integer"),
+    (lambda s: s["grid"].update(cells=51), "settings.grid.cells = 51 but the recorded grid has 50 cells"),
+    (lambda s: s.update(extra=1), "settings: unknown field(s) 'extra'"),
+    (lambda s: s["solver"].update(extra=1), "settings.solver: unknown field(s) 'extra'"),
+    (lambda s: s["actuator"].update(lenght=1), "settings.actuator: unknown field(s) 'lenght'"),
+    (lambda s: s.pop("times"), "settings: missing field(s) times"),
+])
+def test_a_fluid_rerun_refuses_garbage_as_a_network_rerun_does(tmp_path, capsys, change, words):
+    """The one-actuator --rerun checks its settings as the network one does: an unknown or
+    missing field, or a recorded cell count that the grid does not have, is one line."""
+    js = tmp_path / "r.json"
+    assert main(["simulate", "--json", str(js), "--times", "0.01"]) == 0
+    data = json.loads(js.read_text())
+    change(data["settings"])
+    js.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main(["simulate", "--rerun", str(js)]) == 2
+    err = capsys.readouterr().err
+    assert words in err and err.count("\n") == 1

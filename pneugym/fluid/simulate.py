@@ -13,7 +13,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from pneugym.errors import ParameterError, check_finite, check_int
+from pneugym.errors import ParameterError, check_finite, check_int, check_table, show
 from pneugym.fluid.geometry import BladderActuator, default_longwave_cells
 from pneugym.fluid.stepper import FluidStepper, Gas
 
@@ -149,21 +149,41 @@ def simulate(actuator: BladderActuator = BladderActuator(), *, model: str = "res
                             np.array(m), np.array(q), stepper.work(), solver, settings=settings)
 
 
+#: The tables of a run's recorded ``settings`` and their fields (``units`` only describes them).
+SETTINGS_FIELDS = ("actuator", "gas", "grid", "solver", "p_in", "outlet", "times")
+GRID_FIELDS = ("model", "cells_per_channel", "cells_per_bladder", "longwave_cells", "longwave_form")
+SOLVER_FIELDS = ("rtol", "backend")
+
+
 def simulate_from_settings(settings: dict) -> SimulationResult:
-    """Repeat a run from the ``settings`` recorded in its JSON (``to_json()["settings"]``)."""
-    try:
-        grid, solver = settings["grid"], settings["solver"]
-        actuator = BladderActuator(**settings["actuator"])
-        gas = Gas(**settings["gas"])
-        return simulate(actuator, model=grid["model"], gas=gas, times=settings["times"],
-                        p_in=settings["p_in"], outlet=settings["outlet"], rtol=solver["rtol"],
-                        cells_per_channel=grid["cells_per_channel"],
-                        cells_per_bladder=grid["cells_per_bladder"],
-                        longwave_cells=grid["longwave_cells"], longwave_form=grid["longwave_form"],
-                        backend=solver["backend"])
-    except (KeyError, TypeError) as exc:
-        raise ParameterError(f"settings are not those of a pneugym simulation ({type(exc).__name__}: "
-                             f"{exc})") from None
+    """Repeat a run from the ``settings`` recorded in its JSON (``to_json()["settings"]``),
+    after checking them: an unknown or missing field, or a recorded ``grid.cells`` or
+    ``solver.backend_used`` that this run would not give, is a ParameterError naming it."""
+    check_table("settings", settings, SETTINGS_FIELDS, ("units",))
+    grid = check_table("settings.grid", settings["grid"], GRID_FIELDS, ("cells",))
+    solver = check_table("settings.solver", settings["solver"], SOLVER_FIELDS, ("backend_used",))
+    actuator = BladderActuator(**check_table("settings.actuator", settings["actuator"], (),
+                                             tuple(f.name for f in dataclasses.fields(BladderActuator))))
+    gas = Gas(**check_table("settings.gas", settings["gas"], (), tuple(f.name for f in dataclasses.fields(Gas))))
+    units = settings.get("units", {})
+    if not isinstance(units, dict) or not all(isinstance(v, str) for v in units.values()):
+        raise ParameterError(f"settings.units must be a table of texts, got {show(units)}")
+    kw = {"cells_per_channel": grid["cells_per_channel"], "cells_per_bladder": grid["cells_per_bladder"],
+          "longwave_cells": grid["longwave_cells"]}
+    if "cells" in grid:
+        cells = check_int("settings.grid.cells", grid["cells"], 1, MAX_CELLS)
+        check_cell_count(actuator, grid["model"], **kw)
+        made = actuator.grid(grid["model"], longwave_form=grid["longwave_form"], **kw).n_cells
+        if cells != made:
+            raise ParameterError(f"settings.grid.cells = {cells} but the recorded grid has {made} cells")
+    res = simulate(actuator, model=grid["model"], gas=gas, times=settings["times"], p_in=settings["p_in"],
+                   outlet=settings["outlet"], rtol=solver["rtol"], longwave_form=grid["longwave_form"],
+                   backend=solver["backend"], **kw)
+    used = solver.get("backend_used", res.settings["solver"]["backend_used"])
+    if used != res.settings["solver"]["backend_used"]:
+        raise ParameterError(f"settings.solver.backend_used = {show(used)} but this run used "
+                             f"{res.settings['solver']['backend_used']!r}")
+    return res
 
 
 def check_output_times(times, n_bladders: int = 1) -> np.ndarray:
