@@ -40,7 +40,7 @@ from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 import pneugym.envs  # noqa: F401  (registers the ids)
 from pneugym.envs import ENV_IDS
-from pneugym.errors import ParameterError, PneugymError
+from pneugym.errors import ParameterError, PneugymError, show
 
 # -- algorithms -------------------------------------------------------------------------------
 
@@ -237,8 +237,9 @@ def read_model_record(model_path) -> ModelRecord | None:
         return None
     try:
         raw = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ParameterError(f"{path}: not a JSON model record ({exc})") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        why = "nested too deeply" if isinstance(exc, RecursionError) else exc
+        raise ParameterError(f"{path}: not a JSON model record ({why})") from None
     fields = {f.name: f for f in dataclasses.fields(ModelRecord)}
     if not isinstance(raw, dict) or "env_id" not in raw or set(raw) - set(fields):
         raise ParameterError(f"{path}: a model record is a JSON object with env_id and any of "
@@ -342,8 +343,9 @@ def read_normalization(path) -> Normalization:
     path = Path(path)
     try:
         raw = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ParameterError(f"{path}: not JSON normalisation statistics ({exc})") from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        why = "nested too deeply" if isinstance(exc, RecursionError) else exc
+        raise ParameterError(f"{path}: not JSON normalisation statistics ({why})") from None
     if not isinstance(raw, dict) or raw.get("format") != NORMALIZATION_FORMAT:
         raise ParameterError(f"{path}: format must be {NORMALIZATION_FORMAT!r}")
     fields = {"format", "obs_rms", "ret_rms", "norm_obs", "norm_reward", "clip_obs", "clip_reward",
@@ -410,18 +412,84 @@ _POLICY_MODULES = {"stable_baselines3.common.policies": ("ppo", "a2c"),
 _CONSTANT = re.compile(r"ConstantSchedule\(val=([-+0-9.eE]+)\)")
 
 
+#: Bounds on a model zip, checked before anything in it is inflated: entries, the bytes of
+#: each entry (declared, and read: a read stops one byte past the bound), of the ``data``
+#: JSON and of all entries together. The shipped models are below 1 MB.
+MAX_ZIP_ENTRIES = 64
+MAX_ENTRY_BYTES = 256 * 2**20
+MAX_DATA_BYTES = 16 * 2**20
+MAX_ZIP_BYTES = 512 * 2**20
+
+
+def check_model_zip(path) -> None:
+    """ParameterError unless the zip ``path`` has at most :data:`MAX_ZIP_ENTRIES` entries,
+    each declaring at most :data:`MAX_ENTRY_BYTES` (``data``: :data:`MAX_DATA_BYTES`),
+    :data:`MAX_ZIP_BYTES` together, and each inflating to no more than it declares."""
+    try:
+        with zipfile.ZipFile(path) as archive:
+            infos = archive.infolist()
+            if len(infos) > MAX_ZIP_ENTRIES:
+                raise ParameterError(f"policy {str(path)!r}: {len(infos)} zip entries; at most {MAX_ZIP_ENTRIES}")
+            for info in infos:
+                limit = MAX_DATA_BYTES if info.filename == "data" else MAX_ENTRY_BYTES
+                if info.file_size > limit:
+                    raise ParameterError(f"policy {str(path)!r}: zip entry {info.filename!r} inflates to "
+                                         f"{info.file_size:,} bytes; at most {limit:,}")
+            total = sum(i.file_size for i in infos)
+            if total > MAX_ZIP_BYTES:
+                raise ParameterError(f"policy {str(path)!r}: its zip entries inflate to {total:,} bytes; at most "
+                                     f"{MAX_ZIP_BYTES:,}")
+            for info in infos:
+                _read_bounded(path, archive, info)
+    except (zipfile.BadZipFile, OSError, EOFError, RuntimeError, NotImplementedError) as exc:
+        raise ParameterError(f"policy {str(path)!r} is not a stable-baselines3 model zip ({exc})") from None
+
+
+def _read_bounded(path, archive, info) -> bytes:
+    """Entry ``info`` read in chunks, stopping at its declared size plus one byte (zipfile
+    checks the CRC at the end, so a lying size is a BadZipFile)."""
+    out, left = [], info.file_size + 1
+    with archive.open(info) as fh:
+        while left > 0:
+            chunk = fh.read(min(left, 2**20))
+            if not chunk:
+                break
+            out.append(chunk)
+            left -= len(chunk)
+    if left <= 0:
+        raise ParameterError(f"policy {str(path)!r}: zip entry {info.filename!r} inflates past the "
+                             f"{info.file_size:,} bytes it declares")
+    return b"".join(out)
+
+
 def read_model_data(path) -> dict:
-    """The ``data`` JSON of an SB3 model zip (parsed only: nothing is unpickled)."""
+    """The ``data`` JSON of an SB3 model zip (parsed only: nothing is unpickled), after
+    :func:`check_model_zip`."""
+    check_model_zip(path)
     try:
         with zipfile.ZipFile(path) as archive:
             if "data" not in archive.namelist():
                 raise ParameterError(f"policy {str(path)!r} is a zip without SB3 'data'")
-            data = json.loads(archive.read("data").decode())
-    except (zipfile.BadZipFile, OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
-        raise ParameterError(f"policy {str(path)!r} is not a stable-baselines3 model zip ({exc})") from None
+            data = json.loads(_read_bounded(path, archive, archive.getinfo("data")).decode())
+    except (zipfile.BadZipFile, OSError, UnicodeDecodeError, json.JSONDecodeError, RecursionError) as exc:
+        why = "nested too deeply" if isinstance(exc, RecursionError) else exc
+        raise ParameterError(f"policy {str(path)!r} is not a stable-baselines3 model zip ({why})") from None
     if not isinstance(data, dict):
         raise ParameterError(f"policy {str(path)!r}: its 'data' is not a JSON object")
     return data
+
+
+def check_data_keys(path, data: dict, cls: type) -> None:
+    """ParameterError if a key of the model's ``data`` is not a plain attribute name, or
+    names a method or property of ``cls`` (SB3 sets each key on the model, so ``"predict":
+    1`` would replace the method)."""
+    for key in data:
+        if not isinstance(key, str) or not key.isidentifier() or key.startswith("__"):
+            raise ParameterError(f"policy {str(path)!r}: data entry {show(key)} is not an attribute name")
+        attr = inspect.getattr_static(cls, key, None)
+        if callable(attr) or isinstance(attr, (property, staticmethod, classmethod)):
+            raise ParameterError(f"policy {str(path)!r}: data entry {key!r} would replace {cls.__name__}."
+                                 f"{key}, a method; a model's data holds no such entry")
 
 
 def detected_algos(data: dict) -> tuple[str, ...]:
@@ -522,19 +590,31 @@ def _constant(entry) -> float | None:
     return float(match.group(1)) if match else None
 
 
-def _hyper_value(key: str, data: dict, cls: type, record: ModelRecord | None):
+def _hyper_value(path, key: str, data: dict, cls: type, record: ModelRecord | None):
     """A schedule-valued hyper-parameter rebuilt from the record, else the saved constant,
     else the algorithm's default (they matter only to further training)."""
     recorded = (record.algo_kwargs if record else {}).get(key)
     if recorded is not None:
         if isinstance(recorded, str) and recorded.startswith("linear:"):
-            return linear_schedule(float(recorded.split(":", 1)[1]))
+            return linear_schedule(_linear_start(record_path(path), key, recorded))
         return tuple(recorded) if key == "train_freq" and isinstance(recorded, list) else recorded
     saved = _constant(data.get("lr_schedule") if key == "learning_rate" else data.get(key))
     if saved is not None:
         return saved
     default = inspect.signature(cls.__init__).parameters.get(key)
     return None if default is None else default.default
+
+
+def _linear_start(where, key: str, text: str) -> float:
+    """The start value of a recorded ``"linear:<value>"`` schedule (a finite number)."""
+    try:
+        value = float(text.split(":", 1)[1])
+    except ValueError:
+        value = math.nan
+    if not math.isfinite(value):
+        raise ParameterError(f"{where}: algo_kwargs.{key} = {show(text)}; a schedule is 'linear:<start "
+                             f"value>', e.g. 'linear:3e-4'")
+    return value
 
 
 def linear_schedule(initial: float):
@@ -598,7 +678,7 @@ def safe_custom_objects(path, data: dict, cls: type, record: ModelRecord | None,
         if key in REBUILT_BY_SB3:
             out[key] = None
         elif key in HYPER:
-            out[key] = _hyper_value(key, data, cls, record)
+            out[key] = _hyper_value(path, key, data, cls, record)
         elif key == "policy_kwargs":
             out[key] = _readable_kwargs(path, value)
         else:
@@ -617,6 +697,7 @@ def load_model(path, observation_space, action_space, algo: str = "auto", env_na
     record = read_model_record(path)
     name = resolve_algo(path, algo, record, data)
     cls = check_algorithm(name, action_space)
+    check_data_keys(path, data, cls)
     check_spaces(path, data, observation_space, action_space, env_name)
     custom = safe_custom_objects(path, data, cls, record, observation_space, action_space)
     try:

@@ -229,3 +229,64 @@ def test_every_shipped_model_loads_on_its_recorded_env_and_acts(path):
         assert env.action_space.contains(np.asarray(action, dtype=env.action_space.dtype))
         obs, _, _, _, info = env.step(action)
     env.close()
+
+
+def test_a_zip_bomb_is_refused_before_it_is_inflated(tmp_path):
+    """A model zip whose data entry inflates past MAX_DATA_BYTES (16 MiB of zeros, 16 kB on
+    disk) is refused from its declared size, unread."""
+    model, bomb = _tiny_model(tmp_path), tmp_path / "bomb.zip"
+    with zipfile.ZipFile(model) as src, zipfile.ZipFile(bomb, "w", zipfile.ZIP_DEFLATED) as dst:
+        for name in src.namelist():
+            dst.writestr(name, b"\0" * (sb3.MAX_DATA_BYTES + 1) if name == "data" else src.read(name))
+    sb3.record_path(bomb).write_text(sb3.record_path(model).read_text())
+    assert bomb.stat().st_size < 10**6
+    with pytest.raises(ParameterError, match="zip entry 'data' inflates to 16,777,217 bytes; at most"):
+        load_model_policy(bomb, env=_env())
+
+
+def test_every_zip_entry_is_capped_declared_and_read(tmp_path, monkeypatch):
+    """Each entry's declared size is capped, and an entry that inflates past what it declares
+    (a forged size) is refused."""
+    model = _tiny_model(tmp_path)
+    monkeypatch.setattr(sb3, "MAX_ENTRY_BYTES", 100)
+    with pytest.raises(ParameterError, match="zip entry '.*' inflates to .* bytes; at most 100$"):
+        load_model_policy(model, env=_env())
+    monkeypatch.undo()
+    raw = bytearray(model.read_bytes())
+    with zipfile.ZipFile(model) as archive:
+        info = archive.getinfo("policy.pth")
+    central = raw.find(b"PK\x01\x02")
+    while raw[central + 46:central + 46 + len(info.filename)] != info.filename.encode():
+        central = raw.find(b"PK\x01\x02", central + 4)
+    raw[central + 24:central + 28] = (10).to_bytes(4, "little")   # declare 10 bytes
+    forged = tmp_path / "forged.zip"
+    forged.write_bytes(bytes(raw))
+    sb3.record_path(forged).write_text(sb3.record_path(model).read_text())
+    with pytest.raises(ParameterError, match="not a stable-baselines3 model zip|inflates past"):
+        load_model_policy(forged, env=_env())
+
+
+@pytest.mark.parametrize("key", ["predict", "_setup_model", "learn", "__class__"])
+def test_a_data_entry_that_would_replace_a_method_is_refused(tmp_path, key):
+    """SB3 sets every data entry on the model: ``"predict": 1`` replaced the method (and
+    the rollout died with "'int' object is not callable")."""
+    model = _tiny_model(tmp_path)
+    bad = _rewrite_zip(model, tmp_path / "bad.zip", data_changes={key: 1})
+    with pytest.raises(ParameterError, match=f"data entry '{key}'"):
+        load_model_policy(bad, env=_env())
+
+
+def test_a_deeply_nested_record_is_a_one_line_error(tmp_path):
+    model = _tiny_model(tmp_path)
+    sb3.record_path(model).write_text("[" * 100_000 + "]" * 100_000)
+    with pytest.raises(ParameterError, match="not a JSON model record \\(nested too deeply\\)"):
+        load_model_policy(model, env=_env())
+
+
+def test_a_bad_linear_schedule_names_the_record_and_field(tmp_path):
+    model = _tiny_model(tmp_path)
+    record = json.loads(sb3.record_path(model).read_text())
+    record["algo_kwargs"] = {"clip_range": "linear:abc"}
+    sb3.record_path(model).write_text(json.dumps(record))
+    with pytest.raises(ParameterError, match=r"ppo.env.json: algo_kwargs.clip_range = 'linear:abc'"):
+        load_model_policy(model, env=_env())
