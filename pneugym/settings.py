@@ -39,7 +39,7 @@ import json
 import sys
 from pathlib import Path
 
-from pneugym.errors import ParameterError
+from pneugym.errors import ParameterError, show
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -108,8 +108,10 @@ def load_settings(path) -> dict:
             data = tomllib.load(fh)
     except FileNotFoundError:
         raise ParameterError(f"configuration file {str(path)!r} does not exist") from None
-    except (OSError, tomllib.TOMLDecodeError) as exc:
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError) as exc:
         raise ParameterError(f"{path}: not a readable TOML file ({exc})") from None
+    except RecursionError:
+        raise ParameterError(f"{path}: not a readable TOML file (nested too deeply)") from None
     return check_settings(data, str(path))
 
 
@@ -118,13 +120,16 @@ def parse_value(text: str):
     text itself as a string (so ``fluid_model=longwave`` needs no quotes)."""
     text = text.strip()
     try:
-        return json.loads(text)
-    except ValueError:
-        pass
-    try:
-        return tomllib.loads(f"v = {text}")["v"]
-    except tomllib.TOMLDecodeError:
-        return text
+        try:
+            return json.loads(text)
+        except ValueError:
+            pass
+        try:
+            return tomllib.loads(f"v = {text}")["v"]
+        except tomllib.TOMLDecodeError:
+            return text
+    except RecursionError:
+        raise ParameterError(f"value {show(text)} nests lists or tables too deeply") from None
 
 
 def apply_overrides(settings: dict, overrides) -> dict:

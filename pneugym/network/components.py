@@ -49,6 +49,9 @@ CONDUCTANCE_RANGE_M3 = (1e-30, 1.0)
 FLOW_RANGE = (1e-15, 1e9)
 #: Default pressure rise from cracking to fully open of a check valve, Pa.
 CHECK_VALVE_OPENING_PA = 1e4
+#: Longest component name (characters) and most entries of a valve's schedule.
+MAX_NAME_LENGTH = 100
+MAX_SCHEDULE_ENTRIES = 10_000
 #: Valve positions.
 POSITIONS_22 = ("open", "closed")
 POSITIONS_32 = ("supply", "hold", "vent")
@@ -57,9 +60,9 @@ MODELS = ("resolved", "longwave")
 
 
 def _check_name(kind: str, name) -> str:
-    if not isinstance(name, str) or not NAME_PATTERN.match(name):
+    if not isinstance(name, str) or not NAME_PATTERN.match(name) or len(name) > MAX_NAME_LENGTH:
         raise ParameterError(f"{kind} name must be a string of letters, digits, '_' and '-' that starts "
-                             f"with a letter or '_', got {show(name)}")
+                             f"with a letter or '_', at most {MAX_NAME_LENGTH} characters, got {show(name)}")
     return name
 
 
@@ -103,10 +106,14 @@ def _gauge(label, value):
 
 def _schedule(label, value, positions):
     """A schedule ((t, position), ...) with times >= 0 s, strictly increasing."""
+    if hasattr(value, "__len__") and len(value) > MAX_SCHEDULE_ENTRIES:
+        raise ParameterError(f"{label}: at most {MAX_SCHEDULE_ENTRIES} (time_s, position) entries, got {len(value)}")
     try:
         items = tuple(tuple(item) for item in value)
     except TypeError:
         raise ParameterError(f"{label} must be a sequence of (time_s, position) pairs, got {show(value)}") from None
+    if len(items) > MAX_SCHEDULE_ENTRIES:
+        raise ParameterError(f"{label}: at most {MAX_SCHEDULE_ENTRIES} (time_s, position) entries, got {len(items)}")
     last = -1.0
     for k, item in enumerate(items):
         if len(item) != 2:

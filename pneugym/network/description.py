@@ -55,6 +55,17 @@ else:  # pragma: no cover - Python 3.10
 
 FORMAT = "pneugym-network"
 VERSION = 1
+#: Bounds of a network, checked as it is read: the file's size (bytes), components (nodes
+#: included), nodes, ports joined to one node and the nesting of the file's values. The
+#: steppers' node solve is dense in the nodes (docs/network.md), so MAX_NODES keeps one
+#: step attempt below about 0.1 s.
+MAX_FILE_BYTES = 4 * 2**20
+MAX_COMPONENTS = 2000
+MAX_NODES = 1000
+MAX_PORTS_PER_NODE = 64
+MAX_NESTING = 16
+#: The lowest absolute pressure of a source, regulator or tank, as a fraction of p_atm.
+MIN_ABSOLUTE_FRACTION = 1e-3
 TOP_LEVEL = ("format", "version", "gas", "components", "connections")
 #: Sources that hold their node at a pressure (two on one node contradict each other).
 _HOLDING = (PressureSource, Atmosphere, Regulator)
@@ -77,6 +88,8 @@ class Network:
         for comp in components:
             if not isinstance(comp, Component):
                 raise ParameterError(f"Network.add takes network components, got {show(comp)}")
+            if len(self.components) >= MAX_COMPONENTS:
+                raise ParameterError(f"network: at most {MAX_COMPONENTS} components (nodes included)")
             if comp.name in self.components:
                 other = self.components[comp.name]
                 raise ParameterError(f"{comp.kind} {comp.name!r}: name already used by {other.kind} "
@@ -101,10 +114,17 @@ class Network:
         target = self.components.get(node)
         if not isinstance(target, Node):
             raise ParameterError(f"connection {port!r} -> {show(node)}: no node named {show(node)}")
-        for c, e, n in self.connections:
-            if (c, e) == (name, end):
-                raise ParameterError(f"{comp.kind} {name!r}: port {end!r} is already joined to node {n!r}")
+        joined, at = self._index()
+        if (name, end) in joined:
+            raise ParameterError(f"{comp.kind} {name!r}: port {end!r} is already joined to node "
+                                 f"{joined[(name, end)]!r}")
+        if len(at.get(node, ())) >= MAX_PORTS_PER_NODE:
+            raise ParameterError(f"node {node!r}: joins at most {MAX_PORTS_PER_NODE} ports (join more through "
+                                 f"another node)")
         self.connections.append((name, end, node))
+        joined[(name, end)] = node
+        at.setdefault(node, []).append((name, end))
+        self._indexed = (id(self.connections), len(self.connections))
         return self
 
     # --- queries ---------------------------------------------------------------------
@@ -115,16 +135,25 @@ class Network:
     def nodes(self) -> list[Node]:
         return self.of_type(Node)
 
+    def _index(self):
+        """({(component, port): node}, {node: [(component, port), ...]}) of the connections,
+        rebuilt (once, linear) when the connections list was replaced or changed length."""
+        key = (id(self.connections), len(self.connections))
+        if getattr(self, "_indexed", None) != key:
+            joined, at = {}, {}
+            for c, e, n in self.connections:
+                joined.setdefault((c, e), n)
+                at.setdefault(n, []).append((c, e))
+            self._joined, self._at, self._indexed = joined, at, key
+        return self._joined, self._at
+
     def node_of(self, name: str, port: str) -> str | None:
         """The node that port ``name.port`` is joined to (None if none)."""
-        for c, e, n in self.connections:
-            if (c, e) == (name, port):
-                return n
-        return None
+        return self._index()[0].get((name, port))
 
     def ports_at(self, node: str) -> list[tuple[str, str]]:
         """The (component, port) pairs joined to ``node``."""
-        return [(c, e) for c, e, n in self.connections if n == node]
+        return list(self._index()[1].get(node, ()))
 
     # --- validation ------------------------------------------------------------------
     def validate(self) -> "Network":
@@ -193,13 +222,17 @@ class Network:
                                      f"would never change; join it through a valve or a tube")
 
     def _check_pressures(self) -> None:
-        floor = -self.gas.p_atm
+        """Sources, regulators and tanks hold at least MIN_ABSOLUTE_FRACTION of p_atm
+        absolute (the solver cannot follow gas near vacuum: at 1e-8 of p_atm a tank failed
+        in microseconds)."""
+        floor = -self.gas.p_atm * (1.0 - MIN_ABSOLUTE_FRACTION)
         for comp in self.of_type(PressureSource, Regulator, Tank):
             field = {PressureSource: "pressure_pa", Regulator: "set_pressure_pa", Tank: "initial_pressure_pa"}[
                 type(comp)]
-            if not getattr(comp, field) > floor:
-                raise ParameterError(f"{comp.kind} {comp.name!r}: {field} must be > -p_atm = {floor:g} Pa gauge "
-                                     f"(absolute pressure positive), got {getattr(comp, field):g}")
+            if not getattr(comp, field) >= floor:
+                raise ParameterError(f"{comp.kind} {comp.name!r}: {field} must be >= {floor:g} Pa gauge (an "
+                                     f"absolute pressure of at least {MIN_ABSOLUTE_FRACTION:g} p_atm), got "
+                                     f"{getattr(comp, field):g}")
 
     def _check_sensors(self) -> None:
         for s in self.of_type(*SENSORS):
@@ -438,10 +471,12 @@ def network_from_dict(data, where: str = "network") -> Network:
     """A validated :class:`Network` from :func:`network_to_dict`'s form."""
     if not isinstance(data, dict):
         raise ParameterError(f"{where}: must be a table, got {show(data)}")
+    check_nesting(data, where)
     _unknown(where, data, TOP_LEVEL)
     if data.get("format", FORMAT) != FORMAT:
         raise ParameterError(f"{where}: format must be {FORMAT!r}, got {show(data.get('format'))}")
-    if data.get("version", VERSION) != VERSION:
+    version = data.get("version", VERSION)
+    if type(version) is not int or version != VERSION:
         raise ParameterError(f"{where}: version must be {VERSION}, got {show(data.get('version'))}")
     gas_table = data.get("gas", {})
     if not isinstance(gas_table, dict):
@@ -451,6 +486,11 @@ def network_from_dict(data, where: str = "network") -> Network:
     comps = data.get("components", [])
     if not isinstance(comps, list):
         raise ParameterError(f"{where}: components must be a list of tables, got {show(comps)}")
+    if len(comps) > MAX_COMPONENTS:
+        raise ParameterError(f"{where}: {len(comps)} components; at most {MAX_COMPONENTS} (nodes included)")
+    nodes = sum(isinstance(c, dict) and c.get("type") == Node.kind for c in comps)
+    if nodes > MAX_NODES:
+        raise ParameterError(f"{where}: {nodes} nodes; at most {MAX_NODES} (the node solve is dense)")
     for k, entry in enumerate(comps):
         try:
             net.add(component_from_dict(entry, f"components[{k}]"))
@@ -459,6 +499,9 @@ def network_from_dict(data, where: str = "network") -> Network:
     conns = data.get("connections", [])
     if not isinstance(conns, list):
         raise ParameterError(f"{where}: connections must be a list of tables, got {show(conns)}")
+    most = MAX_PORTS_PER_NODE * MAX_NODES + 2 * MAX_COMPONENTS
+    if len(conns) > most:
+        raise ParameterError(f"{where}: {len(conns)} connections; at most {most}")
     for k, entry in enumerate(conns):
         if not isinstance(entry, dict) or set(entry) != {"port", "node"}:
             raise ParameterError(f"{where}: connections[{k}] must be a table with port and node, got {show(entry)}")
@@ -476,16 +519,29 @@ def load_network(path) -> Network:
     """The network of a TOML (``.toml``) or JSON (any other suffix) file."""
     path = Path(path)
     try:
-        if path.suffix == ".toml":
-            with path.open("rb") as fh:
-                data = tomllib.load(fh)
-        else:
-            data = json.loads(path.read_text())
+        with path.open("rb") as fh:
+            raw = fh.read(MAX_FILE_BYTES + 1)
+        if len(raw) > MAX_FILE_BYTES:
+            raise ParameterError(f"{path}: a network file holds at most {MAX_FILE_BYTES:,} bytes")
+        text = raw.decode()
+        data = tomllib.loads(text) if path.suffix == ".toml" else json.loads(text)
     except FileNotFoundError:
         raise ParameterError(f"network file {str(path)!r} does not exist") from None
-    except (OSError, ValueError) as exc:  # TOMLDecodeError and JSONDecodeError are ValueErrors
+    except RecursionError:
+        raise ParameterError(f"{path}: not a readable network file (nested too deeply)") from None
+    except (OSError, ValueError) as exc:  # TOMLDecodeError, JSONDecodeError, UnicodeDecodeError
         raise ParameterError(f"{path}: not a readable network file ({exc})") from None
     return network_from_dict(data, str(path))
+
+
+def check_nesting(value, where: str, depth: int = 0) -> None:
+    """ParameterError if ``value`` nests lists or tables more than :data:`MAX_NESTING` deep."""
+    if depth > MAX_NESTING:
+        raise ParameterError(f"{where}: values nest more than {MAX_NESTING} lists or tables deep")
+    items = value.values() if isinstance(value, dict) else value if isinstance(value, list) else ()
+    for item in items:
+        if isinstance(item, (dict, list)):
+            check_nesting(item, where, depth + 1)
 
 
 def _toml_value(value) -> str:

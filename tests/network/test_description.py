@@ -221,7 +221,7 @@ def test_two_sources_on_one_node_are_refused():
 def test_a_source_below_vacuum_is_refused():
     net = Network(Gas(p_atm=1e5)).add(PressureSource("s", -1.5e5), Node("n"), Actuator("a", BladderActuator()))
     net.connect("s.out", "n").connect("a.inlet", "n")
-    with pytest.raises(ParameterError, match=r"pressure_source 's': pressure_pa must be > -p_atm = -100000"):
+    with pytest.raises(ParameterError, match=r"pressure_source 's': pressure_pa must be >= -99900 Pa gauge"):
         net.validate()
 
 
