@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from pneugym.errors import ParameterError
 from pneugym.fluid._reference import _Channel
 from pneugym.network.components import (
     CHANNELS,
@@ -192,7 +193,28 @@ def build_layout(net) -> Layout:
     layout = Layout(p_atm, mu, gas, channels, offset, free, volume, start, held, index, lumped,
                     switching=net.of_type(Valve22, Valve32))
     _face_ends(layout)
+    _check_channel_ends(layout)
     return layout
+
+
+def _check_channel_ends(layout: Layout) -> None:
+    """ParameterError if a channel end starts joined to a source, regulator or tank whose
+    pressure is at or below the channel's floor (its collapse pressure, docs/model.md C9):
+    the channel's end cell would be drawn below it at once."""
+    n, m = layout.n_unknowns, layout.n_cells
+    for c in layout.channels:
+        for end in (c.inlet, c.far):
+            if end is None or end < 0:
+                continue
+            if end >= n:
+                name, p = layout.held[end - n].name, layout.held[end - n].pressure
+            else:
+                name = layout.free_nodes[end - m]
+                p = layout.start.get(name)
+            if p is not None and not p > c.floor:
+                raise ParameterError(f"network: node {name!r} starts at {p:g} Pa gauge, at or below the floor "
+                                     f"{c.floor:g} Pa gauge of {c.name!r} joined to it (its collapse "
+                                     f"pressure, docs/model.md C9)")
 
 
 def _lumped_faces(net, index, n) -> list:

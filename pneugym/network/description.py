@@ -57,8 +57,8 @@ FORMAT = "pneugym-network"
 VERSION = 1
 #: Bounds of a network, checked as it is read: the file's size (bytes), components (nodes
 #: included), nodes, ports joined to one node and the nesting of the file's values. The
-#: steppers' node solve is dense in the nodes (docs/network.md), so MAX_NODES keeps one
-#: step attempt below about 0.1 s.
+#: steppers' node solve is dense in the nodes (docs/network.md): a 991-node chain takes
+#: about 0.02 s a step.
 MAX_FILE_BYTES = 4 * 2**20
 MAX_COMPONENTS = 2000
 MAX_NODES = 1000
@@ -232,7 +232,7 @@ class Network:
             if not getattr(comp, field) >= floor:
                 raise ParameterError(f"{comp.kind} {comp.name!r}: {field} must be >= {floor:g} Pa gauge (an "
                                      f"absolute pressure of at least {MIN_ABSOLUTE_FRACTION:g} p_atm), got "
-                                     f"{getattr(comp, field):g}")
+                                     f"{getattr(comp, field)!r}")
 
     def _check_sensors(self) -> None:
         for s in self.of_type(*SENSORS):

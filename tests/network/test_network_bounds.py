@@ -104,3 +104,18 @@ def test_a_tank_near_vacuum_is_refused():
 def test_the_initial_pressure_stops_where_sources_stop():
     with pytest.raises(ParameterError, match=r"initial_pressure must be in \[-1e\+10, 1e\+09\]"):
         NetworkRunSettings(initial_pressure=1e10)
+
+
+def test_a_tank_below_a_joined_channels_collapse_pressure_is_refused_before_a_step():
+    """A soft actuator joined to a tank at -90 kPa gauge (below its collapse pressure) failed
+    with a SolverError in the first microseconds; the stepper now refuses it, naming both."""
+    from pneugym.network.batched import BatchedNetworkStepper
+    from pneugym.network.stepper import NetworkStepper
+
+    data = _chain(1)
+    data["components"].append(ds.component_to_dict(Tank("tank", 1e-6, initial_pressure_pa=-9e4)))
+    data["connections"].append({"port": "tank.out", "node": "n1"})
+    net = network_from_dict(data)
+    for cls in (BatchedNetworkStepper, NetworkStepper):
+        with pytest.raises(ParameterError, match="node 'n1' starts at -90000 Pa gauge, at or below the floor"):
+            cls(net)
