@@ -32,7 +32,7 @@ import numpy as np
 
 from pneugym.commands._options import add_config_options
 from pneugym.envs.policies import ALGOS
-from pneugym.errors import ParameterError, check_int, check_positive
+from pneugym.errors import PneugymError, check_int, check_positive
 
 DEFAULT_ENV = "PneuGym/BendReach-v0"
 DEFAULT_BAND = 0.02
@@ -152,7 +152,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         return evaluate(args)
-    except ParameterError as exc:  # bad input: one line naming the parameter
+    except PneugymError as exc:  # bad input (or no display for render_mode human): one line
         print(f"evaluate.py: error: {exc}", file=sys.stderr)
         return 2
 
@@ -189,7 +189,7 @@ def evaluate(args) -> int:
         env = gym.make(env_id, **env_settings)
         try:
             policy = make_policy(name, env, args.algo)
-        except ParameterError:
+        except PneugymError:
             env.close()
             raise
         t0 = time.time()
