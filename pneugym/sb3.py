@@ -479,10 +479,17 @@ def read_model_data(path) -> dict:
     return data
 
 
+#: data entries a saved model holds beyond the attributes SB3's constructor sets (those
+#: its ``_setup_model`` sets: spaces, schedules, batch-norm statistics)
+SET_UP_BY_SB3 = ("observation_space", "action_space", "n_envs", "lr_schedule", "exploration_schedule",
+                 "batch_norm_stats", "batch_norm_stats_target", "actor_batch_norm_stats",
+                 "actor_batch_norm_stats_target", "critic_batch_norm_stats", "critic_batch_norm_stats_target")
+
+
 def check_data_keys(path, data: dict, cls: type) -> None:
-    """ParameterError if a key of the model's ``data`` is not a plain attribute name, or
+    """ParameterError if a key of the model's ``data`` is not a plain attribute name,
     names a method or property of ``cls`` (SB3 sets each key on the model, so ``"predict":
-    1`` would replace the method)."""
+    1`` would replace the method), or is none of the attributes a ``cls`` model has."""
     for key in data:
         if not isinstance(key, str) or not key.isidentifier() or key.startswith("__"):
             raise ParameterError(f"policy {str(path)!r}: data entry {show(key)} is not an attribute name")
@@ -490,6 +497,12 @@ def check_data_keys(path, data: dict, cls: type) -> None:
         if callable(attr) or isinstance(attr, (property, staticmethod, classmethod)):
             raise ParameterError(f"policy {str(path)!r}: data entry {key!r} would replace {cls.__name__}."
                                  f"{key}, a method; a model's data holds no such entry")
+    skeleton = cls(policy=next(iter(cls.policy_aliases.values())), env=None, device="cpu",
+                   _init_setup_model=False)  # what SB3's load makes before it sets the data
+    unknown = sorted(set(data) - set(vars(skeleton)) - set(SET_UP_BY_SB3) - set(REBUILT_BY_SB3))
+    if unknown:
+        raise ParameterError(f"policy {str(path)!r}: unknown data entr{'y' if len(unknown) == 1 else 'ies'} "
+                             f"{', '.join(map(repr, unknown[:5]))} (not attributes of a {cls.__name__} model)")
 
 
 def detected_algos(data: dict) -> tuple[str, ...]:
@@ -697,9 +710,9 @@ def load_model(path, observation_space, action_space, algo: str = "auto", env_na
     record = read_model_record(path)
     name = resolve_algo(path, algo, record, data)
     cls = check_algorithm(name, action_space)
-    check_data_keys(path, data, cls)
     check_spaces(path, data, observation_space, action_space, env_name)
     custom = safe_custom_objects(path, data, cls, record, observation_space, action_space)
+    check_data_keys(path, data, cls)
     try:
         return cls.load(str(path), env=None, device="cpu", custom_objects=custom)
     except Exception as exc:  # noqa: BLE001  (a corrupt or foreign zip fails deep in SB3/torch)

@@ -266,14 +266,18 @@ def test_every_zip_entry_is_capped_declared_and_read(tmp_path, monkeypatch):
         load_model_policy(forged, env=_env())
 
 
-@pytest.mark.parametrize("key", ["predict", "_setup_model", "learn", "__class__"])
-def test_a_data_entry_that_would_replace_a_method_is_refused(tmp_path, key):
+@pytest.mark.parametrize("key, words", [("predict", "would replace PPO.predict"),
+                                        ("_setup_model", "would replace PPO._setup_model"),
+                                        ("learn", "would replace"), ("__class__", "is not an attribute name"),
+                                        ("extra_field", "unknown data entry 'extra_field'")])
+def test_a_data_entry_that_would_replace_a_method_or_is_unknown_is_refused(tmp_path, key, words):
     """SB3 sets every data entry on the model: ``"predict": 1`` replaced the method (and
-    the rollout died with "'int' object is not callable")."""
+    the rollout died with "'int' object is not callable"); an entry no model has is refused."""
     model = _tiny_model(tmp_path)
     bad = _rewrite_zip(model, tmp_path / "bad.zip", data_changes={key: 1})
-    with pytest.raises(ParameterError, match=f"data entry '{key}'"):
+    with pytest.raises(ParameterError, match=f"data entry '{key}'|{words}") as err:
         load_model_policy(bad, env=_env())
+    assert words in str(err.value)
 
 
 def test_a_deeply_nested_record_is_a_one_line_error(tmp_path):
