@@ -30,6 +30,7 @@ from pneugym.errors import (
     show,
 )
 from pneugym.fluid import scheme as sc
+from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA
 from pneugym.network import _kernel as kn
 from pneugym.network._tables import build
 from pneugym.network.components import (
@@ -109,7 +110,8 @@ class BatchedNetworkStepper:
         self.rest_tolerance = check_range("rest_tolerance", rest_tolerance, 0.0, 1.0, scalar=True)
         self._chunk = max(sc.CHUNK_MIN_STEPS, sc.CHUNK_CELL_STEPS // max(n, 1))
         self._mem = kn.new_memory(b, n, lay.n_held)
-        p0 = _per_copy("initial_pressure", initial_pressure, b)
+        p0 = _per_copy("initial_pressure", check_range("initial_pressure", initial_pressure, high=MAX_GAUGE_PRESSURE_PA,
+                                                       unit="Pa gauge"), b)
         x = np.repeat(p0[:, None], n, axis=1)
         m = lay.n_cells
         tank = ~np.isnan(init)

@@ -403,7 +403,7 @@ def component_from_dict(entry, where: str = "component") -> Component:
         raise ParameterError(f"{where}: unknown component type {show(kind)}; valid types: "
                              f"{', '.join(COMPONENT_TYPES)}")
     if "name" in entry:
-        where = f"{where} ({kind} {entry['name']!r})"
+        where = f"{where} ({kind} {show(entry['name'])})"
     table = {k: v for k, v in entry.items() if k != "type"}
     if cls is Actuator:
         valid = tuple(f for f in _fields_of(Actuator) if f != "channel") + ("bladder", "segments")
@@ -529,6 +529,8 @@ def load_network(path) -> Network:
         raise ParameterError(f"network file {str(path)!r} does not exist") from None
     except RecursionError:
         raise ParameterError(f"{path}: not a readable network file (nested too deeply)") from None
+    except ParameterError:
+        raise
     except (OSError, ValueError) as exc:  # TOMLDecodeError, JSONDecodeError, UnicodeDecodeError
         raise ParameterError(f"{path}: not a readable network file ({exc})") from None
     return network_from_dict(data, str(path))

@@ -287,7 +287,7 @@ def _run(nets: list, settings: NetworkRunSettings, initial_state, per_copy=None)
 def _set_state(st, state, backend: str) -> None:
     if not isinstance(state, dict):
         raise ParameterError(f"state must be a table (a get_state() dict), got {show(state)}")
-    saved_by = "compiled" if np.ndim(state.get("x", [])) == 2 else "reference"
+    saved_by = "reference" if "total_inflow" in state else "compiled"  # its own fields tell
     if saved_by != backend:
         raise ParameterError(f"the state was saved by the {saved_by} network stepper; continue it with "
                              f"--backend {saved_by} (this run's backend is {backend})")

@@ -49,13 +49,13 @@ from pneugym.errors import (
     SolverError,
     check_array,
     check_choice,
-    check_finite,
     check_int,
     check_positive,
     check_range,
     check_table,
 )
 from pneugym.fluid import scheme as sc
+from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA
 from pneugym.network._assembly import (
     FACE_PATH,
     build_layout,
@@ -114,7 +114,7 @@ class NetworkStepper:
         self.rtol = check_range("rtol", rtol, 1e-12, 1.0, scalar=True)
         self.fixed_step = None if fixed_step is None else _positive_step(fixed_step)
         self.max_steps = check_int("max_steps", max_steps, 1, 10**12)
-        p0 = check_finite("initial_pressure", initial_pressure, scalar=True)
+        p0 = check_range("initial_pressure", initial_pressure, high=MAX_GAUGE_PRESSURE_PA, unit="Pa gauge", scalar=True)
         x = np.full(lay.n_unknowns, float(p0))
         for name, p in lay.start.items():
             x[lay.index[name]] = p

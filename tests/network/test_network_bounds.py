@@ -119,3 +119,18 @@ def test_a_tank_below_a_joined_channels_collapse_pressure_is_refused_before_a_st
     for cls in (BatchedNetworkStepper, NetworkStepper):
         with pytest.raises(ParameterError, match="node 'n1' starts at -90000 Pa gauge, at or below the floor"):
             cls(net)
+
+
+def test_errors_about_a_huge_name_or_file_stay_one_short_line(tmp_path):
+    """The error names a 10^5-character name by its first and last characters, and a file
+    over the size bound is named once."""
+    data = _chain(1)
+    data["components"][1]["name"] = "n" * 100_000
+    with pytest.raises(ParameterError) as err:
+        network_from_dict(data)
+    assert len(str(err.value)) < 400
+    big = tmp_path / "big.json"
+    big.write_text(json.dumps(data) + " " * ds.MAX_FILE_BYTES)
+    with pytest.raises(ParameterError) as err:
+        ds.load_network(big)
+    assert str(err.value) == f"{big}: a network file holds at most {ds.MAX_FILE_BYTES:,} bytes"

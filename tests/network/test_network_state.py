@@ -163,3 +163,17 @@ def test_a_network_rerun_refuses_unknown_settings(tmp_path, capsys):
     capsys.readouterr()
     assert main(["simulate", "--rerun", str(js)]) == 2
     assert "settings: unknown field(s) 'extra'" in capsys.readouterr().err
+
+
+def test_a_state_whose_fields_are_texts_is_named_not_taken_for_the_other_backend(tmp_path, capsys):
+    """The backend that saved a state is told by its own fields, so a state whose x is a
+    text is refused naming x (it was read as a reference stepper's state)."""
+    net_file = save_network(small_network(), tmp_path / "net.toml")
+    js = tmp_path / "run.json"
+    assert main(["simulate", "--network", str(net_file), "--duration", "0.01", "--json", str(js)]) == 0
+    data = json.loads(js.read_text())
+    data["final_state"]["x"] = "1e5"
+    js.write_text(json.dumps(data))
+    capsys.readouterr()
+    assert main(["simulate", "--network", str(net_file), "--duration", "0.01", "--state", str(js)]) == 2
+    assert "state x must be an array of real numbers" in capsys.readouterr().err
