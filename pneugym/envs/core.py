@@ -156,8 +156,8 @@ class ReachCore:
         if not isinstance(rewards, (tuple, list)) or len(rewards) != 2:
             raise ParameterError(f"state rewards must be (distance, gas) reward arrays, got {show(rewards)}")
         rewards = [check_array(f"state rewards[{i}]", r, (b,)) for i, r in enumerate(rewards)]
-        self.physics.set_state(state["physics"])
-        self.task.set_state(state["task_state"])
+        self.physics.restore(state["physics"])
+        self.task.restore(state["task_state"])
         np.copyto(self._arrays.obs, obs)
         np.copyto(self.task.reward_distance, rewards[0])
         np.copyto(self.task.reward_gas, rewards[1])

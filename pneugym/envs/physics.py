@@ -235,6 +235,10 @@ class PneuPhysics:
         """Restore a :meth:`get_state` (arrays copied in place: the post-step keeps them),
         after :meth:`check_state`."""
         self.check_state(state)
+        self.restore(state)
+
+    def restore(self, state: dict) -> None:
+        """Restore a state that :meth:`check_state` passed."""
         for name in STATE_ARRAYS:
             np.copyto(getattr(self, name), state["arrays"][name])
         self.grids, self.gases, self.mechs = (list(state[k]) for k in ("grids", "gases", "mechs"))

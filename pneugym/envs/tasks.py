@@ -205,6 +205,10 @@ class ReachTask:
 
     def set_state(self, state: dict) -> None:
         self.check_state(state)
+        self.restore(state)
+
+    def restore(self, state: dict) -> None:
+        """Restore a state that :meth:`check_state` passed."""
         for name in self._state_names():
             np.copyto(getattr(self, name), state[name])
 

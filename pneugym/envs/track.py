@@ -150,10 +150,6 @@ class TrackTask(BendTask):
     def _state_names(self) -> tuple:
         return self._STATE
 
-    def set_state(self, state: dict) -> None:
-        self.check_state(state)
-        for name in self._STATE:
-            np.copyto(getattr(self, name), state[name])
 
 
 @njit(cache=True)
