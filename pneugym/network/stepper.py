@@ -34,6 +34,7 @@ weights (double-double), so gas minus source inflow is constant to round-off.
 
 from __future__ import annotations
 
+import copy
 import math
 import warnings
 from collections import namedtuple
@@ -76,6 +77,10 @@ SETTLE_MAX_ITER = 50
 #: Attempts, accepted and rejected steps, ... kept by :meth:`NetworkStepper.stats`.
 STAT_NAMES = ("steps", "rejected", "newton_iterations", "max_newton_per_step", "linear_solves",
               "flux_evaluations")
+#: The attributes that hold the state (what :meth:`NetworkStepper.advance` puts back when it
+#: fails).
+_STATE_ATTRS = ("x", "_gas", "_gas_lo", "_inflow", "_total", "_action", "t", "_gas0", "_h_last", "_jump_const",
+                "_overshoot", "_last_live", "_stats")
 #: The fields of a :meth:`NetworkStepper.get_state`.
 STATE_FIELDS = ("t", "x", "gas", "gas_lo", "gas0", "inflow", "total_inflow", "positions", "h_last",
                 "jump_const", "overshoot", "last_live", "stats")
@@ -382,14 +387,15 @@ class NetworkStepper:
         if h_fix and dt > self.max_steps * h_fix:
             raise ParameterError(f"fixed_step={h_fix:g} s would take {dt / h_fix:.3g} steps over dt = {dt:g} s, "
                                  f"more than max_steps = {self.max_steps:,}")
-        saved = self.get_state()
+        saved = {k: copy.copy(getattr(self, k)) for k in _STATE_ATTRS}  # copies of arrays, dicts, lists
         t0, t_end = self.t, self.t + dt
         try:
             for t1 in self._switch_times(t0, t_end) + [t_end]:
                 self._interval(t0, t1, h_fix)
                 t0 = self.t = t1
         except BaseException:
-            self.set_state(saved)
+            for k, v in saved.items():
+                setattr(self, k, v)
             raise
         self.t = t_end
         return self

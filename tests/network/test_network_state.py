@@ -177,3 +177,17 @@ def test_a_state_whose_fields_are_texts_is_named_not_taken_for_the_other_backend
     capsys.readouterr()
     assert main(["simulate", "--network", str(net_file), "--duration", "0.01", "--state", str(js)]) == 2
     assert "state x must be an array of real numbers" in capsys.readouterr().err
+
+
+def test_a_failed_reference_advance_leaves_the_stepper_as_it_was():
+    """The reference stepper puts its own state back when an advance fails (without the
+    checks a foreign state gets), so the state after equals the state before."""
+    from pneugym.errors import SolverError
+
+    st = NetworkStepper(small_network())
+    st.advance(1e-4)
+    st.max_steps = 3
+    before = st.get_state()
+    with pytest.raises(SolverError):
+        st.advance(0.05)
+    assert st.get_state() == before
