@@ -149,3 +149,18 @@ def test_the_arm_table_passes_armreach_its_own_arguments(tmp_path):
         settings.apply_overrides({}, ["actuation=antagonistic"])
     with pytest.raises(ParameterError, match="actuation: an argument of PneuGym/ArmReach only"):
         gym.make("PneuGym/BendReach-v0", actuation="antagonistic")
+
+
+def test_a_deeply_nested_set_value_is_a_parameter_error_not_a_recursion_error():
+    from pneugym.settings import parse_value
+
+    with pytest.raises(ParameterError, match="nests lists or tables too deeply"):
+        parse_value("[" * 100_000)
+    assert parse_value("[[1, 2]]") == [[1, 2]]
+
+
+def test_a_deeply_nested_config_file_is_a_parameter_error(tmp_path):
+    path = tmp_path / "deep.toml"
+    path.write_text("x = " + "[" * 100_000)
+    with pytest.raises(ParameterError, match="nested too deeply"):
+        settings.load_settings(path)
