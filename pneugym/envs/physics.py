@@ -265,13 +265,7 @@ class PneuPhysics:
                 check_counts("state counts", arrays[name], ref.shape)
             else:
                 check_array(f"state {name}", arrays[name], ref.shape)
-        lo, hi = (np.array([getattr(self.config, f"randomize_{n}")[i] for n in DOMAIN_FACTORS]) for i in (0, 1))
-        f = np.asarray(arrays["factors"], float)
-        bad = np.argwhere(~((f >= lo * (1 - 1e-9)) & (f <= hi * (1 + 1e-9))))
-        if bad.size:
-            c, k = bad[0]
-            raise ParameterError(f"state factors[{c}, {k}] ({DOMAIN_FACTORS[k]}) must be in the config's range "
-                                 f"[{lo[k]:g}, {hi[k]:g}], got {f[c, k]:g}")
+        self._check_factors(np.asarray(arrays["factors"], float))
         for key, cls in (("grids", type(self.base_grid)), ("gases", type(self.config.gas)), ("mechs", Mechanics)):
             items = state[key]
             if not isinstance(items, list) or len(items) != self.batch_size or not all(
@@ -289,6 +283,16 @@ class PneuPhysics:
                 self.scenes is not None and len(state["scenes"]) != len(self.scenes)):
             raise ParameterError(f"state scenes must be {'None' if self.scenes is None else len(self.scenes)} "
                                  f"(mechanics {self.config.mechanics!r}), got {show(state['scenes'])}")
+
+    def _check_factors(self, f: np.ndarray) -> None:
+        """The domain factors (B, 4) within the config's randomize_* ranges (round-off aside)."""
+        lo, hi = (np.array([getattr(self.config, f"randomize_{n}")[i] for n in DOMAIN_FACTORS]) for i in (0, 1))
+        bad = np.argwhere(~((f >= lo * (1 - 1e-9)) & (f <= hi * (1 + 1e-9))))
+        if bad.size:
+            c, k = bad[0]
+            raise ParameterError(f"state factors[{c}, {k}] ({DOMAIN_FACTORS[k]}) must be in the config's range "
+                                 f"[{lo[k]:g}, {hi[k]:g}], got {f[c, k]:g}")
+
 
 def _copy_stepper(stepper: FluidStepper) -> FluidStepper:
     """A copy of ``stepper`` that advances exactly as the original would, bit for bit."""
