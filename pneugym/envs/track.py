@@ -147,9 +147,9 @@ class TrackTask(BendTask):
     def get_state(self) -> dict:
         return {name: getattr(self, name).copy() for name in self._STATE}
 
-    def set_state(self, state: dict) -> None:
-        for name in self._STATE:
-            np.copyto(getattr(self, name), state[name])
+    def _state_names(self) -> tuple:
+        return self._STATE
+
 
 
 @njit(cache=True)
