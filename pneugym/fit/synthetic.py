@@ -1,24 +1,15 @@
 """Synthetic measurements: a model's response with Gaussian noise, written as a data file.
 
 What the tests, the ``fit`` benchmark and docs/fit.md fit: data made from known parameters,
-so the estimate can be checked against the truth. As a command::
-
-    python -m pneugym.fit.synthetic --set actuator.youngs=8e6 --duration 7 --rate 100 \\
-        --inlet 0:1e5,3.5:3e4 --columns bladder_0_pa,bladder_9_pa --noise 300 --seed 1 --out run.csv
-
-(``--config FILE`` or ``--network FILE`` as for ``pneugym fit``; for a network, ``--positions
-VALVE=0:closed,0.1:open`` drives an action-driven valve and ``--sources SOURCE=0:0,0.1:1e5``
-a pressure source, instead of ``--inlet``.)
+so the estimate can be checked against the truth. The command is ``pneugym synthetic``
+(:mod:`pneugym.commands.synthetic`).
 """
 
 from __future__ import annotations
 
-import argparse
-import sys
-
 import numpy as np
 
-from pneugym.errors import ParameterError, PneugymError, check_positive, check_range
+from pneugym.errors import ParameterError, check_positive, check_range
 from pneugym.fit.data import Experiment
 
 
@@ -77,59 +68,6 @@ def synthetic(model, exp: Experiment, noise, seed: int = 0, names=(), values=())
         out[c] = pred[c][0] + (rng.normal(0.0, s, exp.n_samples) if s > 0 else 0.0)
     return Experiment(exp.t, out, exp.inlet_pa, exp.positions, exp.inlet, exp.initial_pressure_pa, exp.name,
                       exp.sources)
-
-
-def main(argv=None) -> int:
-    from pneugym.fit.data import write_experiment
-    from pneugym.fit.models import ActuatorModel, NetworkModel
-
-    p = argparse.ArgumentParser(prog="python -m pneugym.fit.synthetic", description=__doc__.split("\n\n")[0])
-    p.add_argument("--config", default=None, help="actuator settings file (TOML)")
-    p.add_argument("--network", default=None, help="network description instead")
-    p.add_argument("--set", dest="set_items", action="append", default=[], help="KEY=VALUE (repeatable)")
-    p.add_argument("--duration", type=float, default=7.0, help="s (default 7)")
-    p.add_argument("--rate", type=float, default=100.0, help="samples per second (default 100)")
-    p.add_argument("--inlet", default="0:1e5", help="inlet steps TIME:PA,... (default 0:1e5)")
-    p.add_argument("--positions", action="append", default=[], help="VALVE=TIME:POSITION,... (network)")
-    p.add_argument("--sources", action="append", default=[], help="SOURCE=TIME:PA,... (network pressure source)")
-    p.add_argument("--columns", default="bladder_0_pa", help="measured columns, comma list")
-    p.add_argument("--noise", action="append", default=[], help="VALUE or COLUMN=VALUE (repeatable; default 0)")
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--out", required=True, help="the CSV to write")
-    args = p.parse_args(argv)
-    try:
-        if args.network:
-            model = NetworkModel.from_file(args.network, args.set_items)
-        else:
-            model = ActuatorModel.from_file(args.config, args.set_items)
-        positions = {}
-        for item in args.positions:
-            valve, _, text = item.partition("=")
-            positions[valve.strip()] = steps(text, "--positions")
-        sources = {}
-        for item in args.sources:
-            name, _, text = item.partition("=")
-            sources[name.strip()] = steps(text, "--sources")
-        noise = {}
-        for item in args.noise:
-            key, sep, value = item.partition("=")
-            noise[key.strip() if sep else "*"] = float(value if sep else key)
-        cols = [c.strip() for c in args.columns.split(",") if c.strip()]
-        for c in cols:
-            model.column_kind(c)
-        noise = {c: noise.get(c, noise.get("*", 0.0)) for c in cols}
-        exp = template(args.duration, args.rate, cols, inlet=None if args.network else steps(args.inlet),
-                       positions=positions, sources=sources)
-        write_experiment(args.out, synthetic(model, exp, noise, args.seed))
-    except (PneugymError, ValueError) as exc:
-        print(f"pneugym.fit.synthetic: error: {exc}", file=sys.stderr)
-        return 2
-    print(f"wrote {args.out}")
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    sys.exit(main())
 
 
 __all__ = ["held", "steps", "synthetic", "template"]
