@@ -57,9 +57,9 @@ class MPC:
         extra = []
         if self.tail == "pid":
             pid = self.tail_pid
-            saved = (pid.integral, pid.last_error)
+            saved = (pid.integral, pid.last_error, pid.deriv)
             extra.append(pid.command(info))  # what the tail controller would do now
-            pid.integral, pid.last_error = saved
+            pid.integral, pid.last_error, pid.deriv = saved
         if self.last_u is not None:
             extra.extend(np.clip(self.last_u + self.refine * np.array([-1.0, 0.0, 1.0]), 0.0, 1.0))
         return np.unique(np.concatenate([self.grid, extra]))
@@ -68,7 +68,7 @@ class MPC:
         """Return of holding u0 for ``hold`` steps, then the feed-forward, from ``state``."""
         model, dt, pid = self.model, self.config.control_period_s, self.tail_pid
         model.set_state(state)
-        saved = (pid.integral, pid.last_error)
+        saved = (pid.integral, pid.last_error, pid.deriv)
         total, now = 0.0, info
         for j in range(self.horizon):
             if j < self.hold:
@@ -80,7 +80,7 @@ class MPC:
                 u = target_fraction(self.task, info, (j + 1) * dt)
             _, reward, _, _, now = model.step(np.array([2.0 * u - 1.0], dtype=np.float32))
             total += reward
-        pid.integral, pid.last_error = saved
+        pid.integral, pid.last_error, pid.deriv = saved
         return total
 
     def __call__(self, obs, info):

@@ -4,9 +4,11 @@ The tip heading is c * sum(p_n) (Eq. 19), so the heading error in units of N c p
 error of the mean bladder pressure, read here from the tip alone (every observation set
 has it): e = u*(t) - heading / (N c p_max), u*(t) = target pressure / p_max. The command is
 
-    u = u*(t + lead) + Kp e + Ki int(e dt) + Kd de/dt,  clipped to [0, 1],
+    u = u*(t + lead) + Kp e + Ki int(e dt) + Kd D,  clipped to [0, 1],
 
-with conditional integration (the integral is frozen while the command saturates in the
+where D is de/dt through a first-order filter of time constant tau_d (backward Euler:
+D_k = (tau_d D_{k-1} + e_k - e_{k-1}) / (tau_d + dt); tau_d = 0 is the raw difference
+quotient), with conditional integration (the integral is frozen while the command saturates in the
 error's direction). The feed-forward u*(t + lead) is the target's static pressure a lead
 time ahead (on Track, the task's own signal, which the observation previews up to 1 s
 ahead: lead is at most :data:`MAX_LEAD_S`; on BendReach it is constant).
@@ -30,11 +32,14 @@ import numpy as np
 from pneugym.errors import ParameterError, check_nonnegative
 from pneugym.seeds import TUNING
 
-#: (Kp, Ki [1/s], Kd [s], lead [s]) per task, from :func:`tune` on seeds 5000..5029
-#: (``train/tune_pid.py --env PneuGym/Track-v0``, docs/tracking.md; "bend_nominal": the
-#: nominal-c controller on ``PneuGym/BendReachUncertain-v0``, docs/uncertain.md).
-GAINS = {"track": (4.0, 0.0, 0.05, 0.25), "bend": (2.0, 0.0, 0.0, 0.0),
-         "bend_nominal": (8.0, 32.0, 0.0, 0.0)}
+#: (Kp, Ki [1/s], Kd [s], lead [s]) per task (a fifth entry, if any: the derivative
+#: filter's time constant tau_d [s], default 0). "track": the tuning protocol
+#: (:mod:`pneugym.control.tuning`, ``pneugym baselines tune --env PneuGym/Track-v0``, 320
+#: evaluations of 32 tuning episodes, docs/tracking.md); "bend": the grid search of
+#: ``train/tune_pid.py`` on seeds 5000..5029; "bend_nominal": the nominal-c controller on
+#: ``PneuGym/BendReachUncertain-v0`` (docs/uncertain.md).
+GAINS = {"track": (4.88, 0.0, 0.523, 0.25, 0.0087), "bend": (2.0, 0.0, 0.0, 0.0),
+         "bend_nominal": (5.67, 197.0, 0.00387, 0.0, 0.217)}
 #: The feed-forward modes of :class:`PIDFeedForward`.
 FEEDFORWARDS = ("target_pressure", "nominal")
 #: The observation's preview horizon (s): the feed-forward looks no further ahead.
@@ -66,7 +71,7 @@ def target_fraction(task, info, ahead_s: float = 0.0) -> float:
 
 class PIDFeedForward:
     """Feed-forward + PID on the heading error (see the module docstring); ``gains`` =
-    (Kp, Ki 1/s, Kd s, lead s), default :data:`GAINS` of the env's task."""
+    (Kp, Ki 1/s, Kd s, lead s[, tau_d s]), default :data:`GAINS` of the env's task."""
 
     def __init__(self, env, gains=None, feedforward: str = "target_pressure"):
         self.task, self.config = regulated_task(env)
@@ -76,7 +81,11 @@ class PIDFeedForward:
             raise ParameterError("feedforward='nominal' is for BendReach (a fixed target)")
         self.nominal = feedforward == "nominal"
         key = "bend_nominal" if self.nominal else self.task.name
-        kp, ki, kd, lead = GAINS.get(key, GAINS["bend"]) if gains is None else gains
+        gains = GAINS.get(key, GAINS["bend"]) if gains is None else tuple(gains)
+        if len(gains) not in (4, 5):
+            raise ParameterError(f"gains must be (kp, ki, kd, lead[, tau_d]), got {gains!r}")
+        kp, ki, kd, lead = gains[:4]
+        self.tau_d = check_nonnegative("tau_d", gains[4] if len(gains) == 5 else 0.0, "s")
         self.kp = check_nonnegative("kp", kp)
         self.ki = check_nonnegative("ki", ki)
         self.kd = check_nonnegative("kd", kd)
@@ -92,6 +101,7 @@ class PIDFeedForward:
     def reset(self, seed=None):
         self.integral = 0.0
         self.last_error = None
+        self.deriv = 0.0
 
     def _bend_scale(self) -> float:
         """N c p_max (rad) of the heading error: with the episode's c where the feed-forward
@@ -114,10 +124,11 @@ class PIDFeedForward:
     def command(self, info) -> float:
         """The set point u in [0, 1] (fraction of p_max) for this step."""
         error = self._feedforward(info, 0.0) - info["tip_heading_rad"] / self._bend_scale()
-        deriv = 0.0 if self.last_error is None else (error - self.last_error) / self.dt
+        if self.last_error is not None:  # first-order filtered difference quotient
+            self.deriv = (self.tau_d * self.deriv + error - self.last_error) / (self.tau_d + self.dt)
         self.last_error = error
         raw = (self._feedforward(info, self.lead) + self.kp * error
-               + self.ki * (self.integral + error * self.dt) + self.kd * deriv)
+               + self.ki * (self.integral + error * self.dt) + self.kd * self.deriv)
         u = float(np.clip(raw, 0.0, 1.0))
         if raw == u or (raw > 1.0) != (error > 0.0):  # conditional integration (anti-windup)
             self.integral += error * self.dt
