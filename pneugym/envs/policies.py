@@ -35,7 +35,9 @@ shooting over candidate command sequences with pneugym's own solver as the model
 Where the compliance is randomised (``PneuGym/BendReachUncertain-v0``) the target pressure
 would give the episode's c away, so ``"static"`` is the inverse of the *nominal* c and
 ``"pid"`` is PIDFeedForward with the nominal-c feed-forward (docs/uncertain.md); ``"mpc"``
-keeps its privileged copy of the plant (c included). On ``PneuGym/ArmReach-v0``
+keeps its privileged copy of the plant (c included), and ``"identify"`` is
+:class:`pneugym.control.identify.IdentifyThenAct`: fill at full supply while estimating c
+from the tip's response, switch at a tuned share of the target's gas, hold with PI. On ``PneuGym/ArmReach-v0``
 ``"static"``, ``"pid"`` and ``"mpc"`` are :mod:`pneugym.control.arm`'s (privileged: they read
 the target's segment pressures), and ``"pid_ik"`` is the PID whose set point is the inverse
 kinematics of the target's position (what the agent also sees).
@@ -57,7 +59,7 @@ import numpy as np
 from pneugym.errors import ParameterError
 from pneugym.resources import resolve, shipped_names
 
-SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc")
+SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc", "identify")
 #: "auto" and the SB3 algorithms of :data:`pneugym.sb3.ALGORITHMS` (kept here: no SB3 import)
 ALGOS = ("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn")
 DEFAULT_ENV = "PneuGym/BendReach-v0"
@@ -348,6 +350,10 @@ def make_policy(name: str, env, algo: str = "auto"):
         if track or feedforward == "nominal":  # c unknown: the target pressure would give it away
             return PIDFeedForward(env, feedforward=feedforward)
         return PIDPolicy(env)
+    if name == "identify":
+        from pneugym.control.identify import IdentifyThenAct
+
+        return IdentifyThenAct(env)
     if name == "mpc":
         from pneugym.control import MPC
 
