@@ -6,7 +6,9 @@
 Reads the JSON files of ``train/evaluate.py`` (same env, same seeds: refused otherwise)
 and prints, per policy, the mean return with its 95 % interval, the mean tracking error
 and settle numbers, and against ``--reference`` the paired difference per seed (reference
-minus other: mean +- 1.96 s / sqrt(n)) and how many episodes the reference wins.
+minus other: mean +- 1.96 s / sqrt(n)), its median, how many episodes the reference wins
+and the verdict: the reference *beats* the other only where the paired 95 % interval
+excludes zero and it wins most episodes, *loses* in the mirror case, and *ties* otherwise.
 """
 
 from __future__ import annotations
@@ -50,11 +52,28 @@ def paired(ref: dict, other: dict) -> tuple[float, float, int, int]:
     return float(d.mean()), float(ci), int((d > 0).sum()), int(d.size)
 
 
+def median_difference(ref: dict, other: dict) -> float:
+    """The median over seeds of ref's return minus other's."""
+    a = np.array([e["return"] for e in ref["per_episode"]])
+    b = np.array([e["return"] for e in other["per_episode"]])
+    return float(np.median(a - b))
+
+
+def verdict(mean: float, ci: float, wins: int, n: int) -> str:
+    """"beats" (interval above zero and most episodes won), "loses" (the mirror), or "ties"."""
+    if mean - ci > 0.0 and 2 * wins > n:
+        return "beats"
+    if mean + ci < 0.0 and 2 * wins < n:
+        return "loses to"
+    return "ties"
+
+
 def table(policies: dict, reference: str | None) -> str:
     head = ("| policy | mean return ± 95 % CI | tracking error (L) | final distance (L) | "
             "unsettled | compute (ms/step) |")
     if reference:
-        head += f" {reference} − policy (paired ± 95 % CI) | {reference} better in |"
+        head += (f" {reference} − policy (paired ± 95 % CI) | median | {reference} better in | "
+                 f"{reference} ... policy |")
     lines = [head, "|" + "---|" * (head.count("|") - 1)]
     for name, s in policies.items():
         ms = s.get("compute_ms_per_step")
@@ -63,10 +82,11 @@ def table(policies: dict, reference: str | None) -> str:
                f"{'-' if ms is None else f'{ms:.1f}'} |")
         if reference:
             if name == reference:
-                row += " - | - |"
+                row += " - | - | - | - |"
             else:
                 m, ci, wins, n = paired(policies[reference], s)
-                row += f" {m:+.3f} ± {ci:.3f} | {wins} / {n} |"
+                med = median_difference(policies[reference], s)
+                row += f" {m:+.3f} ± {ci:.3f} | {med:+.3f} | {wins} / {n} | {verdict(m, ci, wins, n)} |"
         lines.append(row)
     return "\n".join(lines)
 

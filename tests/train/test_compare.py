@@ -49,3 +49,17 @@ def test_a_missing_or_foreign_file_is_one_line(tmp_path):
     other.write_text("[1, 2]")
     with pytest.raises(SystemExit, match="not a train/evaluate.py JSON"):
         compare.load([other])
+
+
+def test_beats_needs_the_interval_above_zero_and_most_episodes_won():
+    assert compare.verdict(0.10, 0.05, 60, 100) == "beats"
+    assert compare.verdict(0.10, 0.05, 40, 100) == "ties"  # the mean from a few big wins
+    assert compare.verdict(0.03, 0.05, 62, 100) == "ties"  # the interval holds zero
+    assert compare.verdict(-0.10, 0.05, 10, 100) == "loses to"
+
+
+def test_median_is_the_median_of_per_seed_differences(tmp_path):
+    a, b = [1.0, 2.0, 10.0], [0.0, 2.5, 0.0]
+    pols = {"a": _summary(a, range(3)), "b": _summary(b, range(3))}
+    assert compare.median_difference(pols["a"], pols["b"]) == pytest.approx(1.0)
+    assert "| +1.000 |" in compare.table(pols, "a")
