@@ -30,7 +30,8 @@ def add_arguments(parser) -> None:
                         help="random, static (= constant: the static-inverse pressure), bangbang "
                              "(fill, then hold; default), pid (static pressure plus a PID on the "
                              "bend), mpc (model-predictive, pneugym's solver as its model), pid_ik "
-                             "(ArmReach: the PID's set point from inverse kinematics) or the path "
+                             "(ArmReach: the PID's set point from inverse kinematics), identify "
+                             "(BendReachUncertain: identify c, fill, hold) or the path "
                              "of a saved stable-baselines3 model, e.g. train/models/bendreach_ppo.zip")
     parser.add_argument("--algo", default="auto",
                         choices=("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn"),

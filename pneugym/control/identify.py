@@ -34,7 +34,7 @@ from pneugym.errors import ParameterError, check_nonnegative, check_range
 #: (share, Kp, Ki [1/s]) of ``--policy identify``: the tuning protocol
 #: (:mod:`pneugym.control.tuning`, 240 evaluations of 32 tuning episodes of
 #: PneuGym/BendReachUncertain-v0, -0.630 there; docs/uncertain.md).
-PARAMS = (0.707, 2.45, 0.0)
+PARAMS = (0.716, 2.44, 0.0)
 #: Pressure points (0 .. p_max) of the nominal uniform-gas table.
 TABLE_POINTS = 201
 

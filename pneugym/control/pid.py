@@ -38,7 +38,7 @@ from pneugym.seeds import TUNING
 #: evaluations of 32 tuning episodes, docs/tracking.md); "bend": the grid search of
 #: ``train/tune_pid.py`` on seeds 5000..5029; "bend_nominal": the nominal-c controller on
 #: ``PneuGym/BendReachUncertain-v0`` (docs/uncertain.md).
-GAINS = {"track": (4.88, 0.0, 0.523, 0.25, 0.0087), "bend": (2.0, 0.0, 0.0, 0.0),
+GAINS = {"track": (4.90, 0.0, 0.529, 0.251, 0.0088), "bend": (2.0, 0.0, 0.0, 0.0),
          "bend_nominal": (5.67, 197.0, 0.00387, 0.0, 0.217)}
 #: The feed-forward modes of :class:`PIDFeedForward`.
 FEEDFORWARDS = ("target_pressure", "nominal")
