@@ -60,6 +60,7 @@ def test_search_space_has_the_lead_only_where_the_target_moves():
     assert "lead" in space(gym.make(TRACK), "pid").names
     assert "lead" not in space(gym.make(UNCERTAIN), "pid").names
     assert space(gym.make(UNCERTAIN), "identify").names == ("share", "kp", "ki")
+    assert space(gym.make("PneuGym/ValveReach-v0"), "pid").names == ("kp", "ki", "kd", "band")
     with pytest.raises(ParameterError, match="policy"):
         space(gym.make(TRACK), "lqr")
 

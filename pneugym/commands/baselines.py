@@ -11,7 +11,7 @@ then the best; ``--json`` keeps the whole run.
 """
 
 NAME = "baselines"
-HELP = "tune a scripted baseline (pid, identify) on the tuning seeds by one protocol"
+HELP = "tune a scripted baseline (pid, identify, ValveReach's relay) on the tuning seeds by one protocol"
 
 
 def add_arguments(p) -> None:
@@ -20,8 +20,8 @@ def add_arguments(p) -> None:
     t = sub.add_parser("tune", help="continuous search of a baseline's parameters on the tuning seeds",
                        description="Bounded Nelder-Mead from several starts; score: the mean "
                                    "return over the first EPISODES tuning seeds (pneugym.seeds.TUNING)")
-    t.add_argument("--env", required=True, metavar="ID", help="a regulator-fed PneuGym id (BendReach, "
-                   "BendReachUncertain, Track)")
+    t.add_argument("--env", required=True, metavar="ID", help="BendReach, BendReachUncertain, Track (regulator: "
+                   "pid, identify) or ValveReach (pid: the relay PID and its band)")
     t.add_argument("--policy", default="pid", help="pid (PID + lead feed-forward, filtered D) or "
                    "identify (BendReach with c unknown: identify-then-act); default pid")
     t.add_argument("--evaluations", type=int, default=200, metavar="N",

@@ -8,7 +8,8 @@ The protocol (``pneugym baselines tune``):
   filter's tau_d and, on Track (the target moves; the observation previews it 1 s ahead),
   the feed-forward lead; anti-windup (conditional integration) is always on.
   ``identify`` (:class:`~pneugym.control.identify.IdentifyThenAct`): the switching share
-  of the target's gas, Kp and Ki of the hold.
+  of the target's gas, Kp and Ki of the hold. On ValveReach ``pid`` is the relay PID of
+  :class:`~pneugym.envs.policies.PIDPolicy`: Kp, Ki, Kd and the relay's threshold band.
 * **Score.** The mean return over the first ``episodes`` seeds of
   :data:`pneugym.seeds.TUNING` (5000 ..), the same episodes for every candidate (common
   random numbers: the objective is deterministic). Never a test or validation seed.
@@ -34,7 +35,8 @@ from pneugym.seeds import TUNING
 
 #: name: (low, high, unit) of every tunable parameter.
 BOUNDS = {"kp": (0.0, 30.0, ""), "ki": (0.0, 200.0, "1/s"), "kd": (0.0, 1.0, "s"),
-          "tau_d": (0.0, 0.5, "s"), "lead": (0.0, 1.0, "s"), "share": (0.5, 1.5, "")}
+          "tau_d": (0.0, 0.5, "s"), "lead": (0.0, 1.0, "s"), "share": (0.5, 1.5, ""),
+          "band": (0.001, 0.1, "p_max")}
 #: The policies :func:`tune` knows.
 POLICIES = ("pid", "identify")
 #: Edge of the first simplex, as a fraction of each parameter's range.
@@ -76,6 +78,10 @@ def space(env, policy: str) -> Space:
 
     if policy not in POLICIES:
         raise ParameterError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
+    if policy == "pid" and _valve(env):
+        from pneugym.envs.policies import PID_GAINS, VALVE_BAND
+
+        return Space("pid", ("kp", "ki", "kd", "band"), (*PID_GAINS["valve"][:3], VALVE_BAND))
     task, _ = regulated_task(env)
     if policy == "identify":
         return Space("identify", ("share", "kp", "ki"), tuple(PARAMS))
@@ -87,8 +93,19 @@ def space(env, policy: str) -> Space:
     return Space("pid", ("kp", "ki", "kd", "tau_d"), (kp, ki, kd, tau_d))
 
 
+def _valve(env) -> bool:
+    """Whether ``env`` is a valve-fed reach task (ValveReach)."""
+    from pneugym.envs.tasks import ValveTask
+
+    return isinstance(getattr(env.unwrapped, "task", None), ValveTask)
+
+
 def build(env, sp: Space, values: dict):
     """The policy of ``sp`` with parameter ``values`` ({name: value}) on ``env``."""
+    if "band" in values:
+        from pneugym.envs.policies import PIDPolicy
+
+        return PIDPolicy(env, (values["kp"], values["ki"], values["kd"], values["band"]))
     if sp.policy == "identify":
         from pneugym.control.identify import IdentifyThenAct
 

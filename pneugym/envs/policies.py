@@ -21,8 +21,8 @@ of the last ``reset``/``step``, and has ``reset(seed)`` (call it after each ``en
   BendReach: command u = u* + Kp e + Ki int(e dt) + Kd de/dt, clipped to [0, 1]
   (conditional integration: the integral is frozen while the command saturates in the
   error's direction), p_cmd = u p_max. ValveReach: the same PID without feed-forward,
-  v = Kp e + Ki int(e dt) + Kd de/dt, drives a relay: supply if v > 1 % (of p_max), vent
-  if v < -1 %, hold otherwise (the integral is clipped to +-1 s). Default gains
+  v = Kp e + Ki int(e dt) + Kd de/dt, drives a relay: supply if v > band (default 1 % of
+  p_max), vent if v < -band, hold otherwise (the integral is clipped to +-1 s). Default gains
   :data:`PID_GAINS` (grid-searched by ``train/tune_pid.py`` on seeds 5000..5029, see
   docs/training.md).
 
@@ -56,7 +56,7 @@ from pathlib import Path
 
 import numpy as np
 
-from pneugym.errors import ParameterError
+from pneugym.errors import ParameterError, check_range
 from pneugym.resources import resolve, shipped_names
 
 SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc", "identify")
@@ -147,8 +147,13 @@ class PIDPolicy(ConstantPolicy):
 
     def __init__(self, env, gains=None):
         super().__init__(env)
-        kp, ki, kd = PID_GAINS[self.task.name] if gains is None else gains
+        gains = PID_GAINS[self.task.name] if gains is None else tuple(gains)
+        if len(gains) not in (3, 4):
+            raise ParameterError(f"gains must be (kp, ki, kd[, band]), got {gains!r}")
+        kp, ki, kd = gains[:3]
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
+        band = gains[3] if len(gains) == 4 else VALVE_BAND
+        self.band = check_range("band", band, 0.0, 1.0, low_open=True)  # ValveReach relay
         self.dt = self.config.control_period_s
         self.reset()
 
@@ -178,7 +183,7 @@ class PIDPolicy(ConstantPolicy):
         _, error, deriv = self._error(info)
         self.integral = float(np.clip(self.integral + error * self.dt, -1.0, 1.0))
         v = self.kp * error + self.ki * self.integral + self.kd * deriv
-        return 0 if v > VALVE_BAND else (2 if v < -VALVE_BAND else 1)
+        return 0 if v > self.band else (2 if v < -self.band else 1)
 
     def __call__(self, obs, info):
         if self.regulated:
