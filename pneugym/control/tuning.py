@@ -8,8 +8,9 @@ The protocol (``pneugym baselines tune``):
   filter's tau_d and, on Track (the target moves; the observation previews it 1 s ahead),
   the feed-forward lead; anti-windup (conditional integration) is always on.
   ``identify`` (:class:`~pneugym.control.identify.IdentifyThenAct`): the switching share
-  of the target's gas, Kp and Ki of the hold. On ValveReach ``pid`` is the relay PID of
-  :class:`~pneugym.envs.policies.PIDPolicy`: Kp, Ki, Kd and the relay's threshold band.
+  of the target's gas, Kp and Ki of the hold. On BendReach and ValveReach ``pid`` is what
+  ``make_policy("pid")`` gives there, :class:`~pneugym.envs.policies.PIDPolicy` (feedback on
+  the mean bladder pressure): Kp, Ki, Kd, and on ValveReach the relay's threshold band.
 * **Score.** The mean return over the first ``episodes`` seeds of
   :data:`pneugym.seeds.TUNING` (5000 ..), the same episodes for every candidate (common
   random numbers: the objective is deterministic). Never a test or validation seed.
@@ -78,14 +79,17 @@ def space(env, policy: str) -> Space:
 
     if policy not in POLICIES:
         raise ParameterError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
-    if policy == "pid" and _valve(env):
-        from pneugym.envs.policies import PID_GAINS, VALVE_BAND
+    from pneugym.envs.policies import PID_GAINS, VALVE_BAND
 
-        return Space("pid", ("kp", "ki", "kd", "band"), (*PID_GAINS["valve"][:3], VALVE_BAND))
+    if policy == "pid" and _valve(env):
+        gains = (*PID_GAINS["valve"], VALVE_BAND)[:4]  # the band: 1 % unless the gains give one
+        return Space("pid", ("kp", "ki", "kd", "band"), gains)
     task, _ = regulated_task(env)
+    nominal = default_feedforward(env) == "nominal"
+    if policy == "pid" and task.name == "bend" and not nominal:  # make_policy's PIDPolicy
+        return Space("pid", ("kp", "ki", "kd"), tuple(PID_GAINS["bend"]))
     if policy == "identify":
         return Space("identify", ("share", "kp", "ki"), tuple(PARAMS))
-    nominal = default_feedforward(env) == "nominal"
     kp, ki, kd, lead, *rest = GAINS["bend_nominal" if nominal else task.name]
     tau_d = rest[0] if rest else 0.0
     if task.name == "track":
@@ -102,10 +106,10 @@ def _valve(env) -> bool:
 
 def build(env, sp: Space, values: dict):
     """The policy of ``sp`` with parameter ``values`` ({name: value}) on ``env``."""
-    if "band" in values:
+    if "tau_d" not in values:  # PIDPolicy: BendReach (bladder pressures), ValveReach (relay)
         from pneugym.envs.policies import PIDPolicy
 
-        return PIDPolicy(env, (values["kp"], values["ki"], values["kd"], values["band"]))
+        return PIDPolicy(env, tuple(values[n] for n in sp.names))
     if sp.policy == "identify":
         from pneugym.control.identify import IdentifyThenAct
 

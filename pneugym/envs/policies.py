@@ -23,8 +23,7 @@ of the last ``reset``/``step``, and has ``reset(seed)`` (call it after each ``en
   error's direction), p_cmd = u p_max. ValveReach: the same PID without feed-forward,
   v = Kp e + Ki int(e dt) + Kd de/dt, drives a relay: supply if v > band (default 1 % of
   p_max), vent if v < -band, hold otherwise (the integral is clipped to +-1 s). Default gains
-  :data:`PID_GAINS` (grid-searched by ``train/tune_pid.py`` on seeds 5000..5029, see
-  docs/training.md).
+  :data:`PID_GAINS` (by the tuning protocol on the tuning seeds, docs/benchmark.md).
 
 On ``PneuGym/Track-v0`` (the target moves) ``"constant"``/``"static"`` commands the
 target's pressure now, ``"pid"`` is :class:`pneugym.control.PIDFeedForward` (lead
@@ -64,8 +63,10 @@ SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc", 
 ALGOS = ("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn")
 DEFAULT_ENV = "PneuGym/BendReach-v0"
 VALVE_BAND = 0.01  # the ValveReach "constant" regulator's dead band, fraction of p_max
-#: (Kp, Ki [1/s], Kd [s]) of the "pid" baseline per task (tuned by train/tune_pid.py).
-PID_GAINS = {"bend": (2.0, 0.0, 0.0), "valve": (2.0, 0.0, 0.0)}
+#: (Kp, Ki [1/s], Kd [s][, relay band, fraction of p_max]) of the "pid" baseline per task:
+#: the tuning protocol (``pneugym baselines tune``, 200 evaluations of 32 tuning episodes;
+#: docs/benchmark.md). The earlier grid search had Kp = 2 for both, band 1 %.
+PID_GAINS = {"bend": (2.5, 0.0, 0.0), "valve": (3.9, 0.0, 0.0, 0.0198)}
 #: Suffix of the VecNormalize statistics saved beside a model zip (JSON, never a pickle).
 VECNORMALIZE_SUFFIX = ".vecnormalize.json"
 
