@@ -12,8 +12,8 @@ import pneugym.envs  # noqa: F401
 from pneugym.cli import main
 from pneugym.control.identify import IdentifyThenAct
 from pneugym.control.pid import PIDFeedForward
-from pneugym.control.tuning import BOUNDS, mean_return, space, tune
-from pneugym.envs.policies import make_policy
+from pneugym.control.tuning import BOUNDS, build, mean_return, space, tune
+from pneugym.envs.policies import PIDPolicy, make_policy
 from pneugym.errors import ParameterError
 from pneugym.seeds import TEST, TUNING, VALIDATION
 
@@ -53,6 +53,17 @@ def test_tuning_resets_only_tuning_seeds():
     assert seen and all(TUNING.start <= s < TUNING.stop for s in seen)
     for other in (TEST, VALIDATION):
         assert not any(other.start <= s < other.stop for s in seen)
+    env.close()
+
+
+@pytest.mark.parametrize("env_id, policy, cls", [
+    (UNCERTAIN, "identify", IdentifyThenAct), (UNCERTAIN, "pid", PIDFeedForward),
+    (TRACK, "pid", PIDFeedForward), (BEND, "pid", PIDPolicy), ("PneuGym/ValveReach-v0", "pid", PIDPolicy)])
+def test_tuner_scores_the_policy_make_policy_gives(env_id, policy, cls):
+    env = gym.make(env_id)
+    sp = space(env, policy)
+    assert type(build(env, sp, dict(zip(sp.names, sp.start)))) is cls
+    assert type(make_policy(policy, env)) is cls
     env.close()
 
 

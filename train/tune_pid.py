@@ -1,5 +1,9 @@
 """Grid search of the "pid" baseline's gains on tuning seeds disjoint from evaluation.
 
+Superseded for the shipped gains by the continuous protocol of ``pneugym baselines tune``
+(pneugym.control.tuning, docs/benchmark.md); kept for the ArmReach gains, which the
+protocol does not cover yet, and to redo the earlier grids.
+
     python train/tune_pid.py --env PneuGym/BendReach-v0 --episodes 30 --seed 5000 \
         --json train/results/pid_tuning_bend.json
     python train/tune_pid.py --env PneuGym/Track-v0 --episodes 30 --seed 5000 \

@@ -106,14 +106,14 @@ def _valve(env) -> bool:
 
 def build(env, sp: Space, values: dict):
     """The policy of ``sp`` with parameter ``values`` ({name: value}) on ``env``."""
-    if "tau_d" not in values:  # PIDPolicy: BendReach (bladder pressures), ValveReach (relay)
-        from pneugym.envs.policies import PIDPolicy
-
-        return PIDPolicy(env, tuple(values[n] for n in sp.names))
     if sp.policy == "identify":
         from pneugym.control.identify import IdentifyThenAct
 
         return IdentifyThenAct(env, (values["share"], values["kp"], values["ki"]))
+    if "tau_d" not in values:  # PIDPolicy: BendReach (bladder pressures), ValveReach (relay)
+        from pneugym.envs.policies import PIDPolicy
+
+        return PIDPolicy(env, tuple(values[n] for n in sp.names))
     from pneugym.control.pid import PIDFeedForward, default_feedforward
 
     gains = (values["kp"], values["ki"], values["kd"], values.get("lead", 0.0), values["tau_d"])
