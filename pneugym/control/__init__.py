@@ -2,13 +2,18 @@
 
 * :class:`~pneugym.control.pid.PIDFeedForward` -- feed-forward of the target's static
   pressure (ahead by a lead time, which anticipates a moving target) plus PID on the tip
-  heading error; gains by grid search on tuning seeds (:func:`~pneugym.control.pid.tune`).
+  heading error, with a filtered derivative; gains by :mod:`~pneugym.control.tuning` (the
+  earlier grid search is :func:`~pneugym.control.pid.tune`).
+* :class:`~pneugym.control.identify.IdentifyThenAct` -- for an unknown compliance: read c
+  off the first step of a fill at full supply, fill to a share of the target's gas, hold.
+* :mod:`~pneugym.control.tuning` -- the one tuning protocol of every baseline (bounded
+  Nelder-Mead on the tuning seeds; ``pneugym baselines tune``).
 * :class:`~pneugym.control.mpc.MPC` -- model-predictive control with pneugym's own solver
   as the model: from ``env.unwrapped.get_state()`` it simulates a small set of candidate
   command sequences on a second environment and applies the first command of the best.
 
-Both are policies (``policy(obs, info) -> action``, ``reset(seed)``), also made by name by
-:func:`pneugym.envs.policies.make_policy` (``"pid"``, ``"mpc"``).
+The controllers are policies (``policy(obs, info) -> action``, ``reset(seed)``), also made by name by
+:func:`pneugym.envs.policies.make_policy` (``"pid"``, ``"identify"``, ``"mpc"``).
 """
 
 from pneugym.control.mpc import MPC
