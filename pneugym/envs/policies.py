@@ -21,10 +21,9 @@ of the last ``reset``/``step``, and has ``reset(seed)`` (call it after each ``en
   BendReach: command u = u* + Kp e + Ki int(e dt) + Kd de/dt, clipped to [0, 1]
   (conditional integration: the integral is frozen while the command saturates in the
   error's direction), p_cmd = u p_max. ValveReach: the same PID without feed-forward,
-  v = Kp e + Ki int(e dt) + Kd de/dt, drives a relay: supply if v > 1 % (of p_max), vent
-  if v < -1 %, hold otherwise (the integral is clipped to +-1 s). Default gains
-  :data:`PID_GAINS` (grid-searched by ``train/tune_pid.py`` on seeds 5000..5029, see
-  docs/training.md).
+  v = Kp e + Ki int(e dt) + Kd de/dt, drives a relay: supply if v > band (default 1 % of
+  p_max), vent if v < -band, hold otherwise (the integral is clipped to +-1 s). Default gains
+  :data:`PID_GAINS` (by the tuning protocol on the tuning seeds, docs/benchmark.md).
 
 On ``PneuGym/Track-v0`` (the target moves) ``"constant"``/``"static"`` commands the
 target's pressure now, ``"pid"`` is :class:`pneugym.control.PIDFeedForward` (lead
@@ -35,7 +34,9 @@ shooting over candidate command sequences with pneugym's own solver as the model
 Where the compliance is randomised (``PneuGym/BendReachUncertain-v0``) the target pressure
 would give the episode's c away, so ``"static"`` is the inverse of the *nominal* c and
 ``"pid"`` is PIDFeedForward with the nominal-c feed-forward (docs/uncertain.md); ``"mpc"``
-keeps its privileged copy of the plant (c included). On ``PneuGym/ArmReach-v0``
+keeps its privileged copy of the plant (c included), and ``"identify"`` is
+:class:`pneugym.control.identify.IdentifyThenAct`: fill at full supply while estimating c
+from the tip's response, switch at a tuned share of the target's gas, hold with PI. On ``PneuGym/ArmReach-v0``
 ``"static"``, ``"pid"`` and ``"mpc"`` are :mod:`pneugym.control.arm`'s (privileged: they read
 the target's segment pressures), and ``"pid_ik"`` is the PID whose set point is the inverse
 kinematics of the target's position (what the agent also sees).
@@ -54,16 +55,18 @@ from pathlib import Path
 
 import numpy as np
 
-from pneugym.errors import ParameterError
+from pneugym.errors import ParameterError, check_range
 from pneugym.resources import resolve, shipped_names
 
-SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc")
+SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc", "identify")
 #: "auto" and the SB3 algorithms of :data:`pneugym.sb3.ALGORITHMS` (kept here: no SB3 import)
 ALGOS = ("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn")
 DEFAULT_ENV = "PneuGym/BendReach-v0"
 VALVE_BAND = 0.01  # the ValveReach "constant" regulator's dead band, fraction of p_max
-#: (Kp, Ki [1/s], Kd [s]) of the "pid" baseline per task (tuned by train/tune_pid.py).
-PID_GAINS = {"bend": (2.0, 0.0, 0.0), "valve": (2.0, 0.0, 0.0)}
+#: (Kp, Ki [1/s], Kd [s][, relay band, fraction of p_max]) of the "pid" baseline per task:
+#: the tuning protocol (``pneugym baselines tune``, 200 evaluations of 32 tuning episodes;
+#: docs/benchmark.md). The earlier grid search had Kp = 2 for both, band 1 %.
+PID_GAINS = {"bend": (2.5, 0.0, 0.0), "valve": (3.9, 0.0, 0.0, 0.0198)}
 #: Suffix of the VecNormalize statistics saved beside a model zip (JSON, never a pickle).
 VECNORMALIZE_SUFFIX = ".vecnormalize.json"
 
@@ -145,8 +148,13 @@ class PIDPolicy(ConstantPolicy):
 
     def __init__(self, env, gains=None):
         super().__init__(env)
-        kp, ki, kd = PID_GAINS[self.task.name] if gains is None else gains
+        gains = PID_GAINS[self.task.name] if gains is None else tuple(gains)
+        if len(gains) not in (3, 4):
+            raise ParameterError(f"gains must be (kp, ki, kd[, band]), got {gains!r}")
+        kp, ki, kd = gains[:3]
         self.kp, self.ki, self.kd = float(kp), float(ki), float(kd)
+        band = gains[3] if len(gains) == 4 else VALVE_BAND
+        self.band = check_range("band", band, 0.0, 1.0, low_open=True)  # ValveReach relay
         self.dt = self.config.control_period_s
         self.reset()
 
@@ -176,7 +184,7 @@ class PIDPolicy(ConstantPolicy):
         _, error, deriv = self._error(info)
         self.integral = float(np.clip(self.integral + error * self.dt, -1.0, 1.0))
         v = self.kp * error + self.ki * self.integral + self.kd * deriv
-        return 0 if v > VALVE_BAND else (2 if v < -VALVE_BAND else 1)
+        return 0 if v > self.band else (2 if v < -self.band else 1)
 
     def __call__(self, obs, info):
         if self.regulated:
@@ -348,6 +356,10 @@ def make_policy(name: str, env, algo: str = "auto"):
         if track or feedforward == "nominal":  # c unknown: the target pressure would give it away
             return PIDFeedForward(env, feedforward=feedforward)
         return PIDPolicy(env)
+    if name == "identify":
+        from pneugym.control.identify import IdentifyThenAct
+
+        return IdentifyThenAct(env)
     if name == "mpc":
         from pneugym.control import MPC
 
