@@ -120,9 +120,11 @@ Net = namedtuple("Net", "h A S R T same pa mu floor vol held_p held_p0 held_lag 
 #: dF/dnode); (K, 4) the couplings (ca, cb, da, db). Node faces (E, 3): (F, dF/dp_a,
 #: dF/dp_b). Held rows' linearised corrections hc_1, hc_2 (NH). Node pressures pn (NF + NH).
 #: The node block G (NF, NF), its Schur copy Gw (also the settling's matrix), the node
-#: right side ry, the settled rows' compact index zidx (NF).
+#: right side ry, the settled rows' compact index zidx (NF); the settling's per settled row
+#: sign bracket zlow, zhigh, Newton derivative zdiag, gross flux zgross, last move zstep and
+#: whether it shares an open face with another settled row, zcoupled (NF).
 Work = namedtuple("Work", "f_1 f_2 gross mval dm psi p_1 p_2 rhs dx est dfa dfb gc lo di up cp den dq u v "
-                          "ein eout coup nface hc_1 hc_2 pn G Gw ry zidx")
+                          "ein eout coup nface hc_1 hc_2 pn G Gw ry zidx zlow zhigh zdiag zgross zstep zcoupled")
 
 
 def _rebound(fn, name, options=None, **replace):
@@ -646,11 +648,14 @@ def _neighbour_range(x, net, top, fopen, pn, j):
 
 @njit(cache=True, error_model="numpy", inline="always")
 def _settle(x, psi, c, net, top, fopen, mode, w, counters):
-    """Settle the zero-volume rows: solve -psi_j - c f_j = 0 for their own pressures, the
-    rest of x fixed, by Newton on those rows alone (their faces only), each iterate clipped
-    to the range of its neighbours' pressures (at the iterate it starts from), until no
-    correction moves one by more than SETTLE_TOL of its absolute pressure or after
-    SETTLE_MAX_ITER corrections (the reference's ``_settle``). Held pressures in w.pn."""
+    """Settle the zero-volume rows: solve g_j = -psi_j - c f_j = 0 for their own pressures,
+    the rest of x fixed, by the reference's safeguarded Newton (``NetworkStepper._settle``,
+    transcribed decision by decision): each row's g rises with its own pressure, so a row
+    takes its Newton iterate where that stays inside its bracket -- its neighbours' pressure
+    range, narrowed by the signs of g seen so far -- else the bracket's midpoint (a choked
+    or closed face can make the derivative vanish). Stops at round-off: every |g| below
+    ROUNDOFF_FLOOR (|psi_j| + c gross_j), or no row moved by more than SETTLE_TOL of its
+    absolute pressure, or after SETTLE_MAX_ITER corrections. Held pressures in w.pn."""
     net_R = net.R
     net_T = net.T
     net_face_par = net.face_par
@@ -670,6 +675,12 @@ def _settle(x, psi, c, net, top, fopen, mode, w, counters):
     w_pn = w.pn
     w_ry = w.ry
     w_zidx = w.zidx
+    w_zlow = w.zlow
+    w_zhigh = w.zhigh
+    w_zdiag = w.zdiag
+    w_zgross = w.zgross
+    w_zstep = w.zstep
+    w_zcoupled = w.zcoupled
     m = net_h.shape[0]
     nf = top_n_free
     pa, mu, h, R, T = net_pa, net_mu, net_h, net_R, net_T
@@ -682,11 +693,24 @@ def _settle(x, psi, c, net, top, fopen, mode, w, counters):
             nz += 1
     if nz == 0:
         return
+    for z in range(nz):
+        w_zlow[z] = -np.inf   # the sign bracket: g < 0 seen at zlow, g > 0 at zhigh
+        w_zhigh[z] = np.inf
+        w_zcoupled[z] = 0
+    for e in range(top_face_kind.shape[0]):  # rows joined to another settled row
+        if fopen[e] == 0.0:
+            continue
+        a = top_face_a[e]
+        b = top_face_b[e]
+        if a < nf and b < nf and idx[a] >= 0 and idx[b] >= 0:
+            w_zcoupled[idx[a]] = 1
+            w_zcoupled[idx[b]] = 1
     for _ in range(SETTLE_MAX_ITER):
         for j in range(nf):
             pn[j] = x[m + j]
         for a in range(nz):
             g[a] = 0.0
+            w_zgross[a] = 0.0
             for b in range(nz):
                 J[a, b] = 0.0
         for k in range(top_ch_lo.shape[0]):  # channel ends on a settled node
@@ -697,6 +721,7 @@ def _settle(x, psi, c, net, top, fopen, mode, w, counters):
                 F, dfc, dfn = end_face(R[lo:lo + n], T[lo:lo + n], 0, 0.0, pn[j], x[lo], False, True, pa, mu,
                                        0.5 * h[lo])
                 g[idx[j]] -= F
+                w_zgross[idx[j]] += abs(F)
                 J[idx[j], idx[j]] += c * dfn
             j = top_ch_far[k]
             if 0 <= j < nf and idx[j] >= 0:
@@ -704,6 +729,7 @@ def _settle(x, psi, c, net, top, fopen, mode, w, counters):
                 F, dfc, dfn = end_face(R[lo:lo + n], T[lo:lo + n], n - 1, 0.0, pn[j], x[i], False, False, pa, mu,
                                        0.5 * h[i])
                 g[idx[j]] += F
+                w_zgross[idx[j]] += abs(F)
                 J[idx[j], idx[j]] -= c * dfn
         for e in range(top_face_kind.shape[0]):
             if fopen[e] == 0.0:
@@ -717,42 +743,82 @@ def _settle(x, psi, c, net, top, fopen, mode, w, counters):
             F, da, db = node_face(top_face_kind[e], net_face_par[e], pn[a], pn[b], pa)
             if za >= 0:
                 g[za] -= F
+                w_zgross[za] += abs(F)
                 J[za, za] += c * da
                 if zb >= 0:
                     J[za, zb] += c * db
             if zb >= 0:
                 g[zb] += F
+                w_zgross[zb] += abs(F)
                 J[zb, zb] -= c * db
                 if za >= 0:
                     J[zb, za] -= c * da
-        for j in range(nf):  # the residual -psi - c f, the right side of the correction
+        counters[N_FLUXES] += 1
+        # the right side of the correction, psi + c f = -g (g the reference's residual);
+        # settled when every row's residual is at round-off
+        done = True
+        for j in range(nf):
             z = idx[j]
             if z >= 0:
                 g[z] = psi[m + j] + c * g[z]
-                if J[z, z] == 0.0:
-                    J[z, z] = 1.0
-        counters[N_FLUXES] += 1
-        counters[N_SOLVES] += 1
-        if not _dense_solve(J[:nz, :nz], g[:nz]):
+                if not abs(g[z]) <= ROUNDOFF_FLOOR * (abs(psi[m + j]) + c * w_zgross[z]):
+                    done = False
+        if done:
             return
+        for j in range(nf):  # the sign brackets and the clipping range, at the iterate now
+            z = idx[j]
+            if z < 0:
+                continue
+            p = x[m + j]
+            if g[z] > 0.0:   # too little pressure: the root lies above
+                w_zlow[z] = max(w_zlow[z], p)
+            elif g[z] < 0.0:
+                w_zhigh[z] = min(w_zhigh[z], p)
+            w_zdiag[z] = J[z, z]   # the Newton derivative, before a vanished one is made 1
+            if J[z, z] == 0.0:
+                J[z, z] = 1.0
+        counters[N_SOLVES] += 1
+        solved = _dense_solve(J[:nz, :nz], g[:nz])
+        if solved:
+            for z in range(nz):
+                solved = solved and math.isfinite(g[z])
         moved = 0.0
         for j in range(nf):
             z = idx[j]
             if z < 0:
                 continue
-            lo_, hi_ = _neighbour_range(x, net, top, fopen, pn, j)
-            q = x[m + j] + g[z]
-            if not math.isfinite(q):
-                return
-            if lo_ <= hi_:
-                q = min(max(q, lo_), hi_)
-            moved = max(moved, abs(q - x[m + j]) / (abs(x[m + j]) + pa))
+            nlo, nhi = _neighbour_range(x, net, top, fopen, pn, j)
+            lo_ = max(nlo, w_zlow[z])
+            hi_ = min(nhi, w_zhigh[z])
+            if not lo_ <= hi_:  # its neighbours moved past an old sign: drop that sign
+                lo_, hi_ = min(lo_, hi_), max(lo_, hi_)
+            # a row joined to another settled row: its sign bracket assumed that row fixed,
+            # but Newton moves both, so its iterate need only lie within its neighbours
+            near_lo, near_hi = (nlo, nhi) if w_zcoupled[z] else (lo_, hi_)
+            p = x[m + j]
+            q = p + g[z] if solved else np.nan
+            if not (w_zdiag[z] != 0.0 and q >= near_lo and q <= near_hi):
+                q = 0.5 * (lo_ + hi_)
+            step = abs(q - p) / (abs(p) + pa)
+            w_zstep[z] = step
+            moved = max(moved, step)
             w_dq[z] = q
-        for j in range(nf):
+        for j in range(nf):  # every row moves at once (the ranges above saw the old ones)
             if idx[j] >= 0:
                 x[m + j] = w_dq[idx[j]]
         if not moved > SETTLE_TOL:
             return
+        # a sign seen at the old pressures of a row's settled neighbours says nothing now
+        for e in range(top_face_kind.shape[0]):
+            if fopen[e] == 0.0:
+                continue
+            a = top_face_a[e]
+            b = top_face_b[e]
+            if a < nf and b < nf and idx[a] >= 0 and idx[b] >= 0:
+                for near, far in ((idx[a], idx[b]), (idx[b], idx[a])):
+                    if w_zstep[far] > SETTLE_TOL:
+                        w_zlow[near] = -np.inf
+                        w_zhigh[near] = np.inf
 
 
 @njit(cache=True, error_model="numpy", inline="always")
@@ -957,7 +1023,8 @@ def _new_work(m, nf, nh, k, e):
                 rows[8, :n], rows[9, :n], rows[10, :n], cells[0], cells[1], cells[2], cells[3], cells[4], cells[5],
                 cells[6], cells[7], cells[8], cells[9], cells[10], np.zeros((k, 3)), np.zeros((k, 3)),
                 np.zeros((k, 4)), np.zeros((e, 3)), np.zeros(nh), np.zeros(nh), np.empty(nf + nh),
-                np.zeros((nf, nf)), np.zeros((nf, nf)), np.zeros(nf), np.zeros(nf, dtype=np.int64))
+                np.zeros((nf, nf)), np.zeros((nf, nf)), np.zeros(nf), np.zeros(nf, dtype=np.int64), np.zeros(nf),
+                np.zeros(nf), np.zeros(nf), np.zeros(nf), np.zeros(nf), np.zeros(nf, dtype=np.int64))
 
 
 @njit(cache=True, error_model="numpy")
