@@ -301,7 +301,9 @@ def _end_face(op: _Channel, laws, half: float, p_from: float, p_to: float, cell_
     p_cell = p_from if cell_is_from else p_to
     k, dk = laws.permeability(np.array([p_cell]))
     k, dk = k[0], dk[0]
-    dphi = 0.5 * ((p_from + pa) ** 2 - (p_to + pa) ** 2)
+    # factored in gauge pressures, so it keeps its relative precision near equal pressures
+    # (the kernel's form)
+    dphi = 0.5 * (p_from - p_to) * (p_from + p_to + 2.0 * pa)
     s = 1.0 / (half * mu)
     d_from, d_to = k * (p_from + pa) * s, -k * (p_to + pa) * s
     if cell_is_from:

@@ -342,7 +342,9 @@ class LinearValve(_TwoPort):
     def flow(self, p_in_abs: float, p_out_abs: float, gas) -> tuple[float, float, float]:
         """(q, ∂q/∂p_in, ∂q/∂p_out) at absolute pressures (Pa): Pa·m³/s and m³/s."""
         g = self.conductance_m3 / gas.viscosity
-        return (0.5 * g * (p_in_abs * p_in_abs - p_out_abs * p_out_abs), g * p_in_abs, -g * p_out_abs)
+        # the difference of squares factored: p_in - p_out is exact for close pressures, so q
+        # keeps its relative precision where p_in^2 - p_out^2 would cancel (the kernel's form)
+        return (0.5 * g * ((p_in_abs - p_out_abs) * (p_in_abs + p_out_abs)), g * p_in_abs, -g * p_out_abs)
 
 
 def _iso_fields(self, c_field="C", b_field="b"):
@@ -435,7 +437,7 @@ class _Switching(Component):
         """(q, ∂q/∂p_from, ∂q/∂p_to) through one open path (absolute Pa; Pa·m³/s, m³/s)."""
         if self.conductance_m3 is not None:
             g = self.conductance_m3 / gas.viscosity
-            return 0.5 * g * (p_from_abs**2 - p_to_abs**2), g * p_from_abs, -g * p_to_abs
+            return 0.5 * g * ((p_from_abs - p_to_abs) * (p_from_abs + p_to_abs)), g * p_from_abs, -g * p_to_abs
         return iso6358_flow_scalar(p_from_abs, p_to_abs, flow_coefficient(self.C, gas), self.b)
 
 
