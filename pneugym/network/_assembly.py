@@ -254,6 +254,18 @@ def _face_ends(layout: Layout) -> None:
 
 
 # --- the held pressures and the valves' positions ----------------------------------------
+#: A schedule's switch time within this fraction of the clock of an interval's end acts at
+#: that end. The clock, summed over advance calls, drifts from a schedule's times by a few
+#: ulps, and the sliver of an interval the drift would cut off (1e-16 s at 1 s) is shorter
+#: than any step can resolve: a zero-volume node's round-off gas cannot be passed in it.
+SWITCH_TIME_RESOLUTION = 1e-12
+
+
+def switch_resolution(t0: float, t1: float) -> float:
+    """How close (s) to an end of the interval [t0, t1] a switch time counts as at it."""
+    return SWITCH_TIME_RESOLUTION * max(abs(t0), abs(t1))
+
+
 def held_pressures(layout: Layout, t: float) -> np.ndarray:
     """Pressure (Pa gauge) of every held entry at time t (s): a source's pressure; a
     regulator's p_set + (0 - p_set) exp(-t / lag) (its output starts at 0 gauge; lag 0:

@@ -32,6 +32,7 @@ from pneugym.errors import (
 from pneugym.fluid import scheme as sc
 from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA
 from pneugym.network import _kernel as kn
+from pneugym.network._assembly import switch_resolution
 from pneugym.network._tables import HELD_FIXED, build
 from pneugym.network.components import (
     CHANNELS,
@@ -234,8 +235,10 @@ class BatchedNetworkStepper:
         return jump
 
     def _switch_times(self, t0, t1):
-        times = sorted({t for v in self._switching.values() for t, _ in v.schedule if t0 < t < t1})
-        return times
+        """The reference's: switch times inside (t0, t1), but for those within the clock's
+        round-off of an end, which act at that end."""
+        tol = switch_resolution(t0, t1)
+        return sorted({t for v in self._switching.values() for t, _ in v.schedule if t0 + tol < t < t1 - tol})
 
     # --- stepping -----------------------------------------------------------------------
     def advance(self, dt: float, *, fixed_step: float | None = None) -> "BatchedNetworkStepper":
@@ -260,7 +263,7 @@ class BatchedNetworkStepper:
         top, par = tuple(self._top), tuple(self._par)
         try:
             for a, b in zip(edges[:-1], edges[1:]):
-                self._schedule_positions(a)
+                self._schedule_positions(a + switch_resolution(a, b))  # (a switch just after a acts from a)
                 parts = self._parts()
                 jump = self._jump(self._held_now(a), parts[2], h > 0.0)
                 mem.status[0] = sc.NOT_STARTED

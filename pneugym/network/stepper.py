@@ -66,6 +66,7 @@ from pneugym.network._assembly import (
     masses,
     net_inflow,
     open_flags,
+    switch_resolution,
 )
 from pneugym.network.components import CHANNELS, FlowSensor, PressureSensor, Valve32
 
@@ -161,8 +162,10 @@ class NetworkStepper:
                                                 valve.positions)
 
     def _switch_times(self, t0: float, t1: float) -> list:
-        """Schedule switch times strictly inside (t0, t1), sorted."""
-        times = {s for v in self.layout.switching for s, _ in v.schedule if t0 < s < t1}
+        """Schedule switch times inside (t0, t1), sorted, but for those within the clock's
+        round-off of an end (switch_resolution), which act at that end."""
+        tol = switch_resolution(t0, t1)
+        times = {s for v in self.layout.switching for s, _ in v.schedule if t0 + tol < s < t1 - tol}
         return sorted(times)
 
     # --- the operator ---------------------------------------------------------------------
@@ -404,7 +407,8 @@ class NetworkStepper:
         """Advance from t0 to t1 with every valve's position held: FluidStepper's
         ``advance_one`` for the whole network."""
         lay = self.layout
-        part = self._interval_parts(self.positions_at(t0))
+        # a switch within round-off after t0 acts from t0 (_switch_times)
+        part = self._interval_parts(self.positions_at(t0 + switch_resolution(t0, t1)))
         span = t1 - t0
         held0, held1 = held_pressures(lay, t0), held_pressures(lay, t1)
         live_vals = np.concatenate([held0[part.live], held1[part.live]])
