@@ -91,7 +91,15 @@ from pneugym.fluid.scheme import (
     weighted_error,
 )
 from pneugym.network import iso6358
-from pneugym.network._tables import FACE_ISO, FACE_LINEAR, FACE_REGULATOR, HELD_REGULATOR, Params, Topology
+from pneugym.network._tables import (
+    FACE_CHECK,
+    FACE_ISO,
+    FACE_LINEAR,
+    FACE_REGULATOR,
+    HELD_REGULATOR,
+    Params,
+    Topology,
+)
 
 #: Columns of the per-copy integrator memory kept between calls.
 (NS_H_LAST, NS_OVERSHOOT, NS_JUMP_CONST, NS_MAX_NEWTON) = range(4)
@@ -890,6 +898,28 @@ def _linearise(dx, f, hc, net, top, fopen, w):
             hc[b - nf] += d
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _reverses_a_check_valve(dx, top, fopen, w):
+    """Whether the fluxes linearised along dx send gas back through an open check valve
+    face (F + dF < 0; the reference's ``_linear_stage`` test)."""
+    top_face_a = top.face_a
+    top_face_b = top.face_b
+    top_face_kind = top.face_kind
+    w_nface = w.nface
+    nf = top.n_free
+    m = dx.shape[0] - nf
+    for e in range(top_face_kind.shape[0]):
+        if fopen[e] == 0.0 or top_face_kind[e] != FACE_CHECK:
+            continue
+        a = top_face_a[e]
+        b = top_face_b[e]
+        da = w_nface[e, 1] * dx[m + a] if a < nf else 0.0
+        db = w_nface[e, 2] * dx[m + b] if b < nf else 0.0
+        if w_nface[e, 0] + (da + db) < 0.0:
+            return True
+    return False
+
+
 @njit(cache=True, error_model="numpy")
 def _newton(x, psi, c, f, hc, net, top, part, w, counters, x_lo, x_hi, tol_abs, tol_rel, memo):
     """Solve m(x) - c f(x) = psi for x in place (held pressures already in w.pn), iterates
@@ -945,7 +975,7 @@ def _newton(x, psi, c, f, hc, net, top, part, w, counters, x_lo, x_hi, tol_abs, 
             x[i] = q
         if not _valid(x, net, top):
             return -1
-        if linear_accept(theta, clipped, norm):
+        if linear_accept(theta, clipped, norm) and not _reverses_a_check_valve(dx, top, fopen, w):
             _linearise(dx, f, hc, net, top, fopen, w)
             masses(x, net, top, mval, dm)
             if _norm(mval, psi, c, f, gross, dm, x, tol_abs, tol_rel, w.G, m, mode) <= 1.0:

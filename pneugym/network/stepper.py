@@ -68,7 +68,7 @@ from pneugym.network._assembly import (
     open_flags,
     switch_resolution,
 )
-from pneugym.network.components import CHANNELS, FlowSensor, PressureSensor, Valve32
+from pneugym.network.components import CHANNELS, CheckValve, FlowSensor, PressureSensor, Valve32
 
 #: Settling the zero-volume nodes stops when the last correction moved none by more than
 #: this fraction of its absolute pressure (Newton converges quadratically, so the pressures
@@ -130,6 +130,9 @@ class NetworkStepper:
             raise ParameterError(f"NetworkStepper: initial_pressure must be > {float(self._floor[bad].max()):g} "
                                  f"Pa gauge (the floor of every cell and node), got {p0:g}")
         self._zero = lay.zero_volume
+        # faces that pass gas one way only (check valves)
+        self._one_way = np.zeros(lay.n_inner + len(lay.lumped), bool)
+        self._one_way[lay.n_inner:] = [isinstance(f.comp, CheckValve) for f in lay.lumped]
         self.x = x
         self._gas = masses(lay, x)[0]           # carried gas of every unknown, Pa m^3
         self._gas_lo = np.zeros_like(x)          # its compensation (Neumaier)
@@ -369,6 +372,10 @@ class NetworkStepper:
         n = self.layout.n_unknowns
         dX = np.concatenate([dx, np.zeros(self.layout.n_held)])
         dF = ev.da * dX[self.layout.face_a] + ev.db * dX[self.layout.face_b]
+        # a check valve passes gas one way only: an update across its shutting, linearised,
+        # would send gas back through it (the fluxes must be evaluated there)
+        if np.any(self._one_way & (ev.F + dF < 0.0)):
+            return None
         df = net_inflow(self.layout, dF)
         f = ev.f.copy()
         f[:n] += df[:n]

@@ -129,8 +129,10 @@ def test_symmetric_branches_stay_identical():
 
 def test_a_check_valve_never_lets_gas_back():
     """A check valve between a node whose supply switches between 2 bar and a vent every
-    10 ms and a closed volume: its flow is >= 0 at every checkpoint, and the volume's
-    pressure never falls (no step lets gas back), while upstream falls below it."""
+    10 ms and a closed volume: its flow is >= 0 at every checkpoint, and the volume's gas
+    never falls (no step lets gas back, not even through fluxes linearised across the
+    valve's shutting), nor its pressure beyond Newton's tolerance, while upstream falls
+    below it."""
     schedule = tuple((0.01 * k, "supply" if k % 2 == 0 else "vent") for k in range(8))
     net = Network()
     net.add(PressureSource("src", 2e5), Node("s"), Atmosphere("atm"), Node("e"),
@@ -140,13 +142,17 @@ def test_a_check_valve_never_lets_gas_back():
                        ("up.work", "u"), ("cv.in", "u"), ("cv.out", "d"), ("stub.inlet", "d")]:
         net.connect(port, node)
     ns = NetworkStepper(net)
-    last, reversed_ = -math.inf, False
+    closed = [ns.layout.index["d"]] + list(range(ns.layout.channels[0].lo, ns.layout.n_cells))
+    last, last_gas, reversed_ = -math.inf, -math.inf, False
     while ns.t < 0.08 - 1e-12:
         ns.advance(1e-3)
         assert ns.valve_flows()["cv"] >= 0.0
+        gas = math.fsum(ns._gas[closed]) + math.fsum(ns._gas_lo[closed])
+        assert gas >= last_gas - 1e-12 * gas   # the closed side's carried gas: round-off
         pd = ns.node_pressure("d")
-        assert pd >= last - 1e-9 * (pd + ns.p_atm)
-        last = pd
+        # its pressure holds that gas to Newton's tolerance (a fraction of atol)
+        assert pd >= last - 1e-7 * (pd + ns.p_atm)
+        last, last_gas = pd, gas
         reversed_ |= ns.node_pressure("u") < pd - 1e4
     assert reversed_ and last > 5e4
 
