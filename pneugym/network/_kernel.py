@@ -947,7 +947,7 @@ def _newton(x, psi, c, f, hc, net, top, part, w, counters, x_lo, x_hi, tol_abs, 
             return -1
         for i in range(n):
             rhs[i] = -(mval[i] - psi[i] - c * f[i])
-        if it > 0:
+        if it > 0 and prev > 0.0:  # (a zero first residual says nothing of the contraction)
             memo[0] = norm / prev
             memo[1] = prev
         verdict = newton_verdict(it, norm, prev)
