@@ -116,3 +116,26 @@ def _pressures(data):
     """Every source, regulator and tank pressure of a description (Pa gauge)."""
     return [float(c[k]) for c in data["components"]
             for k in ("pressure_pa", "set_pressure_pa", "initial_pressure_pa") if k in c]
+
+
+def _stress_network(k, n_steps=20):
+    """Network k of ``pneugym bench stress --networks 10 --seed 0``."""
+    rng = np.random.default_rng([0, 16])
+    for _ in range(k + 1):
+        case = random_network_case(rng, n_steps)
+    return case
+
+
+@pytest.mark.parametrize("k", range(10))
+def test_every_stress_network_takes_the_same_steps_on_both_backends(k):
+    """The ten networks of the stress run (scheduled valves, orifices, check valves, tanks,
+    regulators): the same accepted and rejected steps and Newton corrections on both
+    backends, and pressures within 1e-9 of the largest source pressure. On network 5 the
+    compiled Newton once raised a division by zero: a solve whose first residual was zero
+    left a zero residual in its contraction memory, which the reference never keeps."""
+    case = _stress_network(k)
+    out = _run_both(case.network(), case.dt, case.n_steps, case.rtol)
+    (s_ref, x_ref), (s_comp, x_comp) = out["reference"], out["compiled"]
+    assert {q: s_ref[q] for q in SAME_WORK} == {q: s_comp[q] for q in SAME_WORK}
+    scale = max(abs(v) for v in case.bounds())
+    assert np.max(np.abs(np.asarray(x_ref) - np.asarray(x_comp))) <= 1e-9 * scale
