@@ -66,8 +66,9 @@ from pneugym.network._assembly import (
     masses,
     net_inflow,
     open_flags,
+    switch_resolution,
 )
-from pneugym.network.components import CHANNELS, FlowSensor, PressureSensor, Valve32
+from pneugym.network.components import CHANNELS, CheckValve, FlowSensor, PressureSensor, Valve32
 
 #: Settling the zero-volume nodes stops when the last correction moved none by more than
 #: this fraction of its absolute pressure (Newton converges quadratically, so the pressures
@@ -129,6 +130,9 @@ class NetworkStepper:
             raise ParameterError(f"NetworkStepper: initial_pressure must be > {float(self._floor[bad].max()):g} "
                                  f"Pa gauge (the floor of every cell and node), got {p0:g}")
         self._zero = lay.zero_volume
+        # faces that pass gas one way only (check valves)
+        self._one_way = np.zeros(lay.n_inner + len(lay.lumped), bool)
+        self._one_way[lay.n_inner:] = [isinstance(f.comp, CheckValve) for f in lay.lumped]
         self.x = x
         self._gas = masses(lay, x)[0]           # carried gas of every unknown, Pa m^3
         self._gas_lo = np.zeros_like(x)          # its compensation (Neumaier)
@@ -161,8 +165,10 @@ class NetworkStepper:
                                                 valve.positions)
 
     def _switch_times(self, t0: float, t1: float) -> list:
-        """Schedule switch times strictly inside (t0, t1), sorted."""
-        times = {s for v in self.layout.switching for s, _ in v.schedule if t0 < s < t1}
+        """Schedule switch times inside (t0, t1), sorted, but for those within the clock's
+        round-off of an end (switch_resolution), which act at that end."""
+        tol = switch_resolution(t0, t1)
+        times = {s for v in self.layout.switching for s, _ in v.schedule if t0 + tol < s < t1 - tol}
         return sorted(times)
 
     # --- the operator ---------------------------------------------------------------------
@@ -366,6 +372,10 @@ class NetworkStepper:
         n = self.layout.n_unknowns
         dX = np.concatenate([dx, np.zeros(self.layout.n_held)])
         dF = ev.da * dX[self.layout.face_a] + ev.db * dX[self.layout.face_b]
+        # a check valve passes gas one way only: an update across its shutting, linearised,
+        # would send gas back through it (the fluxes must be evaluated there)
+        if np.any(self._one_way & (ev.F + dF < 0.0)):
+            return None
         df = net_inflow(self.layout, dF)
         f = ev.f.copy()
         f[:n] += df[:n]
@@ -404,7 +414,8 @@ class NetworkStepper:
         """Advance from t0 to t1 with every valve's position held: FluidStepper's
         ``advance_one`` for the whole network."""
         lay = self.layout
-        part = self._interval_parts(self.positions_at(t0))
+        # a switch within round-off after t0 acts from t0 (_switch_times)
+        part = self._interval_parts(self.positions_at(t0 + switch_resolution(t0, t1)))
         span = t1 - t0
         held0, held1 = held_pressures(lay, t0), held_pressures(lay, t1)
         live_vals = np.concatenate([held0[part.live], held1[part.live]])
