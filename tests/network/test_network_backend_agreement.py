@@ -95,7 +95,12 @@ def _switched_case(seed, n_steps):
     return data, case.dt, case.rtol
 
 
-@pytest.mark.parametrize("seed, n_steps", [(1, 12), (6, 20), (8, 20)])
+#: the default suite runs the cheapest cases; the rest (seconds each) run with -m slow
+SLOW = pytest.mark.slow
+
+
+@pytest.mark.parametrize("seed, n_steps", [pytest.param(1, 12, marks=SLOW), (6, 20),
+                                           pytest.param(8, 20, marks=SLOW)])
 def test_a_valve_switched_every_control_step_takes_the_same_steps_on_both_backends(seed, n_steps):
     """Schedule times k dt against a clock summed over advance(dt) calls: they differ by an
     ulp, and the 1e-16 s sliver of an interval that left made Newton fail at every step size
@@ -126,7 +131,7 @@ def _stress_network(k, n_steps=20):
     return case
 
 
-@pytest.mark.parametrize("k", range(10))
+@pytest.mark.parametrize("k", [pytest.param(k, marks=SLOW) if k in (2, 3, 4, 6) else k for k in range(10)])
 def test_every_stress_network_takes_the_same_steps_on_both_backends(k):
     """The ten networks of the stress run (scheduled valves, orifices, check valves, tanks,
     regulators): the same accepted and rejected steps and Newton corrections on both
