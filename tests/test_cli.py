@@ -48,6 +48,10 @@ def test_simulate_defaults_match_the_dataclasses():
     assert (args.r_channel, args.r_bladder) == (a.r_channel, a.r_bladder)
     assert (args.wall, args.youngs) == (a.w_channel, a.youngs) and a.w_channel == a.w_bladder
     assert (args.viscosity, args.p_atm) == (g.viscosity, g.p_atm)
+    from pneugym.commands import experiment
+    from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR
+
+    assert experiment.DEFAULT_COMPLIANCE_DEG_PER_BAR == DEFAULT_COMPLIANCE_DEG_PER_BAR
     # and what a run without flags builds is exactly the dataclasses' defaults
     assert actuator_and_gas(build_parser().parse_args(["simulate"])) == (a, g)
 

@@ -7,8 +7,6 @@
 The code lives in :mod:`pneugym.experiments`; this module only parses arguments.
 """
 
-import numpy as np
-
 from pneugym.commands._options import (
     ACTUATOR_DEFAULTS,
     SOLVER_ENV_FIELDS,
@@ -18,8 +16,10 @@ from pneugym.commands._options import (
     cli_settings,
     fill_from_settings,
 )
-from pneugym.errors import check_positive
-from pneugym.mechanics import DEFAULT_COMPLIANCE_DEG_PER_BAR, PA_PER_BAR
+
+#: the paper's c, degrees per bar per bladder (pneugym.mechanics.DEFAULT_COMPLIANCE_DEG_PER_BAR;
+#: written out so that --help imports no solver, tests/test_cli.py checks they agree)
+DEFAULT_COMPLIANCE_DEG_PER_BAR = 3.0
 
 NAME = "experiment"
 HELP = "valve-timing experiments (valve) and parallel, resumable parameter sweeps (sweep)"
@@ -176,6 +176,11 @@ def _config(args):
     kw = {}
     if args.conductance is not None:
         kw["conductance_m3"] = args.conductance
+    import numpy as np
+
+    from pneugym.errors import check_positive
+    from pneugym.mechanics import PA_PER_BAR
+
     rad_per_pa = cli_settings(args).get("env", {}).get("compliance_rad_per_pa")
     if args.compliance is None and rad_per_pa is not None:  # [env]'s rad/Pa in degrees per bar
         args.compliance = float(np.rad2deg(check_positive("env.compliance_rad_per_pa", rad_per_pa,
