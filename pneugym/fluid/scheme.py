@@ -143,6 +143,17 @@ N_STATE = 7
 MAX_STATE_TIME_S = 1e9
 STATE_GAS_TOL = 1e-3
 STATE_BALANCE_TOL = 1e-9
+#: A cell's compensation term (the low part of its double-double gas) is round-off: at most
+#: this share of the cell's gas, or, for a cell that holds next to none (a shut zero-volume
+#: node keeps ~1e-28 Pa m^3), of 1e-12 of the whole gas.
+STATE_COMPENSATION_TOL = 1e-6
+
+
+def compensation_is_round_off(gas, lo) -> bool:
+    """Whether every compensation term ``lo`` is round-off of its cell's ``gas`` (Pa m^3)
+    by :data:`STATE_COMPENSATION_TOL`."""
+    scale = [max(abs(g), 1e-12 * math.fsum(abs(v) for v in gas)) for g in gas]
+    return all(abs(d) <= STATE_COMPENSATION_TOL * s for d, s in zip(lo, scale))
 
 # work counters, columns of the counters array
 N_STEPS, N_REJECTED, N_NEWTON, N_JACOBIANS, N_FLUXES = range(5)

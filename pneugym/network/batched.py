@@ -48,6 +48,7 @@ MAX_BATCH_UNKNOWNS = 10_000_000
 #: left out).
 STATE_FIELDS = ("t", "x", "gas", "gas_lo", "state", "inflow", "gas0", "positions")
 MAX_STATE_TIME_S, STATE_GAS_TOL, STATE_BALANCE_TOL = sc.MAX_STATE_TIME_S, sc.STATE_GAS_TOL, sc.STATE_BALANCE_TOL
+STATE_COMPENSATION_TOL, compensation_is_round_off = sc.STATE_COMPENSATION_TOL, sc.compensation_is_round_off
 #: Defaults as FluidStepper's (declared once, in the scheme): the maximum-principle slack
 #: and the rest tolerance, in units of atol.
 MAX_PRINCIPLE_SLACK = sc.MAX_PRINCIPLE_SLACK
@@ -537,9 +538,9 @@ class BatchedNetworkStepper:
             if gap.size and not gap.max() <= STATE_GAS_TOL:
                 raise ParameterError(f"state: copy {c}'s carried gas does not match its pressures x (relative "
                                      f"gap {gap.max():.3g}, at most {STATE_GAS_TOL:g}): gas or x was changed")
-            if np.any(np.abs(out["gas_lo"][c]) > 1e-6 * np.abs(gas) + 1e-300):
-                raise ParameterError(f"state gas_lo: copy {c}'s compensation terms must be below 1e-6 of its "
-                                     f"gas (they are round-off)")
+            if not compensation_is_round_off(gas, out["gas_lo"][c]):
+                raise ParameterError(f"state gas_lo: copy {c}'s compensation terms must be below "
+                                     f"{STATE_COMPENSATION_TOL:g} of its gas (they are round-off)")
             now = math.fsum([*gas, *out["gas_lo"][c]])
             imbalance = math.fsum([now, -out["gas0"][c], *(-out["inflow"][c].ravel())])
             if not abs(imbalance) <= STATE_BALANCE_TOL * max(out["gas0"][c], now):

@@ -730,8 +730,9 @@ class NetworkStepper:
         if gap.size and not gap.max() <= sc.STATE_GAS_TOL:
             raise ParameterError(f"state: the carried gas does not match its pressures x (relative gap "
                                  f"{gap.max():.3g}, at most {sc.STATE_GAS_TOL:g}): gas or x was changed")
-        if np.any(np.abs(lo) > 1e-6 * np.abs(gas) + 1e-300):
-            raise ParameterError("state gas_lo: the compensation terms must be below 1e-6 of the gas (round-off)")
+        if not sc.compensation_is_round_off(gas, lo):
+            raise ParameterError(f"state gas_lo: the compensation terms must be below "
+                                 f"{sc.STATE_COMPENSATION_TOL:g} of the gas (round-off)")
         now = math.fsum([*gas, *lo])
         if not abs(now - start) <= sc.STATE_BALANCE_TOL * now:
             raise ParameterError(f"state: gas - gas0 - total_inflow = {now - start:.3g} Pa m^3, more than "

@@ -40,7 +40,7 @@ def _cell(state, name):
 
 def _set(field, value):
     def change(state):
-        if field in ("x", "gas"):
+        if field in ("x", "gas", "gas_lo"):
             row, k = _cell(state, field)
             row[k] = value if not callable(value) else value(row[k])
         else:
@@ -55,6 +55,7 @@ TAMPERED = {
     "x string": (_set("x", "1e5"), "state x must be an array of real numbers"),
     "x moved from its gas": (_set("x", lambda v: v + 1e3), "does not match its pressures"),
     "gas zero": (_set("gas", 0.0), "state gas["),
+    "gas_lo not round-off": (_set("gas_lo", 1e-3), "compensation terms must be below 1e-06"),
     "t nan": (_set("t", math.nan), "state t must be finite"),
     "t 1e300": (_set("t", 1e300), "state t must be in [0, 1e+09] s"),
     "t negative": (_set("t", -1.0), "state t must be in"),
@@ -163,6 +164,17 @@ def test_a_network_rerun_refuses_unknown_settings(tmp_path, capsys):
     capsys.readouterr()
     assert main(["simulate", "--rerun", str(js)]) == 2
     assert "settings: unknown field(s) 'extra'" in capsys.readouterr().err
+
+
+def test_a_shut_zero_volume_nodes_round_off_gas_passes_the_compensation_check():
+    """A zero-volume node keeps ~1e-28 Pa m^3 of round-off gas with a compensation term of
+    the same order: round-off of the whole gas, not of that node's, and a valid state."""
+    from pneugym.fluid.scheme import compensation_is_round_off
+
+    gas, lo = [9.8e-6, 9.2e-3, 1.2e-28], [4e-22, -1.5e-18, -1.1e-33]
+    assert compensation_is_round_off(gas, lo)
+    assert not compensation_is_round_off(gas, [4e-22, -1.5e-18, 1e-15])
+    assert not compensation_is_round_off(gas, [1e-9, 0.0, 0.0])
 
 
 def test_a_state_whose_fields_are_texts_is_named_not_taken_for_the_other_backend(tmp_path, capsys):
