@@ -109,5 +109,25 @@ def main(out_dir: str) -> int:
     return 0
 
 
+#: seconds the wheel tests wait for the background job (build, install, numba's compile)
+WHEEL_JOB_TIMEOUT_S = 900
+
+
+def session_report(config) -> dict:
+    """The background wheel job's report, waiting for it (or running it here if the session
+    did not start it)."""
+    import tempfile
+
+    job = getattr(config, "_pneugym_wheel_job", None)
+    if job is None:
+        out = Path(tempfile.mkdtemp(prefix="pneugym-wheel-"))
+        subprocess.run([sys.executable, str(Path(__file__)), str(out)], check=True, timeout=WHEEL_JOB_TIMEOUT_S)
+    else:
+        proc, out = job
+        proc.wait(timeout=WHEEL_JOB_TIMEOUT_S)
+        assert proc.returncode == 0, f"the wheel job failed (exit {proc.returncode})"
+    return json.loads((out / "report.json").read_text())
+
+
 if __name__ == "__main__":
     sys.exit(main(sys.argv[1]))

@@ -33,8 +33,6 @@ def _import_every_pneugym_module() -> None:
 _import_every_pneugym_module()
 
 WHEEL_TESTS = "test_wheel.py"
-#: seconds the wheel tests wait for the background job (build, install, numba's compile)
-WHEEL_JOB_TIMEOUT_S = 900
 
 
 def pytest_collection_finish(session):
@@ -51,27 +49,6 @@ def pytest_collection_finish(session):
         proc = subprocess.Popen([sys.executable, str(job), out], stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, start_new_session=True)
         session.config._pneugym_wheel_job = (proc, Path(out))
-
-
-def wheel_job_report(config) -> dict:
-    """The background wheel job's report, waiting for it (or running it here if the session
-    did not start it)."""
-    import json
-    import subprocess
-    import sys
-    import tempfile
-    from pathlib import Path
-
-    job = getattr(config, "_pneugym_wheel_job", None)
-    if job is None:
-        out = Path(tempfile.mkdtemp(prefix="pneugym-wheel-"))
-        subprocess.run([sys.executable, str(Path(__file__).with_name("_wheel_job.py")), str(out)], check=True,
-                       timeout=WHEEL_JOB_TIMEOUT_S)
-    else:
-        proc, out = job
-        proc.wait(timeout=WHEEL_JOB_TIMEOUT_S)
-        assert proc.returncode == 0, f"the wheel job failed (exit {proc.returncode})"
-    return json.loads((out / "report.json").read_text())
 
 
 def pytest_sessionfinish(session, exitstatus):

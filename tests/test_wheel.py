@@ -13,9 +13,9 @@ import pytest
 
 @pytest.fixture(scope="module")
 def report(request):
-    from conftest import wheel_job_report
+    from _wheel_job import session_report
 
-    return wheel_job_report(request.config)
+    return session_report(request.config)
 
 
 def _ok(part: dict, what: str) -> str:
