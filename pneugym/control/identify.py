@@ -28,7 +28,7 @@ import math
 
 import numpy as np
 
-from pneugym.control.pid import regulated_task
+from pneugym.control.pid import regulated_task, saturate
 from pneugym.errors import ParameterError, check_nonnegative, check_range
 
 #: (share, Kp, Ki [1/s]) of ``--policy identify``: the tuning protocol
@@ -114,9 +114,7 @@ class IdentifyThenAct:
                 return 1.0
         error = u_req - h / (self.full_bend * self.factor)
         raw = u_req + self.kp * error + self.ki * (self.integral + error * self.dt)
-        u = float(np.clip(raw, 0.0, 1.0))
-        if raw == u or (raw > 1.0) != (error > 0.0):  # conditional integration (anti-windup)
-            self.integral += error * self.dt
+        u, self.integral = saturate(raw, error, self.integral, self.dt)
         return u
 
     def __call__(self, obs, info):

@@ -49,6 +49,16 @@ GRID = {"kp": (0.0, 1.0, 2.0, 4.0, 8.0, 16.0), "ki": (0.0, 1.0, 4.0), "kd": (0.0
         "lead": (0.0, 0.1, 0.25, 0.5, 1.0)}
 
 
+def saturate(raw: float, error: float, integral: float, dt: float) -> tuple[float, float]:
+    """(the command ``raw`` clipped to [0, 1], the integral of the error after this step):
+    conditional integration, so the integral is frozen while the command saturates in the
+    error's direction (anti-windup)."""
+    u = float(np.clip(raw, 0.0, 1.0))
+    if raw == u or (raw > 1.0) != (error > 0.0):
+        integral += error * dt
+    return u, integral
+
+
 def regulated_task(env):
     """The task and config of a regulator-fed PneuGym env (BendReach, Track); ParameterError
     naming the env otherwise."""
@@ -129,9 +139,7 @@ class PIDFeedForward:
         self.last_error = error
         raw = (self._feedforward(info, self.lead) + self.kp * error
                + self.ki * (self.integral + error * self.dt) + self.kd * self.deriv)
-        u = float(np.clip(raw, 0.0, 1.0))
-        if raw == u or (raw > 1.0) != (error > 0.0):  # conditional integration (anti-windup)
-            self.integral += error * self.dt
+        u, self.integral = saturate(raw, error, self.integral, self.dt)
         return u
 
     def __call__(self, obs, info):
