@@ -29,9 +29,9 @@ from pathlib import Path
 from pneugym.errors import ParameterError
 
 ZOO_SUFFIXES = (".yml", ".yaml")
-#: Zoo key -> pneugym training config key
-RENAMED = {"n_envs": "num_envs", "n_timesteps": "total_timesteps", "policy": "policy",
-           "policy_kwargs": "policy_kwargs", "normalize": "vecnormalize"}
+#: Zoo key -> pneugym training config key, for the keys taken as they are (n_timesteps,
+#: normalize, policy_kwargs and frame_stack are converted, see config_from_zoo)
+RENAMED = {"n_envs": "num_envs", "policy": "policy"}
 #: Zoo keys that wrap the env or the run in code pneugym does not load
 REFUSED = ("env_wrapper", "vec_env_wrapper", "callback", "normalize_kwargs", "eval_env_wrapper",
            "env_kwargs", "replay_buffer_class", "replay_buffer_kwargs", "noise_type", "noise_std")

@@ -110,14 +110,14 @@ def cli_settings(args) -> dict:
 SOLVER_ENV_FIELDS = {"fluid_model": "model", "rtol": "rtol", "cells_per_channel": "cells_per_channel"}
 
 
-def fill_from_settings(args, fields: dict, defaults: dict, command: str) -> None:
+def fill_from_settings(args, fields: dict, defaults: dict, command: str) -> dict:
     """Give each flag of ``fields`` ({[env] field: argparse dest}) that the command line left
     out (None) its value from ``--config``/``--set``, else from ``defaults`` ({dest: value});
     a field whose dest is None is taken, but read by the caller (it needs a conversion).
 
     A ``--set`` of an [env] or [arm] field that ``command`` does not take is refused by name
     (it would be ignored); a configuration file's other [env] fields are the envs' and are
-    left alone."""
+    left alone. Returns the [env] table, for the fields the caller reads itself."""
     from pneugym.errors import ParameterError
     from pneugym.settings import apply_overrides
 
@@ -133,6 +133,7 @@ def fill_from_settings(args, fields: dict, defaults: dict, command: str) -> None
     for name, dest in fields.items():
         if dest is not None and getattr(args, dest) is None:
             setattr(args, dest, env.get(name, defaults[dest]))
+    return env
 
 
 def _compile_with_notice(warm_up, message: str) -> None:

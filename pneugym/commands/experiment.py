@@ -13,7 +13,6 @@ from pneugym.commands._options import (
     actuator_and_gas,
     add_actuator_options,
     add_grid_options,
-    cli_settings,
     fill_from_settings,
 )
 
@@ -171,8 +170,8 @@ def _config(args):
     if extra:
         raise ParameterError(f"{', '.join(extra)} go with --network")
     fields = {**SOLVER_ENV_FIELDS, "compliance_rad_per_pa": None, "valve_conductance_m3": "conductance"}
-    fill_from_settings(args, fields, {"model": "resolved", "rtol": _DEFAULTS["rtol"], "cells_per_channel": 4,
-                                      "conductance": None}, f"experiment {args.experiment}")
+    env = fill_from_settings(args, fields, {"model": "resolved", "rtol": _DEFAULTS["rtol"], "cells_per_channel": 4,
+                                            "conductance": None}, f"experiment {args.experiment}")
     kw = {}
     if args.conductance is not None:
         kw["conductance_m3"] = args.conductance
@@ -181,7 +180,7 @@ def _config(args):
     from pneugym.errors import check_positive
     from pneugym.mechanics import PA_PER_BAR
 
-    rad_per_pa = cli_settings(args).get("env", {}).get("compliance_rad_per_pa")
+    rad_per_pa = env.get("compliance_rad_per_pa")
     if args.compliance is None and rad_per_pa is not None:  # [env]'s rad/Pa in degrees per bar
         args.compliance = float(np.rad2deg(check_positive("env.compliance_rad_per_pa", rad_per_pa,
                                                           "rad/Pa", scalar=True))) * PA_PER_BAR
