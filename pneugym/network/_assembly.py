@@ -89,6 +89,8 @@ class HeldEntry:
     source: str           # the component whose gas it passes (source_inflows key)
     pressure: float       # Pa gauge (a regulator: its set pressure)
     lag: float = -1.0     # s; >= 0 marks a regulator (its output lags by this)
+    p0: float = 0.0       # Pa gauge: a regulator's output when its set pressure was set
+    t0: float = 0.0       # s: when it was set
 
 
 @dataclass
@@ -268,12 +270,12 @@ def switch_resolution(t0: float, t1: float) -> float:
 
 def held_pressures(layout: Layout, t: float) -> np.ndarray:
     """Pressure (Pa gauge) of every held entry at time t (s): a source's pressure; a
-    regulator's p_set + (0 - p_set) exp(-t / lag) (its output starts at 0 gauge; lag 0:
-    p_set at once)."""
+    regulator's p0 + (p_set - p0) (1 - exp(-(t - t0) / lag)), from p0, what it gave when
+    p_set was set at t0 (at the start 0 gauge at t0 = 0; lag 0: p_set at once)."""
     out = np.empty(layout.n_held)
     for j, h in enumerate(layout.held):
         if h.lag > 0.0:
-            out[j] = h.pressure * -math.expm1(-t / h.lag)
+            out[j] = h.p0 + (h.pressure - h.p0) * -math.expm1(-(t - h.t0) / h.lag)
         else:
             out[j] = h.pressure
     return out
@@ -332,8 +334,8 @@ def _lumped_flux(layout: Layout, f: LumpedFace, P: np.ndarray):
         return f.comp.flow(P[f.a] + pa, P[f.b] + pa, gas)
     if f.kind == FACE_PATH:
         return f.comp.path_flow(P[f.a] + pa, P[f.b] + pa, gas)
-    reg = f.comp  # q = M tanh((p_r - p_out) / (droop (p_set + p_atm)))
-    scale = REGULATOR_DROOP * (reg.set_pressure_pa + pa)
+    reg = f.comp  # q = M tanh((p_r - p_out) / (droop (p_set + p_atm))), p_set as set now
+    scale = REGULATOR_DROOP * (layout.held[f.reg].pressure + pa)
     th = math.tanh((P[f.a] - P[f.b]) / scale)
     d = reg.max_flow * (1.0 - th * th) / scale
     return reg.max_flow * th, d, -d

@@ -118,7 +118,7 @@ N_SOLVES = 5
 N_COUNTERS = 6
 
 #: One copy's parameters: the rows of :class:`~pneugym.network._tables.Params` (pa, mu scalars).
-Net = namedtuple("Net", "h A S R T same pa mu floor vol held_p held_p0 held_lag face_par")
+Net = namedtuple("Net", "h A S R T same pa mu floor vol held_p held_p0 held_t0 held_lag face_par")
 #: Work arrays of one copy. Unknown-sized (n = M + NF; f and gross n + NH, the held rows
 #: last): stage fluxes f_1, f_2, gross face flux, gas mval and capacity dm, stage right side
 #: psi, stage pressures p_1, p_2, Newton right side rhs and step dx, error estimate est.
@@ -161,13 +161,24 @@ check_valve_flow_njit = _rebound(iso6358.check_valve_flow_scalar, "check_valve_f
 
 
 @njit(cache=True, error_model="numpy")
-def held_pressure(kind, p, p0, lag, t):
+def held_pressure(kind, p, p0, t0, lag, t):
     """A held entry's pressure at time t (s), Pa gauge: a fixed value, or a regulator's
-    lagged set point p (1 - exp(-t / lag)) (its output starts at 0 gauge; lag 0: p at once)
-    -- the reference's formula (``p0`` is kept for a later start value and must be 0)."""
+    output p0 + (p - p0) (1 - exp(-(t - t0) / lag)) lagging toward its set pressure p from
+    p0, what it gave when p was set at t0 (at the start: 0 gauge at t0 = 0; lag 0: p at
+    once) -- the reference's formula."""
     if kind == HELD_REGULATOR and lag > 0.0:
-        return p * -math.expm1(-t / lag)
+        return p0 + (p - p0) * -math.expm1(-(t - t0) / lag)
     return p
+
+
+@njit(cache=True, error_model="numpy")
+def held_pressures(kind, p, p0, t0, lag, t, out):
+    """:func:`held_pressure` of every copy and held entry at time t (s) into ``out`` (B, NH);
+    ``p``, ``p0``, ``t0``, ``lag`` (B, NH), ``kind`` (NH,)."""
+    for c in range(out.shape[0]):
+        for j in range(out.shape[1]):
+            out[c, j] = held_pressure(kind[j], p[c, j], p0[c, j], t0[c, j], lag[c, j], t)
+    return out
 
 
 @njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
@@ -235,9 +246,11 @@ def _set_held(net, top, pn, t):
     net_held_lag = net.held_lag
     net_held_p = net.held_p
     net_held_p0 = net.held_p0
+    net_held_t0 = net.held_t0
     top_held_kind = top.held_kind
     for j in range(top_held_kind.shape[0]):
-        pn[nf + j] = held_pressure(top_held_kind[j], net_held_p[j], net_held_p0[j], net_held_lag[j], t)
+        pn[nf + j] = held_pressure(top_held_kind[j], net_held_p[j], net_held_p0[j], net_held_t0[j],
+                                   net_held_lag[j], t)
 
 
 @njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
@@ -1034,11 +1047,13 @@ def _live_range(net, top, live, t_a, t_b, lo_, hi_):
     net_held_lag = net.held_lag
     net_held_p = net.held_p
     net_held_p0 = net.held_p0
+    net_held_t0 = net.held_t0
     top_held_kind = top.held_kind
     for j in range(top_held_kind.shape[0]):
         if live[j]:
             for t in (t_a, t_b):
-                q = held_pressure(top_held_kind[j], net_held_p[j], net_held_p0[j], net_held_lag[j], t)
+                q = held_pressure(top_held_kind[j], net_held_p[j], net_held_p0[j], net_held_t0[j],
+                                  net_held_lag[j], t)
                 lo_ = min(lo_, q)
                 hi_ = max(hi_, q)
     return lo_, hi_
@@ -1328,7 +1343,7 @@ def _settle_status(mem):
 def _copy_net(params, b):
     p = Params(*params)
     return Net(p.h[b], p.A[b], p.S[b], p.R[b], p.T[b], p.same[b], p.pa[b], p.mu[b], p.floor[b], p.vol[b],
-               p.held_p[b], p.held_p0[b], p.held_lag[b], p.face_par[b])
+               p.held_p[b], p.held_p0[b], p.held_t0[b], p.held_lag[b], p.face_par[b])
 
 
 @njit(cache=True, error_model="numpy")
@@ -1364,6 +1379,92 @@ def _advance_batch(topology, params, parts, settings, memory, t0, t1, jump):
 #: Copies are advanced one after another. (A numba-parallel build of this loop, as the fluid
 #: kernel has, took over 18 CPU-minutes to compile here and was left out.)
 advance_batch = njit(cache=True, error_model="numpy")(_advance_batch)
+
+
+# --- the per-interval parts of every copy (what BatchedNetworkStepper.advance needs) ------
+@njit(cache=True, error_model="numpy")
+def _root(parent, j):
+    while parent[j] != j:
+        j = parent[j]
+    return j
+
+
+@njit(cache=True, error_model="numpy")
+def interval_parts(face_a, face_b, ch_in, ch_far, zero, fopen, mode, live, parent, anchored):
+    """Fill ``mode`` (B, NF) and ``live`` (B, NH) from the open flags ``fopen`` (B, E): a held
+    entry is live when a channel end or an open face touches it; a zero-volume node is
+    settled, or pinned when its group (zero-volume nodes joined by open faces) has no open
+    face to anything that holds gas or a pressure (the reference's ``_interval_parts``).
+    ``zero`` (NF,) marks the zero-volume nodes; ``parent``, ``anchored`` (NF,) are scratch."""
+    nf = zero.shape[0]
+    for c in range(fopen.shape[0]):
+        live[c, :] = False
+        for k in range(ch_in.shape[0]):
+            for j in (ch_in[k], ch_far[k]):
+                if j >= nf:
+                    live[c, j - nf] = True
+        for e in range(face_a.shape[0]):
+            if fopen[c, e] > 0.0:
+                for j in (face_a[e], face_b[e]):
+                    if j >= nf:
+                        live[c, j - nf] = True
+        for j in range(nf):
+            parent[j] = j
+            anchored[j] = False
+        for e in range(face_a.shape[0]):
+            a, q = face_a[e], face_b[e]
+            if fopen[c, e] > 0.0 and a < nf and q < nf and zero[a] and zero[q]:
+                parent[_root(parent, a)] = _root(parent, q)
+        for k in range(ch_in.shape[0]):
+            for j in (ch_in[k], ch_far[k]):
+                if 0 <= j < nf and zero[j]:
+                    anchored[_root(parent, j)] = True
+        for e in range(face_a.shape[0]):
+            if fopen[c, e] > 0.0:
+                a, q = face_a[e], face_b[e]
+                a_zero = a < nf and zero[a]
+                q_zero = q < nf and zero[q]
+                if a_zero and not q_zero:
+                    anchored[_root(parent, a)] = True
+                if q_zero and not a_zero:
+                    anchored[_root(parent, q)] = True
+        for j in range(nf):
+            mode[c, j] = 0
+            if zero[j]:
+                mode[c, j] = ZERO_SETTLED if anchored[_root(parent, j)] else ZERO_PINNED
+
+
+@njit(cache=True, error_model="numpy")
+def boundary_jumps(x, held, last_live, live, fopen, ch_lo, ch_n, ch_in, ch_far, face_a, face_b, jump):
+    """Fill ``jump`` (B,) with the jump of the live boundary pressures at the start of an
+    interval, Pa: for a held entry live in the last interval too, its change since
+    (``last_live``, NaN where it was not live); for one newly live, its difference to the
+    pressures at the other ends of its open faces (FluidStepper's inlet jump, entry by
+    entry; the reference's ``_jump``). ``x`` (B, n) the unknowns, ``held`` (B, NH) the held
+    pressures now."""
+    nf = x.shape[1] - int(ch_n.sum())
+    m = x.shape[1] - nf
+    for c in range(x.shape[0]):
+        worst = 0.0
+        for j in range(held.shape[1]):
+            if not live[c, j]:
+                continue
+            p = held[c, j]
+            if not math.isnan(last_live[c, j]):
+                worst = max(worst, abs(p - last_live[c, j]))
+                continue
+            node = nf + j
+            for k in range(ch_lo.shape[0]):
+                if ch_in[k] == node:
+                    worst = max(worst, abs(p - x[c, ch_lo[k]]))
+                if ch_far[k] == node:
+                    worst = max(worst, abs(p - x[c, ch_lo[k] + ch_n[k] - 1]))
+            for e in range(face_a.shape[0]):
+                if fopen[c, e] > 0.0 and (face_a[e] == node or face_b[e] == node):
+                    other = face_b[e] if face_a[e] == node else face_a[e]
+                    q = x[c, m + other] if other < nf else held[c, other - nf]
+                    worst = max(worst, abs(p - q))
+        jump[c] = worst
 
 
 @njit(cache=True, error_model="numpy")

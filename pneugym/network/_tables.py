@@ -62,10 +62,11 @@ Topology = namedtuple("Topology", "ch_lo ch_n ch_in ch_far face_kind face_a face
 #: Per-copy arrays (leading axis B): cell widths h (M,) m; cell laws A, S, R, T (M, J);
 #: same (M,) bool (face i -> i+1 joins cells of one law); p_atm, viscosity (); the floor of
 #: each channel (K,) Pa gauge; free-node volume (NF,) m^3; held pressure or regulator set
-#: pressure (NH,) Pa gauge, the regulator's output at t = 0 (NH,), its lag (NH,) s; node-face
+#: pressure (NH,) Pa gauge, the regulator's output when that was set (NH,) Pa gauge and the
+#: time it was set (NH,) s, its lag (NH,) s; node-face
 #: parameters (E, N_FACE_PAR): linear (G/mu), ISO (k, b), check (k, b, cracking, opening),
 #: regulator (max_flow, droop scale REGULATOR_DROOP (p_set + p_atm) Pa).
-Params = namedtuple("Params", "h A S R T same pa mu floor vol held_p held_p0 held_lag face_par")
+Params = namedtuple("Params", "h A S R T same pa mu floor vol held_p held_p0 held_t0 held_lag face_par")
 
 
 class Layout:
@@ -172,7 +173,7 @@ def build(networks):
     floor = np.zeros((b, len(layout.channels)))
     vol = np.zeros((b, nf))
     init = np.full((b, nf), np.nan)
-    held_p, held_p0, held_lag = np.zeros((b, nh)), np.zeros((b, nh)), np.zeros((b, nh))
+    held_p, held_p0, held_t0, held_lag = (np.zeros((b, nh)) for _ in range(4))
     face_par = np.zeros((b, ne, N_FACE_PAR))
     pa, mu = np.zeros(b), np.zeros(b)
     for c, net in enumerate(networks):
@@ -198,6 +199,7 @@ def build(networks):
                 held_p[c, j] = comp.pressure_pa
         for e, (name, _, _, law) in enumerate(layout.faces):
             face_par[c, e] = _face_parameters(net.components[name], law, gas)
-    params = Params(h, laws[0], laws[1], laws[2], laws[3], same, pa, mu, floor, vol, held_p, held_p0, held_lag,
+    params = Params(h, laws[0], laws[1], laws[2], laws[3], same, pa, mu, floor, vol, held_p, held_p0, held_t0,
+                    held_lag,
                     face_par)
     return layout, layout.topology(), params, init, grids

@@ -32,21 +32,26 @@ from pneugym.errors import (
 from pneugym.fluid import scheme as sc
 from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA
 from pneugym.network import _kernel as kn
-from pneugym.network._assembly import switch_resolution
-from pneugym.network._tables import HELD_FIXED, build
+from pneugym.network._assembly import REGULATOR_DROOP, switch_resolution
+from pneugym.network._tables import FACE_REGULATOR, HELD_REGULATOR, build
 from pneugym.network.components import (
     CHANNELS,
     FlowSensor,
     PressureSensor,
     PressureSource,
+    Regulator,
 )
 from pneugym.network.description import Network
 
 #: Most unknowns of one batch (copies x (cells + nodes)).
 MAX_BATCH_UNKNOWNS = 10_000_000
-#: The fields of a :meth:`BatchedNetworkStepper.get_state` (counters and last_live may be
-#: left out).
+#: The fields of a :meth:`BatchedNetworkStepper.get_state` (counters, last_live and held may
+#: be left out: held, the set pressures, then are the networks' own).
 STATE_FIELDS = ("t", "x", "gas", "gas_lo", "state", "inflow", "gas0", "positions")
+STATE_OPTIONAL = ("counters", "last_live", "held")
+#: The rows of a state's ``held`` table, each (B, NH): set pressure, Pa gauge; a regulator's
+#: output when it was set, Pa gauge; the time it was set, s.
+HELD_ROWS = ("p", "p0", "t0")
 MAX_STATE_TIME_S, STATE_GAS_TOL, STATE_BALANCE_TOL = sc.MAX_STATE_TIME_S, sc.STATE_GAS_TOL, sc.STATE_BALANCE_TOL
 STATE_COMPENSATION_TOL, compensation_is_round_off = sc.STATE_COMPENSATION_TOL, sc.compensation_is_round_off
 #: Defaults as FluidStepper's (declared once, in the scheme): the maximum-principle slack
@@ -78,6 +83,27 @@ def _per_copy(name, value, b):
     if arr.shape != (b,):
         raise ParameterError(f"{name} must be a scalar or have shape ({b},), got shape {arr.shape}")
     return arr.copy()
+
+
+def position_codes(label, positions, names, b) -> np.ndarray:
+    """(B,) index into ``names`` of each position: one name for every copy, or B of them;
+    ParameterError naming ``label`` and the allowed names."""
+    if isinstance(positions, str):
+        return np.full(b, names.index(check_choice(label, positions, names)), dtype=np.int64)
+    try:
+        items = np.asarray(list(positions), dtype=object)
+    except TypeError:
+        raise ParameterError(f"{label} must be one of {', '.join(map(repr, names))} or a list of {b} of them, got "
+                             f"{show(positions)}") from None
+    if items.shape != (b,):
+        raise ParameterError(f"{label}: give one position or {b}, got {items.size}")
+    codes = np.full(b, -1, dtype=np.int64)
+    for k, name in enumerate(names):
+        codes[items == name] = k
+    if (codes < 0).any():
+        c = int(np.flatnonzero(codes < 0)[0])
+        check_choice(f"{label}[{c}]", items[c], names)
+    return codes
 
 
 class BatchedNetworkStepper:
@@ -130,16 +156,38 @@ class BatchedNetworkStepper:
         self._mem.gas[:] = self._masses()[0]
         self._gas0 = np.array([math.fsum(row) for row in self._mem.gas])
         self.t = 0.0
-        # switching valves: positions per copy (scheduled ones follow the clock)
-        self._switching = {name: net_v for name, net_v in
-                           ((v, nets[0].components[v]) for v in lay.switching)}
-        self._position = {name: [nets[c].components[name].position_at(0.0) for c in range(b)]
-                          for name in self._switching}
+        # switching valves: a position code per copy (an index into the valve's positions;
+        # scheduled ones follow the clock), and per valve the open flag of each of its faces
+        # at each position
+        self._switching = {name: nets[0].components[name] for name in lay.switching}
+        self._codes = {name: np.array([v.positions.index(nets[c].components[name].position_at(0.0))
+                                       for c in range(b)], dtype=np.int64)
+                       for name, v in self._switching.items()}
+        self._flags = {name: (np.array(list(paths.values()), dtype=np.int64),
+                              np.array([[1.0 if pair in set(v.open_paths(pos)) else 0.0 for pair in paths]
+                                        for pos in v.positions]))
+                       for name, paths in lay.switching.items() for v in (self._switching[name],)}
         self._fopen = np.ones((b, len(lay.faces)))
         self._apply_positions()
         # per held entry, its pressure at the end of the last interval if it was live then
         # (NaN: not live, or no interval yet): the jump of the next interval's boundary data
         self._last_live = np.full((b, lay.n_held), np.nan)
+        # scratch of the compiled per-interval parts
+        self._zero = np.ascontiguousarray(self._par.vol[0] == 0.0)
+        self._mode = np.zeros((b, lay.n_free), dtype=np.int64)
+        self._live = np.zeros((b, lay.n_held), dtype=np.bool_)
+        self._scratch = (np.zeros(lay.n_free, dtype=np.int64), np.zeros(lay.n_free, dtype=np.bool_))
+        # per held entry, the highest floor of a channel end joined to it (a set pressure must
+        # stay above it); the node faces of the regulators, with their held entries
+        self._held_floor = np.full((b, lay.n_held), -np.inf)
+        for k, (j_in, j_far) in enumerate(zip(lay.ch_in, lay.ch_far)):
+            for j in (j_in, j_far):
+                if j >= lay.n_free:
+                    self._held_floor[:, j - lay.n_free] = np.maximum(self._held_floor[:, j - lay.n_free],
+                                                                     self._par.floor[:, k])
+        self._initial_held = {k: getattr(self._par, f"held_{k}").copy() for k in HELD_ROWS}
+        self._regulator_faces = [(e, lay.face_a[e] - lay.n_free) for e, f in enumerate(lay.faces)
+                                 if f[3] == FACE_REGULATOR]
 
     # --- plumbing -----------------------------------------------------------------------
     def _masses(self):
@@ -149,90 +197,35 @@ class BatchedNetworkStepper:
         return mval, dm
 
     def _apply_positions(self):
-        for name, paths in self.layout.switching.items():
-            for c in range(self.batch_size):
-                open_ = set(self._switching[name].open_paths(self._position[name][c]))
-                for pair, e in paths.items():
-                    self._fopen[c, e] = 1.0 if pair in open_ else 0.0
+        for name, (faces, flags) in self._flags.items():
+            self._fopen[:, faces] = flags[self._codes[name]]
 
     def _held_now(self, t):
-        top, par = self._top, self._par
-        out = np.empty((self.batch_size, self.layout.n_held))
-        for c in range(self.batch_size):
-            for j in range(self.layout.n_held):
-                out[c, j] = kn.held_pressure(int(top.held_kind[j]), par.held_p[c, j], par.held_p0[c, j],
-                                             par.held_lag[c, j], t)
-        return out
+        """(B, NH) pressure of every held entry at time t (s), Pa gauge."""
+        par = self._par
+        return kn.held_pressures(self._top.held_kind, par.held_p, par.held_p0, par.held_t0, par.held_lag, t,
+                                 np.empty((self.batch_size, self.layout.n_held)))
 
     def _node_pressures(self, held):
         """(B, NF + NH) pressures of every node (free from the state, held given)."""
         return np.concatenate([self._mem.x[:, self.layout.n_cells:], held], axis=1)
 
     def _parts(self):
-        """The interval's (open flags (B, E), node modes (B, NF), live held entries (B, NH)):
-        a held entry is live when an open face touches it; a zero-volume node is settled,
-        or pinned when its group (zero-volume nodes joined by open faces) has no open face
-        to anything that holds gas or a pressure (the reference's ``_interval_parts``)."""
-        lay = self.layout
-        nf, nh = lay.n_free, lay.n_held
-        zero = self._par.vol[0] == 0.0
-        b = self.batch_size
-        mode = np.zeros((b, nf), dtype=np.int64)
-        live = np.zeros((b, nh), dtype=np.bool_)
-        ends = [j for j in lay.ch_in] + [j for j in lay.ch_far if j >= 0]
-        for c in range(b):
-            faces = [(a, q) for e, (a, q) in enumerate(zip(lay.face_a, lay.face_b)) if self._fopen[c, e] > 0]
-            for j in ends + [a for f in faces for a in f]:
-                if j >= nf:
-                    live[c, j - nf] = True
-            parent = list(range(nf))
-
-            def root(j):
-                while parent[j] != j:
-                    j = parent[j]
-                return j
-
-            for a, q in faces:
-                if a < nf and q < nf and zero[a] and zero[q]:
-                    parent[root(a)] = root(q)
-            anchored = set()
-            for j in ends:
-                if j < nf and zero[j]:
-                    anchored.add(root(j))
-            for a, q in faces:
-                for near, far in ((a, q), (q, a)):
-                    if near < nf and zero[near] and not (far < nf and zero[far]):
-                        anchored.add(root(near))
-            for j in range(nf):
-                if zero[j]:
-                    mode[c, j] = kn.ZERO_SETTLED if root(j) in anchored else kn.ZERO_PINNED
-        return self._fopen, mode, live
+        """The interval's (open flags (B, E), node modes (B, NF), live held entries (B, NH)),
+        compiled for every copy at once (:func:`~pneugym.network._kernel.interval_parts`)."""
+        top = self._top
+        kn.interval_parts(top.face_a, top.face_b, top.ch_in, top.ch_far, self._zero, self._fopen, self._mode,
+                          self._live, *self._scratch)
+        return self._fopen, self._mode, self._live
 
     def _jump(self, held, live, fixed):
-        """(B,) the jump of the live boundary pressures at the start of an interval, Pa: for a
-        held entry live in the last interval too, its change since; for one newly live, its
-        difference to the pressures at the other ends of its open faces (FluidStepper's
-        inlet jump, entry by entry; the reference's ``_jump``). 0 with fixed steps."""
-        lay, x = self.layout, self._mem.x
-        b, nf = self.batch_size, lay.n_free
-        jump = np.zeros(b)
-        if fixed:
-            return jump
-        pn = self._node_pressures(held)
-        for c in range(b):
-            for j in np.flatnonzero(live[c]):
-                last = self._last_live[c, j]
-                if not np.isnan(last):
-                    jump[c] = max(jump[c], abs(held[c, j] - last))
-                    continue
-                node = nf + j
-                others = [x[c, lo] for k, (_, lo, _) in enumerate(lay.channels) if lay.ch_in[k] == node]
-                others += [x[c, lo + n - 1] for k, (_, lo, n) in enumerate(lay.channels) if lay.ch_far[k] == node]
-                for e, (a, q) in enumerate(zip(lay.face_a, lay.face_b)):
-                    if self._fopen[c, e] > 0 and node in (a, q):
-                        others.append(pn[c, q if a == node else a])
-                if others:
-                    jump[c] = max(jump[c], float(np.max(np.abs(held[c, j] - np.array(others)))))
+        """(B,) the jump of the live boundary pressures at the start of an interval, Pa
+        (:func:`~pneugym.network._kernel.boundary_jumps`); 0 with fixed steps."""
+        jump = np.zeros(self.batch_size)
+        if not fixed:
+            top = self._top
+            kn.boundary_jumps(self._mem.x, held, self._last_live, live, self._fopen, top.ch_lo, top.ch_n,
+                              top.ch_in, top.ch_far, top.face_a, top.face_b, jump)
         return jump
 
     def _switch_times(self, t0, t1):
@@ -255,7 +248,7 @@ class BatchedNetworkStepper:
                                  f"{t1 - t0:g} s, more than max_steps={self.max_steps:,}: use fixed_step >= "
                                  f"{(t1 - t0) / self.max_steps:.6g} s, a larger max_steps or shorter intervals")
         mem = self._mem
-        saved = ([a.copy() for a in mem], {k: list(v) for k, v in self._position.items()}, self._fopen.copy(),
+        saved = ([a.copy() for a in mem], {k: v.copy() for k, v in self._codes.items()}, self._fopen.copy(),
                  self._last_live.copy())
         edges = [t0] + self._switch_times(t0, t1) + [t1]
         settings = (self.rtol, self.atol, h, self.max_principle_slack, self.rest_tolerance, self.max_steps,
@@ -281,7 +274,7 @@ class BatchedNetworkStepper:
             for dst, src in zip(mem, saved[0]):
                 dst[...] = src
             mem.status.fill(sc.OK)
-            self._position, self._fopen, self._last_live = saved[1:]
+            self._codes, self._fopen, self._last_live = saved[1:]
             self.t = t0
             raise
         return self
@@ -289,11 +282,11 @@ class BatchedNetworkStepper:
     def _schedule_positions(self, t):
         changed = False
         for name, v in self._switching.items():
-            if v.driven_by == "schedule":
-                for c in range(self.batch_size):
-                    pos = self.networks[c].components[name].position_at(t)
-                    changed |= pos != self._position[name][c]
-                    self._position[name][c] = pos
+            if v.driven_by == "schedule":  # (the copies share their schedules: one topology)
+                code = v.positions.index(v.position_at(t))
+                codes = self._codes[name]
+                changed |= bool(np.any(codes != code))
+                codes[:] = code
         if changed:
             self._apply_positions()
 
@@ -324,36 +317,61 @@ class BatchedNetworkStepper:
                                  f"{', '.join(self._switching) or 'none'}")
         if v.driven_by != "action":
             raise ParameterError(f"set_position: {v.kind} {valve_name!r} follows its schedule, not the action")
-        b = self.batch_size
-        items = [positions] * b if isinstance(positions, str) else list(positions)
-        if len(items) != b:
-            raise ParameterError(f"set_position {valve_name!r}: give one position or {b}, got {len(items)}")
-        items = [check_choice(f"{v.kind} {valve_name!r} position", p, v.positions) for p in items]
-        self._position[valve_name] = items
+        self._codes[valve_name] = position_codes(f"{v.kind} {valve_name!r} position", positions, v.positions,
+                                                 self.batch_size)
         self._apply_positions()
 
+    def set_pressure(self, name: str, pressures) -> None:
+        """Set the gauge pressure (Pa) of a pressure source, or the set pressure of a regulator
+        (one for every copy, or B of them), from now on: it acts from the next
+        :meth:`advance`. A source steps (the next advance's first step is shortened as after
+        any boundary jump); a regulator's output goes on from what it gives now toward the
+        new set pressure with its lag, and its droop scales with the new set pressure. The
+        set pressures are part of :meth:`get_state`."""
+        lay, par = self.layout, self._par
+        js = [j for j, (_, _, src) in enumerate(lay.held) if src == name]
+        comp = self.networks[0].components.get(name)
+        if not isinstance(comp, (PressureSource, Regulator)) or not js:
+            names = [c.name for c in self.networks[0].of_type(PressureSource, Regulator)]
+            raise ParameterError(f"set_pressure: no pressure_source or regulator named {name!r}; they are: "
+                                 f"{', '.join(names) or 'none'}")
+        label = f"{comp.kind} {name!r} {'pressure_pa' if isinstance(comp, PressureSource) else 'set_pressure_pa'}"
+        p = _per_copy(label, pressures, self.batch_size)
+        low = np.maximum(-par.pa, self._held_floor[:, js].max(axis=1))
+        bad = ~((p > low) & (p <= MAX_GAUGE_PRESSURE_PA))
+        if bad.any():
+            c = int(np.flatnonzero(bad)[0])
+            raise ParameterError(f"{label} must be in ({float(low[c]):g}, {MAX_GAUGE_PRESSURE_PA:g}] Pa gauge "
+                                 f"(above -p_atm and the collapse pressure of a channel joined to it, "
+                                 f"docs/model.md C9), got {p[c]:g}")
+        now = self._held_now(self.t)
+        for j in js:
+            par.held_p0[:, j], par.held_t0[:, j], par.held_p[:, j] = now[:, j], self.t, p
+        self._set_droop()
+
     def set_source_pressure(self, source_name: str, pressures) -> None:
-        """Set a pressure source's gauge pressure, Pa (one for every copy, or B of them): a step
-        that acts from the next :meth:`advance` (whose first step is shortened as after any
-        boundary jump). The new pressure is not part of :meth:`get_state`."""
-        comp = self.networks[0].components.get(source_name)
-        js = [j for j, (_, kind, src) in enumerate(self.layout.held) if src == source_name and kind == HELD_FIXED]
-        if not isinstance(comp, PressureSource) or not js:
+        """:meth:`set_pressure` of a pressure source (the older name)."""
+        if not isinstance(self.networks[0].components.get(source_name), PressureSource):
             names = [c.name for c in self.networks[0].of_type(PressureSource)]
             raise ParameterError(f"set_source_pressure: no pressure_source named {source_name!r}; pressure "
                                  f"sources: {', '.join(names) or 'none'}")
-        p = _per_copy(f"pressure_source {source_name!r} pressure_pa", pressures, self.batch_size)
-        bad = ~((p > -self._par.pa) & (p <= MAX_GAUGE_PRESSURE_PA))
-        if bad.any():
-            c = int(np.flatnonzero(bad)[0])
-            raise ParameterError(f"pressure_source {source_name!r} pressure_pa must be in (-p_atm = "
-                                 f"{-float(self._par.pa[c]):g}, {MAX_GAUGE_PRESSURE_PA:g}] Pa gauge, got {p[c]:g}")
-        for j in js:
-            self._par.held_p[:, j] = p
+        self.set_pressure(source_name, pressures)
+
+    def _set_droop(self) -> None:
+        """Each regulator face's droop scale from its regulator's set pressure now."""
+        par = self._par
+        for e, j in self._regulator_faces:
+            par.face_par[:, e, 1] = REGULATOR_DROOP * (par.held_p[:, j] + par.pa)
+
+    def set_points(self) -> dict:
+        """Each pressure source's and regulator's (set) pressure per copy, Pa gauge ((B,) each)."""
+        return {src: self._par.held_p[:, j].copy() for j, (_, _, src) in enumerate(self.layout.held)
+                if isinstance(self.networks[0].components.get(src), (PressureSource, Regulator))}
 
     def positions(self) -> dict:
         """Each switching valve's position per copy (a list of B names)."""
-        return {name: list(p) for name, p in self._position.items()}
+        return {name: [self._switching[name].positions[k] for k in codes.tolist()]
+                for name, codes in self._codes.items()}
 
     # --- read-outs ----------------------------------------------------------------------
     def _fluxes(self):
@@ -480,9 +498,10 @@ class BatchedNetworkStepper:
         network (JSON-able), which goes on bit for bit from it."""
         c = check_int("copy", c, 0, self.batch_size - 1)
         full = self.get_state()
-        out = {k: v[c:c + 1] for k, v in full.items() if k not in ("t", "positions")}
+        out = {k: v[c:c + 1] for k, v in full.items() if k not in ("t", "positions", "held")}
         out["t"] = full["t"]
-        out["positions"] = {name: p[c:c + 1] for name, p in full["positions"].items()}
+        for table in ("positions", "held"):
+            out[table] = {name: rows[c:c + 1] for name, rows in full[table].items()}
         return out
 
     def get_state(self) -> dict:
@@ -491,27 +510,32 @@ class BatchedNetworkStepper:
         return {"t": self.t, "x": mem.x.tolist(), "gas": mem.gas.tolist(), "gas_lo": mem.gas_lo.tolist(),
                 "state": mem.state.tolist(), "inflow": mem.inflow.tolist(), "counters": mem.counters.tolist(),
                 "gas0": self._gas0.tolist(), "positions": self.positions(),
+                "held": {k: getattr(self._par, f"held_{k}").tolist() for k in HELD_ROWS},
                 "last_live": [[None if np.isnan(v) else float(v) for v in row] for row in self._last_live]}
 
     def set_state(self, state: dict) -> None:
         """Restore a :meth:`get_state` dict of a stepper of the same networks, after
         checking every field; ParameterError naming the field."""
         arrays, counters, positions, last = self._checked_state(state)
+        held = self._checked_held(state, arrays["t"])
         mem = self._mem
         mem.x[:], mem.gas[:], mem.gas_lo[:] = arrays["x"], arrays["gas"], arrays["gas_lo"]
         mem.state[:], mem.inflow[:], self._gas0[:] = arrays["state"], arrays["inflow"], arrays["gas0"]
         if counters is not None:
             mem.counters[:] = counters
         self.t = arrays["t"]
-        self._position = positions
+        self._codes = positions
         self._apply_positions()
         self._last_live = last
+        for k, row in held.items():
+            getattr(self._par, f"held_{k}")[:] = row
+        self._set_droop()
 
     def _checked_state(self, state):
         """The fields of ``state`` as arrays, each checked: finite, of this stepper's shape,
         pressures above the floor, gas positive and held by the pressures, counts integers."""
         mem, n = self._mem, self.n_unknowns
-        check_table("state", state, STATE_FIELDS, ("counters", "last_live"))
+        check_table("state", state, STATE_FIELDS, STATE_OPTIONAL)
         out = {"t": check_range("state t", state["t"], 0.0, MAX_STATE_TIME_S, unit="s", scalar=True),
                "x": check_array("state x", state["x"], mem.x.shape, self._floor, low_open=True, unit="Pa gauge")}
         vol = np.ones(n, bool)
@@ -555,7 +579,31 @@ class BatchedNetworkStepper:
             if not isinstance(items, list) or len(items) != self.batch_size:
                 raise ParameterError(f"state positions.{name} must be a list of {self.batch_size} positions, "
                                      f"got {show(items)}")
-            out[name] = [check_choice(f"state positions.{name}[{c}]", p, v.positions) for c, p in enumerate(items)]
+            out[name] = position_codes(f"state positions.{name}", items, v.positions, self.batch_size)
+        return out
+
+    def _checked_held(self, state, t) -> dict:
+        """The set pressures of ``state`` (the networks' own where it has none), checked."""
+        table = state.get("held")
+        if table is None:
+            return {k: self._initial_held[k] for k in HELD_ROWS}
+        check_table("state held", table, HELD_ROWS)
+        shape, par = self._par.held_p.shape, self._par
+        low = np.maximum(-par.pa[:, None], self._held_floor)
+        atm_low = np.broadcast_to(-par.pa[:, None], shape)
+        out = {"p": check_array("state held.p", table["p"], shape, low, MAX_GAUGE_PRESSURE_PA, low_open=True,
+                                unit="Pa gauge"),
+               "p0": check_array("state held.p0", table["p0"], shape, atm_low, MAX_GAUGE_PRESSURE_PA,
+                                 low_open=True, unit="Pa gauge"),
+               "t0": check_array("state held.t0", table["t0"], shape, 0.0, t, unit="s")}
+        fixed = self._top.held_kind != HELD_REGULATOR
+        if np.any(out["p0"][:, fixed] != 0.0) or np.any(out["t0"][:, fixed] != 0.0):
+            raise ParameterError("state held: p0 and t0 of a pressure source or the atmosphere must be 0 "
+                                 "(only a regulator's output lags)")
+        atm = [j for j, (_, _, src) in enumerate(self.layout.held)
+               if not isinstance(self.networks[0].components.get(src), (PressureSource, Regulator))]
+        if np.any(out["p"][:, atm] != self._initial_held["p"][:, atm]):
+            raise ParameterError("state held.p: the atmosphere's pressure is its network's (0 Pa gauge)")
         return out
 
     def _checked_last(self, state) -> np.ndarray:

@@ -68,7 +68,15 @@ from pneugym.network._assembly import (
     open_flags,
     switch_resolution,
 )
-from pneugym.network.components import CHANNELS, CheckValve, FlowSensor, PressureSensor, Valve32
+from pneugym.network.components import (
+    CHANNELS,
+    CheckValve,
+    FlowSensor,
+    PressureSensor,
+    PressureSource,
+    Regulator,
+    Valve32,
+)
 
 #: Settling the zero-volume nodes stops when the last correction moved none by more than
 #: this fraction of its absolute pressure (Newton converges quadratically, so the pressures
@@ -85,6 +93,10 @@ _STATE_ATTRS = ("x", "_gas", "_gas_lo", "_inflow", "_total", "_action", "t", "_g
 #: The fields of a :meth:`NetworkStepper.get_state`.
 STATE_FIELDS = ("t", "x", "gas", "gas_lo", "gas0", "inflow", "total_inflow", "positions", "h_last",
                 "jump_const", "overshoot", "last_live", "stats")
+#: The rows of a state's ``held`` table (may be left out: the network's own): each held
+#: entry's set pressure (Pa gauge), a regulator's output when it was set (Pa gauge), and the
+#: time it was set (s).
+HELD_ROWS = ("p", "p0", "t0")
 
 #: One evaluation of the network: faces (F, dF/dp_a, dF/dp_b), net inflow f and gross
 #: flux over P, the Newton matrix A (sparse, over x) and its diagonal.
@@ -163,6 +175,34 @@ class NetworkStepper:
                                  f"set_position is for valves without one")
         self._action[valve_name] = check_choice(f"{valve.kind} {valve_name!r} position", position,
                                                 valve.positions)
+
+    def set_pressure(self, name: str, pressure: float) -> None:
+        """Set a pressure source's gauge pressure or a regulator's set pressure (Pa) from now
+        on (the compiled stepper's :meth:`~pneugym.network.BatchedNetworkStepper.set_pressure`):
+        a source steps, a regulator's output goes on from what it gives now toward it."""
+        comp = self.network.components.get(name)
+        js = [j for j, h in enumerate(self.layout.held) if h.source == name]
+        if not isinstance(comp, (PressureSource, Regulator)) or not js:
+            names = [c.name for c in self.network.of_type(PressureSource, Regulator)]
+            raise ParameterError(f"set_pressure: no pressure_source or regulator named {name!r}; they are: "
+                                 f"{', '.join(names) or 'none'}")
+        label = f"{comp.kind} {name!r} {'pressure_pa' if isinstance(comp, PressureSource) else 'set_pressure_pa'}"
+        low = max([-self.p_atm] + [self._held_floor(j) for j in js])
+        p = check_range(label, pressure, low, MAX_GAUGE_PRESSURE_PA, low_open=True, unit="Pa gauge", scalar=True)
+        now = held_pressures(self.layout, self.t)
+        for j in js:
+            h = self.layout.held[j]
+            h.p0, h.t0, h.pressure = float(now[j]) if h.lag >= 0.0 else 0.0, self.t if h.lag >= 0.0 else 0.0, p
+
+    def _held_floor(self, j: int) -> float:
+        """The highest floor (Pa gauge) of a channel end joined to held entry ``j``."""
+        k = self.layout.n_unknowns + j
+        return max([c.floor for c in self.layout.channels if k in (c.inlet, c.far)] + [-math.inf])
+
+    def set_points(self) -> dict:
+        """Each pressure source's and regulator's (set) pressure now, Pa gauge."""
+        return {h.source: h.pressure for h in self.layout.held
+                if isinstance(self.network.components.get(h.source), (PressureSource, Regulator))}
 
     def _switch_times(self, t0: float, t1: float) -> list:
         """Schedule switch times inside (t0, t1), sorted, but for those within the clock's
@@ -695,15 +735,18 @@ class NetworkStepper:
                 "gas0": self._gas0, "inflow": self._inflow.tolist(), "total_inflow": list(self._total),
                 "positions": dict(self._action), "h_last": self._h_last, "jump_const": self._jump_const,
                 "overshoot": self._overshoot, "last_live": {str(k): v for k, v in self._last_live.items()},
-                "stats": dict(self._stats)}
+                "stats": dict(self._stats),
+                "held": {k: [getattr(h, "pressure" if k == "p" else k) for h in self.layout.held]
+                         for k in HELD_ROWS}}
 
     def set_state(self, state: dict) -> None:
         """Restore a :meth:`get_state` of this network, after checking every field (finite,
         of this network's shape, pressures above the floor, gas positive and held by the
         pressures, counts integers); ParameterError naming the field."""
         n, m = self.layout.n_unknowns, self.layout.n_held
-        check_table("state", state, STATE_FIELDS)
+        check_table("state", state, STATE_FIELDS, ("held",))
         t = check_range("state t", state["t"], 0.0, sc.MAX_STATE_TIME_S, unit="s", scalar=True)
+        held = self._checked_held(state.get("held"), t)
         x = check_array("state x", state["x"], (n,), self._floor, low_open=True, unit="Pa gauge")
         gas = check_array("state gas", state["gas"], (n,), np.where(self._zero, -math.inf, 0.0), low_open=True,
                           unit="Pa m^3")  # a zero-volume node's gas is round-off
@@ -722,6 +765,31 @@ class NetworkStepper:
         self._action = positions
         self.t, self._gas0, self._total, self._last_live, self._stats = t, gas0, list(total), last, stats
         self._h_last, self._jump_const, self._overshoot = steps
+        for h, p, p0, t0 in zip(self.layout.held, *held):
+            h.pressure, h.p0, h.t0 = p, p0, t0
+
+    def _checked_held(self, table, t) -> tuple:
+        """(set pressures, regulator starts, their times) of a state's ``held`` table, checked
+        (the network's own where there is none)."""
+        lay = self.layout
+        if table is None:
+            start = build_layout(self.network).held
+            return [h.pressure for h in start], [0.0] * lay.n_held, [0.0] * lay.n_held
+        check_table("state held", table, HELD_ROWS)
+        m = lay.n_held
+        low = [max(-self.p_atm, self._held_floor(j)) for j in range(m)]
+        p = check_array("state held.p", table["p"], (m,), np.array(low), MAX_GAUGE_PRESSURE_PA, low_open=True,
+                        unit="Pa gauge")
+        p0 = check_array("state held.p0", table["p0"], (m,), -self.p_atm, MAX_GAUGE_PRESSURE_PA, low_open=True,
+                         unit="Pa gauge")
+        t0 = check_array("state held.t0", table["t0"], (m,), 0.0, t, unit="s")
+        for j, h in enumerate(lay.held):
+            if h.lag < 0.0 and (p0[j] != 0.0 or t0[j] != 0.0):
+                raise ParameterError("state held: p0 and t0 of a pressure source or the atmosphere must be 0 "
+                                     "(only a regulator's output lags)")
+            if not isinstance(self.network.components.get(h.source), (PressureSource, Regulator)) and p[j] != 0.0:
+                raise ParameterError("state held.p: the atmosphere's pressure is its network's (0 Pa gauge)")
+        return p.tolist(), p0.tolist(), t0.tolist()
 
     def _check_gas(self, x, gas, lo, start) -> None:
         """The carried gas against the pressures and against ``start`` (gas0 - inflow)."""
