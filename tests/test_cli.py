@@ -264,7 +264,7 @@ def test_an_os_error_while_writing_is_one_line_naming_the_path(tmp_path, monkeyp
     (["reproduce", "fig4", "--out", "{tmp}/file.txt"], "--out '{tmp}/file.txt' is a file"),
     (["experiment", "valve", "--out", "{tmp}/file.txt"], "--out '{tmp}/file.txt' is a file"),
     (["experiment", "valve", "--video", "{tmp}/v.avi"], "--video must end in"),
-    (["experiment", "sweep", "--param", "open_time", "--values", "0.1", "--out", "{tmp}/file.txt"],
+    (["experiment", "sweep", "--param", "supply_time", "--values", "0.1", "--out", "{tmp}/file.txt"],
      "--out '{tmp}/file.txt' is a file"),
 ])
 def test_every_command_checks_its_outputs_before_the_work(tmp_path, monkeypatch, capsys, argv, words):

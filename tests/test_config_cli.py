@@ -154,7 +154,7 @@ def test_experiment_valve_applies_the_compliance_of_set(tmp_path):
     headings = []
     for extra in ([], ["--set", "compliance_rad_per_pa=1.0471975511965977e-06"]):
         out = tmp_path / f"v{len(headings)}"
-        assert main(["experiment", "valve", "--schedule", "open:0.1", "--no-plots", "--out", str(out),
+        assert main(["experiment", "valve", "--schedule", "supply:0.1", "--no-plots", "--out", str(out),
                      *extra]) == 0
         headings.append(json.loads((out / "valve.json").read_text())["summary"]["final_heading_deg"])
     assert headings[1] == pytest.approx(2 * headings[0], rel=1e-9)
@@ -162,7 +162,7 @@ def test_experiment_valve_applies_the_compliance_of_set(tmp_path):
 
 def test_experiment_valve_takes_a_config_file(tmp_path):
     out = tmp_path / "v"
-    assert main(["experiment", "valve", "--schedule", "open:0.1", "--no-plots", "--out", str(out),
+    assert main(["experiment", "valve", "--schedule", "supply:0.1", "--no-plots", "--out", str(out),
                  "--config", str(_six_bladders(tmp_path)), "--wall", "6e-6"]) == 0
     cfg = json.loads((out / "valve.json").read_text())["config"]
     assert cfg["bladders"] == 6 and cfg["youngs"] == 5e6 and cfg["wall"] == 6e-6

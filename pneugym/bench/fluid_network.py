@@ -115,7 +115,7 @@ def _channel_loop(grids, seq):
     st = FluidStepper(grids)
     t0 = time.perf_counter()
     for pos in seq:
-        set_valve(st, "open" if pos == "supply" else pos, SUPPLY_PA, None)
+        set_valve(st, pos, SUPPLY_PA, None)
         st.advance(CONTROL_STEP_S)
     wall = time.perf_counter() - t0
     return wall, {"work": st.work(), "mass_balance_error": float(np.max(np.abs(st.mass_balance_error()))),

@@ -123,7 +123,7 @@ def _outlet_pressure(case: StressCase, value: float) -> float:
     return max(value, case.p_floor_rel * 0.5) * case.p_in
 
 #: The valve actions of a schedule as states of the three-way valve (pneugym.fluid.valve).
-_VALVE_STATE = {"supply": "open", "sealed": "hold", "vent": "vent"}
+_VALVE_STATE = {"supply": "supply", "sealed": "hold", "vent": "vent"}
 
 
 def apply_action(st, case: StressCase, action) -> float | None:

@@ -1,7 +1,7 @@
 """``pneugym experiment``: scripted valve-timing runs and parameter sweeps.
 
-* ``pneugym experiment valve --schedule open:0.5,hold:1,vent:0.5 --out DIR [--video F]``
-* ``pneugym experiment sweep --param open_time --values 0.1,0.2,0.5 --out DIR [--workers N]``
+* ``pneugym experiment valve --schedule supply:0.5,hold:1,vent:0.5 --out DIR [--video F]``
+* ``pneugym experiment sweep --param supply_time --values 0.1,0.2,0.5 --out DIR [--workers N]``
 * either on a network: ``--network FILE [--valve NAME]``; sweep ``--param supply_line.length``
 
 The code lives in :mod:`pneugym.experiments`; this module only parses arguments.
@@ -31,8 +31,8 @@ def _valve_arguments(p):
     d = _DEFAULTS
     g = p.add_argument_group("schedule")
     g.add_argument("--schedule", default=None,
-                   help="phases STATE:SECONDS, comma separated; states open (valve to the supply), "
-                        "hold (sealed), vent (valve to atmosphere); default open:0.5,hold:1,vent:0.5")
+                   help="phases STATE:SECONDS, comma separated; states supply (valve to the supply), "
+                        "hold (sealed), vent (valve to atmosphere); default supply:0.5,hold:1,vent:0.5")
     g.add_argument("--events", metavar="FILE", default=None,
                    help="switching events (time_s, state) from a .json or .csv file instead of "
                         "--schedule; end with (T, end) or give --duration")
@@ -51,7 +51,7 @@ def _valve_arguments(p):
     n = p.add_argument_group("network (docs/network.md, 'Running a network')")
     n.add_argument("--network", metavar="FILE", default=None,
                    help="run the schedule on this network description instead of one actuator: it drives "
-                        "the network's switching valve (open/hold/vent = supply/hold/vent); --set "
+                        "the network's switching valve (supply/hold/vent; a valve22 opens at supply); --set "
                         "NAME.FIELD=VALUE sets a component's field")
     n.add_argument("--valve", metavar="NAME", default=None,
                    help="the switching valve the schedule drives (default: the network's only one without "
@@ -85,7 +85,7 @@ def add_arguments(parser) -> None:
                                    "line per finished point in OUT/sweep.jsonl (rerun to resume), "
                                    "then OUT/sweep.json and OUT/sweep.png.")
     s.add_argument("--param", required=True,
-                   help="parameter: open_time, hold_time, vent_time (every phase of that state), "
+                   help="parameter: supply_time, hold_time, vent_time (every phase of that state), "
                         "repeat, pi_E (sets E so that the bladders' E w / (p_in r) has the value, "
                         "p_in = supply), pi_P (sets p_atm = value x supply), bladders (N), length, "
                         "r_channel, r_bladder, wall, youngs, supply_pa, conductance_m3, model, ... "

@@ -282,7 +282,7 @@ class ValveTask(ReachTask):
     """
 
     name = "valve"
-    SUPPLY, HOLD, VENT = valve.OPEN, valve.HOLD, valve.VENT  # the fluid layer's valve positions
+    SUPPLY, HOLD, VENT = valve.SUPPLY, valve.HOLD, valve.VENT  # the fluid layer's valve positions
 
     def __init__(self, config: PneuConfig, batch_size: int):
         if config.regulator_lag_s != 0.0:

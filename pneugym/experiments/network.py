@@ -1,13 +1,13 @@
 """Valve experiments on a network: a :class:`~pneugym.experiments.schedule.Schedule` drives one
 switching valve of a network description (``pneugym experiment valve --network FILE``).
 
-The schedule's states map onto the valve's positions: ``open`` -> "supply" (Valve32) or
+The schedule's states map onto the valve's positions: ``supply`` -> "supply" (Valve32) or
 "open" (Valve22), ``hold`` -> "hold" / "closed", ``vent`` -> "vent" (a Valve22 has none).
 They are written into the valve's ``schedule`` field, so the run's JSON (which records the
 whole network) repeats it. A network without a switching valve takes a schedule of one
-``open`` phase: its sources act from t = 0, the ideal valve at the source.
+``supply`` phase: its sources act from t = 0, the ideal valve at the source.
 
-**Response time** of an actuator: the time from the start of the first ``open`` phase until
+**Response time** of an actuator: the time from the start of the first ``supply`` phase until
 its mean bladder pressure (the quantity the tip heading follows, Eq. 19: heading =
 compliance x the sum of the bladder pressures) first reaches 90 % of the way from its value
 at that start to its value at the end of the phase (linear interpolation between samples;
@@ -41,8 +41,8 @@ from pneugym.outputs import write_text
 
 RESPONSE_FRACTION = 0.9
 #: Positions of each switching valve for the schedule states.
-STATE_POSITIONS = {Valve32: {"open": "supply", "hold": "hold", "vent": "vent"},
-                   Valve22: {"open": "open", "hold": "closed"}}
+STATE_POSITIONS = {Valve32: {"supply": "supply", "hold": "hold", "vent": "vent"},
+                   Valve22: {"supply": "open", "hold": "closed"}}
 #: The run's own fields :meth:`NetworkValveConfig.with_params` takes besides NAME.FIELD.
 RUN_PARAMETERS = ("dt_out", "rtol", "fixed_step", "backend")
 #: Metrics of every network run (plus response_NAME_s and final_pressure_NAME_pa per actuator).
@@ -132,9 +132,9 @@ class NetworkValveConfig:
         data = copy.deepcopy(self.network)
         valve = self.driven_valve()
         if valve is None:
-            if [p.state for p in schedule.phases] != ["open"]:
+            if [p.state for p in schedule.phases] != ["supply"]:
                 raise ParameterError(f"the network has no switching valve for the schedule to drive; it takes "
-                                     f"one open phase (its sources act from t = 0), got {schedule.to_text()!r}")
+                                     f"one supply phase (its sources act from t = 0), got {schedule.to_text()!r}")
             return network_from_dict(data)
         table = STATE_POSITIONS[type(valve)]
         positions = []
@@ -174,10 +174,10 @@ class NetworkValveResult:
         return out
 
     def open_phase(self) -> tuple[float, float] | None:
-        """(start, end) of the first open phase, s (None: no open phase)."""
+        """(start, end) of the first supply phase, s (None: no supply phase)."""
         starts = self.schedule.switch_times()
         for ph, t0 in zip(self.schedule.phases, starts):
-            if ph.state == "open":
+            if ph.state == "supply":
                 return t0, t0 + ph.duration
         return None
 
@@ -199,7 +199,7 @@ class NetworkValveResult:
         out = self.run.to_json()
         out.update(config={k: v for k, v in self.config.to_json().items() if k != "network"},
                    schedule=self.schedule.to_json(), summary=self.summary(),
-                   response_definition=f"time from the start of the first open phase until an actuator's "
+                   response_definition=f"time from the start of the first supply phase until an actuator's "
                                        f"mean bladder pressure first reaches {RESPONSE_FRACTION:g} of the "
                                        f"way from its value then to its value at the end of that phase")
         return out

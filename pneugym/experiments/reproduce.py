@@ -237,7 +237,7 @@ def _actuation_delays(quick):
     cases = [(10, "resolved")] if quick else [(n, m) for n in FIG4_BLADDERS for m in FIG4_MODELS]
     for n, m in cases:
         cfg = ValveConfig.from_params(bladders=n, model=m, conductance_m3="ideal", dt_out=0.02, rtol=1e-5)
-        res = run_valve(Schedule.parse("open:30"), cfg)
+        res = run_valve(Schedule.parse("supply:30"), cfg)
         delay[_case_name(n, m)] = res.summary()["delay_s"]
         far = res.p_bladder[:, -1]
         rise[_case_name(n, m)] = {f"{round(100 * f)}%": crossing_time(res.t, far, f * FIG4_P_IN)

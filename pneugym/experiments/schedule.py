@@ -3,16 +3,17 @@
 A :class:`Schedule` is a sequence of :class:`Phase` s, each a valve state held for a
 duration (s). The three states are those of a three-way inlet valve:
 
-* ``"open"``  -- the inlet connects to the supply (a reservoir at the supply pressure);
+* ``"supply"`` -- the inlet connects to the supply (a reservoir at the supply pressure);
 * ``"hold"``  -- the valve is closed: the inlet is sealed, the gas inside is trapped;
 * ``"vent"``  -- the inlet connects to the atmosphere (0 Pa gauge).
 
-Aliases accepted on input: ``supply`` = open, ``seal``/``sealed``/``close``/``closed`` =
-hold, ``exhaust`` = vent (they are stored under the canonical name).
+Aliases accepted on input: ``seal``/``sealed``/``close``/``closed`` = hold, ``exhaust`` =
+vent (they are stored under the canonical name); the older ``open`` is read as ``supply``
+with a deprecation warning.
 
 Two ways to write one:
 
-* a phase list, ``"open:0.5,hold:1,vent:0.5"`` (:meth:`Schedule.parse`);
+* a phase list, ``"supply:0.5,hold:1,vent:0.5"`` (:meth:`Schedule.parse`);
 * a list of switching events ``(time_s, state)`` (:meth:`Schedule.from_events`,
   :meth:`Schedule.load` for a JSON or CSV file). Event times are absolute, strictly
   increasing and >= 0; before the first event the valve is closed (``hold``); the run ends
@@ -31,18 +32,20 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from pneugym.errors import ParameterError, check_int
-from pneugym.fluid.valve import VALVE_STATES
+from pneugym.fluid.valve import DEPRECATED_STATES, VALVE_STATES, valve_state
 
 END = "end"
-ALIASES = {"open": "open", "supply": "open", "hold": "hold", "seal": "hold", "sealed": "hold",
+ALIASES = {"supply": "supply", "hold": "hold", "seal": "hold", "sealed": "hold",
            "close": "hold", "closed": "hold", "vent": "vent", "exhaust": "vent"}
 #: The default of ``pneugym experiment valve``: inflate, hold, deflate.
-DEFAULT_SCHEDULE = "open:0.5,hold:1,vent:0.5"
+DEFAULT_SCHEDULE = "supply:0.5,hold:1,vent:0.5"
 _TIME_EPS = 1e-12  # relative tolerance when comparing times
 
 
 def canonical_state(state) -> str:
     """The canonical valve state for ``state`` (case-insensitive, aliases allowed)."""
+    if isinstance(state, str) and state.strip().lower() in DEPRECATED_STATES:
+        return valve_state(state.strip().lower())
     if not isinstance(state, str) or state.strip().lower() not in ALIASES:
         raise ParameterError(f"valve state must be one of {', '.join(VALVE_STATES)} (aliases: "
                              f"{', '.join(k for k in ALIASES if k not in VALVE_STATES)}), "
@@ -63,7 +66,7 @@ def _seconds(name: str, value, *, allow_zero: bool) -> float:
 
 @dataclass(frozen=True)
 class Phase:
-    """One valve state (``open``, ``hold`` or ``vent``) held for ``duration`` seconds (> 0)."""
+    """One valve state (``supply``, ``hold`` or ``vent``) held for ``duration`` seconds (> 0)."""
 
     state: str
     duration: float
@@ -84,7 +87,7 @@ class Schedule:
     def __post_init__(self):
         phases = tuple(self.phases)
         if not phases:
-            raise ParameterError("a schedule needs at least one phase, e.g. 'open:0.5'")
+            raise ParameterError("a schedule needs at least one phase, e.g. 'supply:0.5'")
         for k, ph in enumerate(phases):
             if not isinstance(ph, Phase):
                 raise ParameterError(f"phases[{k}] must be a Phase, got {ph!r}")
@@ -93,7 +96,7 @@ class Schedule:
     # -- construction -----------------------------------------------------------------
     @classmethod
     def parse(cls, text: str) -> "Schedule":
-        """``"open:0.5,hold:1,vent:0.5"`` -> Schedule (durations in s)."""
+        """``"supply:0.5,hold:1,vent:0.5"`` -> Schedule (durations in s)."""
         if not isinstance(text, str) or not text.strip():
             raise ParameterError(f"schedule must be a list like {DEFAULT_SCHEDULE!r}, got {text!r}")
         phases = []
@@ -104,7 +107,7 @@ class Schedule:
             state, sep, dur = item.partition(":")
             if not sep:
                 raise ParameterError(f"schedule {text!r}: phase {item!r} must be STATE:SECONDS, "
-                                     f"e.g. 'open:0.5'")
+                                     f"e.g. 'supply:0.5'")
             phases.append(Phase(state, _seconds(f"schedule {text!r}: duration of {item!r}",
                                                 dur.strip(), allow_zero=False)))
         return cls(tuple(phases))
@@ -208,7 +211,7 @@ class Schedule:
         return state
 
     def to_text(self) -> str:
-        """The phase-list form, ``"open:0.5,hold:1"`` (round-trips through :meth:`parse`)."""
+        """The phase-list form, ``"supply:0.5,hold:1"`` (round-trips through :meth:`parse`)."""
         return ",".join(f"{p.state}:{p.duration:.17g}" for p in self.phases)
 
     def to_events(self) -> list[tuple[float, str]]:

@@ -4,8 +4,9 @@ A sweep runs one schedule on one base :class:`~pneugym.experiments.valve.ValveCo
 every point of a grid of parameter values and records the scalar results of each point
 (:meth:`ValveResult.summary`: final bend, actuation delay, ...).
 
-Parameters (:data:`PARAMETERS`): the schedule's phase durations (``open_time``,
-``hold_time``, ``vent_time``: every phase of that state gets the value; ``repeat``), any
+Parameters (:data:`PARAMETERS`): the schedule's phase durations (``supply_time``,
+``hold_time``, ``vent_time``: every phase of that state gets the value; the older
+``open_time`` is read as ``supply_time``, with a deprecation warning; ``repeat``), any
 parameter of :class:`ValveConfig` by its flat name
 (:data:`~pneugym.experiments.valve.CONFIG_PARAMETERS`: ``bladders``, ``r_channel``,
 ``supply_pa``, ...; aliases in :data:`ALIASES`, e.g. ``N``), and the groups of Eq. 29:
@@ -83,7 +84,9 @@ from pneugym.experiments.schedule import Schedule
 from pneugym.experiments.valve import CONFIG_PARAMETERS, METRICS, ValveConfig, run_valve
 from pneugym.outputs import write_text
 
-SCHEDULE_PARAMETERS = ("open_time", "hold_time", "vent_time", "repeat")
+SCHEDULE_PARAMETERS = ("supply_time", "hold_time", "vent_time", "repeat")
+#: Older parameter names, still read (with a deprecation warning).
+DEPRECATED_PARAMETERS = {"open_time": "supply_time"}
 GROUP_PARAMETERS = ("pi_E", "pi_P")
 #: Every sweepable parameter name.
 PARAMETERS = SCHEDULE_PARAMETERS + GROUP_PARAMETERS + CONFIG_PARAMETERS
@@ -133,6 +136,11 @@ def canonical_parameter(name: str) -> str:
     if not isinstance(name, str):
         raise ParameterError(f"parameter name must be a string, got {name!r}")
     name = ALIASES.get(name.strip(), name.strip())
+    if name in DEPRECATED_PARAMETERS:
+        new = DEPRECATED_PARAMETERS[name]
+        warnings.warn(f"sweep parameter {name!r} is now called {new!r}; {name!r} will stop being accepted in a "
+                      f"later release", FutureWarning, stacklevel=2)
+        name = new
     if "." in name:  # NAME.FIELD of a network experiment (checked by NetworkValveConfig.with_params)
         return name
     if name not in PARAMETERS:
@@ -225,7 +233,7 @@ def point_setup(config: ValveConfig, schedule: Schedule, params: dict):
     cfg_params = {}
     for name, value in params.items():
         name = canonical_parameter(name)
-        if name in ("open_time", "hold_time", "vent_time"):
+        if name in ("supply_time", "hold_time", "vent_time"):
             sched = sched.with_durations(name[:-5], value)
         elif name == "repeat":
             repeat = check_int("repeat", value, 1, 100_000)

@@ -9,12 +9,12 @@ of the schedule (the last sample is the end, even when it is not a multiple of `
 
 The valve (at the inlet, x = 0; the far end x = L is sealed):
 
-* ``open``: the inlet connects to a reservoir at ``supply_pa`` through a lumped viscous
+* ``supply``: the inlet connects to a reservoir at ``supply_pa`` through a lumped viscous
   conductance G (``conductance_m3``; the stepper's valve law, flux = G ((p_r + p_atm)^2 -
   (p_0 + p_atm)^2) / (2 mu)), or, with ``conductance_m3 = inf`` ("ideal"), the inlet face is
   held at ``supply_pa``;
 * ``hold``: the inlet is sealed (no flux; the gas mass is constant);
-* ``vent``: as ``open``, to the atmosphere (0 Pa gauge).
+* ``vent``: as ``supply``, to the atmosphere (0 Pa gauge).
 
 Switching times are honoured exactly (the stepper is advanced to each switch); the valve
 state recorded at a sample time is the one in effect from that time on.
@@ -57,9 +57,9 @@ from pneugym.mechanics import (
 )
 from pneugym.outputs import atomic_output, write_text
 
-#: The valve states' colours in the plots (open, hold, vent).
-STATE_COLORS = {"open": "#2ca02c", "hold": "#9e9e9e", "vent": "#d62728"}
-STATE_CODES = {"open": 0, "hold": 1, "vent": 2}
+#: The valve states' colours in the plots (supply, hold, vent).
+STATE_COLORS = {"supply": "#2ca02c", "hold": "#9e9e9e", "vent": "#d62728"}
+STATE_CODES = {"supply": 0, "hold": 1, "vent": 2}
 DELAY_FRACTION = 0.9
 #: Bounds checked before anything is allocated: samples per run (t = 0 to the end every
 #: dt_out), stored pressures (samples x bladders, MAX_OUTPUT_VALUES = 10^7, 80 MB per
@@ -489,7 +489,7 @@ def _shade_states(ax, t, states, alpha=0.12):
 def _state_legend(ax, states):
     import matplotlib.patches as mpatches
 
-    seen = [s for s in ("open", "hold", "vent") if s in states]
+    seen = [s for s in STATE_CODES if s in states]
     handles = [mpatches.Patch(color=STATE_COLORS[s], alpha=0.35, label=s) for s in seen]
     return handles
 
@@ -503,7 +503,7 @@ def plot_heatmap(result: ValveResult, path) -> Path:
     from matplotlib.colors import ListedColormap
 
     ax_v.pcolormesh(_edges(t), [0, 1], codes[None, :], vmin=-0.5, vmax=2.5, shading="flat",
-                    cmap=ListedColormap([STATE_COLORS[s] for s in ("open", "hold", "vent")]))
+                    cmap=ListedColormap([STATE_COLORS[s] for s in STATE_CODES]))
     ax_v.set_yticks([])
     ax_v.set_ylabel("valve", rotation=0, ha="right", va="center")
     span = t[-1] - t[0] if t[-1] > t[0] else 1.0

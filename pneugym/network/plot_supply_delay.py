@@ -47,7 +47,7 @@ def supply_network(length: float | None, rigid: bool = True) -> Network:
 def measure(lengths=LENGTHS_M, rtol: float = 1e-4, backend: str = "compiled") -> dict:
     """Response times (s) of the actuator alone and behind each supply line (``seconds``:
     each run's wall time; in a batch, its share of the batch's)."""
-    sched = Schedule.parse(f"open:{OPEN_S}")
+    sched = Schedule.parse(f"supply:{OPEN_S}")
 
     def config(net):
         return NetworkValveConfig(network_to_dict(net), dt_out=DT_OUT_S, rtol=rtol, backend=backend)

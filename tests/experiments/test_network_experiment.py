@@ -67,18 +67,18 @@ def test_response_time_of_a_first_order_rise_is_tau_ln_10():
 
 
 def test_the_schedule_drives_the_valve_through_its_positions():
-    """open/hold/vent become the 3/2 valve's supply/hold/vent at the phases' start times;
+    """supply/hold/vent become the 3/2 valve's supply/hold/vent at the phases' start times;
     a 2/2 valve has no vent; two action-driven valves need --valve."""
     net = _valve_network(Valve32("v", C=2e-9))
     cfg = NetworkValveConfig(network_to_dict(net))
-    run = cfg.scheduled_network(Schedule.parse("open:0.2,hold:0.1,vent:0.2"))
+    run = cfg.scheduled_network(Schedule.parse("supply:0.2,hold:0.1,vent:0.2"))
     v = run.components["v"]
     assert v.position == "supply" and v.schedule == ((0.2, "hold"), (0.30000000000000004, "vent"))
     assert [v.position_at(t) for t in (0.0, 0.25, 0.4)] == ["supply", "hold", "vent"]
     two = NetworkValveConfig(network_to_dict(_valve_network(Valve22("v", C=2e-9))))
-    assert two.scheduled_network(Schedule.parse("hold:0.1,open:0.1")).components["v"].schedule == ((0.1, "open"),)
+    assert two.scheduled_network(Schedule.parse("hold:0.1,supply:0.1")).components["v"].schedule == ((0.1, "open"),)
     with pytest.raises(ParameterError, match="valve22 'v' has no position for the state 'vent'"):
-        two.scheduled_network(Schedule.parse("open:0.1,vent:0.1"))
+        two.scheduled_network(Schedule.parse("supply:0.1,vent:0.1"))
     both = network_to_dict(_valve_network(Valve32("v", C=2e-9), Valve22("w", C=1e-9)))
     with pytest.raises(ParameterError, match="2 switching valves without a schedule .*--valve"):
         NetworkValveConfig(both)
@@ -86,7 +86,7 @@ def test_the_schedule_drives_the_valve_through_its_positions():
     with pytest.raises(ParameterError, match="valve 'src': not a switching valve"):
         NetworkValveConfig(both, valve="src")
     with pytest.raises(ParameterError, match="no switching valve for the schedule to drive"):
-        NetworkValveConfig(network_to_dict(_fill_network())).scheduled_network(Schedule.parse("open:1,vent:1"))
+        NetworkValveConfig(network_to_dict(_fill_network())).scheduled_network(Schedule.parse("supply:1,vent:1"))
 
 
 def test_experiment_valve_on_a_network_reports_each_actuators_response(tmp_path):
@@ -95,7 +95,7 @@ def test_experiment_valve_on_a_network_reports_each_actuators_response(tmp_path)
     manifold respond at the same time (symmetry, to round-off); gas is conserved."""
     f = save_network(_fill_network(), tmp_path / "net.toml")
     out = tmp_path / "v"
-    assert main(["experiment", "valve", "--network", str(f), "--schedule", "open:0.1", *FAST,
+    assert main(["experiment", "valve", "--network", str(f), "--schedule", "supply:0.1", *FAST,
                  "--out", str(out), "--no-plots"]) == 0
     d = json.loads((out / "valve.json").read_text())
     s = d["summary"]
@@ -115,7 +115,7 @@ def test_a_sweep_of_a_network_field_changes_the_response(tmp_path):
     actuators faster, so the response time falls; the sweep records each point's network."""
     f = save_network(_fill_network(), tmp_path / "net.toml")
     out = tmp_path / "sw"
-    assert main(["experiment", "sweep", "--network", str(f), "--schedule", "open:0.1", *FAST,
+    assert main(["experiment", "sweep", "--network", str(f), "--schedule", "supply:0.1", *FAST,
                  "--param", "orifice.C", "--values", "5e-10,4e-9", "--out", str(out), "--workers", "1",
                  "--no-progress", "--no-plots"]) == 0
     d = json.loads((out / "sweep.json").read_text())
@@ -134,7 +134,7 @@ def test_a_sweep_of_a_network_field_changes_the_response(tmp_path):
 ])
 def test_network_experiment_errors_are_one_line(tmp_path, capsys, argv, words):
     f = save_network(_fill_network(), tmp_path / "net.toml")
-    assert main(["experiment", *argv, "--network", str(f), "--schedule", "open:0.1",
+    assert main(["experiment", *argv, "--network", str(f), "--schedule", "supply:0.1",
                  "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and words in err[0], err

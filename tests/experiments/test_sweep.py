@@ -23,12 +23,12 @@ from pneugym.experiments.sweep import (
 )
 
 CFG = ValveConfig.from_params(bladders=4, dt_out=0.02)
-SCHED = Schedule.parse("open:0.3,hold:0.3")
-POINTS = grid_points([("open_time", [0.1, 0.2, 0.3]), ("pi_E", [0.5, 2.0])])
+SCHED = Schedule.parse("supply:0.3,hold:0.3")
+POINTS = grid_points([("supply_time", [0.1, 0.2, 0.3]), ("pi_E", [0.5, 2.0])])
 
 
 def test_parse_values():
-    assert parse_values("open_time", "0.1, 0.2,0.5") == [0.1, 0.2, 0.5]
+    assert parse_values("supply_time", "0.1, 0.2,0.5") == [0.1, 0.2, 0.5]
     assert parse_values("pi_E", "geom:1,100,3") == pytest.approx([1, 10, 100])
     assert parse_values("hold_time", "lin:0,1,5") == pytest.approx([0, 0.25, 0.5, 0.75, 1])
     assert parse_values("N", "10,30") == [10, 30]
@@ -39,11 +39,11 @@ def test_parse_values():
 @pytest.mark.parametrize("name, text, match", [
     ("bogus", "1", "unknown sweep parameter"),
     ("bladders", "10,12.5", "integers"),
-    ("open_time", "0.1,,0.2", "empty entry"),
-    ("open_time", "a,b", "numbers"),
+    ("supply_time", "0.1,,0.2", "empty entry"),
+    ("supply_time", "a,b", "numbers"),
     ("pi_E", "geom:0,10,3", "A, B > 0"),
     ("pi_E", "lin:1,2", "two numbers and a count"),
-    ("open_time", "inf", "finite"),
+    ("supply_time", "inf", "finite"),
 ])
 def test_bad_values_raise(name, text, match):
     with pytest.raises(ParameterError, match=match):
@@ -51,9 +51,9 @@ def test_bad_values_raise(name, text, match):
 
 
 def test_grid_is_the_product_without_duplicates():
-    pts = grid_points([("open_time", [0.1, 0.2, 0.1]), ("N", [3, 4])])
-    assert pts == [{"open_time": 0.1, "bladders": 3}, {"open_time": 0.1, "bladders": 4},
-                   {"open_time": 0.2, "bladders": 3}, {"open_time": 0.2, "bladders": 4}]
+    pts = grid_points([("supply_time", [0.1, 0.2, 0.1]), ("N", [3, 4])])
+    assert pts == [{"supply_time": 0.1, "bladders": 3}, {"supply_time": 0.1, "bladders": 4},
+                   {"supply_time": 0.2, "bladders": 3}, {"supply_time": 0.2, "bladders": 4}]
     with pytest.raises(ParameterError, match="swept once"):
         grid_points([("N", [3]), ("bladders", [4])])
 
@@ -107,7 +107,7 @@ def test_truncated_last_line_is_dropped_and_redone(tmp_path):
     run_sweep(POINTS[:2], CFG, SCHED, path, workers=1, progress=False)
     good = path.read_text()
     with path.open("a") as fh:
-        fh.write('{"key": "{\\"open_time\\": 0.2')  # a kill in the middle of a write
+        fh.write('{"key": "{\\"supply_time\\": 0.2')  # a kill in the middle of a write
     rep = run_sweep(POINTS[:3], CFG, SCHED, path, workers=1, progress=False)
     assert rep.skipped == 2 and rep.computed == 1
     text = path.read_text()
@@ -117,7 +117,7 @@ def test_truncated_last_line_is_dropped_and_redone(tmp_path):
 def test_results_of_another_base_are_refused(tmp_path):
     path = tmp_path / "s.jsonl"
     run_sweep(POINTS[:1], CFG, SCHED, path, workers=1, progress=False)
-    other = Schedule.parse("open:0.3,hold:0.5")
+    other = Schedule.parse("supply:0.3,hold:0.5")
     with pytest.raises(ParameterError, match="another base"):
         run_sweep(POINTS[:1], CFG, other, path, workers=1, progress=False)
     rep = run_sweep(POINTS[:1], CFG, other, path, workers=1, progress=False, fresh=True)
@@ -128,7 +128,7 @@ def test_killed_cli_sweep_resumes_without_recomputing(tmp_path):
     """Run the CLI, SIGKILL it after its first finished point, resume, check the file."""
     out = tmp_path / "sw"
     args = ["experiment", "sweep", "--param", "pi_E", "--values", "0.5,1,2,4", "--schedule",
-            "open:20", "--bladders", "30", "--workers", "1", "--out", str(out), "--no-progress",
+            "supply:20", "--bladders", "30", "--workers", "1", "--out", str(out), "--no-progress",
             "--no-plots"]
     env = dict(os.environ, MUJOCO_GL=os.environ.get("MUJOCO_GL", "egl"))
     proc = subprocess.Popen([sys.executable, "-m", "pneugym", *args], env=env,
@@ -161,14 +161,14 @@ def test_killed_cli_sweep_resumes_without_recomputing(tmp_path):
 
 def test_cli_sweep_two_parameters(tmp_path, capsys):
     out = tmp_path / "sw2"
-    assert main(["experiment", "sweep", "--param", "open_time", "--values", "0.1,0.2",
-                 "--param2", "N", "--values2", "3,4", "--schedule", "open:0.1,hold:0.2",
+    assert main(["experiment", "sweep", "--param", "supply_time", "--values", "0.1,0.2",
+                 "--param2", "N", "--values2", "3,4", "--schedule", "supply:0.1,hold:0.2",
                  "--workers", "1", "--out", str(out), "--no-progress"]) == 0
     table = json.loads((out / "sweep.json").read_text())
     assert table["metric"] == "final_heading_deg" and len(table["points"]) == 4
     assert (out / "sweep.png").stat().st_size > 1000
     assert "4 computed" in capsys.readouterr().out
-    assert main(["experiment", "sweep", "--param", "open_time", "--values", "0.1",
+    assert main(["experiment", "sweep", "--param", "supply_time", "--values", "0.1",
                  "--param2", "N", "--out", str(out)]) == 2
     assert "go together" in capsys.readouterr().err
 
@@ -246,7 +246,7 @@ def _lines(path):
 
 def test_unknown_metric_is_refused_before_the_sweep(tmp_path, capsys):
     out = tmp_path / "m"
-    assert main(["experiment", "sweep", "--param", "open_time", "--values", "0.1", "--metric", "bogus",
+    assert main(["experiment", "sweep", "--param", "supply_time", "--values", "0.1", "--metric", "bogus",
                  "--out", str(out), "--no-progress"]) == 2
     assert "unknown metric 'bogus'; allowed: final_heading_deg" in capsys.readouterr().err
     assert not (out / "sweep.jsonl").exists()
@@ -257,7 +257,7 @@ def test_metrics_list_is_the_summary_keys():
     from pneugym.experiments.valve import METRICS
 
     cfg = ValveConfig.from_params(bladders=2, dt_out=0.05)
-    keys = set(run_valve(Schedule.parse("open:0.05"), cfg).summary())
+    keys = set(run_valve(Schedule.parse("supply:0.05"), cfg).summary())
     assert set(METRICS) == keys - {"solver_seconds"}
 
 
@@ -265,7 +265,7 @@ def test_grid_size_is_bounded_before_it_is_built():
     from pneugym.experiments.sweep import MAX_POINTS
 
     with pytest.raises(ParameterError, match=f"100000 x 100000 = 10000000000 points; at most {MAX_POINTS}"):
-        grid_points([("open_time", range(100_000)), ("hold_time", range(100_000))])
+        grid_points([("supply_time", range(100_000)), ("hold_time", range(100_000))])
 
 
 def test_a_second_sweep_into_the_same_file_is_refused_while_the_first_holds_the_lock(tmp_path):
@@ -298,16 +298,16 @@ def test_failed_points_are_kept_and_computed_again_with_retry_failed(tmp_path):
 
 def test_a_sweep_of_other_parameters_is_refused_naming_the_difference(tmp_path, capsys):
     out = tmp_path / "sw"
-    base = ["--schedule", "open:0.1,hold:0.1", "--bladders", "3", "--workers", "1", "--out", str(out),
+    base = ["--schedule", "supply:0.1,hold:0.1", "--bladders", "3", "--workers", "1", "--out", str(out),
             "--no-progress", "--no-plots"]
-    assert main(["experiment", "sweep", "--param", "open_time", "--values", "0.1", *base]) == 0
+    assert main(["experiment", "sweep", "--param", "supply_time", "--values", "0.1", *base]) == 0
     table = (out / "sweep.json").read_text()
     capsys.readouterr()
     assert main(["experiment", "sweep", "--param", "hold_time", "--values", "0.2", *base]) == 2
     err = capsys.readouterr().err
-    assert "parameters open_time there, hold_time here" in err
+    assert "parameters supply_time there, hold_time here" in err
     assert (out / "sweep.json").read_text() == table and len(_lines(out / "sweep.jsonl")) == 1
-    assert main(["experiment", "sweep", "--param", "open_time", "--values", "0.1", *base[:-4],
+    assert main(["experiment", "sweep", "--param", "supply_time", "--values", "0.1", *base[:-4],
                  "--youngs", "5e6", *base[-4:]]) == 2
     assert "youngs = 10000000.0 there, 5000000.0 here" in capsys.readouterr().err
 
@@ -390,7 +390,7 @@ def _alive(pid):
 
 def _start_slow_sweep(out):
     # each point samples 6e5 times (> 10 s): the workers are busy when the signal comes
-    args = ["experiment", "sweep", "--param", "pi_E", "--values", "0.5,1,2,4", "--schedule", "open:60",
+    args = ["experiment", "sweep", "--param", "pi_E", "--values", "0.5,1,2,4", "--schedule", "supply:60",
             "--dt-out", "1e-4", "--bladders", "10", "--workers", "2", "--out", str(out), "--no-progress",
             "--no-plots"]
     proc = subprocess.Popen([sys.executable, "-m", "pneugym", *args], stdout=subprocess.DEVNULL,
@@ -451,3 +451,11 @@ def test_a_stop_signal_that_python_drops_still_stops_the_sweep():
             del obj  # the _Stop raised inside __del__ is dropped by Python
             sw._check_stop()
     assert stop.value.signum == signal.SIGTERM and sw._STOP_REQUESTED == []
+
+
+def test_the_older_parameter_open_time_is_read_as_supply_time():
+    """One vocabulary: ``open_time`` still names the supply phases' duration, with a warning."""
+    from pneugym.experiments.sweep import canonical_parameter
+
+    with pytest.warns(FutureWarning, match="'open_time' is now called 'supply_time'"):
+        assert canonical_parameter("open_time") == "supply_time"

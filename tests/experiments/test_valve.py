@@ -19,14 +19,14 @@ SMALL = dict(bladders=4, dt_out=0.01)
 @pytest.fixture(scope="module")
 def cycle():
     """open 0.3 s, hold 0.4 s, vent 0.3 s on a 4-bladder actuator (resolved)."""
-    return run_valve(Schedule.parse("open:0.3,hold:0.4,vent:0.3"), ValveConfig.from_params(**SMALL))
+    return run_valve(Schedule.parse("supply:0.3,hold:0.4,vent:0.3"), ValveConfig.from_params(**SMALL))
 
 
 def test_sampling_grid_and_valve_states(cycle):
     t = cycle.t
     assert t[0] == 0.0 and t[-1] == pytest.approx(1.0) and t.size == 101
     assert np.allclose(np.diff(t), 0.01)
-    assert cycle.valve[0] == "open" and cycle.valve[29] == "open"
+    assert cycle.valve[0] == "supply" and cycle.valve[29] == "supply"
     assert cycle.valve[30] == "hold" and cycle.valve[69] == "hold"
     assert cycle.valve[70] == "vent" and cycle.valve[-1] == "vent"
     assert cycle.p_bladder.shape == (101, 4)
@@ -34,8 +34,8 @@ def test_sampling_grid_and_valve_states(cycle):
 
 
 def test_switch_between_samples_is_honoured():
-    res = run_valve(Schedule.parse("open:0.123,hold:0.5,vent:0.0371"), ValveConfig.from_params(**SMALL))
-    assert res.valve[12] == "open" and res.valve[13] == "hold"
+    res = run_valve(Schedule.parse("supply:0.123,hold:0.5,vent:0.0371"), ValveConfig.from_params(**SMALL))
+    assert res.valve[12] == "supply" and res.valve[13] == "hold"
     assert res.t[-1] == pytest.approx(0.6601) and res.valve[-1] == "vent"
     m = res.mass[13:63]  # 0.13 .. 0.62 s: all inside the hold
     assert np.ptp(m) / m.mean() < 1e-12
@@ -52,7 +52,7 @@ def test_mass_is_conserved(cycle):
     """mass(t) - mass(0) = cumulative inflow through the valve, to round-off."""
     assert cycle.mass_balance_error < 1e-11
     assert np.allclose(cycle.mass_kg, cycle.mass / ValveConfig().gas.rt)
-    opened = np.array([s == "open" for s in cycle.valve])
+    opened = np.array([s == "supply" for s in cycle.valve])
     assert np.all(np.diff(cycle.mass[: opened.sum()]) > 0)  # filling
 
 
@@ -69,7 +69,7 @@ def test_sealed_hold_keeps_the_mass_constant_while_pressure_redistributes(cycle)
 
 def test_vent_returns_the_pressure_toward_zero():
     cfg = ValveConfig.from_params(bladders=4, dt_out=0.1)
-    res = run_valve(Schedule.parse("open:1,vent:15"), cfg)
+    res = run_valve(Schedule.parse("supply:1,vent:15"), cfg)
     vent = np.flatnonzero([s == "vent" for s in res.valve])
     pmax = res.p_bladder.max(axis=1)
     assert pmax[vent[0]] > 0.3 * cfg.supply_pa
@@ -82,13 +82,13 @@ def test_vent_returns_the_pressure_toward_zero():
 
 def test_ideal_valve_open_matches_the_pressure_step_of_simulate():
     cfg = ValveConfig.from_params(bladders=10, conductance_m3="ideal", dt_out=0.25, rtol=1e-6)
-    res = run_valve(Schedule.parse("open:1"), cfg)
+    res = run_valve(Schedule.parse("supply:1"), cfg)
     ref = simulate(cfg.actuator, times=[0.25, 0.5, 0.75, 1.0], rtol=1e-6)
     assert np.allclose(res.p_bladder, ref.p_bladder, rtol=0, atol=20.0)  # Pa, of 1e5
 
 
 def test_finite_conductance_slows_the_fill():
-    s = Schedule.parse("open:0.5")
+    s = Schedule.parse("supply:0.5")
     fast = run_valve(s, ValveConfig.from_params(conductance_m3="ideal", **SMALL))
     slow = run_valve(s, ValveConfig.from_params(conductance_m3=1e-16, **SMALL))
     assert slow.mass[-1] < fast.mass[-1]
@@ -106,7 +106,7 @@ def test_summary_delay_and_crossing_time():
     assert crossing_time([0, 1, 2], [0, 0.5, 1.0], 0.75) == pytest.approx(1.5)
     assert crossing_time([0, 1, 2], [0, 0.5, 1.0], 2.0) is None
     assert crossing_time([0, 1], [0, -1.0], -0.5) == pytest.approx(0.5)
-    res = run_valve(Schedule.parse("open:8"), ValveConfig.from_params(bladders=4, dt_out=0.02))
+    res = run_valve(Schedule.parse("supply:8"), ValveConfig.from_params(bladders=4, dt_out=0.02))
     s = res.summary()
     assert 0 < s["delay_s"] < 8
     k = int(np.searchsorted(res.t, s["delay_s"]))
@@ -114,7 +114,7 @@ def test_summary_delay_and_crossing_time():
 
 
 def test_longwave_model_runs_and_conserves():
-    res = run_valve(Schedule.parse("open:0.2,hold:0.2"), ValveConfig.from_params(model="longwave", **SMALL))
+    res = run_valve(Schedule.parse("supply:0.2,hold:0.2"), ValveConfig.from_params(model="longwave", **SMALL))
     assert res.mass_balance_error < 1e-11
 
 
@@ -161,19 +161,19 @@ def test_save_writes_csv_json_and_plots(cycle, tmp_path):
 def test_cli_valve_writes_files_and_reports_bad_input(tmp_path, capsys):
     out = tmp_path / "run"
     events = tmp_path / "ev.csv"
-    events.write_text("time_s,state\n0,open\n0.2,hold\n0.3,end\n")
+    events.write_text("time_s,state\n0,supply\n0.2,hold\n0.3,end\n")
     assert main(["experiment", "valve", "--events", str(events), "--bladders", "3", "--out", str(out),
                  "--no-plots", "--conductance", "ideal"]) == 0
     assert (out / "valve.csv").exists() and (out / "valve.json").exists()
     assert "mass balance error" in capsys.readouterr().out
-    assert main(["experiment", "valve", "--schedule", "open:soon", "--out", str(out)]) == 2
+    assert main(["experiment", "valve", "--schedule", "supply:soon", "--out", str(out)]) == 2
     assert "must be a number of seconds" in capsys.readouterr().err
-    assert main(["experiment", "valve", "--schedule", "open:1", "--events", str(events)]) == 2
+    assert main(["experiment", "valve", "--schedule", "supply:1", "--events", str(events)]) == 2
     assert "not both" in capsys.readouterr().err
 
 
 def test_render_video_gif(tmp_path):
-    res = run_valve(Schedule.parse("open:0.2,vent:0.1"), ValveConfig.from_params(bladders=3, dt_out=0.05))
+    res = run_valve(Schedule.parse("supply:0.2,vent:0.1"), ValveConfig.from_params(bladders=3, dt_out=0.05))
     path = render_video(res, tmp_path / "v.gif", fps=10, speed=0.5, size=(64, 48))
     import imageio.v3 as iio
 
@@ -190,7 +190,7 @@ def test_cli_defaults_are_the_valve_config_defaults():
     from pneugym.experiments.schedule import DEFAULT_SCHEDULE
 
     for sub in ("valve", "sweep"):
-        argv = ["experiment", sub] + (["--param", "open_time", "--values", "1"] if sub == "sweep" else [])
+        argv = ["experiment", sub] + (["--param", "supply_time", "--values", "1"] if sub == "sweep" else [])
         args = build_parser().parse_args(argv)
         assert _config(args) == ValveConfig()
         assert _schedule(args) == Schedule.parse(DEFAULT_SCHEDULE)
@@ -200,18 +200,18 @@ def test_sample_counts_and_durations_are_bounded_before_allocation():
     from pneugym.experiments.valve import MAX_DURATION_S, MAX_OUTPUT_SAMPLES
 
     with pytest.raises(ParameterError, match=f"2000000002 samples; at most {MAX_OUTPUT_SAMPLES} per run"):
-        run_valve(Schedule.parse("open:2"), ValveConfig.from_params(dt_out=1e-9))
+        run_valve(Schedule.parse("supply:2"), ValveConfig.from_params(dt_out=1e-9))
     assert MAX_DURATION_S == 1e6
     with pytest.raises(ParameterError, match=r"lasts 1e\+09 s; at most 1e\+06 s"):
-        run_valve(Schedule.parse("open:1e9"))
+        run_valve(Schedule.parse("supply:1e9"))
     with pytest.raises(ParameterError, match="pressures; at most 10000000"):
-        run_valve(Schedule.parse("open:100"), ValveConfig.from_params(bladders=1000, dt_out=0.01))
+        run_valve(Schedule.parse("supply:100"), ValveConfig.from_params(bladders=1000, dt_out=0.01))
 
 
 @pytest.mark.parametrize("argv, words", [
     (["--schedule", ""], "schedule must be a list like"),
     (["--dt-out", "1e-9"], "samples; at most 1000000"),
-    (["--schedule", "open:1e9"], "at most 1e+06 s"),
+    (["--schedule", "supply:1e9"], "at most 1e+06 s"),
 ])
 def test_cli_valve_refuses_empty_schedules_and_huge_runs(tmp_path, capsys, argv, words):
     assert main(["experiment", "valve", "--out", str(tmp_path / "o"), *argv]) == 2
@@ -223,7 +223,7 @@ def test_channel_fraction_and_separate_walls(tmp_path, capsys):
     """valve takes --channel-fraction (as sweep's channel_fraction), and --wall-channel /
     --wall-bladder set w_1 and w_2 apart (--wall still sets both)."""
     out = tmp_path / "cf"
-    assert main(["experiment", "valve", "--schedule", "open:0.1", "--bladders", "3", "--channel-fraction",
+    assert main(["experiment", "valve", "--schedule", "supply:0.1", "--bladders", "3", "--channel-fraction",
                  "0.3", "--wall-bladder", "8e-6", "--out", str(out), "--no-plots"]) == 0
     cfg = json.loads((out / "valve.json").read_text())["config"]
     assert cfg["channel_fraction"] == 0.3 and cfg["wall_bladder"] == 8e-6 and cfg["wall_channel"] is None
@@ -256,7 +256,7 @@ def test_one_actuator_description_and_one_pi_mapping():
     assert dl.pi_P(1e5, p_in_for_pi_P(0.3, 1e5)) == pytest.approx(0.3)
     assert valve_inlet("hold", 1e5, 1e-12) == ("sealed", {})
     assert valve_inlet("vent", 1e5, 1e-12) == ("valve", {"pressure": 0.0, "conductance": 1e-12})
-    assert valve_inlet("open", 1e5, math.inf) == ("pressure", {"pressure": 1e5})
+    assert valve_inlet("supply", 1e5, math.inf) == ("pressure", {"pressure": 1e5})
     with pytest.raises(ParameterError, match="valve state"):
         valve_inlet("ajar", 1e5, 1e-12)
 

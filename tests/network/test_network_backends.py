@@ -24,7 +24,7 @@ from pneugym.network.simulate import NetworkRunSettings, simulate_network, simul
 #: The kernel's agreement with the reference (test_network_kernel.py): 1e-8 of 1 bar.
 ROUND_OFF_PA = 1e-8 * P_SRC
 RUN = ["--duration", "0.05", "--dt-out", "0.01"]
-SCHED = Schedule.parse("open:0.05")
+SCHED = Schedule.parse("supply:0.05")
 SERIES = ("nodes", "bladders", "channel_ends", "valve_flows", "sensors", "inflows")
 SAME_WORK = ("steps", "rejected", "newton_iterations", "max_newton_per_step")
 
@@ -208,7 +208,7 @@ def test_the_batch_key_leaves_out_parameters_only():
     zero = small_network()
     zero.components["manifold"] = Node("manifold", 0.0)
     assert key(net) != key(zero)
-    assert key(net) != key(net, Schedule.parse("open:0.04"))
+    assert key(net) != key(net, Schedule.parse("supply:0.04"))
     assert key(net, backend="reference") is None
 
 
@@ -240,7 +240,7 @@ def test_a_batch_of_valve_runs_needs_one_duration_and_the_compiled_backend():
     """run_network_valve_batch runs one sampling for all: other durations, or the reference
     backend, are refused with a ParameterError naming what must agree."""
     with pytest.raises(ParameterError, match="compiled backend and one duration"):
-        run_network_valve_batch([(SCHED, _config()), (Schedule.parse("open:0.04"), _config())])
+        run_network_valve_batch([(SCHED, _config()), (Schedule.parse("supply:0.04"), _config())])
     with pytest.raises(ParameterError, match="compiled backend"):
         run_network_valve_batch([(SCHED, _config(backend="reference"))] * 2)
 
@@ -249,7 +249,7 @@ def test_cli_sweep_says_how_its_points_ran(tmp_path, net_file, capsys):
     """experiment sweep --network prints and records (sweep.json) how many points ran in
     compiled batches and how many alone; --no-batch and --backend reference run them one by
     one; --no-batch without --network is refused."""
-    base = ["experiment", "sweep", "--network", str(net_file), "--schedule", "open:0.05", "--dt-out", "0.01",
+    base = ["experiment", "sweep", "--network", str(net_file), "--schedule", "supply:0.05", "--dt-out", "0.01",
             "--param", "line.length", "--values", "0.1,0.3,0.5", "--workers", "1", "--no-progress", "--no-plots"]
     assert main([*base, "--out", str(tmp_path / "b")]) == 0
     assert "compiled: 3 in 1 compiled batch(es) of 3, 0 one by one" in capsys.readouterr().out
@@ -259,6 +259,6 @@ def test_cli_sweep_says_how_its_points_ran(tmp_path, net_file, capsys):
     assert "compiled: one by one" in capsys.readouterr().out
     assert main([*base, "--out", str(tmp_path / "r"), "--backend", "reference"]) == 0
     assert "reference: one by one" in capsys.readouterr().out
-    assert main(["experiment", "sweep", "--param", "open_time", "--values", "0.1", "--no-batch",
+    assert main(["experiment", "sweep", "--param", "supply_time", "--values", "0.1", "--no-batch",
                  "--out", str(tmp_path / "x")]) == 2
     assert "--no-batch go with --network" in capsys.readouterr().err
