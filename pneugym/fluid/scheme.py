@@ -28,8 +28,11 @@ more accurate than the tolerance (local extrapolation).
 """
 
 import math
+from dataclasses import dataclass
 
 from numba import njit
+
+from pneugym.errors import SolverError
 
 GAMMA = 1.0 - 1.0 / math.sqrt(2.0)
 B1 = 1.0 - GAMMA            # weight of f(p_1) in the second stage and the final update
@@ -113,6 +116,56 @@ NOT_STARTED = -1            # (stepper) set before a call; the kernel's first ch
 
 # why the last step attempt of a channel was rejected (kept for SolverError messages)
 REJ_NONE, REJ_NEWTON, REJ_ERROR, REJ_MAX_PRINCIPLE, REJ_FLOOR = range(5)
+
+#: The last rejection's reason (REJ_*) in words, for a SolverError.
+REJECTION_REASONS = {REJ_NEWTON: "Newton did not converge", REJ_ERROR: "the error test kept failing",
+                     REJ_MAX_PRINCIPLE: "steps overshot the range of the boundary values",
+                     REJ_FLOOR: "steps took a pressure below its floor"}
+
+
+@dataclass(frozen=True)
+class Failure:
+    """How a step loop stopped, for its SolverError: the solve's interval ``t0``..``t1`` (s),
+    the time it reached (s), its step attempts, the last step it tried (s), the FAILED_*
+    ``code``, the last rejection's REJ_* ``reason``, the ``max_steps`` allowed and the lowest
+    pressure a rejected step reached (Pa gauge)."""
+
+    t0: float
+    t1: float
+    t_reached: float
+    attempts: int
+    h_tried: float
+    code: int
+    reason: int
+    max_steps: int
+    worst: float = math.inf
+
+    @classmethod
+    def from_resume(cls, rs, code, t0, t1, max_steps) -> "Failure":
+        """The failure a resume record (RS_*) of the kernel or the reference holds."""
+        return cls(t0, t1, t0 + float(rs[RS_T]), int(rs[RS_ATTEMPTS]), float(rs[RS_H_TRIED]), int(code),
+                   int(rs[RS_REASON]), max_steps, float(rs[RS_WORST_FLOOR]))
+
+
+def solver_error(who: str, failure: Failure, *, floor: str, left: str, helps, drive: str = "") -> SolverError:
+    """The one SolverError text of every stepper: ``who`` failed where and why (``floor``
+    says what a step must keep above which floor), the numbers that drove it (``drive``),
+    what is ``left`` as it was, and what may help (``helps``, a list; a call that ran out of
+    steps gets max_steps first)."""
+    f = failure
+    h_min = 16.0 * 2.220446049250313e-16 * (f.t1 - f.t0)
+    if f.code == FAILED_TOO_MANY_STEPS:
+        why = f"it needed more than max_steps={f.max_steps:,} step attempts in one call"
+        helps = [f"a larger max_steps (now {f.max_steps:,})"] + [h for h in helps if "max_steps" not in h]
+    elif f.code == FAILED_BELOW_FLOOR:
+        why = f"no step kept {floor} (a step left one at {f.worst:.6g} Pa)"
+    else:
+        why = (f"the step size fell below the time resolution of the interval ({h_min:.3g} s) "
+               f"({REJECTION_REASONS.get(f.reason, 'steps kept failing')})")
+    return SolverError(f"{who}: the solve from t={f.t0:g} s to t={f.t1:g} s stopped at t={f.t_reached:.9g} s "
+                       f"after {f.attempts:,} step attempts (last step tried {f.h_tried:.3g} s): {why}. "
+                       f"{drive + ' ' if drive else ''}{left} What may help: {', '.join(helps)}.")
+
 
 #: Step attempts (accepted + rejected) one channel may take in one ``advance`` call by
 #: default (FluidStepper(max_steps=...)): far above any control step's few to few thousand,

@@ -515,43 +515,20 @@ class FluidStepper:
     def _solver_error(self, k, t0, t1, p_start, p_end, atol) -> SolverError:
         """The SolverError of channel k's failure: where, why, the numbers that drove it and
         what would help."""
-        rs = self._resume[k]
-        code = int(self._status[k])
-        t_reached = t0 + float(rs[sc.RS_T])
-        h_tried = float(rs[sc.RS_H_TRIED])
-        span = t1 - t0
-        h_min = 16.0 * np.finfo(float).eps * span
-        attempts = int(rs[sc.RS_ATTEMPTS])
-        where = (f"channel {k}: the solve from t={t0:g} s to t={t1:g} s stopped at t={t_reached:.9g} s "
-                 f"after {attempts:,} step attempts (last step tried {h_tried:.3g} s)")
-        reason = int(rs[sc.RS_REASON])
-        if code == sc.FAILED_TOO_MANY_STEPS:
-            why = (f"it needed more than max_steps={self.max_steps:,} steps in one call")
-        elif code == sc.FAILED_BELOW_FLOOR:
-            worst = float(rs[sc.RS_WORST_FLOOR])
-            name = ("-p_atm (zero absolute pressure)" if self.cell_floor[k] == -self.p_atm[k]
-                    else "the collapse pressure -E w / r of the channel's softest tube")
-            why = (f"no step kept every cell above the floor {self.cell_floor[k]:.6g} Pa gauge, "
-                   f"{name} (a step left a cell at {worst:.6g} Pa)")
-        else:
-            what = {sc.REJ_NEWTON: "Newton did not converge",
-                    sc.REJ_ERROR: "the error test kept failing",
-                    sc.REJ_MAX_PRINCIPLE: "steps overshot the range of the boundary values",
-                    sc.REJ_FLOOR: "steps took a cell below the floor"}.get(reason, "steps kept failing")
-            why = (f"the step size fell below the time resolution of the interval "
-                   f"({h_min:.3g} s) ({what})")
-        drive = self._drive_description(k, p_start, p_end, atol, h_min)
-        help_ = ["smaller inlet steps or a ramp (advance(dt, inlet_pressure_end=...))",
-                 "a larger rtol", "a shorter dt"]
-        if code == sc.FAILED_TOO_MANY_STEPS:
-            help_ = [f"a larger max_steps (now {self.max_steps:,})", "a larger rtol or atol"
-                     if self.atol is not None else "a larger rtol", "a shorter dt"]
-        elif code == sc.FAILED_BELOW_FLOOR:
-            help_ = ["boundary pressures further above the floor", "a stiffer tube (larger E w / r)",
+        failure = sc.Failure.from_resume(self._resume[k], self._status[k], t0, t1, self.max_steps)
+        name = ("-p_atm (zero absolute pressure)" if self.cell_floor[k] == -self.p_atm[k]
+                else "the collapse pressure -E w / r of the channel's softest tube")
+        helps = ["smaller inlet steps or a ramp (advance(dt, inlet_pressure_end=...))", "a larger rtol", "a shorter dt"]
+        if failure.code == sc.FAILED_TOO_MANY_STEPS:
+            helps = ["a larger rtol or atol" if self.atol is not None else "a larger rtol", "a shorter dt"]
+        elif failure.code == sc.FAILED_BELOW_FLOOR:
+            helps = ["boundary pressures further above the floor", "a stiffer tube (larger E w / r)",
                      "a ramp instead of a jump", "a smaller rtol"]
-        return SolverError(
-            f"{where}: {why}. {drive} Every channel is left as it was before this call "
-            f"(t={t0:g} s). What may help: {', '.join(help_)}.")
+        drive = self._drive_description(k, p_start, p_end, atol, 16.0 * np.finfo(float).eps * (t1 - t0))
+        return sc.solver_error(f"channel {k}", failure,
+                               floor=f"every cell above the floor {self.cell_floor[k]:.6g} Pa gauge, {name}",
+                               left=f"Every channel is left as it was before this call (t={t0:g} s).", helps=helps,
+                               drive=drive)
 
     def _drive_description(self, k, p_start, p_end, atol, h_min) -> str:
         """The inputs that set the channel's hardest time scale, in words and numbers."""

@@ -20,6 +20,7 @@ import math
 import warnings
 
 import numpy as np
+from numba import njit
 
 from pneugym.errors import ParameterError
 
@@ -40,6 +41,20 @@ def valve_state(state):
                       f"a later release", FutureWarning, stacklevel=3)
         return new
     return state
+
+
+def linear_valve_flow(p_from_abs: float, p_to_abs: float, g_over_mu: float) -> tuple[float, float, float]:
+    """(q, dq/dp_from, dq/dp_to) of a lumped viscous conductance G (docs/model.md, boundary
+    conditions; ``g_over_mu`` = G / mu, 1/(Pa s) m^3) between absolute pressures (Pa):
+    q = G (p_from^2 - p_to^2) / (2 mu), Pa m^3/s. The difference of squares is factored:
+    p_from - p_to is exact for close pressures, so q keeps its relative precision where
+    p_from^2 - p_to^2 would cancel."""
+    g = g_over_mu
+    return 0.5 * g * ((p_from_abs - p_to_abs) * (p_from_abs + p_to_abs)), g * p_from_abs, -g * p_to_abs
+
+
+#: :func:`linear_valve_flow` compiled (the network kernel's linear valve face).
+linear_valve_flow_njit = njit(cache=True)(linear_valve_flow)
 
 
 def valve_inlet(state: str, supply_pa: float, conductance_m3: float | None) -> tuple[str, dict]:
@@ -83,5 +98,5 @@ def set_valves(stepper, positions, supply_pa: float, conductance_m3: float) -> N
         stepper.set_inlet(kinds, pressure=pressure, conductance=conductance_m3)
 
 
-__all__ = ["DEPRECATED_STATES", "HOLD", "SUPPLY", "VALVE_STATES", "VENT", "set_valve", "set_valves", "valve_inlet",
-           "valve_state"]
+__all__ = ["DEPRECATED_STATES", "HOLD", "SUPPLY", "VALVE_STATES", "VENT", "linear_valve_flow", "set_valve",
+           "set_valves", "valve_inlet", "valve_state"]

@@ -90,6 +90,7 @@ from pneugym.fluid.scheme import (
     rejected_step_factor,
     weighted_error,
 )
+from pneugym.fluid.valve import linear_valve_flow_njit
 from pneugym.network import iso6358
 from pneugym.network._tables import (
     FACE_CHECK,
@@ -187,8 +188,7 @@ def face_law(kind, par, pa_abs, pb_abs):
     and m^3/s. Linear valve G ((p_a)^2 - (p_b)^2) / (2 mu) (par[0] = G/mu); ISO 6358 (k, b);
     check valve (k, b, cracking, opening)."""
     if kind == FACE_LINEAR:
-        g = par[0]
-        return 0.5 * g * ((pa_abs - pb_abs) * (pa_abs + pb_abs)), g * pa_abs, -g * pb_abs
+        return linear_valve_flow_njit(pa_abs, pb_abs, par[0])
     if kind == FACE_ISO:
         return iso6358.iso6358_flow_njit(pa_abs, pb_abs, par[0], par[1])
     return check_valve_flow_njit(pa_abs, pb_abs, par[0], par[1], par[2], par[3])

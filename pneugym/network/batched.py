@@ -291,21 +291,10 @@ class BatchedNetworkStepper:
             self._apply_positions()
 
     def _solver_error(self, k, a, b) -> SolverError:
-        rs = self._mem.resume[k]
-        code = int(self._mem.status[k])
-        what = {sc.FAILED_TOO_MANY_STEPS: f"it needed more than max_steps={self.max_steps:,} step attempts",
-                sc.FAILED_BELOW_FLOOR: f"no step kept every pressure above its floor (one reached "
-                                       f"{float(rs[sc.RS_WORST_FLOOR]):.6g} Pa)",
-                sc.FAILED_STEP_TOO_SMALL: "the step fell below the time resolution of the interval ("
-                + {sc.REJ_NEWTON: "Newton did not converge", sc.REJ_ERROR: "the error test kept failing",
-                   sc.REJ_MAX_PRINCIPLE: "steps overshot the range of the held pressures",
-                   sc.REJ_FLOOR: "steps took a pressure below its floor"}.get(int(rs[sc.RS_REASON]),
-                                                                                "steps kept failing") + ")"}
-        return SolverError(f"network copy {k}: the solve from t={a:g} s to t={b:g} s stopped at "
-                           f"t={a + float(rs[sc.RS_T]):.9g} s after {int(rs[sc.RS_ATTEMPTS]):,} step attempts "
-                           f"(last step tried {float(rs[sc.RS_H_TRIED]):.3g} s): {what.get(code, 'failed')}. "
-                           f"Every copy is left as it was before this call. What may help: a larger rtol, "
-                           f"a shorter dt, a larger max_steps.")
+        failure = sc.Failure.from_resume(self._mem.resume[k], self._mem.status[k], a, b, self.max_steps)
+        return sc.solver_error(f"network copy {k}", failure, floor="every pressure above its floor",
+                               left="Every copy is left as it was before this call.",
+                               helps=["a larger rtol", "a shorter dt", "a larger max_steps"])
 
     # --- valves -------------------------------------------------------------------------
     def set_position(self, valve_name: str, positions) -> None:

@@ -25,6 +25,7 @@ from typing import ClassVar
 from pneugym.errors import ParameterError, check_choice, check_int, check_range, show
 from pneugym.fluid.geometry import LENGTH_RANGE_M, MAX_CELLS, BladderActuator, Segment, SegmentedChannel
 from pneugym.fluid.laws import MAX_GAUGE_PRESSURE_PA, RADIUS_RANGE_M, WALL_RANGE_M, YOUNGS_RANGE_PA
+from pneugym.fluid.valve import linear_valve_flow
 from pneugym.network.iso6358 import (
     R_LAMINAR,
     check_critical_ratio,
@@ -341,10 +342,7 @@ class LinearValve(_TwoPort):
 
     def flow(self, p_in_abs: float, p_out_abs: float, gas) -> tuple[float, float, float]:
         """(q, ∂q/∂p_in, ∂q/∂p_out) at absolute pressures (Pa): Pa·m³/s and m³/s."""
-        g = self.conductance_m3 / gas.viscosity
-        # the difference of squares factored: p_in - p_out is exact for close pressures, so q
-        # keeps its relative precision where p_in^2 - p_out^2 would cancel (the kernel's form)
-        return (0.5 * g * ((p_in_abs - p_out_abs) * (p_in_abs + p_out_abs)), g * p_in_abs, -g * p_out_abs)
+        return linear_valve_flow(p_in_abs, p_out_abs, self.conductance_m3 / gas.viscosity)
 
 
 def _iso_fields(self, c_field="C", b_field="b"):
@@ -436,8 +434,7 @@ class _Switching(Component):
     def path_flow(self, p_from_abs: float, p_to_abs: float, gas) -> tuple[float, float, float]:
         """(q, ∂q/∂p_from, ∂q/∂p_to) through one open path (absolute Pa; Pa·m³/s, m³/s)."""
         if self.conductance_m3 is not None:
-            g = self.conductance_m3 / gas.viscosity
-            return 0.5 * g * ((p_from_abs - p_to_abs) * (p_from_abs + p_to_abs)), g * p_from_abs, -g * p_to_abs
+            return linear_valve_flow(p_from_abs, p_to_abs, self.conductance_m3 / gas.viscosity)
         return iso6358_flow_scalar(p_from_abs, p_to_abs, flow_coefficient(self.C, gas), self.b)
 
 

@@ -47,7 +47,6 @@ from scipy.sparse.linalg import spsolve
 from pneugym.errors import (
     MAX_COUNT,
     ParameterError,
-    SolverError,
     check_array,
     check_choice,
     check_int,
@@ -531,7 +530,7 @@ class NetworkStepper:
         memo = [0.0, 1.0]
         while t < run.span:
             if attempts >= self.max_steps:
-                self._fail("more than max_steps step attempts", run, t, h)
+                self._fail(run, t, h, attempts, sc.FAILED_TOO_MANY_STEPS, sc.REJ_NONE)
             attempts += 1
             last, h_unclipped = False, h
             if t + h >= run.span - 1e-12 * run.span:
@@ -553,9 +552,9 @@ class NetworkStepper:
                 s2 = self._newton(guess, self._gas + sc.B1 * h * s1.f[:n], c, held_2, run.part, box, run.tol, memo)
             if s2 is None:
                 self._stats["rejected"] += 1
-                h *= sc.NEWTON_FAIL_SHRINK
+                h_tried, h = h, h * sc.NEWTON_FAIL_SHRINK
                 if h < h_min:
-                    self._fail("Newton failed at every step size", run, t, h)
+                    self._fail(run, t, h_tried, attempts, sc.FAILED_STEP_TOO_SMALL, sc.REJ_NEWTON)
                 continue
             err = self._error(s1, s2, h, run.atol) if adaptive else 0.0
             x2 = s2.x
@@ -563,17 +562,19 @@ class NetworkStepper:
             over = max(0.0, float(np.max(lo - gassy)), float(np.max(gassy - hi)))
             if not np.all(x2 > self._floor):
                 self._stats["rejected"] += 1
-                h *= sc.NEWTON_FAIL_SHRINK
+                h_tried, h = h, h * sc.NEWTON_FAIL_SHRINK
                 if not adaptive or h < h_min:
-                    self._fail("no step kept every pressure above its floor", run, t, h)
+                    self._fail(run, t, h_tried, attempts, sc.FAILED_BELOW_FLOOR, sc.REJ_FLOOR, float(np.min(x2)))
                 continue
-            if adaptive and over > sc.MAX_PRINCIPLE_SLACK * run.atol:
+            overshot = adaptive and over > sc.MAX_PRINCIPLE_SLACK * run.atol
+            if overshot:
                 err = max(err, 2.0)
             if adaptive and not err <= 1.0:
                 self._stats["rejected"] += 1
-                h *= sc.rejected_step_factor(err)
+                h_tried, h = h, h * sc.rejected_step_factor(err)
                 if h < h_min:
-                    self._fail("the step fell below the time resolution", run, t, h)
+                    self._fail(run, t, h_tried, attempts, sc.FAILED_STEP_TOO_SMALL,
+                               sc.REJ_MAX_PRINCIPLE if overshot else sc.REJ_ERROR)
                 continue
             self._accept(s1, s2, h)
             self._overshoot = max(self._overshoot, over)
@@ -623,9 +624,11 @@ class NetworkStepper:
         self._gas = s
         self.x = s2.x
 
-    def _fail(self, why: str, run, t, h):
-        raise SolverError(f"NetworkStepper: {why} in the interval from t = {run.t0:g} s ({run.span:g} s long), "
-                          f"at {t:g} s into it (step {h:g} s); try a larger rtol or a shorter dt")
+    def _fail(self, run, t, h, attempts, code, reason, worst=math.inf):
+        failure = sc.Failure(run.t0, run.t0 + run.span, run.t0 + t, attempts, h, code, reason, self.max_steps, worst)
+        raise sc.solver_error("NetworkStepper", failure, floor="every pressure above its floor",
+                              left="The network is left as it was before this call.",
+                              helps=["a larger rtol", "a shorter dt", "a larger max_steps"])
 
     # --- read-outs ---------------------------------------------------------------------
     def _channel(self, name: str):
