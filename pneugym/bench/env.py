@@ -47,7 +47,7 @@ import numpy as np
 
 from pneugym.bench import _timing as tm
 from pneugym.bench.env_accuracy import accuracy_markdown, measure_accuracy
-from pneugym.bench.report import figure, markdown_table, save_figure
+from pneugym.report import figure, markdown_table, save_figure
 
 PNEU_IDS = ("PneuGym/BendReach-v0", "PneuGym/ValveReach-v0", "PneuGym/Track-v0", "PneuGym/ArmReach-v0",
             "PneuGym/BendReachUncertain-v0")

@@ -227,7 +227,7 @@ def summary_lines(res: dict) -> list[str]:
 
 def markdown_lines(res: dict) -> list[str]:
     """Markdown of the network section (for docs/benchmarks)."""
-    from pneugym.bench.report import markdown_table
+    from pneugym.report import markdown_table
 
     nv, h = res["network_vs_channels"], res["headline"]
     out = ["", f"Network (`models/{NETWORK_FILE}`) against three independent channels, per 50 ms control "

@@ -1,7 +1,7 @@
 """The report of ``pneugym bench fluid``: the plot, the terminal summary, the markdown tables.
 
 All three read only the results dict of :func:`pneugym.bench.fluid_measure.measure`; the
-tables and the figure go through :mod:`pneugym.bench.report`.
+tables and the figure go through :mod:`pneugym.report`.
 """
 
 from __future__ import annotations
@@ -12,7 +12,7 @@ from pneugym.bench.fluid_analysis import _label, stepper_work_split
 from pneugym.bench.fluid_network import markdown_lines as network_markdown_lines
 from pneugym.bench.fluid_network import summary_lines as network_summary_lines
 from pneugym.bench.fluid_problems import ERROR_TARGET
-from pneugym.bench.report import figure, markdown_table, save_figure
+from pneugym.report import figure, markdown_table, save_figure
 
 _COLORS = {"BDF": "tab:blue", "Radau": "tab:orange", "LSODA": "tab:green"}
 _STYLES = {("analytic", "numpy"): "-", ("fd", "numpy"): "--", ("analytic", "compiled"): ":"}

@@ -30,7 +30,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pneugym.bench.report import figure, pyplot, save_figure
 from pneugym.errors import ParameterError, check_choice
 from pneugym.fluid import BladderActuator, FluidStepper, Gas, SegmentedChannel
 from pneugym.fluid import analytic as an
@@ -43,6 +42,7 @@ from pneugym.mechanics import (
     d_tip,
 )
 from pneugym.outputs import write_text
+from pneugym.report import figure, pyplot, save_figure
 
 FIGURES = ("fig4", "fig5", "fig7", "fig8", "fig10", "fig11")
 

@@ -76,12 +76,12 @@ from typing import Callable, Sequence
 
 import numpy as np
 
-from pneugym.bench.report import figure, save_figure
 from pneugym.errors import ParameterError, PneugymError, check_int, parse_value_list
 from pneugym.experiments.network import NetworkValveConfig, batch_key, run_network_valve_batch
 from pneugym.experiments.schedule import Schedule
 from pneugym.experiments.valve import CONFIG_PARAMETERS, METRICS, ValveConfig, run_valve
 from pneugym.outputs import write_text
+from pneugym.report import figure, save_figure
 
 SCHEDULE_PARAMETERS = ("open_time", "hold_time", "vent_time", "repeat")
 GROUP_PARAMETERS = ("pi_E", "pi_P")

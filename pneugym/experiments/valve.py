@@ -34,7 +34,6 @@ from pathlib import Path
 
 import numpy as np
 
-from pneugym.bench.report import figure, save_figure
 from pneugym.errors import (
     ParameterError,
     check_choice,
@@ -56,6 +55,7 @@ from pneugym.mechanics import (
     compliance_from_deg_per_bar,
 )
 from pneugym.outputs import atomic_output, write_text
+from pneugym.report import figure, save_figure
 
 #: The valve states' colours in the plots (open, hold, vent).
 STATE_COLORS = {"open": "#2ca02c", "hold": "#9e9e9e", "vent": "#d62728"}

@@ -400,7 +400,7 @@ def csv_text(res: NetworkResult) -> str:
 def plot(res: NetworkResult, path):
     """Four panels against time: node pressures; each actuator's mean and last bladder
     (bar gauge); valve positions (switching valves) or flows; the gas balance."""
-    from pneugym.bench.report import figure, save_figure
+    from pneugym.report import figure, save_figure
 
     fig, axes = figure(2, 2, figsize=(11.0, 7.0), sharex=True)
     (ax_n, ax_a), (ax_v, ax_g) = axes

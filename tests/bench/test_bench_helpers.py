@@ -92,7 +92,7 @@ def test_compiled_and_numpy_rhs_agree():
 
 
 def test_report_kit_tables_and_figures(tmp_path):
-    from pneugym.bench.report import figure, markdown_table, save_figure
+    from pneugym.report import figure, markdown_table, save_figure
 
     assert markdown_table(("a", "b"), [(1, "x"), (2.5, None)]).splitlines() == [
         "| a | b |", "|---|---|", "| 1 | x |", "| 2.5 | None |"]
@@ -104,7 +104,7 @@ def test_report_kit_tables_and_figures(tmp_path):
 
 
 def test_report_kit_escapes_pipes_and_aligns_text():
-    from pneugym.bench.report import markdown_table, text_table
+    from pneugym.report import markdown_table, text_table
 
     assert markdown_table(("worst |mass balance|",), [("|x|",)]).splitlines() == [
         "| worst \\|mass balance\\| |", "|---|", "| \\|x\\| |"]

@@ -144,8 +144,8 @@ def test_the_supply_delay_figure_runs_todays_fig4_channel_without_a_tube():
     """The figure's reference network (source at the inlet, no tube) is FluidStepper's held
     "pressure" inlet on the Fig. 4 actuator, so its baseline is the paper's Fig. 4 run; the
     tube variants put exactly one 4 mm bore tube of the given length in between."""
+    from pneugym.experiments.plot_supply_delay import RADIUS_M, supply_network
     from pneugym.network import stepper_boundary
-    from pneugym.network.plot_supply_delay import RADIUS_M, supply_network
 
     b = stepper_boundary(supply_network(None))
     assert b["inlet"] == ("pressure", {"pressure": 1e5}) and b["outlet"] == ("sealed", {})

@@ -1,4 +1,5 @@
-"""``pneugym bench stress`` (pneugym.bench.stress.add_arguments / run) on a tiny budget."""
+"""``pneugym bench stress`` (the options of pneugym.commands._bench_stress, pneugym.bench.stress.run)
+on a tiny budget."""
 
 from __future__ import annotations
 
@@ -8,12 +9,13 @@ import json
 import pytest
 
 from pneugym.bench import stress
+from pneugym.commands._bench_stress import add_arguments
 from pneugym.errors import ParameterError
 
 
 def _args(*argv):
     parser = argparse.ArgumentParser()
-    stress.add_arguments(parser)
+    add_arguments(parser)
     return parser.parse_args(list(argv))
 
 

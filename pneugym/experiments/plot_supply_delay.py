@@ -1,7 +1,7 @@
 """How much a supply line adds to the delay of the paper's Fig. 4 actuator (docs/network.md,
 "Supply-line delay")::
 
-    python -m pneugym.network.plot_supply_delay docs/network_supply_delay.png [--json FILE]
+    python -m pneugym.commands._plot_supply_delay docs/network_supply_delay.png [--json FILE]
         [--backend compiled|reference]
 
 An ideal 1 bar source feeds the Fig. 4 actuator (:class:`~pneugym.fluid.BladderActuator`
@@ -15,7 +15,6 @@ on the compiled backend (the default) they run as one batch.
 
 from __future__ import annotations
 
-import argparse
 import json
 import time
 
@@ -81,7 +80,7 @@ def measure(lengths=LENGTHS_M, rtol: float = 1e-4, backend: str = "compiled") ->
 
 
 def plot(data: dict, path):
-    from pneugym.bench.report import figure, save_figure
+    from pneugym.report import figure, save_figure
 
     fig, (ax1, ax2) = figure(1, 2, figsize=(10.0, 3.8))
     base = data["none"]["response_s"]
@@ -108,33 +107,25 @@ def plot(data: dict, path):
     return save_figure(fig, path, dpi=100, tight=True)
 
 
-def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.split("::")[0])
-    p.add_argument("out", help="the figure (e.g. docs/network_supply_delay.png)")
-    p.add_argument("--json", default=None, help="also write the measured numbers here")
-    p.add_argument("--backend", default="compiled", choices=("compiled", "reference"),
-                   help="network stepper (default compiled: the ten tube runs as one batch)")
-    args = p.parse_args(argv)
-    if args.backend == "compiled":
+def run(out, json_path=None, backend: str = "compiled") -> dict:
+    """Measure (on ``backend``), write the figure ``out`` (and the numbers to ``json_path``),
+    print one line per run; the measured numbers."""
+    if backend == "compiled":
         from pneugym.network.batched import warm_up
 
         warm_up()
     c0 = time.perf_counter()
-    data = measure(backend=args.backend)
+    data = measure(backend=backend)
     seconds = time.perf_counter() - c0
-    plot(data, args.out)
+    plot(data, out)
     rows = [("none", None, data["none"])] + [(k, L, r) for k in ("rigid", "elastic")
                                               for L, r in zip(data["lengths_m"], data[k])]
     for kind, L, r in rows:
         print(f"{kind:8s} {'-' if L is None else f'{L:g} m':>6s}: response {r['response_s']:.4f} s, "
               f"mass balance {r['mass_balance_error']:.1e}, {r['steps']} steps, {r['seconds']:.2f} s")
-    print(f"{args.backend}: {seconds:.1f} s in all")
-    if args.json:
+    print(f"{backend}: {seconds:.1f} s in all")
+    if json_path:
         from pneugym.outputs import write_text
 
-        write_text(args.json, json.dumps({k: v for k, v in data.items()}, indent=1))
-    return 0
-
-
-if __name__ == "__main__":  # pragma: no cover
-    raise SystemExit(main())
+        write_text(json_path, json.dumps({k: v for k, v in data.items()}, indent=1))
+    return data
