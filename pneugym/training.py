@@ -162,7 +162,7 @@ def load_config(path, overrides=()) -> dict:
     cfg = {**DEFAULTS, **data}
     import ast
 
-    from pneugym.settings import SECTIONS, make_kwargs, merge_make_kwargs, parse_value, settings_from_cli
+    from pneugym.envs.settings import SECTIONS, make_kwargs, merge_make_kwargs, parse_value, settings_from_cli
 
     env_items = [item for item in overrides if item.partition("=")[0].partition(".")[0] in SECTIONS]
     for item in overrides:

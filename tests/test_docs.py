@@ -100,8 +100,8 @@ def _check(block: Block, folder: Path, timeout: int) -> None:
 
 def _check_toml(block: Block, folder: Path) -> None:
     """A network file loads and validates; a configuration file builds its PneuConfig."""
+    from pneugym.envs.settings import config_from_settings, load_settings
     from pneugym.network import load_network
-    from pneugym.settings import config_from_settings, load_settings
 
     path = folder / (block.argument if block.mark == "file" else "block.toml")
     path.write_text(block.text)

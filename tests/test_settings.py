@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 import pneugym  # noqa: F401 - registers the ids
-from pneugym import settings
-from pneugym.envs import PneuConfig
+from pneugym.envs import PneuConfig, settings
 from pneugym.errors import ParameterError
 from pneugym.fluid import BladderActuator, Gas
 
@@ -164,3 +163,26 @@ def test_a_deeply_nested_config_file_is_a_parameter_error(tmp_path):
     path.write_text("x = " + "[" * 100_000)
     with pytest.raises(ParameterError, match="nested too deeply"):
         settings.load_settings(path)
+
+
+def test_the_loader_has_no_schema_of_its_own(tmp_path):
+    """pneugym.settings checks a file against the schema it is handed (here a toy one), so
+    the layer below the envs knows nothing of PneuConfig."""
+    import dataclasses as dc
+
+    from pneugym import settings as loader
+
+    @dc.dataclass(frozen=True)
+    class Toy:
+        a: int = 1
+        b: str = "x"
+
+    toy = loader.Schema(fields={"toy": ("a", "b")}, builders={"toy": Toy}, main="toy")
+    path = tmp_path / "toy.toml"
+    path.write_text("[toy]\na = 3\n")
+    got = loader.apply_overrides(loader.load_settings(path, toy), ["b=y"], toy)
+    assert loader.build(toy, "toy", got["toy"], "toy.toml") == Toy(3, "y")
+    with pytest.raises(ParameterError, match=r"unknown setting 'c' \(no such field in \[toy\]\); valid fields: a, b"):
+        loader.apply_overrides({}, ["toy.c=1"], toy)
+    with pytest.raises(ParameterError, match="unknown section"):
+        loader.check_settings({"env": {}}, toy)

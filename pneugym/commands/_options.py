@@ -60,7 +60,7 @@ def add_actuator_options(p, wall_help="wall thickness of channels and bladders, 
 def actuator_and_gas(args):
     """(BladderActuator, Gas) of ``--config``, ``--set`` and the flags given (in rising order
     of precedence); whatever none of them sets keeps its Fig. 4 default."""
-    from pneugym.settings import actuator_from_dict, gas_from_dict
+    from pneugym.envs.settings import actuator_from_dict, gas_from_dict
 
     settings = cli_settings(args)
     tables = {"actuator": dict(settings.get("actuator", {})), "gas": dict(settings.get("gas", {}))}
@@ -100,7 +100,7 @@ def add_config_options(p, config_flag: str = "--config") -> None:
 
 def cli_settings(args) -> dict:
     """The settings of ``--config`` with the ``--set`` items on top (checked names)."""
-    from pneugym.settings import settings_from_cli
+    from pneugym.envs.settings import settings_from_cli
 
     return settings_from_cli(args.config_file, args.set_items)
 
@@ -118,8 +118,8 @@ def fill_from_settings(args, fields: dict, defaults: dict, command: str) -> dict
     A ``--set`` of an [env] or [arm] field that ``command`` does not take is refused by name
     (it would be ignored); a configuration file's other [env] fields are the envs' and are
     left alone. Returns the [env] table, for the fields the caller reads itself."""
+    from pneugym.envs.settings import apply_overrides
     from pneugym.errors import ParameterError
-    from pneugym.settings import apply_overrides
 
     touched = apply_overrides({}, args.set_items)
     unused = [f"env.{name}" for name in touched.get("env", {}) if name not in fields]

@@ -49,7 +49,7 @@ def add_arguments(parser) -> None:
 
 def env_settings(args) -> dict:
     """``gym.make`` keyword arguments of ``--config`` and ``--set`` (see docs/configuration.md)."""
-    from pneugym.settings import make_kwargs
+    from pneugym.envs.settings import make_kwargs
 
     return make_kwargs(cli_settings(args))
 

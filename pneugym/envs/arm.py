@@ -21,7 +21,14 @@ from gymnasium import spaces, utils
 from gymnasium.vector.utils import batch_space
 
 from pneugym.chain.arm import ArmScene, arm_tip_poses, check_segment_lengths
-from pneugym.envs.config import DEFAULT_EPISODE_STEPS, DOMAIN_FACTORS, PneuConfig, make_config, sample_domain
+from pneugym.envs.config import (
+    ARM_ARGUMENTS,
+    DEFAULT_EPISODE_STEPS,
+    DOMAIN_FACTORS,
+    PneuConfig,
+    make_config,
+    sample_domain,
+)
 from pneugym.envs.physics import _copy_stepper, uniform_mass
 from pneugym.envs.reach import PneuReachEnv, render_fps
 from pneugym.envs.rendering import check_render_mode, draw_target
@@ -49,9 +56,6 @@ ARM_INFO_KEYS = ("time_s", "tip_m", "tip_heading_rad", "target_m", "target_press
 ARM_REWARD_KEYS = ("reward_distance", "reward_gas")
 #: ``actuation``: one channel per segment, or an antagonistic pair (one per side).
 ACTUATIONS = ("single", "antagonistic")
-#: ArmReach's own keyword arguments beside the PneuConfig settings (the [arm] table of a
-#: settings file, docs/configuration.md).
-ARM_ARGUMENTS = ("segment_lengths_m", "actuation", "residual_scale")
 
 
 class ArmTask:
@@ -707,5 +711,5 @@ def static_baseline_returns(seeds=range(20), **settings) -> np.ndarray:
     return np.array(out)
 
 
-__all__ = ["ArmCore", "ArmReachEnv", "ArmReachVectorEnv", "ArmTask", "DEFAULT_SEGMENT_LENGTHS_M",
+__all__ = ["ARM_ARGUMENTS", "ArmCore", "ArmReachEnv", "ArmReachVectorEnv", "ArmTask", "DEFAULT_SEGMENT_LENGTHS_M",
            "static_baseline_returns", "static_inverse_actions"]

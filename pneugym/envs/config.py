@@ -14,10 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pneugym import (
-    DEFAULT_EPISODE_STEPS,  # noqa: F401 - 6 s at 0.05 s, the registered limit
-    settings,
-)
+from pneugym import DEFAULT_EPISODE_STEPS  # noqa: F401 - 6 s at 0.05 s, the registered limit
 from pneugym.errors import ParameterError, check_choice, check_int, check_nonnegative, check_positive, check_range
 from pneugym.fluid import DEFAULT_VALVE_CONDUCTANCE, BladderActuator, Gas
 from pneugym.mechanics import DEFAULT_COMPLIANCE_RAD_PER_PA
@@ -28,6 +25,9 @@ MECHANICS_MODES = ("kinematic", "dynamic")
 OBSERVATION_SETS = ("none", "end", "all", "tip", "supply")
 CAMERAS = ("bend", "side")
 COMPLIANCE_SCALINGS = ("fixed", "inverse_stiffness")
+#: ArmReach's own keyword arguments beside the PneuConfig settings (the [arm] table of a
+#: settings file, docs/configuration.md).
+ARM_ARGUMENTS = ("segment_lengths_m", "actuation", "residual_scale")
 
 #: Largest total bend N c p_max (rad) a config may ask for, with the largest compliance its
 #: randomisation allows: two full turns. Beyond it a chain of links winds over itself, and a
@@ -177,6 +177,8 @@ class PneuConfig:
     camera: str = "bend"
 
     def __post_init__(self):
+        from pneugym.envs import settings
+
         set_ = object.__setattr__
         # a table of fields (from a file, --set or JSON) becomes the object, fields checked
         if isinstance(self.actuator, dict):
@@ -291,6 +293,8 @@ class PneuConfig:
     def from_file(cls, path, overrides=()) -> "PneuConfig":
         """The config of a TOML configuration file (docs/configuration.md), with optional
         ``"section.field=value"`` overrides on top."""
+        from pneugym.envs import settings
+
         return settings.config_from_settings(settings.settings_from_cli(path, list(overrides)),
                                              str(path))
 
@@ -303,6 +307,8 @@ def make_config(config: PneuConfig | None = None, config_file=None, **overrides)
     ParameterError listing the valid ones; ``actuator`` and ``gas`` may be tables (dicts)
     of their fields.
     """
+    from pneugym.envs import settings
+
     if config is not None and config_file is not None:
         raise ParameterError("give config or config_file, not both")
     if config_file is not None:

@@ -138,7 +138,7 @@ class ActuatorModel:
     takes_inlet = True
 
     def __init__(self, settings: dict, *, rtol: float = DEFAULT_RTOL, source: str | None = None):
-        from pneugym.settings import check_settings, config_from_settings
+        from pneugym.envs.settings import check_settings, config_from_settings
 
         self.settings = copy.deepcopy(check_settings(settings))
         self.source = source
@@ -151,7 +151,7 @@ class ActuatorModel:
     @classmethod
     def from_file(cls, path=None, overrides=(), **kw) -> "ActuatorModel":
         """The model of a settings file (None: the defaults) with ``--set`` items on top."""
-        from pneugym.settings import settings_from_cli
+        from pneugym.envs.settings import settings_from_cli
 
         return cls(settings_from_cli(path, list(overrides)), source=str(path) if path else None, **kw)
 
@@ -204,7 +204,7 @@ class ActuatorModel:
         return out
 
     def _config_with(self, names, values):
-        from pneugym.settings import config_from_settings
+        from pneugym.envs.settings import config_from_settings
 
         return config_from_settings(self.settings_with(names, values), "fit")
 

@@ -47,7 +47,7 @@ def test_fit_writes_json_plot_and_a_config_every_command_reads(files, capsys):
     assert set(rms) == {"bladder_0_pa", "tip_angle_rad"}
     assert out["sigma_estimated"][str(d / "run.csv")] == {"bladder_0_pa": False, "tip_angle_rad": True}
     assert (d / "fit.png").stat().st_size > 10_000
-    from pneugym.settings import config_from_settings, load_settings
+    from pneugym.envs.settings import config_from_settings, load_settings
 
     cfg = config_from_settings(load_settings(d / "fitted.toml"))
     assert cfg.actuator.youngs == youngs["value"] and cfg.actuator.n_bladders == 3
@@ -92,7 +92,8 @@ def test_bad_arguments_are_one_line_errors(files, capsys, args, words):
     assert err.startswith("pneugym fit: error:") and "\n" not in err and words in err, err
 
 
-ALLOWED = {"errors", "settings", "fluid", "network", "mechanics", "experiments", "fit"}
+# "envs": the settings file is read through the env layer, which hands the loader its schema
+ALLOWED = {"errors", "settings", "fluid", "network", "mechanics", "envs", "experiments", "fit"}
 
 
 def _pneugym_imports(path: Path) -> set:
