@@ -36,8 +36,9 @@ ENV_IDS = {
                              "pneugym.envs.vector:BendReachVectorEnv"),
     "PneuGym/ValveReach-v0": ("pneugym.envs.reach:ValveReachEnv",
                               "pneugym.envs.vector:ValveReachVectorEnv"),
-    "PneuGym/ArmReach-v0": ("pneugym.envs.arm:ArmReachEnv",
-                            "pneugym.envs.arm:ArmReachVectorEnv"),
+    # ArmReach's entry points take the deprecated residual_scale (the control layer's wrapper)
+    "PneuGym/ArmReach-v0": ("pneugym.control.residual:make_arm_reach",
+                            "pneugym.control.residual:make_arm_reach_vector"),
     "PneuGym/Track-v0": ("pneugym.envs.track:TrackEnv", "pneugym.envs.track:TrackVectorEnv"),
     "PneuGym/BendReachUncertain-v0": ("pneugym.envs.reach:BendReachEnv",
                                       "pneugym.envs.vector:BendReachVectorEnv"),

@@ -17,6 +17,11 @@ never loads stable-baselines3 or torch; importing ``pneugym.sb3`` does.
   and settings, the algorithm and the policy a model was trained with.
 * :func:`read_normalization` / :func:`save_normalization` -- VecNormalize statistics as
   JSON (``<model>.vecnormalize.json``); a ``<model>.vecnormalize.pkl`` is refused unread.
+* :func:`make_policy` -- a scripted baseline by name (:mod:`pneugym.control.policies`) or a
+  saved model as a policy (:func:`load_model_policy`: :class:`ModelPolicy`, its
+  normalisation applied); :func:`policy_env` -- the env (id and settings) to run it on,
+  recorded beside a model (``<model>.env.json``). A model runs only on that env and with the
+  spaces it was trained with. See docs/models.md.
 
 See docs/models.md for what a model file contains and what is trusted.
 """
@@ -39,8 +44,12 @@ from stable_baselines3 import A2C, DDPG, DQN, PPO, SAC, TD3
 from stable_baselines3.common.vec_env import VecEnv, VecNormalize
 
 import pneugym.envs  # noqa: F401  (registers the ids)
+from pneugym.control.policies import ALGOS, DEFAULT_ENV, SCRIPTED, is_model
+from pneugym.control.policies import make_policy as make_scripted_policy
 from pneugym.envs import ENV_IDS
 from pneugym.errors import ParameterError, PneugymError, show
+from pneugym.resources import resolve, shipped_names
+from pneugym.settings import merge_make_kwargs
 
 # -- algorithms -------------------------------------------------------------------------------
 
@@ -719,3 +728,118 @@ def load_model(path, observation_space, action_space, algo: str = "auto", env_na
         first = str(exc).strip().splitlines()[0] if str(exc).strip() else ""
         raise ParameterError(f"could not load {str(path)!r} as {cls.__name__}: "
                              f"{type(exc).__name__}: {first[:300]}") from None
+
+
+# -- policies: a scripted name or a saved model -----------------------------------------------
+
+class ModelPolicy:
+    """A saved stable-baselines3 model (deterministic actions), with the VecNormalize
+    statistics it was trained with (a :class:`Normalization`, or None)."""
+
+    def __init__(self, model, normalization=None):
+        self.model = model
+        self.normalization = normalization
+
+    @property
+    def obs_rms(self):
+        """The observation statistics applied (mean, var, count), None if none."""
+        norm = self.normalization
+        return norm.obs_rms if norm is not None and norm.norm_obs else None
+
+    def reset(self, seed=None):
+        pass
+
+    def normalize(self, obs):
+        return obs if self.normalization is None else self.normalization.normalize_obs(obs)
+
+    def __call__(self, obs, info):
+        action, _ = self.model.predict(self.normalize(obs), deterministic=True)
+        return action
+
+
+def model_file(path) -> Path:
+    """The model zip named by ``path`` (``.zip`` may be left out), or the shipped agent of
+    that name (``bendreach_ppo``: :mod:`pneugym.resources`)."""
+    text = str(path)
+    p = resolve(text, "agent", (".zip",)) if text.strip() else Path(text)
+    if text.strip() and p.is_file():
+        return p
+    if text.strip() and p.name and p.with_suffix(".zip").is_file():
+        return p.with_suffix(".zip")
+    raise ParameterError(f"policy must be one of {', '.join(SCRIPTED)}, the path of a saved "
+                         f"model zip or a shipped agent ({', '.join(shipped_names('agent', '.zip'))}); "
+                         f"{text!r} is none of these")
+
+
+def policy_env(name: str, env_id: str | None = None, settings: dict | None = None,
+               default_env: str = DEFAULT_ENV) -> tuple[str, dict]:
+    """``(env id, gym.make settings)`` to run policy ``name`` on.
+
+    A saved model runs on the env recorded beside it (``<model>.env.json``), with its
+    settings; ``settings`` override single ones. An ``env_id`` that differs from the
+    recorded one is refused. A scripted policy (or a model without a record) runs on
+    ``env_id``, else ``default_env``."""
+    settings = dict(settings or {})
+    if not is_model(name):
+        return env_id or default_env, settings
+    path = model_file(name)
+    record = read_model_record(path)
+    if record is None:
+        return env_id or default_env, settings
+    if env_id is not None and env_id != record.env_id:
+        raise ParameterError(f"env {env_id!r} is not the env {record.env_id!r} that policy "
+                             f"{name!r} was trained on ({record_path(path)}); leave env out to "
+                             f"use the recorded one")
+    return record.env_id, merge_make_kwargs(record.env_kwargs, settings)
+
+
+def _env_spaces(path, env):
+    """The observation and action spaces to load ``path`` for, and the env's name; with no
+    env, those of the env recorded beside the model."""
+    record = read_model_record(path)
+    if env is None:
+        if record is None:
+            raise ParameterError(f"policy {str(path)!r} has no {record_path(path).name} beside it: "
+                                 f"pass the env to load it for")
+        made = gym.make(record.env_id, **record.env_kwargs)
+        made.close()
+        return made.observation_space, made.action_space, record.env_id
+    spec_id = getattr(getattr(env, "spec", None), "id", None)
+    if record is not None and spec_id is not None and spec_id != record.env_id:
+        raise ParameterError(f"policy {str(path)!r} was trained on {record.env_id} "
+                             f"({record_path(path).name}); refusing to run it on {spec_id}")
+    return env.observation_space, env.action_space, spec_id or repr(env.unwrapped)
+
+
+def load_model_for(path, algo: str = "auto", env=None):
+    """Load a saved SB3 model without unpickling anything (:func:`load_model`), by path.
+
+    ``algo``: one of :data:`ALGOS` ("auto": the one recorded beside the model, else detected
+    from the zip). ``env``: the env to run it on (its spaces must be the model's); None =
+    the env recorded beside the model."""
+    if algo not in ALGOS:
+        raise ParameterError(f"algo must be one of {', '.join(ALGOS)}; got {algo!r}")
+    p = model_file(path)
+    observation_space, action_space, env_name = _env_spaces(p, env)
+    return load_model(p, observation_space, action_space, algo, env_name)
+
+
+def load_model_policy(path, algo: str = "auto", env=None) -> ModelPolicy:
+    """A :class:`ModelPolicy` of a saved model, with its normalisation statistics if saved
+    (JSON; a pickle beside the model is refused unread)."""
+    p = model_file(path)
+    normalization = model_normalization(p)
+    model = load_model_for(p, algo, env)
+    if normalization is not None and normalization.obs_rms.mean.shape != model.observation_space.shape:
+        raise ParameterError(f"the normalisation statistics beside {str(p)!r} have shape "
+                             f"{normalization.obs_rms.mean.shape}; the model's observations "
+                             f"{model.observation_space.shape}")
+    return ModelPolicy(model, normalization)
+
+
+def make_policy(name: str, env, algo: str = "auto"):
+    """A policy for ``env``: a scripted one by name (:func:`pneugym.control.policies.make_policy`)
+    or a saved model (path or shipped agent, :func:`load_model_policy`)."""
+    if name in SCRIPTED:
+        return make_scripted_policy(name, env, algo)
+    return load_model_policy(name, algo, env)

@@ -6,7 +6,7 @@ import pytest
 
 import pneugym.envs  # noqa: F401
 from pneugym.control import MPC, PIDFeedForward
-from pneugym.envs.policies import make_policy
+from pneugym.control.policies import make_policy
 from pneugym.errors import ParameterError
 
 TRACK = "PneuGym/Track-v0"

@@ -6,7 +6,7 @@ import pytest
 
 import pneugym  # noqa: F401
 from pneugym.control.arm import ArmMPC, ArmPID, ArmStatic
-from pneugym.envs.policies import make_policy
+from pneugym.control.policies import make_policy
 from pneugym.errors import ParameterError
 
 

@@ -25,7 +25,7 @@ def _one_thread():
 
 
 def test_importing_pneugym_and_its_envs_does_not_load_stable_baselines3():
-    code = ("import sys, pneugym, pneugym.envs, pneugym.envs.policies, pneugym.cli; "
+    code = ("import sys, pneugym, pneugym.envs, pneugym.control.policies, pneugym.cli; "
             "print(sorted(m for m in ('stable_baselines3', 'torch') if m in sys.modules))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert out.stdout.strip() == "[]"

@@ -11,9 +11,9 @@ import pytest
 import pneugym.envs  # noqa: F401
 from pneugym.cli import main
 from pneugym.control.identify import IdentifyThenAct
-from pneugym.control.pid import PIDFeedForward
+from pneugym.control.pid import PIDFeedForward, PIDPolicy
+from pneugym.control.policies import make_policy
 from pneugym.control.tuning import BOUNDS, build, mean_return, space, tune
-from pneugym.envs.policies import PIDPolicy, make_policy
 from pneugym.errors import ParameterError
 from pneugym.seeds import TEST, TUNING, VALIDATION
 

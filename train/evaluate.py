@@ -10,7 +10,7 @@ L), and the *settle time*: the first time t (s, 0 = reset) from which the tip st
 ``band`` (default 0.02 L) of the target until the episode ends. An episode whose final
 distance is outside the band never settles: its settle time is +inf (so it counts above
 every settled one in the median), and the fraction of such episodes is reported. Policies:
-random, constant/static, bangbang, pid, mpc, identify (pneugym.envs.policies) or the path of a saved SB3
+random, constant/static, bangbang, pid, mpc, identify (pneugym.control.policies) or the path of a saved SB3
 model (with its VecNormalize statistics if saved beside it). A saved model runs on the env
 id and settings recorded beside it (<model>.env.json; --set overrides single settings); an
 --env that differs from the recorded one is refused, as are spaces that differ from the
@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from pneugym.commands._options import add_config_options
-from pneugym.envs.policies import ALGOS
+from pneugym.control.policies import ALGOS
 from pneugym.errors import PneugymError, check_int, check_positive
 from pneugym.seeds import TEST
 
@@ -165,7 +165,7 @@ def evaluate(args) -> int:
 
     torch.set_num_threads(1)
     from pneugym.commands.rollout import check_env_id, env_settings
-    from pneugym.envs.policies import make_policy, policy_env
+    from pneugym.sb3 import make_policy, policy_env
 
     check_int("--episodes", args.episodes, low=1)
     check_int("--seed", args.seed, low=0)

@@ -31,7 +31,7 @@ def run(policy_name: str, episodes: int, seed: int, tail: int) -> dict:
     import gymnasium as gym
 
     import pneugym.envs  # noqa: F401
-    from pneugym.envs.policies import make_policy, policy_env
+    from pneugym.sb3 import make_policy, policy_env
 
     env_id, settings = policy_env(policy_name, ENV, {}, ENV)
     env = gym.make(env_id, **settings)

@@ -57,7 +57,7 @@ def main(argv=None) -> int:
     from evaluate import run_episodes, summarize
 
     import pneugym.envs  # noqa: F401
-    from pneugym.envs.policies import PIDPolicy
+    from pneugym.control.pid import PIDPolicy
 
     env = gym.make(args.env)
     rows = []

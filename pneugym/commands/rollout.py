@@ -69,7 +69,7 @@ def run(args) -> int:
     import numpy as np
 
     import pneugym.envs  # noqa: F401  (registers the ids)
-    from pneugym.envs.policies import make_policy, policy_env
+    from pneugym.control.policies import is_model
     from pneugym.errors import ParameterError, check_int
     from pneugym.outputs import check_suffix, prepare_output
 
@@ -85,7 +85,14 @@ def run(args) -> int:
     seed = check_int("--seed", args.seed, low=0)
     if args.env is not None:
         check_env_id(args.env)
-    env_id, make_kwargs = policy_env(args.policy, args.env, env_settings(args), DEFAULT_ENV)
+    if is_model(args.policy):  # a saved model: its loader (and stable-baselines3) only then
+        from pneugym.sb3 import make_policy, policy_env
+
+        env_id, make_kwargs = policy_env(args.policy, args.env, env_settings(args), DEFAULT_ENV)
+    else:
+        from pneugym.control.policies import make_policy
+
+        env_id, make_kwargs = args.env or DEFAULT_ENV, dict(env_settings(args))
     if args.steps is not None:
         make_kwargs["max_episode_steps"] = check_int("--steps", args.steps, low=1)
     if args.video is not None:

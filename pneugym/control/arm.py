@@ -22,13 +22,15 @@ import time
 
 import numpy as np
 
-from pneugym.control.pid import episode_scores
+from pneugym.control.pid import GAINS, PID, episode_scores
+from pneugym.envs.arm import segment_actions  # noqa: F401  (the arm's action encoding, kept here too)
 from pneugym.errors import ParameterError, check_int, check_nonnegative
 
-#: (Kp, Ki [1/s], Kd [s]) from :func:`tune_arm` on seeds 5000..5029 (docs/arm.md).
-ARM_GAINS = (6.0, 0.0, 0.0)
-#: The same for ``inverse="ik"`` (the set point from the target position).
-ARM_IK_GAINS = (6.0, 0.0, 0.0)
+#: (Kp, Ki [1/s], Kd [s]) from :func:`tune_arm` on seeds 5000..5029 (docs/arm.md): the "arm"
+#: entry of the one gain table :data:`pneugym.control.pid.GAINS`.
+ARM_GAINS = tuple(GAINS["arm"][:3])
+#: The same for ``inverse="ik"`` (the set point from the target position): "arm_ik".
+ARM_IK_GAINS = tuple(GAINS["arm_ik"][:3])
 #: Where :class:`ArmPID` takes its set point u*: the target's own segment pressures
 #: (privileged) or the inverse kinematics of the target's position.
 INVERSES = ("target_pressure", "ik")
@@ -56,16 +58,6 @@ def arm_core(env):
                              f"residuals (residual_scale={core.residual_scale:g}): make it "
                              f"without residual_scale")
     return core
-
-
-def segment_actions(u, sides: int) -> np.ndarray:
-    """Actions (float32) of segment set points u_k (fractions of p_max, net for a pair):
-    one channel: p_k = u_k p_max; an antagonistic pair: side a at max(u_k, 0) p_max,
-    side b at max(-u_k, 0) p_max."""
-    u = np.asarray(u, float)
-    if sides == 2:
-        u = np.stack([np.maximum(u, 0.0), np.maximum(-u, 0.0)], axis=-1).reshape(-1)
-    return (2.0 * u - 1.0).astype(np.float32)
 
 
 def segment_bend(info, p_max: float, sides: int) -> np.ndarray:
@@ -108,11 +100,15 @@ class ArmPID:
         self.p_max, self.dt = core.config.p_max_pa, core.config.control_period_s
         self.n_segments, self.sides = core.n_segments, core.sides
         self.low = 0.0 if self.sides == 1 else -1.0  # a pair can pull either way
+        self.pid = PID(self.kp, self.ki, self.kd, self.dt, low=self.low, shape=(self.n_segments,))
         self.reset()
 
+    # the law's memory, by name (the MPC saves and restores it around its rollouts)
+    integral = property(lambda self: self.pid.integral, lambda self, v: setattr(self.pid, "integral", v))
+    last_error = property(lambda self: self.pid.last_error, lambda self, v: setattr(self.pid, "last_error", v))
+
     def reset(self, seed=None):
-        self.integral = np.zeros(self.n_segments)
-        self.last_error = None
+        self.pid.reset()
         self._ik = None  # (target, u*) of the last inverse-kinematics solve
 
     def get_memory(self) -> tuple:
@@ -142,52 +138,10 @@ class ArmPID:
         """(S,) set points u_k in [0, 1] (fractions of p_max) for this step."""
         u_star = self.set_point(info)
         bend = segment_bend(info, self.p_max, self.sides)
-        error = u_star - bend
-        deriv = np.zeros_like(error) if self.last_error is None else (error - self.last_error) / self.dt
-        self.last_error = error
-        raw = u_star + self.kp * error + self.ki * (self.integral + error * self.dt) + self.kd * deriv
-        u = np.clip(raw, self.low, 1.0)
-        free = (raw == u) | ((raw > 1.0) != (error > 0.0))  # conditional integration
-        self.integral = np.where(free, self.integral + error * self.dt, self.integral)
-        return u
+        return self.pid(u_star - bend, u_star)
 
     def __call__(self, obs, info):
         return segment_actions(self.command(info), self.sides)
-
-
-class ResidualBase:
-    """The base controller of ``ArmReach(residual_scale=s)``: one :class:`ArmPID` with
-    ``inverse="ik"`` (:data:`ARM_IK_GAINS`: the ``pid_ik`` baseline) per arm of an ArmCore.
-    An action a in [-1, 1]^S becomes the segment set points
-
-        u_k = clip(u_pid,k + s a_k, low, 1)   (fractions of p_max; a pair: net, low = -1),
-
-    so a = 0 is exactly ``pid_ik`` and a policy learns only the correction to it.
-    """
-
-    def __init__(self, core, scale: float):
-        self.core, self.scale = core, float(scale)
-        self.pids = [ArmPID(core, inverse="ik") for _ in range(core.batch_size)]
-
-    def reset(self, arms) -> None:
-        for k in arms:
-            self.pids[k].reset()
-
-    def commands(self, residual: np.ndarray) -> np.ndarray:
-        """(B, C) regulator commands (Pa) of (B, S) residuals in [-1, 1]."""
-        core, out = self.core, []
-        for k, pid in enumerate(self.pids):
-            u = pid.command({"target_m": core.target[k], "bladder_pressure_pa": core.bladder_p[k]})
-            u = np.clip(u + self.scale * residual[k], pid.low, 1.0)
-            out.append(segment_actions(u, core.sides))
-        return (np.asarray(out, dtype=float) + 1.0) * (0.5 * core.config.p_max_pa)
-
-    def get_state(self) -> list:
-        return [p.get_memory() for p in self.pids]
-
-    def set_state(self, state) -> None:
-        for p, memory in zip(self.pids, state):
-            p.set_memory(memory)
 
 
 def solve_ik(core, target_m, low: float = 0.0) -> np.ndarray:

@@ -9,7 +9,7 @@ The protocol (``pneugym baselines tune``):
   the feed-forward lead; anti-windup (conditional integration) is always on.
   ``identify`` (:class:`~pneugym.control.identify.IdentifyThenAct`): the switching share
   of the target's gas, Kp and Ki of the hold. On BendReach and ValveReach ``pid`` is what
-  ``make_policy("pid")`` gives there, :class:`~pneugym.envs.policies.PIDPolicy` (feedback on
+  ``make_policy("pid")`` gives there, :class:`~pneugym.control.pid.PIDPolicy` (feedback on
   the mean bladder pressure): Kp, Ki, Kd, and on ValveReach the relay's threshold band.
 * **Score.** The mean return over the first ``episodes`` seeds of
   :data:`pneugym.seeds.TUNING` (5000 ..), the same episodes for every candidate (common
@@ -75,23 +75,22 @@ class Space:
 def space(env, policy: str) -> Space:
     """The search space of ``policy`` on ``env`` (ParameterError if it has none there)."""
     from pneugym.control.identify import PARAMS
-    from pneugym.control.pid import GAINS, default_feedforward, regulated_task
+    from pneugym.control.pid import GAINS, VALVE_BAND, default_feedforward, regulated_task
 
     if policy not in POLICIES:
         raise ParameterError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
-    from pneugym.envs.policies import PID_GAINS, VALVE_BAND
-
     if policy == "pid" and _valve(env):
-        gains = (*PID_GAINS["valve"], VALVE_BAND)[:4]  # the band: 1 % unless the gains give one
-        return Space("pid", ("kp", "ki", "kd", "band"), gains)
+        g = GAINS["valve"]
+        band = VALVE_BAND if g.band is None else g.band  # the band: 1 % unless the gains give one
+        return Space("pid", ("kp", "ki", "kd", "band"), (g.kp, g.ki, g.kd, band))
     task, _ = regulated_task(env)
     nominal = default_feedforward(env) == "nominal"
     if policy == "pid" and task.name == "bend" and not nominal:  # make_policy's PIDPolicy
-        return Space("pid", ("kp", "ki", "kd"), tuple(PID_GAINS["bend"]))
+        g = GAINS["bend_pressure"]
+        return Space("pid", ("kp", "ki", "kd"), (g.kp, g.ki, g.kd))
     if policy == "identify":
         return Space("identify", ("share", "kp", "ki"), tuple(PARAMS))
-    kp, ki, kd, lead, *rest = GAINS["bend_nominal" if nominal else task.name]
-    tau_d = rest[0] if rest else 0.0
+    kp, ki, kd, lead, tau_d = GAINS["bend_nominal" if nominal else task.name][:5]
     if task.name == "track":
         return Space("pid", ("kp", "ki", "kd", "tau_d", "lead"), (kp, ki, kd, tau_d, lead))
     return Space("pid", ("kp", "ki", "kd", "tau_d"), (kp, ki, kd, tau_d))
@@ -111,7 +110,7 @@ def build(env, sp: Space, values: dict):
 
         return IdentifyThenAct(env, (values["share"], values["kp"], values["ki"]))
     if "tau_d" not in values:  # PIDPolicy: BendReach (bladder pressures), ValveReach (relay)
-        from pneugym.envs.policies import PIDPolicy
+        from pneugym.control.pid import PIDPolicy
 
         return PIDPolicy(env, tuple(values[n] for n in sp.names))
     from pneugym.control.pid import PIDFeedForward, default_feedforward

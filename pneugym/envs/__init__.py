@@ -18,8 +18,8 @@ Track: 160).
 
 Modules: :mod:`~pneugym.envs.config` (PneuConfig), :mod:`~pneugym.envs.core` (the batched
 simulation), :mod:`~pneugym.envs.reach` (single environments, whose docstrings are the
-manual), :mod:`~pneugym.envs.vector` (vector environments), :mod:`~pneugym.envs.policies`
-(scripted baselines), :mod:`~pneugym.envs.rendering` (render-mode checks and frames),
+manual), :mod:`~pneugym.envs.vector` (vector environments), :mod:`~pneugym.envs.settings`
+(the configuration file), :mod:`~pneugym.envs.rendering` (render-mode checks and frames),
 :mod:`~pneugym.envs.physics` and :mod:`~pneugym.envs.tasks` (physics and task objects),
 :mod:`~pneugym.envs.track` and :mod:`~pneugym.envs.arm` (the newer tasks, imported when made).
 """

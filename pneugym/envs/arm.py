@@ -40,7 +40,6 @@ from pneugym.errors import (
     check_array,
     check_choice,
     check_int,
-    check_range,
     check_table,
     show,
 )
@@ -64,8 +63,9 @@ class ArmTask:
 
     Action a in [-1, 1]^(S sides) -> command p_j = (a_j + 1) / 2 * p_max (Pa gauge), held
     over the control period (clipped; non-finite or mis-shaped actions raise ParameterError).
-    With a ``residual`` base controller (:class:`~pneugym.control.arm.ResidualBase`) the
-    action is instead one residual per segment, a in [-1, 1]^S, added to the base's command.
+    With a ``residual`` base controller installed (:meth:`ArmCore.use_residual`; the control
+    layer's :class:`~pneugym.control.residual.ResidualBase`) the action is instead one
+    residual per segment, a in [-1, 1]^S, added to the base's command.
     """
 
     name = "arm"
@@ -112,7 +112,7 @@ class ArmCore:
     """
 
     def __init__(self, config: PneuConfig, segment_lengths_m, batch_size: int,
-                 actuation: str = "single", residual_scale: float | None = None):
+                 actuation: str = "single"):
         if config.regulator_lag_s != 0.0:
             raise ParameterError(f"regulator_lag_s must be 0 for ArmReach (ideal regulators), "
                                  f"got {config.regulator_lag_s:g} s")
@@ -125,13 +125,8 @@ class ArmCore:
         self.n_segments = s = len(self.lengths)
         self.n_channels = ch = s * sides
         self.n_bladders = n = config.n_bladders
-        self.residual_scale = check_residual_scale(residual_scale)
-        residual = None
-        if self.residual_scale is not None:
-            from pneugym.control.arm import ResidualBase
-
-            residual = ResidualBase(self, self.residual_scale)
-        self.task = ArmTask(s, config.p_max_pa, sides, residual)
+        self.residual_scale = self.residual_factory = None
+        self.task = ArmTask(s, config.p_max_pa, sides)
         self._grid_kwargs = {"model": config.fluid_model, "cells_per_channel": config.cells_per_channel}
         self.segment_grids = [dataclasses.replace(config.actuator, length=L).grid(**self._grid_kwargs)
                               for L in self.lengths]
@@ -390,6 +385,17 @@ class ArmCore:
                 "gas_mass_pa_m3": self.mass_rest + self.inflow, "domain_factors": self.factors.copy(),
                 "is_success": self.distance < SUCCESS_DISTANCE}
 
+    def use_residual(self, factory, scale: float) -> None:
+        """Make the actions residuals on a base controller: ``factory(self, scale)`` (the
+        control layer's :class:`~pneugym.control.residual.ResidualBase`; this layer knows
+        only its interface: ``scale``, ``reset(arms)``, ``commands(residuals)`` -> (B, C)
+        regulator commands in Pa, ``get_state()``, ``set_state(state)``)."""
+        if self.residual_scale is not None:
+            raise ParameterError(f"the actions are already residuals (residual_scale={self.residual_scale:g})")
+        base = factory(self, scale)
+        self.residual_scale, self.residual_factory = float(base.scale), factory
+        self.task = ArmTask(self.n_segments, self.config.p_max_pa, self.sides, base)
+
     # -- state ------------------------------------------------------------------------------
     _ARRAYS = ("bladder_p", "tip", "target", "target_pressure", "distance", "inflow", "last_flow",
                "_seen_inflow", "elapsed", "reward_distance", "reward_gas", "obs", "factors",
@@ -475,18 +481,11 @@ class ArmCore:
         self.view = None
 
 
-def check_residual_scale(value) -> float | None:
-    """``residual_scale``: None (actions are pressures) or a number in (0, 1]."""
-    if value is None:
-        return None
-    try:
-        return check_range("residual_scale", value, 0.0, 1.0, low_open=True, scalar=True)
-    except ParameterError:  # (one message, which also names None)
-        raise ParameterError(f"residual_scale must be None or a number in (0, 1] (a fraction of "
-                             f"p_max), got {show(value)}") from None
-
-
 def _make(config, config_file, segment_lengths_m, settings):
+    if "residual_scale" in settings:
+        raise ParameterError("residual_scale is the residual wrapper's, not the env's: "
+                             "pneugym.control.residual.ResidualArm(env, scale), or "
+                             "gym.make('PneuGym/ArmReach-v0', residual_scale=scale)")
     lengths = check_segment_lengths(segment_lengths_m)
     if not 2 <= len(lengths) <= 3:
         raise ParameterError(f"segment_lengths_m must hold 2 or 3 segment lengths (m), got {len(lengths)}")
@@ -521,9 +520,10 @@ class ArmReachEnv(PneuReachEnv):
     pressures leave the segment straight; side b alone mirrors side a alone. All 2 S B
     channels advance in the same batched solver call.
 
-    With `residual_scale=s` (a number in (0, 1]; default None: the pressure actions above)
-    the action is `Box(-1, 1, (S,), float32)`, one residual per segment on top of the
-    `pid_ik` baseline (:class:`~pneugym.control.arm.ResidualBase`): segment k's set point
+    Residual RL is a wrapper of the control layer, `pneugym.control.residual.ResidualArm(env,
+    s)` (and `ResidualArmVector`; `gym.make(..., residual_scale=s)` builds it, s a number in
+    (0, 1]): the action is then `Box(-1, 1, (S,), float32)`, one residual per segment on top
+    of the `pid_ik` baseline (`pneugym.control.residual.ResidualBase`): segment k's set point
     is u_k = clip(u_pid,k + s a_k, 0, 1) (a pair: net, in [-1, 1]), where u_pid,k is the
     per-segment P controller Kp = 6 around the inverse kinematics of the target's position.
     a = 0 is exactly `pid_ik`, so a policy learns only the correction (residual RL).
@@ -611,8 +611,9 @@ class ArmReachEnv(PneuReachEnv):
     `gym.make("PneuGym/ArmReach-v0", segment_lengths_m=(0.10, 0.07, 0.05),
     actuation="single", residual_scale=None, **settings)`: `segment_lengths_m` holds 2 or
     3 lengths (m, each within the actuator's length range); `actuation` is `"single"` (one
-    channel per segment) or `"antagonistic"` (a pair); `residual_scale` makes the actions
-    residuals on `pid_ik` (see Action Space); `settings` are
+    channel per segment) or `"antagonistic"` (a pair); `residual_scale` (deprecated alias,
+    kept for model records and settings files) wraps the env in the residual wrapper (see
+    Action Space); `settings` are
     :class:`~pneugym.envs.config.PneuConfig` fields as for BendReach (`actuator` gives
     every segment its cross-section and bladder count, its `length` is replaced by the
     segment's; `fluid_model`, `cells_per_channel`, `rtol`, `mechanics`,
@@ -639,12 +640,32 @@ class ArmReachEnv(PneuReachEnv):
 
     def __init__(self, config: PneuConfig | None = None, render_mode: str | None = None,
                  config_file=None, segment_lengths_m=DEFAULT_SEGMENT_LENGTHS_M,
-                 actuation: str = "single", residual_scale: float | None = None, **settings):
+                 actuation: str = "single", **settings):
         utils.EzPickle.__init__(self, config, render_mode, config_file, segment_lengths_m,
-                                actuation, residual_scale, **settings)
+                                actuation, **settings)
         self.config, lengths = _make(config, config_file, segment_lengths_m, settings)
         self.render_mode = check_render_mode(render_mode)
-        self._attach_core(ArmCore(self.config, lengths, 1, actuation, residual_scale))
+        self._attach_core(ArmCore(self.config, lengths, 1, actuation))
+
+    def use_residual(self, factory, scale: float) -> None:
+        """Residual actions on a base controller (:meth:`ArmCore.use_residual`); what
+        :class:`~pneugym.control.residual.ResidualArm` calls."""
+        self._core.use_residual(factory, scale)
+        self.action_space = self._core.task.action_space()
+
+    def __getstate__(self):
+        out = super().__getstate__()
+        if self._core.residual_scale is not None:  # the base's class pickles by reference
+            out["residual"] = (self._core.residual_factory, self._core.residual_scale)
+        return out
+
+    def __setstate__(self, d):
+        residual, state = d.pop("residual", None), d.pop("simulation_state", None)
+        utils.EzPickle.__setstate__(self, d)
+        if residual is not None:
+            self.use_residual(*residual)
+        if state is not None:
+            self.set_state(state)
 
 
 class ArmReachVectorEnv(PneuReachVectorEnv):
@@ -654,14 +675,13 @@ class ArmReachVectorEnv(PneuReachVectorEnv):
     def __init__(self, num_envs: int = 1, max_episode_steps: int | None = DEFAULT_EPISODE_STEPS,
                  render_mode: str | None = None, config: PneuConfig | None = None,
                  config_file=None, segment_lengths_m=DEFAULT_SEGMENT_LENGTHS_M,
-                 actuation: str = "single", residual_scale: float | None = None, **settings):
+                 actuation: str = "single", **settings):
         self.num_envs = check_int("num_envs", num_envs, low=1)
         self.max_episode_steps = (None if max_episode_steps is None
                                   else check_int("max_episode_steps", max_episode_steps, low=1))
         self.config, self.segment_lengths_m = _make(config, config_file, segment_lengths_m, settings)
         self.render_mode = check_render_mode(render_mode, ("rgb_array",))
-        self._core = ArmCore(self.config, self.segment_lengths_m, self.num_envs, actuation,
-                             residual_scale)
+        self._core = ArmCore(self.config, self.segment_lengths_m, self.num_envs, actuation)
         low, high = self._core.observation_bounds()
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
         self.single_action_space = self._core.task.action_space()
@@ -675,18 +695,42 @@ class ArmReachVectorEnv(PneuReachVectorEnv):
 
     def __getstate__(self):
         out = {"args": (self.num_envs, self.max_episode_steps, self.render_mode, self.config, None,
-                        self.segment_lengths_m, self._core.actuation, self._core.residual_scale)}
+                        self.segment_lengths_m, self._core.actuation)}
+        if self._core.residual_scale is not None:  # the base's class pickles by reference
+            out["residual"] = (self._core.residual_factory, self._core.residual_scale)
         if not self._needs_reset:
             out["simulation_state"] = self.get_state()
         return out
+
+    def __setstate__(self, d):
+        type(self).__init__(self, *d["args"])
+        if d.get("residual") is not None:
+            self.use_residual(*d["residual"])
+        if d.get("simulation_state") is not None:
+            self.set_state(d["simulation_state"])
+
+    def use_residual(self, factory, scale: float) -> None:
+        """Residual actions on a base controller (:meth:`ArmCore.use_residual`); what
+        :class:`~pneugym.control.residual.ResidualArmVector` calls."""
+        self._core.use_residual(factory, scale)
+        self.single_action_space = self._core.task.action_space()
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+
+
+def segment_actions(u, sides: int) -> np.ndarray:
+    """Actions (float32) of segment set points u_k (fractions of p_max, net for a pair):
+    one channel: p_k = u_k p_max; an antagonistic pair: side a at max(u_k, 0) p_max,
+    side b at max(-u_k, 0) p_max."""
+    u = np.asarray(u, float)
+    if sides == 2:
+        u = np.stack([np.maximum(u, 0.0), np.maximum(-u, 0.0)], axis=-1).reshape(-1)
+    return (2.0 * u - 1.0).astype(np.float32)
 
 
 def static_inverse_actions(target_pressure_pa, p_max_pa: float, sides: int = 1) -> np.ndarray:
     """The scripted static baseline: hold each segment at its target pressure, as actions
     in [-1, 1] (float32; ``sides`` = 2: an antagonistic pair, the net target pressure on
     side a if positive, on side b if negative, the other side vented)."""
-    from pneugym.control.arm import segment_actions
-
     p = np.asarray(target_pressure_pa, dtype=float)
     if sides == 1:
         return (2.0 * p / p_max_pa - 1.0).astype(np.float32)
@@ -712,4 +756,4 @@ def static_baseline_returns(seeds=range(20), **settings) -> np.ndarray:
 
 
 __all__ = ["ARM_ARGUMENTS", "ArmCore", "ArmReachEnv", "ArmReachVectorEnv", "ArmTask", "DEFAULT_SEGMENT_LENGTHS_M",
-           "static_baseline_returns", "static_inverse_actions"]
+           "segment_actions", "static_baseline_returns", "static_inverse_actions"]

@@ -1,5 +1,6 @@
-"""``ArmReach(residual_scale=s)``: actions are per-segment residuals on the ``pid_ik``
-baseline, u_k = clip(u_pid,k + s a_k, low, 1) (pneugym.control.arm.ResidualBase)."""
+"""Residual RL on ArmReach (``pneugym.control.residual.ResidualArm(env, s)``, or its alias
+``gym.make(ARM, residual_scale=s)``): actions are per-segment residuals on the ``pid_ik``
+baseline, u_k = clip(u_pid,k + s a_k, low, 1) (pneugym.control.residual.ResidualBase)."""
 
 import pickle
 
@@ -11,7 +12,7 @@ from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import pneugym.envs  # noqa: F401  (registers the ids)
 from pneugym.control.arm import ArmPID, segment_actions
-from pneugym.envs.policies import make_policy
+from pneugym.control.policies import make_policy
 from pneugym.errors import ParameterError
 
 ARM = "PneuGym/ArmReach-v0"
@@ -100,3 +101,21 @@ def test_baselines_refuse_an_env_of_residual_actions(name):
     env = gym.make(ARM, residual_scale=0.5)
     with pytest.raises(ParameterError, match="residual_scale"):
         make_policy(name, env)
+
+
+def test_the_wrapper_is_what_residual_scale_builds_and_the_env_takes_no_residual_scale():
+    from pneugym.control.residual import ResidualArm
+    from pneugym.envs.arm import ArmReachEnv
+
+    wrapped, alias = ResidualArm(gym.make(ARM), 0.5), gym.make(ARM, residual_scale=0.5)
+    assert wrapped.action_space == alias.action_space == gym.spaces.Box(-1, 1, (3,), np.float32)
+    rng = np.random.default_rng(2)
+    actions = rng.uniform(-1, 1, (15, 3)).astype(np.float32)
+    r1, o1 = _rollout(wrapped, lambda obs, info, it=iter(actions): next(it), 4, 15)
+    r2, o2 = _rollout(alias, lambda obs, info, it=iter(actions): next(it), 4, 15)
+    np.testing.assert_array_equal(r1, r2)
+    np.testing.assert_array_equal(o1, o2)
+    with pytest.raises(ParameterError, match="already residuals"):
+        ResidualArm(wrapped, 0.5)
+    with pytest.raises(ParameterError, match="residual_scale is the residual wrapper's"):
+        ArmReachEnv(residual_scale=0.5)

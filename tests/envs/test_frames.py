@@ -11,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 from pneugym.control.pid import PIDFeedForward
-from pneugym.envs.policies import make_policy
+from pneugym.control.policies import make_policy
 
 UNCERTAIN = "PneuGym/BendReachUncertain-v0"
 

@@ -15,10 +15,10 @@ import torch
 
 import pneugym.envs  # noqa: F401
 from pneugym.cli import main as cli_main
-from pneugym.envs.policies import load_model_policy, make_policy, policy_env
 from pneugym.errors import ParameterError
 
 sb3 = pytest.importorskip("pneugym.sb3")
+load_model_policy, make_policy, policy_env = sb3.load_model_policy, sb3.make_policy, sb3.policy_env
 
 BEND, VALVE = "PneuGym/BendReach-v0", "PneuGym/ValveReach-v0"
 MODELS = Path(__file__).resolve().parents[2] / "train" / "models"

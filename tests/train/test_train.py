@@ -12,14 +12,11 @@ import pytest
 import torch
 
 import pneugym.envs  # noqa: F401
-from pneugym.envs.policies import (
-    SCRIPTED,
-    PIDPolicy,
-    load_model_policy,
-    make_policy,
-    vecnormalize_path,
-)
+from pneugym.control.pid import PIDPolicy
+from pneugym.control.policies import SCRIPTED
 from pneugym.errors import ParameterError
+from pneugym.sb3 import load_model_policy, make_policy
+from pneugym.sb3 import normalization_path as vecnormalize_path
 
 TRAIN_DIR = Path(__file__).resolve().parents[2] / "train"
 if str(TRAIN_DIR) not in sys.path:  # train/ is scripts, not a package
