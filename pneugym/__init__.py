@@ -1,13 +1,15 @@
 """pneugym: viscous-compressible gas flow in miniaturized pneumatic soft actuators.
 
-Layers (each imports only the ones above it):
-
-* :mod:`pneugym.fluid` -- the lubrication PDE (paper Eq. 11/17, long-wave Eq. 20), its
-  implicit batched stepper, dimensionless form and analytic solutions;
-* :mod:`pneugym.mechanics` -- bladder pressure to joint angles (Eq. 19) and tip pose;
-* :mod:`pneugym.chain` -- the MuJoCo chain of links and its offscreen renderer;
-* :mod:`pneugym.envs` -- the Gymnasium tasks;
-* :mod:`pneugym.settings` -- the TOML configuration file of actuator, gas and env.
+Layers, each importing only the ones before it (function-level imports too;
+``tests/test_layers.py`` holds the table): :mod:`pneugym.errors`; small utilities (seeds,
+resources, outputs, zoo, report); :mod:`pneugym.settings` (the TOML loader, no schema of its
+own); :mod:`pneugym.fluid` (the lubrication PDE, Eq. 11/17, long-wave Eq. 20, its implicit
+batched stepper, dimensionless form and analytic solutions) and :mod:`pneugym.network`;
+:mod:`pneugym.mechanics` (bladder pressure to joint angles, Eq. 19) and :mod:`pneugym.chain`
+(the MuJoCo chain); video; :mod:`pneugym.envs` (the Gymnasium tasks and the settings schema);
+:mod:`pneugym.control` (baselines, ``make_policy``, the residual wrapper); :mod:`pneugym.sb3`
+(model files); training; testing; experiments, fit, bench; :mod:`pneugym.commands` (argparse
+lives only here); :mod:`pneugym.cli`.
 
 ``import pneugym`` registers the Gymnasium ids of :data:`ENV_IDS` (``PneuGym/BendReach-v0``,
 ``ValveReach-v0``, ``Track-v0``, ``ArmReach-v0``) with string entry points, so it costs only Gymnasium's registry:
