@@ -14,6 +14,12 @@ independent channels, per 50 ms control step.
 * **Cost against cells**: the same network with every actuator's ``cells_per_channel`` and
   the supply line's cells scaled together; and **against actuators**: 1 to 8 actuators on
   the manifold. Log-log slopes of the wall time per control step.
+* **Batching**: the benchmark network in batches of B copies (each copy its own seeded
+  random valve sequence), the wall time per copy against B = 1.
+* **One actuator**: the network of one 10-bladder actuator behind a pressure source
+  (``Network.single_actuator``, rtol 1e-3, the environments' grid) with a seeded random
+  source pressure set every control step (``set_pressure``), against FluidStepper channels
+  with the same inlet pressures, per copy at B = 1 and at the largest B.
 
 Every timing is of the control loop alone (the stepper is built, and numba has compiled,
 outside the timer).
@@ -38,7 +44,8 @@ CONTROL_STEP_S = 0.05
 SUPPLY_PA = 1e5
 #: Targets: network cost per control step at most this many times the channels';
 #: cost against cells and against actuators linear.
-TARGETS = {"network_over_channels": 3.0, "cost_slope_cells": 1.0, "cost_slope_actuators": 1.0}
+TARGETS = {"network_over_channels": 3.0, "cost_slope_cells": 1.0, "cost_slope_actuators": 1.0,
+           "batch_per_copy_over_single": 0.35, "one_actuator_network_over_channel": 1.1}
 
 
 @dataclass(frozen=True)
@@ -50,13 +57,14 @@ class NetworkSize:
     rounds: int
     cell_levels: tuple[int, ...]
     actuators: tuple[int, ...]
+    batches: tuple[int, ...] = (1, 16, 64)
     seed: int = 0
 
 
 NETWORK_SIZES = {
     "full": NetworkSize(steps=100, rounds=7, cell_levels=(1, 2, 4, 8, 16), actuators=(1, 2, 3, 4, 6, 8)),
     "quick": NetworkSize(steps=40, rounds=5, cell_levels=(1, 2, 4, 8), actuators=(1, 2, 4, 8)),
-    "tiny": NetworkSize(steps=4, rounds=1, cell_levels=(1, 2), actuators=(1, 2)),
+    "tiny": NetworkSize(steps=4, rounds=1, cell_levels=(1, 2), actuators=(1, 2), batches=(1, 4)),
 }
 
 
@@ -106,6 +114,52 @@ def _network_loop(net, seq):
     wall = time.perf_counter() - t0
     return wall, {"work": st.stats(), "mass_balance_error": float(abs(st.mass_balance_error()[0])),
                   "cells": st.layout.n_cells, "unknowns": st.n_unknowns}
+
+
+def _batch_loop(net, seqs):
+    """The network in a batch of len(seqs[0]) copies, copy c on the valve sequence seqs[:, c]."""
+    from pneugym.network import BatchedNetworkStepper
+
+    st = BatchedNetworkStepper(net, batch=seqs.shape[1])
+    t0 = time.perf_counter()
+    for row in seqs:
+        st.set_position("valve", list(row))
+        st.advance(CONTROL_STEP_S)
+    wall = time.perf_counter() - t0
+    return wall, {"work": st.stats(), "mass_balance_error": float(np.max(np.abs(st.mass_balance_error())))}
+
+
+def one_actuator():
+    """(the one-actuator network, its actuator's grid): the environments' default actuator
+    (10 bladders, 2 cells per channel) behind a pressure source, sealed far end."""
+    from pneugym.envs.config import PneuConfig
+    from pneugym.network import Network
+    from pneugym.network.components import Actuator
+
+    cfg = PneuConfig()
+    act = Actuator("actuator", cfg.actuator, cells_per_channel=cfg.cells_per_channel)
+    return Network.single_actuator(act, 0.0), act.grid(), cfg.p_max_pa
+
+
+def _one_actuator_loop(kind, pressures):
+    """One actuator per copy, its inlet set to pressures[k] (B,) each control step: the
+    network (``set_pressure`` of its source) or FluidStepper channels (a pressure inlet)."""
+    from pneugym.fluid import FluidStepper
+    from pneugym.network import BatchedNetworkStepper
+
+    net, grid, _ = one_actuator()
+    b = pressures.shape[1]
+    st = BatchedNetworkStepper(net, batch=b, rtol=1e-3) if kind == "network" else FluidStepper([grid] * b, rtol=1e-3)
+    t0 = time.perf_counter()
+    for row in pressures:
+        if kind == "network":
+            st.set_pressure("supply_source", row)
+        else:
+            st.set_inlet("pressure", row)
+        st.advance(CONTROL_STEP_S)
+    wall = time.perf_counter() - t0
+    work = st.stats() if kind == "network" else st.work()
+    return wall, {"steps": int(work["steps"])}
 
 
 def _channel_loop(grids, seq):
@@ -203,12 +257,36 @@ def measure_network(size: str = "quick", *, progress: bool = True) -> dict:
                                                                  [p["network_per_step_s"] for p in pts]),
                                 "loglog_slope_cells": _slope([p["network_cells"] for p in pts],
                                                              [p["network_per_step_s"] for p in pts])}
+    # 4. batching: the wall time per copy against B = 1
+    rng = np.random.default_rng(cfg.seed + 1)
+    names = np.array(["supply", "hold", "vent"])
+    seqs = names[rng.integers(0, 3, (steps, max(cfg.batches)))]
+    rec = _interleaved({b: (lambda b=b: _batch_loop(net, seqs[:, :b])) for b in cfg.batches}, cfg.rounds)
+    single = rec[1]["best_s"]
+    out["batching"] = {"points": [{"batch": b, "per_copy_per_step_s": rec[b]["best_s"] / b / steps,
+                                   "per_copy_over_single": rec[b]["best_s"] / b / single,
+                                   "steps": rec[b]["work"]["steps"]} for b in cfg.batches]}
+    # 5. one actuator: network against FluidStepper channels, B = 1 and the largest B
+    _, _, p_max = one_actuator()
+    big = max(cfg.batches)
+    pressures = rng.uniform(0.0, p_max, (steps, big))
+    one = {}
+    for b in (1, big):
+        r = _interleaved({kind: (lambda kind=kind, b=b: _one_actuator_loop(kind, pressures[:, :b]))
+                          for kind in ("network", "channels")}, cfg.rounds)
+        one[b] = {"network_per_copy_per_step_s": r["network"]["best_s"] / b / steps,
+                  "channels_per_copy_per_step_s": r["channels"]["best_s"] / b / steps,
+                  "ratio": r["network"]["best_s"] / r["channels"]["best_s"],
+                  "network_steps": r["network"]["steps"], "channel_steps": r["channels"]["steps"]}
+    out["one_actuator"] = {"points": [{"batch": b} | v for b, v in one.items()]}
     out["headline"] = {"network_over_channels": ratio,
                        "network_per_control_step_ms": 1e3 * main["network"]["per_control_step_s"],
                        "channels_per_control_step_ms": 1e3 * main["channels"]["per_control_step_s"],
                        "cost_slope_cells": out["cost_vs_cells"]["loglog_slope_network"],
                        "cost_slope_actuators": out["cost_vs_actuators"]["loglog_slope_actuators"],
-                       "meets_ratio_target": bool(ratio <= TARGETS["network_over_channels"])}
+                       "meets_ratio_target": bool(ratio <= TARGETS["network_over_channels"]),
+                       "batch_per_copy_over_single": out["batching"]["points"][-1]["per_copy_over_single"],
+                       "one_actuator_ratio_single": one[1]["ratio"], "one_actuator_ratio_batch": one[big]["ratio"]}
     return out
 
 
@@ -222,7 +300,12 @@ def summary_lines(res: dict) -> list[str]:
             f"{h['channels_per_control_step_ms']:.2f} ms: {h['network_over_channels']:.2f}x (target <= "
             f"{TARGETS['network_over_channels']:g}x)",
             f"  network cost slope vs cells {fmt(h['cost_slope_cells'])}, vs actuators "
-            f"{fmt(h['cost_slope_actuators'])} (target ~1)"]
+            f"{fmt(h['cost_slope_actuators'])} (target ~1)",
+            f"  network per copy at B={res['batching']['points'][-1]['batch']}: {h['batch_per_copy_over_single']:.2f}x "
+            f"of B=1 (target <= {TARGETS['batch_per_copy_over_single']:g}x)",
+            f"  one actuator, network / FluidStepper: {h['one_actuator_ratio_single']:.2f}x at B=1, "
+            f"{h['one_actuator_ratio_batch']:.2f}x per copy at B={res['batching']['points'][-1]['batch']} "
+            f"(target <= {TARGETS['one_actuator_network_over_channel']:g}x)"]
 
 
 def markdown_lines(res: dict) -> list[str]:
@@ -258,4 +341,19 @@ def markdown_lines(res: dict) -> list[str]:
                                for p in ca["points"]]))
     out += ["", f"Log-log slope against actuators: {ca['loglog_slope_actuators']:.2f} (against the network's "
                 f"cells: {ca['loglog_slope_cells']:.2f})."]
+    bt = res["batching"]["points"]
+    out += ["", "Batching: the benchmark network in B copies (each its own random valve sequence), per copy "
+                f"against B = 1 (target at the largest B <= {TARGETS['batch_per_copy_over_single']:g}x):", ""]
+    out.append(markdown_table(("B", "per copy per control step", "per copy / B = 1", "steps"),
+                              [(p["batch"], f"{1e3 * p['per_copy_per_step_s']:.3f} ms",
+                                f"{p['per_copy_over_single']:.2f}", p["steps"]) for p in bt]))
+    oa = res["one_actuator"]["points"]
+    out += ["", "One actuator (10 bladders, rtol 1e-3) behind a pressure source set at random every control "
+                "step: the network against FluidStepper channels, per copy (target <= "
+                f"{TARGETS['one_actuator_network_over_channel']:g}x):", ""]
+    out.append(markdown_table(("B", "network per copy", "FluidStepper per copy", "network / FluidStepper",
+                               "steps (network, channels)"),
+                              [(p["batch"], f"{1e6 * p['network_per_copy_per_step_s']:.1f} us",
+                                f"{1e6 * p['channels_per_copy_per_step_s']:.1f} us", f"{p['ratio']:.2f}",
+                                f"{p['network_steps']}, {p['channel_steps']}") for p in oa]))
     return out

@@ -155,7 +155,7 @@ def solver_error(who: str, failure: Failure, *, floor: str, left: str, helps, dr
     f = failure
     h_min = 16.0 * 2.220446049250313e-16 * (f.t1 - f.t0)
     if f.code == FAILED_TOO_MANY_STEPS:
-        why = f"it needed more than max_steps={f.max_steps:,} step attempts in one call"
+        why = f"it needed more than max_steps={f.max_steps:,} steps in one call"
         helps = [f"a larger max_steps (now {f.max_steps:,})"] + [h for h in helps if "max_steps" not in h]
     elif f.code == FAILED_BELOW_FLOOR:
         why = f"no step kept {floor} (a step left one at {f.worst:.6g} Pa)"

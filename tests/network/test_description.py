@@ -149,12 +149,12 @@ def test_single_actuator_behind_a_2_2_valve():
 @pytest.mark.parametrize("state", VALVE_STATES)
 def test_the_3_2_valve_network_is_todays_three_way_valve(state):
     """Each position of models/network_single.toml gives the inlet condition that
-    pneugym.fluid.valve.valve_inlet gives the ValveReach environment's valve state."""
+    pneugym.fluid.valve.valve_inlet gives the ValveReach environment's valve state of that
+    name (one vocabulary)."""
     net = load_network(MODELS / "network_single.toml")
     assert net == Network.single_actuator(BladderActuator(), 1e5,
                                           Valve32("valve", "supply", conductance_m3=DEFAULT_VALVE_CONDUCTANCE))
-    position = {"open": "supply", "hold": "hold", "vent": "vent"}[state]
-    assert stepper_boundary(net, position)["inlet"] == valve_inlet(state, 1e5, DEFAULT_VALVE_CONDUCTANCE)
+    assert stepper_boundary(net, state)["inlet"] == valve_inlet(state, 1e5, DEFAULT_VALVE_CONDUCTANCE)
 
 
 def test_an_open_far_end_held_by_a_source_is_a_held_outlet():
