@@ -41,14 +41,16 @@ ENV_IDS = {
     "PneuGym/Track-v0": ("pneugym.envs.track:TrackEnv", "pneugym.envs.track:TrackVectorEnv"),
     "PneuGym/BendReachUncertain-v0": ("pneugym.envs.reach:BendReachEnv",
                                       "pneugym.envs.vector:BendReachVectorEnv"),
+    "PneuGym/Robot-v0": ("pneugym.envs.robot:RobotEnv", "pneugym.envs.robot:RobotVectorEnv"),
 }
 #: Settings of the ids that are a task with other defaults (docs/uncertain.md): BendReach
 #: whose compliance c is unknown, x[0.5, 2] per episode, with no pressure sensor in the
 #: actuator (only the supply pressure and flow) and the last 8 frames in the observation.
 ENV_KWARGS = {"PneuGym/BendReachUncertain-v0": {"randomize_compliance": (0.5, 2.0),
                                                 "observation": "supply", "frame_stack": 8}}
-#: Steps per episode of the ids that differ from :data:`DEFAULT_EPISODE_STEPS` (Track: 8 s).
-EPISODE_STEPS = {"PneuGym/Track-v0": 160}
+#: Steps per episode of the ids that differ from :data:`DEFAULT_EPISODE_STEPS` (Track: 8 s;
+#: Robot: None, its robot file's episode_steps, the env truncates itself).
+EPISODE_STEPS = {"PneuGym/Track-v0": 160, "PneuGym/Robot-v0": None}
 
 
 def register_envs() -> None:
