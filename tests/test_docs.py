@@ -3,8 +3,9 @@
 A page's ``python`` blocks run in order as one script, its ``bash`` blocks as bash scripts
 (``set -e``; this environment's ``pneugym`` and ``python`` first on PATH), both in an empty
 folder outside the clone, so the shipped files must be found by the names the docs use. A
-``toml`` block is checked as what it is (a configuration or a network file); the comment
-``<!-- docs-test: file NAME -->`` before it also writes it as NAME for the page's scripts.
+``toml`` block is checked as what it is (a configuration, a network or a robot file); the
+comment ``<!-- docs-test: file NAME -->`` before it also writes it as NAME for the page's
+scripts (an ``xml`` block, an MJCF model, is written so and never run alone).
 ``<!-- docs-test: slow -->`` puts a block behind ``pytest -m slow`` (trainings, full
 benchmarks); ``<!-- docs-test: skip: REASON -->`` leaves one out, with the reason.
 """
@@ -99,13 +100,18 @@ def _check(block: Block, folder: Path, timeout: int) -> None:
 
 
 def _check_toml(block: Block, folder: Path) -> None:
-    """A network file loads and validates; a configuration file builds its PneuConfig."""
+    """A network file loads and validates; a robot file builds its environment; a
+    configuration file builds its PneuConfig."""
     from pneugym.network import load_network
     from pneugym.settings import config_from_settings, load_settings
 
     path = folder / (block.argument if block.mark == "file" else "block.toml")
     path.write_text(block.text)
-    if "[[components]]" in block.text:
+    if "[[drive]]" in block.text:
+        from pneugym.envs.robot import RobotEnv
+
+        RobotEnv(robot=path).close()
+    elif "[[components]]" in block.text:
         load_network(path)
     else:
         config_from_settings(load_settings(path))
@@ -125,9 +131,10 @@ def _cases(slow: bool):
 
 def test_every_block_is_tested_or_skipped_with_a_reason():
     for b in ALL:
-        assert b.language in LANGUAGES + ("text", "console"), f"{_name(b)}: no test runs ```{b.language}"
+        assert b.language in LANGUAGES + ("text", "console", "xml"), f"{_name(b)}: no test runs ```{b.language}"
+        assert b.language != "xml" or b.mark == "file", f"{_name(b)}: an xml block is a 'file' for the page"
         assert b.mark != "skip" or b.argument, f"{_name(b)}: a skipped block says why"
-        assert b.mark != "file" or b.language == "toml", f"{_name(b)}: 'file' marks a toml block"
+        assert b.mark != "file" or b.language in ("toml", "xml"), f"{_name(b)}: 'file' marks a toml or xml block"
 
 
 @pytest.mark.parametrize("block", list(_cases(slow=False)))
