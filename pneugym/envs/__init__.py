@@ -7,6 +7,7 @@ The ids are registered by ``import pneugym`` (string entry points, see
     env = gymnasium.make("PneuGym/ValveReach-v0")           # 3-way valve, Discrete(3)
     env = gymnasium.make("PneuGym/Track-v0")                # follow a moving target (track.py)
     env = gymnasium.make("PneuGym/ArmReach-v0")             # 2-3 actuators in series (arm.py)
+    env = gymnasium.make("PneuGym/Robot-v0", robot="my_robot.toml")  # your network + MJCF (robot.py)
     envs = gymnasium.make_vec("PneuGym/BendReach-v0", num_envs=64,
                               vectorization_mode="vector_entry_point")  # one batched solve
 
