@@ -253,7 +253,7 @@ def _set_held(net, top, pn, t):
                                    net_held_lag[j], t)
 
 
-@njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
+@njit(cache=True, error_model="numpy", inline="always")
 def evaluate(x, net, top, fopen, f, w):
     """Every face flux at the unknowns ``x`` (node pressures w.pn: the free ones are copied
     from x, the held ones must be set): f receives the net inflow of each unknown and (rows
@@ -343,7 +343,7 @@ def evaluate(x, net, top, fopen, f, w):
         gross[m + b] += abs(F)
 
 
-@njit(cache=True, error_model="numpy", fastmath=FLUX_MATH)
+@njit(cache=True, error_model="numpy", inline="always")
 def masses(x, net, top, mval, dm):
     """Gas of every unknown and dm/dx: the cells' channel law, (p + p_atm) V at a node."""
     net_A = net.A
