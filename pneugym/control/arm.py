@@ -27,8 +27,13 @@ from pneugym.errors import ParameterError, check_int, check_nonnegative
 
 #: (Kp, Ki [1/s], Kd [s]) from :func:`tune_arm` on seeds 5000..5029 (docs/arm.md).
 ARM_GAINS = (6.0, 0.0, 0.0)
-#: The same for ``inverse="ik"`` (the set point from the target position).
-ARM_IK_GAINS = (6.0, 0.0, 0.0)
+#: The same for ``inverse="ik"`` (the set point from the target position): the tuning
+#: protocol (``pneugym baselines tune --env PneuGym/ArmReach-v0 --policy pid_ik``, 226
+#: evaluations of 32 tuning episodes, -1.604 -> -1.594 there; docs/benchmark.md).
+ARM_IK_GAINS = (6.53, 0.0, 0.0)
+#: The gains of the residual agents' base (:class:`ResidualBase`): the ``pid_ik`` they were
+#: trained on (the grid's), kept when ``pid_ik`` itself is re-tuned.
+RESIDUAL_BASE_GAINS = (6.0, 0.0, 0.0)
 #: Where :class:`ArmPID` takes its set point u*: the target's own segment pressures
 #: (privileged) or the inverse kinematics of the target's position.
 INVERSES = ("target_pressure", "ik")
@@ -157,17 +162,18 @@ class ArmPID:
 
 class ResidualBase:
     """The base controller of ``ArmReach(residual_scale=s)``: one :class:`ArmPID` with
-    ``inverse="ik"`` (:data:`ARM_IK_GAINS`: the ``pid_ik`` baseline) per arm of an ArmCore.
+    ``inverse="ik"`` and :data:`RESIDUAL_BASE_GAINS` (the ``pid_ik`` the shipped residual
+    agents were trained on) per arm of an ArmCore.
     An action a in [-1, 1]^S becomes the segment set points
 
         u_k = clip(u_pid,k + s a_k, low, 1)   (fractions of p_max; a pair: net, low = -1),
 
-    so a = 0 is exactly ``pid_ik`` and a policy learns only the correction to it.
+    so a = 0 is exactly that PID and a policy learns only the correction to it.
     """
 
     def __init__(self, core, scale: float):
         self.core, self.scale = core, float(scale)
-        self.pids = [ArmPID(core, inverse="ik") for _ in range(core.batch_size)]
+        self.pids = [ArmPID(core, RESIDUAL_BASE_GAINS, inverse="ik") for _ in range(core.batch_size)]
 
     def reset(self, arms) -> None:
         for k in arms:

@@ -39,7 +39,7 @@ BOUNDS = {"kp": (0.0, 30.0, ""), "ki": (0.0, 200.0, "1/s"), "kd": (0.0, 1.0, "s"
           "tau_d": (0.0, 0.5, "s"), "lead": (0.0, 1.0, "s"), "share": (0.5, 1.5, ""),
           "band": (0.001, 0.1, "p_max")}
 #: The policies :func:`tune` knows.
-POLICIES = ("pid", "identify")
+POLICIES = ("pid", "identify", "pid_ik")
 #: Edge of the first simplex, as a fraction of each parameter's range.
 SIMPLEX_STEP = 0.1
 #: Draws of the extra starting points (fixed: a tuning run is reproducible).
@@ -79,6 +79,10 @@ def space(env, policy: str) -> Space:
 
     if policy not in POLICIES:
         raise ParameterError(f"policy must be one of {', '.join(POLICIES)}, got {policy!r}")
+    if policy == "pid_ik":  # ArmReach (pneugym.control.arm_tuning)
+        from pneugym.control.arm_tuning import arm_space
+
+        return arm_space(env)
     from pneugym.envs.policies import PID_GAINS, VALVE_BAND
 
     if policy == "pid" and _valve(env):
@@ -106,6 +110,10 @@ def _valve(env) -> bool:
 
 def build(env, sp: Space, values: dict):
     """The policy of ``sp`` with parameter ``values`` ({name: value}) on ``env``."""
+    if sp.policy == "pid_ik":
+        from pneugym.control.arm_tuning import build_arm
+
+        return build_arm(env, values)
     if sp.policy == "identify":
         from pneugym.control.identify import IdentifyThenAct
 

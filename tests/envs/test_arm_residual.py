@@ -1,5 +1,6 @@
 """``ArmReach(residual_scale=s)``: actions are per-segment residuals on the ``pid_ik``
-baseline, u_k = clip(u_pid,k + s a_k, low, 1) (pneugym.control.arm.ResidualBase)."""
+controller the shipped residual agents were trained on (RESIDUAL_BASE_GAINS),
+u_k = clip(u_pid,k + s a_k, low, 1) (pneugym.control.arm.ResidualBase)."""
 
 import pickle
 
@@ -10,7 +11,7 @@ from gymnasium.utils.env_checker import check_env
 from stable_baselines3.common.env_checker import check_env as sb3_check_env
 
 import pneugym.envs  # noqa: F401  (registers the ids)
-from pneugym.control.arm import ArmPID, segment_actions
+from pneugym.control.arm import ARM_IK_GAINS, RESIDUAL_BASE_GAINS, ArmPID, segment_actions
 from pneugym.envs.policies import make_policy
 from pneugym.errors import ParameterError
 
@@ -31,15 +32,23 @@ def _rollout(env, policy, seed, steps=120):
 
 @pytest.mark.parametrize("actuation", ["single", "antagonistic"])
 def test_zero_residual_is_the_pid_ik_baseline_bit_for_bit(actuation):
-    """a = 0 reproduces the pid_ik baseline's trajectory exactly (same rewards, same obs)."""
+    """a = 0 reproduces the residual base's pid_ik trajectory exactly (same rewards, same obs)."""
     base = gym.make(ARM, actuation=actuation)
     residual = gym.make(ARM, actuation=actuation, residual_scale=0.5)
     zero = np.zeros(residual.action_space.shape, np.float32)
     for seed in (0, 7):
-        r1, o1 = _rollout(base, make_policy("pid_ik", base), seed, 60)
+        r1, o1 = _rollout(base, ArmPID(base, RESIDUAL_BASE_GAINS, inverse="ik"), seed, 60)
         r2, o2 = _rollout(residual, lambda obs, info: zero, seed, 60)
         np.testing.assert_array_equal(r1, r2)
         np.testing.assert_array_equal(o1, o2)
+
+
+def test_re_tuning_pid_ik_leaves_the_residual_base_where_the_agents_were_trained():
+    """``--policy pid_ik`` has the protocol's gains; the residual base keeps the grid's (6, 0,
+    0), the controller the shipped residual agents learned a correction to."""
+    assert RESIDUAL_BASE_GAINS == (6.0, 0.0, 0.0)
+    arm = gym.make(ARM)
+    assert (make_policy("pid_ik", arm).kp, make_policy("pid_ik", arm).ki) == ARM_IK_GAINS[:2]
 
 
 def test_the_action_is_one_residual_per_segment_added_to_the_pid_command():
@@ -51,7 +60,7 @@ def test_the_action_is_one_residual_per_segment_added_to_the_pid_command():
         core = env.unwrapped._core
         assert env.action_space.shape == (3,)
         _, info = env.reset(seed=3)
-        pid = ArmPID(core, inverse="ik")
+        pid = ArmPID(core, RESIDUAL_BASE_GAINS, inverse="ik")
         u_pid = pid.command(info)
         a = np.array([1.0, -0.6, 0.2], np.float32)
         _, _, _, _, info = env.step(a)
