@@ -10,13 +10,15 @@ L), and the *settle time*: the first time t (s, 0 = reset) from which the tip st
 ``band`` (default 0.02 L) of the target until the episode ends. An episode whose final
 distance is outside the band never settles: its settle time is +inf (so it counts above
 every settled one in the median), and the fraction of such episodes is reported. Policies:
-random, constant/static, bangbang, pid, mpc, identify (pneugym.envs.policies) or the path of a saved SB3
+random, constant/static, bangbang, pid, mpc, mpc_estimated, identify, pid_ik
+(pneugym.envs.policies) or the path of a saved SB3
 model (with its VecNormalize statistics if saved beside it). A saved model runs on the env
 id and settings recorded beside it (<model>.env.json; --set overrides single settings); an
 --env that differs from the recorded one is refused, as are spaces that differ from the
 model's. Also reported: the mean return's 95 % interval (1.96 s / sqrt(n)), the *tracking
 error* (the mean over an episode's steps of the tip-target distance, L; what Track is
-about) and, for MPC, its compute per control step (ms). Bad input is one line naming the parameter (exit status 2).
+about) and, for the MPCs, their compute per control step (ms). Bad input is one line
+naming the parameter (exit status 2).
 """
 
 from __future__ import annotations
@@ -139,7 +141,8 @@ def plot(all_records: dict, path, band: float, title: str) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--policy", action="append", required=True, metavar="NAME|PATH",
-                        help="static|constant|bangbang|pid|mpc|identify|random or a model zip (repeatable)")
+                        help="static|constant|bangbang|pid|mpc|mpc_estimated|identify|pid_ik|random or a "
+                        "model zip (repeatable)")
     parser.add_argument("--env", default=None, metavar="ID",
                         help=f"environment id (default: a model's recorded one, else {DEFAULT_ENV})")
     parser.add_argument("--episodes", type=int, default=100)

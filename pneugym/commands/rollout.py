@@ -29,7 +29,9 @@ def add_arguments(parser) -> None:
     parser.add_argument("--policy", default=DEFAULT_POLICY, metavar="NAME|PATH",
                         help="random, static (= constant: the static-inverse pressure), bangbang "
                              "(fill, then hold; default), pid (static pressure plus a PID on the "
-                             "bend), mpc (model-predictive, pneugym's solver as its model), pid_ik "
+                             "bend), mpc (model-predictive, pneugym's solver as its model, from the "
+                             "plant's state), mpc_estimated (the same from a state estimated "
+                             "from the observation), pid_ik "
                              "(ArmReach: the PID's set point from inverse kinematics), identify "
                              "(BendReachUncertain: identify c, fill, hold) or the path "
                              "of a saved stable-baselines3 model, e.g. train/models/bendreach_ppo.zip")

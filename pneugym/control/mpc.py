@@ -30,6 +30,9 @@ class MPC:
     """Shooting MPC over parametrised sequences (see the module docstring)."""
 
     TAILS = ("pid", "feedforward")
+    #: It plans from the plant's exact state (see :class:`~pneugym.control.estimator.EstimatedMPC`
+    #: for one that plans from the observation).
+    privileged = True
 
     def __init__(self, env, horizon: int = 6, hold: int = 1, grid: int = 11, refine: float = 0.04,
                  tail: str = "pid"):
@@ -87,7 +90,7 @@ class MPC:
         if self.model.task.name != self.task.name:
             raise ParameterError("the MPC model must be of the controlled task")  # pragma: no cover
         t0 = time.perf_counter()
-        state = self.env.get_state()
+        state = self.plan_state(obs, info)
         self.model.set_state(state)  # (the tail controller reads the model's target)
         cands = self.candidates(info)
         scores = [self.rollout_return(state, float(u0), info) for u0 in cands]
@@ -95,6 +98,10 @@ class MPC:
         self.tail_pid.command(info)  # advance the tail controller's memory along the plant
         self.step_ms.append(1e3 * (time.perf_counter() - t0))
         return np.array([2.0 * self.last_u - 1.0], dtype=np.float32)
+
+    def plan_state(self, obs, info) -> dict:
+        """The state the plan starts from: the plant's own (privileged)."""
+        return self.env.get_state()
 
     def close(self):
         self.model.close()

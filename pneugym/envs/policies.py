@@ -29,7 +29,9 @@ On ``PneuGym/Track-v0`` (the target moves) ``"constant"``/``"static"`` commands 
 target's pressure now, ``"pid"`` is :class:`pneugym.control.PIDFeedForward` (lead
 feed-forward + PID on the tip heading, gains tuned on seeds 5000..5029 for Track) and
 ``"bangbang"`` is refused. ``"mpc"`` (BendReach, Track) is :class:`pneugym.control.MPC`:
-shooting over candidate command sequences with pneugym's own solver as the model.
+shooting over candidate command sequences with pneugym's own solver as the model, from the
+plant's exact state (privileged); ``"mpc_estimated"`` is the same MPC from the state of
+:class:`pneugym.control.estimator.StateEstimator`, which reads the observation only.
 
 Where the compliance is randomised (``PneuGym/BendReachUncertain-v0``) the target pressure
 would give the episode's c away, so ``"static"`` is the inverse of the *nominal* c and
@@ -58,7 +60,8 @@ import numpy as np
 from pneugym.errors import ParameterError, check_range
 from pneugym.resources import resolve, shipped_names
 
-SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc", "identify")
+SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc", "identify",
+            "mpc_estimated")
 #: "auto" and the SB3 algorithms of :data:`pneugym.sb3.ALGORITHMS` (kept here: no SB3 import)
 ALGOS = ("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn")
 DEFAULT_ENV = "PneuGym/BendReach-v0"
@@ -364,4 +367,8 @@ def make_policy(name: str, env, algo: str = "auto"):
         from pneugym.control import MPC
 
         return MPC(env)
+    if name == "mpc_estimated":  # non-privileged: plans from pneugym.control.estimator's state
+        from pneugym.control.estimator import EstimatedMPC
+
+        return EstimatedMPC(env)
     return load_model_policy(name, algo, env)

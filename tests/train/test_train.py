@@ -234,7 +234,7 @@ def test_pid_output_stays_in_the_action_space(gains):
 @pytest.mark.parametrize("name", SCRIPTED)
 def test_every_baseline_runs(env_id, name):
     env = gym.make(env_id, fluid_model="longwave", max_episode_steps=10)
-    if name in ("mpc", "identify") and env_id == VALVE:  # regulator commands only
+    if name in ("mpc", "mpc_estimated", "identify") and env_id == VALVE:  # regulator commands only
         with pytest.raises(ParameterError, match="regulator"):
             make_policy(name, env)
         return
