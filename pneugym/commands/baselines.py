@@ -5,13 +5,18 @@
     pneugym baselines tune --env PneuGym/BendReachUncertain-v0 --policy identify \\
         --json train/results/tuning_bend_uncertain_identify.json
 
+    pneugym baselines report                 # rewrite docs/benchmark.md's tables
+    pneugym baselines report --check         # exit 1 if the page is not what they give
+
 The protocol (space, score on the tuning seeds, optimiser) is
 :mod:`pneugym.control.tuning`'s (docs/benchmark.md). Prints one JSON line per evaluation,
-then the best; ``--json`` keeps the whole run.
+then the best; ``--json`` keeps the whole run. ``report`` writes the tables of the page from
+the saved per-episode records (:mod:`pneugym.experiments.benchmark_report`).
 """
 
 NAME = "baselines"
-HELP = "tune a scripted baseline (pid, identify, ValveReach's relay) on the tuning seeds by one protocol"
+HELP = ("tune a scripted baseline (pid, identify, ValveReach's relay, ArmReach's pid_ik) on the "
+        "tuning seeds by one protocol")
 
 
 def add_arguments(p) -> None:
@@ -21,9 +26,10 @@ def add_arguments(p) -> None:
                        description="Bounded Nelder-Mead from several starts; score: the mean "
                                    "return over the first EPISODES tuning seeds (pneugym.seeds.TUNING)")
     t.add_argument("--env", required=True, metavar="ID", help="BendReach, BendReachUncertain, Track (regulator: "
-                   "pid, identify) or ValveReach (pid: the relay PID and its band)")
+                   "pid, identify), ValveReach (pid: the relay PID and its band) or ArmReach (pid_ik)")
     t.add_argument("--policy", default="pid", help="pid (PID + lead feed-forward, filtered D) or "
-                   "identify (BendReach with c unknown: identify-then-act); default pid")
+                   "identify (BendReach with c unknown: identify-then-act) or pid_ik (ArmReach: "
+                   "PID on the inverse-kinematics feed-forward); default pid")
     t.add_argument("--evaluations", type=int, default=200, metavar="N",
                    help="objective calls in all (default 200)")
     t.add_argument("--episodes", type=int, default=32, metavar="K",
@@ -32,9 +38,21 @@ def add_arguments(p) -> None:
                    "shipped parameters and 3 drawn points)")
     t.add_argument("--json", default=None, metavar="OUT", help="write the run (best, every evaluation)")
     t.add_argument("--quiet", action="store_true", help="print only the best")
+    r = sub.add_parser("report", help="write docs/benchmark.md's tables from the saved per-episode records",
+                       description="Best agent, best non-privileged baseline, privileged MPC, "
+                                   "paired mean +- 95 % CI, median, wins and verdict per task, "
+                                   "between the page's '<!-- report: NAME -->' markers")
+    r.add_argument("--results", default="train/results", metavar="DIR",
+                   help="folder of the train/evaluate.py JSON files (default train/results)")
+    r.add_argument("--page", default="docs/benchmark.md", metavar="FILE",
+                   help="the page to write (default docs/benchmark.md)")
+    r.add_argument("--check", action="store_true",
+                   help="write nothing; exit 1 if the page differs from what the records give")
 
 
 def run(args) -> int:
+    if args.action == "report":
+        return _report(args)
     import json
 
     import gymnasium as gym
@@ -57,4 +75,18 @@ def run(args) -> int:
     print("best:", json.dumps(result["best"]))
     if args.json is not None:
         write_text(args.json, json.dumps(result, indent=1))
+    return 0
+
+
+def _report(args) -> int:
+    import sys
+
+    from pneugym.experiments.benchmark_report import report
+
+    same = report(args.page, args.results, check=args.check)
+    if args.check and not same:
+        print(f"{args.page}: its tables differ from what {args.results} gives "
+              f"(run pneugym baselines report)", file=sys.stderr)
+        return 1
+    print(f"{args.page}: {'up to date' if same else 'tables written'}")
     return 0
