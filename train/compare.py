@@ -60,12 +60,13 @@ def median_difference(ref: dict, other: dict) -> float:
 
 
 def verdict(mean: float, ci: float, wins: int, n: int) -> str:
-    """"beats" (interval above zero and most episodes won), "loses" (the mirror), or "ties"."""
-    if mean - ci > 0.0 and 2 * wins > n:
-        return "beats"
-    if mean + ci < 0.0 and 2 * wins < n:
-        return "loses to"
-    return "ties"
+    """"beats" (interval above zero and most episodes won), "loses to" (the mirror), or
+    "ties": the rule of :func:`pneugym.experiments.benchmark_report.verdict` (one rule for
+    this table and docs/benchmark.md's)."""
+    from pneugym.experiments.benchmark_report import verdict as rule
+
+    v = rule(mean, ci, wins, n)
+    return "loses to" if v == "loses" else v
 
 
 def table(policies: dict, reference: str | None) -> str:

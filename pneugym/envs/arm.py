@@ -521,8 +521,10 @@ class ArmReachEnv(PneuReachEnv):
     the action is `Box(-1, 1, (S,), float32)`, one residual per segment on top of the
     `pid_ik` baseline (:class:`~pneugym.control.arm.ResidualBase`): segment k's set point
     is u_k = clip(u_pid,k + s a_k, 0, 1) (a pair: net, in [-1, 1]), where u_pid,k is the
-    per-segment P controller Kp = 6 around the inverse kinematics of the target's position.
-    a = 0 is exactly `pid_ik`, so a policy learns only the correction (residual RL).
+    per-segment P controller Kp = 6 around the inverse kinematics of the target's position
+    (`RESIDUAL_BASE_GAINS`: the `pid_ik` the shipped residual agents were trained on; the
+    `pid_ik` baseline itself is re-tuned, Kp = 6.53). a = 0 is exactly that controller, so
+    a policy learns only the correction (residual RL).
 
     ## Observation Space
 
