@@ -78,3 +78,16 @@ def test_report_writes_between_the_markers_and_check_says_when_stale(tmp_path):
 def test_the_committed_page_is_what_the_committed_records_give():
     assert br.report(ROOT / "docs" / "benchmark.md", ROOT / "train" / "results", check=True), (
         "docs/benchmark.md's tables differ from train/results: run `pneugym baselines report`")
+
+
+def test_every_record_the_tables_name_is_committed_and_every_row_is_written():
+    """A row whose record went missing would silently drop out of the page."""
+    for name, rows in br.TABLES.items():
+        for row in rows:
+            for f in row.files:
+                assert (ROOT / "train" / "results" / f).is_file(), f"{name}: {f}"
+            cells = br.row_cells(row, ROOT / "train" / "results")
+            assert cells is not None, f"{name}: {row.task}"
+            labels = set(br.load_records(ROOT / "train" / "results", row.files))
+            named = set(row.agents) | set(row.baselines) | ({row.privileged} - {None})
+            assert named <= labels, f"{name}: {row.task}: {sorted(named - labels)}"
