@@ -78,3 +78,13 @@ def test_refused_where_more_than_the_compliance_is_unknown():
     with pytest.raises(ParameterError, match="randomize_viscosity"):
         StateEstimator(env)
     env.close()
+
+
+def test_model_settings_give_the_observer_and_the_plan_a_wrong_model():
+    env = gym.make(TRACK, regulator_lag_s=0.1)
+    policy = EstimatedMPC(env, {"regulator_lag_s": 0.0})
+    assert env.unwrapped.config.regulator_lag_s == 0.1
+    assert policy.estimator.model.config.regulator_lag_s == 0.0
+    assert policy.model.config.regulator_lag_s == 0.0
+    policy.close()
+    env.close()

@@ -152,6 +152,10 @@ def main(argv=None) -> int:
     parser.add_argument("--algo", default="auto", choices=ALGOS,
                         help="algorithm of a saved model (auto: the one recorded beside it)")
     add_config_options(parser)
+    parser.add_argument("--model-set", dest="model_set", action="append", default=[], metavar="KEY=VALUE",
+                        help="mpc_estimated only: an [env] setting of the model its observer and "
+                             "plan assume where it differs from the env's (a model error), e.g. "
+                             "--model-set regulator_lag_s=0 (repeatable)")
     parser.add_argument("--json", default=None, metavar="FILE")
     parser.add_argument("--plot", default=None, metavar="FILE")
     args = parser.parse_args(argv)
@@ -176,6 +180,7 @@ def evaluate(args) -> int:
     if args.env is not None:
         check_env_id(args.env)
     settings = env_settings(args)
+    model_settings = _model_settings(args)
     from pneugym.outputs import check_suffix, prepare_output
 
     if args.json is not None:  # outputs are checked before the episodes run
@@ -193,7 +198,12 @@ def evaluate(args) -> int:
         env_id, env_settings = policy_env(name, args.env, settings, DEFAULT_ENV)
         env = gym.make(env_id, **env_settings)
         try:
-            policy = make_policy(name, env, args.algo)
+            if name == "mpc_estimated" and model_settings:
+                from pneugym.control.estimator import EstimatedMPC
+
+                policy = EstimatedMPC(env, model_settings)
+            else:
+                policy = make_policy(name, env, args.algo)
         except PneugymError:
             env.close()
             raise
@@ -205,6 +215,8 @@ def evaluate(args) -> int:
             policy.close()
         summary = summarize(records, episode_s)
         summary["env"], summary["settings"] = env_id, env_settings
+        if name == "mpc_estimated" and model_settings:
+            summary["model_settings"] = model_settings
         summary["wall_s"] = time.time() - t0
         step_ms = getattr(policy, "step_ms", None)  # MPC: its compute per control step
         summary["compute_ms_per_step"] = float(np.mean(step_ms)) if step_ms else None
@@ -227,6 +239,22 @@ def evaluate(args) -> int:
         plot(all_records, args.plot, args.band,
              f"{out['env']}: {args.episodes} episodes, seeds {args.seed}..{args.seed + args.episodes - 1}")
     return 0
+
+
+def _model_settings(args) -> dict | None:
+    """The ``--model-set`` items as PneuConfig fields (None without any)."""
+    if not args.model_set:
+        return None
+    from pneugym.errors import ParameterError
+    from pneugym.settings import make_kwargs, settings_from_cli
+
+    if "mpc_estimated" not in args.policy:
+        raise ParameterError("--model-set is for --policy mpc_estimated (the model it assumes)")
+    out = make_kwargs(settings_from_cli(None, args.model_set))
+    nested = [k for k, v in out.items() if isinstance(v, dict)]
+    if nested:
+        raise ParameterError(f"--model-set takes [env] fields only, got {', '.join(nested)}")
+    return out
 
 
 def _fmt(value, none="inf"):

@@ -15,6 +15,8 @@ which reads only what the agent's observation carries and the commands it sent i
   on the predicted sum of bladder pressures, heading = c sum(p_n) (Eq. 19), over the steps
   so far, c_hat = sum(h S) / sum(S^2); the observer's and the plan's c is c_hat
   (c_nom before the first pressurised step);
+* **model error** (``model_settings``): the observer and the plan may be given a model
+  other than the env's config, to measure what a wrong model costs;
 * **target**: the observed target (``info["target_m"]``, observation entries 3-4); on
   Track the target signal the observation previews 1 s ahead (``task.target_fraction``,
   what the ``pid`` baseline's lead feed-forward reads too); the plan looks 0.3 s ahead.
@@ -43,7 +45,7 @@ MIN_FIT_PRESSURE = 0.02
 class StateEstimator:
     """The observer of the module docstring, for one regulator-fed actuator."""
 
-    def __init__(self, env):
+    def __init__(self, env, model_settings: dict | None = None):
         self.task, self.config = regulated_task(env)
         cfg = self.config
         for name in ("randomize_pi_e", "randomize_pi_p", "randomize_viscosity"):
@@ -52,7 +54,8 @@ class StateEstimator:
                                      f"compliance may be unknown), got {getattr(cfg, name)!r}")
         self.fit_c = tuple(cfg.randomize_compliance) != (1.0, 1.0)
         self.plant_task = env.unwrapped.task
-        self.model = type(env.unwrapped)(config=cfg.replace(randomize_compliance=(1.0, 1.0)))
+        model_cfg = cfg.replace(randomize_compliance=(1.0, 1.0), **dict(model_settings or {}))
+        self.model = type(env.unwrapped)(config=model_cfg)
         self.c_nom = float(cfg.compliance)
         self.n, self.p_max = cfg.n_bladders, cfg.p_max_pa
         self.innovation: list[float] = []
@@ -119,12 +122,15 @@ class StateEstimator:
 
 class EstimatedMPC(MPC):
     """:class:`MPC` planning from :class:`StateEstimator`'s state (non-privileged); the
-    planning copy has the nominal parameters, with the estimated compliance."""
+    planning copy has the nominal parameters, with the estimated compliance.
+    ``model_settings`` ({PneuConfig field: value}) make the observer's and the plan's model
+    differ from the env's config (a model error, e.g. ``{"regulator_lag_s": 0.0}`` on a
+    plant with a lag); default none: the env's documented model."""
 
     privileged = False
 
-    def __init__(self, env, **kwargs):
-        self.estimator = StateEstimator(env)
+    def __init__(self, env, model_settings: dict | None = None, **kwargs):
+        self.estimator = StateEstimator(env, model_settings)
         super().__init__(env, **kwargs)
         self.model.close()
         self.model = type(self.env)(config=self.estimator.model.config)

@@ -46,3 +46,15 @@ def test_evaluate_refuses_a_deeply_nested_record_with_one_line(tmp_path, capsys)
     model.with_suffix(".env.json").write_text("{\"env_id\": " + "[" * 100_000)
     assert main(["--policy", str(model), "--episodes", "1"]) == 2
     assert "nested too deeply" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("argv, match", [
+    (["--policy", "pid", "--model-set", "regulator_lag_s=0"], "--model-set is for --policy mpc_estimated"),
+    (["--policy", "mpc_estimated", "--model-set", "actuator.n_bladders=6"], "[env] fields only"),
+])
+def test_model_set_is_refused_with_one_line_where_it_means_nothing(capsys, argv, match):
+    from evaluate import main
+
+    assert main([*argv, "--episodes", "1"]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and match in err
