@@ -29,8 +29,12 @@ from pneugym.errors import ParameterError, check_int, check_nonnegative
 #: (Kp, Ki [1/s], Kd [s]) from :func:`tune_arm` on seeds 5000..5029 (docs/arm.md): the "arm"
 #: entry of the one gain table :data:`pneugym.control.pid.GAINS`.
 ARM_GAINS = tuple(GAINS["arm"][:3])
-#: The same for ``inverse="ik"`` (the set point from the target position): "arm_ik".
+#: The same for ``inverse="ik"`` (the set point from the target position): "arm_ik", by the
+#: tuning protocol (``pneugym baselines tune --env PneuGym/ArmReach-v0 --policy pid_ik``).
 ARM_IK_GAINS = tuple(GAINS["arm_ik"][:3])
+#: The gains of the residual agents' base: the ``pid_ik`` they were trained on (the grid's),
+#: kept when ``pid_ik`` itself is re-tuned ("residual_base").
+RESIDUAL_BASE_GAINS = tuple(GAINS["residual_base"][:3])
 #: Where :class:`ArmPID` takes its set point u*: the target's own segment pressures
 #: (privileged) or the inverse kinematics of the target's position.
 INVERSES = ("target_pressure", "ik")

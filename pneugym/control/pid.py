@@ -67,11 +67,14 @@ class Gains(NamedTuple):
 #: protocol (``pneugym baselines tune``, 200 evaluations of 32 tuning episodes;
 #: docs/benchmark.md; the earlier grid search had Kp = 2 for both, band 1 %); "arm" and
 #: "arm_ik": ArmReach's per-segment PID with the target's pressures or the inverse
-#: kinematics as set point (:func:`pneugym.control.arm.tune_arm` on seeds 5000..5029, docs/arm.md).
+#: kinematics as set point ("arm": :func:`pneugym.control.arm.tune_arm` on seeds 5000..5029,
+#: docs/arm.md; "arm_ik": the tuning protocol, 226 evaluations of 32 tuning episodes, -1.604
+#: -> -1.594 there, docs/benchmark.md); "residual_base": the ``pid_ik`` the shipped residual
+#: agents were trained on (the grid's), kept as their base when ``pid_ik`` is re-tuned.
 GAINS = {"track": Gains(4.90, 0.0, 0.529, 0.251, 0.0088), "bend": Gains(2.0),
          "bend_nominal": Gains(5.67, 197.0, 0.00387, 0.0, 0.217),
          "bend_pressure": Gains(2.5), "valve": Gains(3.9, band=0.0198),
-         "arm": Gains(6.0), "arm_ik": Gains(6.0)}
+         "arm": Gains(6.0), "arm_ik": Gains(6.53), "residual_base": Gains(6.0)}
 #: The relay band of ValveReach's PID when its gains give none (fraction of p_max); also the
 #: dead band of the ValveReach "constant" regulator.
 VALVE_BAND = 0.01

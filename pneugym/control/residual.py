@@ -19,7 +19,7 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-from pneugym.control.arm import ArmPID, segment_actions
+from pneugym.control.arm import RESIDUAL_BASE_GAINS, ArmPID, segment_actions
 from pneugym.errors import ParameterError, check_range, show
 
 
@@ -46,7 +46,7 @@ class ResidualBase:
 
     def __init__(self, core, scale: float):
         self.core, self.scale = core, float(scale)
-        self.pids = [ArmPID(core, inverse="ik") for _ in range(core.batch_size)]
+        self.pids = [ArmPID(core, RESIDUAL_BASE_GAINS, inverse="ik") for _ in range(core.batch_size)]
 
     def reset(self, arms) -> None:
         for k in arms:
