@@ -246,7 +246,7 @@ def _model_settings(args) -> dict | None:
     if not args.model_set:
         return None
     from pneugym.errors import ParameterError
-    from pneugym.settings import make_kwargs, settings_from_cli
+    from pneugym.envs.settings import make_kwargs, settings_from_cli
 
     if "mpc_estimated" not in args.policy:
         raise ParameterError("--model-set is for --policy mpc_estimated (the model it assumes)")
