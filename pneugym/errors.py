@@ -71,14 +71,23 @@ def _as_array(name: str, value, scalar: bool = False) -> np.ndarray:
     return arr
 
 
+#: Number types the hottest checks take without building an array (exact types: a bool is
+#: not a number here, and a subclass goes the long way).
+_FAST_FLOATS = (float, np.float64)
+
+
 def check_finite(name: str, value, *, scalar: bool = False):
     """Return ``value`` as float (or float array) after checking it is finite."""
+    if type(value) in _FAST_FLOATS and -math.inf < value < math.inf:  # the per-step call's fast path
+        return float(value)
     arr = _as_array(name, value, scalar)
     return float(arr) if arr.ndim == 0 else arr
 
 
 def check_positive(name: str, value, unit: str = "", *, scalar: bool = False):
     """Return ``value`` as float (or float array) after checking it is finite and > 0."""
+    if type(value) in _FAST_FLOATS and 0.0 < value < math.inf:  # the per-step call's fast path
+        return float(value)
     arr = _as_array(name, value, scalar)
     if not np.all(arr > 0):
         raise ParameterError(f"{name} must be > 0{' ' + unit if unit else ''}, got {show(value)}")

@@ -186,6 +186,7 @@ class BatchedNetworkStepper:
                     self._held_floor[:, j - lay.n_free] = np.maximum(self._held_floor[:, j - lay.n_free],
                                                                      self._par.floor[:, k])
         self._initial_held = {k: getattr(self._par, f"held_{k}").copy() for k in HELD_ROWS}
+        self._set_points = {}  # name -> what set_pressure needs of it (see _set_point)
         self._regulator_faces = [(e, lay.face_a[e] - lay.n_free) for e, f in enumerate(lay.faces)
                                  if f[3] == FACE_REGULATOR]
 
@@ -248,9 +249,12 @@ class BatchedNetworkStepper:
                                  f"{t1 - t0:g} s, more than max_steps={self.max_steps:,}: use fixed_step >= "
                                  f"{(t1 - t0) / self.max_steps:.6g} s, a larger max_steps or shorter intervals")
         mem = self._mem
-        saved = ([a.copy() for a in mem], {k: v.copy() for k, v in self._codes.items()}, self._fopen.copy(),
-                 self._last_live.copy())
         edges = [t0] + self._switch_times(t0, t1) + [t1]
+        # what to put back if the call fails: the kernel keeps the start of an interval itself,
+        # so a call of one interval needs no copy of the memory
+        saved = ([a.copy() for a in mem] if len(edges) > 2 else None, {k: v.copy() for k, v in self._codes.items()},
+                 self._fopen.copy(), self._last_live.copy(), mem.counters.copy())
+        entered = False
         settings = (self.rtol, self.atol, h, self.max_principle_slack, self.rest_tolerance, self.max_steps,
                     self._chunk)
         kernel = kn.advance_batch
@@ -261,6 +265,7 @@ class BatchedNetworkStepper:
                 parts = self._parts()
                 jump = self._jump(self._held_now(a), parts[2], h > 0.0)
                 mem.status[0] = sc.NOT_STARTED
+                entered = True
                 failed = kernel(top, par, parts, settings, tuple(mem), a, b, jump)
                 while failed == -2:
                     failed = kernel(top, par, parts, settings, tuple(mem), a, b, jump)
@@ -271,10 +276,14 @@ class BatchedNetworkStepper:
             self.t = t1
             self._schedule_positions(t1)  # the read-outs see a switch at t1 (as the reference)
         except BaseException:
-            for dst, src in zip(mem, saved[0]):
-                dst[...] = src
+            if saved[0] is not None:
+                for dst, src in zip(mem, saved[0]):
+                    dst[...] = src
+            elif entered:
+                kn.restore(mem)  # (the predictor history is rebuilt by the next call)
+                mem.counters[:] = saved[4]
             mem.status.fill(sc.OK)
-            self._codes, self._fopen, self._last_live = saved[1:]
+            self._codes, self._fopen, self._last_live = saved[1:4]
             self.t = t0
             raise
         return self
@@ -317,16 +326,9 @@ class BatchedNetworkStepper:
         any boundary jump); a regulator's output goes on from what it gives now toward the
         new set pressure with its lag, and its droop scales with the new set pressure. The
         set pressures are part of :meth:`get_state`."""
-        lay, par = self.layout, self._par
-        js = [j for j, (_, _, src) in enumerate(lay.held) if src == name]
-        comp = self.networks[0].components.get(name)
-        if not isinstance(comp, (PressureSource, Regulator)) or not js:
-            names = [c.name for c in self.networks[0].of_type(PressureSource, Regulator)]
-            raise ParameterError(f"set_pressure: no pressure_source or regulator named {name!r}; they are: "
-                                 f"{', '.join(names) or 'none'}")
-        label = f"{comp.kind} {name!r} {'pressure_pa' if isinstance(comp, PressureSource) else 'set_pressure_pa'}"
+        par = self._par
+        js, label, low = self._set_point(name)
         p = _per_copy(label, pressures, self.batch_size)
-        low = np.maximum(-par.pa, self._held_floor[:, js].max(axis=1))
         bad = ~((p > low) & (p <= MAX_GAUGE_PRESSURE_PA))
         if bad.any():
             c = int(np.flatnonzero(bad)[0])
@@ -337,6 +339,23 @@ class BatchedNetworkStepper:
         for j in js:
             par.held_p0[:, j], par.held_t0[:, j], par.held_p[:, j] = now[:, j], self.t, p
         self._set_droop()
+
+    def _set_point(self, name: str):
+        """(held entries, label, lowest pressure per copy, Pa gauge) of source or regulator
+        ``name`` (kept: set_pressure runs every control step); ParameterError if none."""
+        out = self._set_points.get(name)
+        if out is None:
+            lay = self.layout
+            js = [j for j, (_, _, src) in enumerate(lay.held) if src == name]
+            comp = self.networks[0].components.get(name)
+            if not isinstance(comp, (PressureSource, Regulator)) or not js:
+                names = [c.name for c in self.networks[0].of_type(PressureSource, Regulator)]
+                raise ParameterError(f"set_pressure: no pressure_source or regulator named {name!r}; they are: "
+                                     f"{', '.join(names) or 'none'}")
+            field = "pressure_pa" if isinstance(comp, PressureSource) else "set_pressure_pa"
+            low = np.maximum(-self._par.pa, self._held_floor[:, js].max(axis=1))
+            out = self._set_points[name] = (js, f"{comp.kind} {name!r} {field}", low)
+        return out
 
     def set_source_pressure(self, source_name: str, pressures) -> None:
         """:meth:`set_pressure` of a pressure source (the older name)."""
