@@ -207,10 +207,6 @@ class BatchedNetworkStepper:
         return kn.held_pressures(self._top.held_kind, par.held_p, par.held_p0, par.held_t0, par.held_lag, t,
                                  np.empty((self.batch_size, self.layout.n_held)))
 
-    def _node_pressures(self, held):
-        """(B, NF + NH) pressures of every node (free from the state, held given)."""
-        return np.concatenate([self._mem.x[:, self.layout.n_cells:], held], axis=1)
-
     def _parts(self):
         """The interval's (open flags (B, E), node modes (B, NF), live held entries (B, NH)),
         compiled for every copy at once (:func:`~pneugym.network._kernel.interval_parts`)."""
