@@ -245,8 +245,8 @@ def _model_settings(args) -> dict | None:
     """The ``--model-set`` items as PneuConfig fields (None without any)."""
     if not args.model_set:
         return None
-    from pneugym.errors import ParameterError
     from pneugym.envs.settings import make_kwargs, settings_from_cli
+    from pneugym.errors import ParameterError
 
     if "mpc_estimated" not in args.policy:
         raise ParameterError("--model-set is for --policy mpc_estimated (the model it assumes)")
