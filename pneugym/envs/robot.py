@@ -29,7 +29,7 @@ from pneugym.envs.rendering import check_render_mode
 from pneugym.envs.robot_file import DEFAULT_ROBOT, RANDOM_SPECIAL, Robot, load_robot, scaled_network
 from pneugym.envs.vector import PneuReachVectorEnv
 from pneugym.errors import ParameterError, check_array, check_counts, check_int, check_table, show
-from pneugym.network import FlowSensor, PressureSensor, PressureSource, Regulator, network_to_dict
+from pneugym.network import FlowSensor, PressureSensor, PressureSource, Regulator, Tank, network_to_dict
 from pneugym.network.batched import BatchedNetworkStepper
 
 #: Observation bounds (after scaling; values are clipped to them).
@@ -250,6 +250,7 @@ class RobotCore:
         self._net_keys = [k for k, _, _ in r.randomize if k not in RANDOM_SPECIAL]
         self.sensor_names = [s.name for s in net.of_type(PressureSensor, FlowSensor)]
         self._sources = [c.name for c in net.of_type(PressureSource, Regulator)]
+        self._tanks = [c.name for c in net.of_type(Tank)]
         k = len(r.actuators)
         self.n_bladders = sum(a.n_bladders for a in r.actuators)
         self.nominal_compliance = np.array([a.compliance_rad_per_pa for a in r.actuators])
@@ -403,6 +404,7 @@ class RobotCore:
                 st.set_position(d.component, [d.positions[int(i)] for i in column])
             else:
                 st.set_pressure(d.component, column)
+        tanks_before = self._tank_gas()
         st.advance(r.control_period_s)
         self.values[:] = values
         self.steps += 1
@@ -411,11 +413,18 @@ class RobotCore:
         inflow = (np.stack([flows[name] for name in self._sources], axis=1) if self._sources
                   else np.zeros((self.batch_size, 0)))
         drawn = np.maximum(inflow - self.inflow_seen, 0.0).sum(axis=1)
+        drawn += np.maximum(tanks_before - self._tank_gas(), 0.0).sum(axis=1)    # what tanks gave
         self.inflow_seen[:] = inflow
         self.gas_drawn += drawn
         self.reward_distance[:] = -r.distance_weight * self.distance / r.scale_m
         self.reward_gas[:] = -r.gas_weight * drawn / self.fill
         return self.reward_distance.copy(), self.reward_gas.copy()
+
+    def _tank_gas(self) -> np.ndarray:
+        """(B, T) the gas each tank's node holds now, Pa m^3."""
+        st = self.stepper
+        return (np.stack([st.node_gas(name) for name in self._tanks], axis=1) if self._tanks
+                else np.zeros((self.batch_size, 0)))
 
     # -- read-outs ------------------------------------------------------------------------
     def observations(self) -> np.ndarray:
@@ -592,7 +601,8 @@ class RobotEnv(PneuReachEnv):
     - *reward_distance* = -`distance_weight` * |site - target| / `scale_m`, after the step;
     - *reward_gas* = -`gas_weight` * G_step / G_fill: G_step the gas the network's
       pressure sources and regulators delivered during the step (each one's net inflow,
-      counted when positive, Pa m^3), G_fill the gas that fills the whole network (the
+      counted when positive, Pa m^3) and the gas its tanks gave (each tank's loss over the
+      step, counted when positive), G_fill the gas that fills the whole network (the
       file's, nominal) from 0 to `pressure_scale_pa`.
 
     Defaults: `distance_weight` 1, `gas_weight` 0.1; `scale_m` the chain's length (built-in)

@@ -387,6 +387,16 @@ class BatchedNetworkStepper:
             return self._mem.x[:, lay.n_cells + j].copy()
         return self._held_now(self.t)[:, j - lay.n_free]
 
+    def node_gas(self, name: str) -> np.ndarray:
+        """(B,) gas a free node holds (a tank: its node with the tank's volume), Pa m^3: the
+        carried state, so its changes are exactly the node's net inflow (0 for a volumeless
+        node; a held node holds no gas of its own and is refused)."""
+        lay = self.layout
+        j = lay.node_id.get(name)
+        if j is None or j >= lay.n_free:
+            raise ParameterError(f"no free node or tank named {name!r}")
+        return self._mem.gas[:, lay.n_cells + j].copy()
+
     def channel_pressure(self, name: str) -> np.ndarray:
         """(B, cells) cell pressures of a tube or actuator, Pa gauge."""
         lo, n = self.layout.channel(name)
