@@ -53,11 +53,12 @@ from pneugym.settings import merge_make_kwargs
 
 # -- algorithms -------------------------------------------------------------------------------
 
-#: name -> (SB3 class, action-space types it fits). PPO and A2C fit Box and Discrete;
-#: SAC, TD3 and DDPG need a Box (BendReach); DQN needs a Discrete (ValveReach).
+#: name -> (SB3 class, action-space types it fits). PPO and A2C fit Box, Discrete and
+#: MultiDiscrete (a Robot-v0 of valves only); SAC, TD3 and DDPG need a Box (BendReach);
+#: DQN needs a Discrete (ValveReach).
 ALGORITHMS: dict[str, tuple[type, tuple[type, ...]]] = {
-    "ppo": (PPO, (spaces.Box, spaces.Discrete)),
-    "a2c": (A2C, (spaces.Box, spaces.Discrete)),
+    "ppo": (PPO, (spaces.Box, spaces.Discrete, spaces.MultiDiscrete)),
+    "a2c": (A2C, (spaces.Box, spaces.Discrete, spaces.MultiDiscrete)),
     "sac": (SAC, (spaces.Box,)),
     "td3": (TD3, (spaces.Box,)),
     "ddpg": (DDPG, (spaces.Box,)),
@@ -154,7 +155,7 @@ class PneuSB3VecEnv(VecEnv):
         if isinstance(self.action_space, spaces.Box):
             self._actions = a.reshape(self.num_envs, *self.action_space.shape).astype(np.float32)
         else:
-            self._actions = a.reshape(self.num_envs).astype(np.int64)
+            self._actions = a.reshape(self.num_envs, *self.action_space.shape).astype(np.int64)  # (B,) or (B, D)
 
     def step_wait(self):
         obs, rewards, terminated, truncated, info = self.venv.step(self._actions)

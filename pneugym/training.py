@@ -197,6 +197,13 @@ def load_config(path, overrides=()) -> dict:
     return cfg
 
 
+def _distance(venv, info) -> np.ndarray:
+    """(n,) tip-target distances in the task's length unit (Robot-v0: distance_m / scale_m)."""
+    if "distance" in info:
+        return np.array(info["distance"], dtype=float)
+    return np.array(info["distance_m"], dtype=float) / venv.unwrapped.robot.scale_m
+
+
 def fixed_eval(model, cfg, obs_normalizer=None) -> dict:
     """Deterministic policy on eval_episodes fixed episodes, in one batched vector env."""
     import gymnasium as gym
@@ -208,14 +215,14 @@ def fixed_eval(model, cfg, obs_normalizer=None) -> dict:
     venv = gym.make_vec(cfg["env_id"], num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
     obs, info = venv.reset(seed=int(cfg["eval_seed"]))
     steps = venv.unwrapped.max_episode_steps
-    dists = [info["distance"].copy()]
+    dists = [_distance(venv, info)]
     ret = np.zeros(n)
     for _ in range(steps):
         o = obs if obs_normalizer is None else obs_normalizer(obs)
         action, _ = model.predict(o, deterministic=True)
         obs, r, _, _, info = venv.step(action)
         ret += r
-        dists.append(info["distance"].copy())
+        dists.append(_distance(venv, info))
     venv.close()
     d = np.array(dists)  # (steps+1, n)
     dt = venv.unwrapped.config.control_period_s
