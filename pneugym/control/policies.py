@@ -44,6 +44,9 @@ from the tip's response, switch at a tuned share of the target's gas, hold with 
 the target's segment pressures), and ``"pid_ik"`` is the PID whose set point is the inverse
 kinematics of the target's position (what the agent also sees).
 
+On a ``PneuGym/Robot-v0`` driven by 3/2 valves only (``robot_tank_arm.toml``), ``"relay"``,
+``"relay_seq"``, ``"relay_hys"`` and ``"schedule"`` are :mod:`pneugym.control.valves`' (docs/network_task.md).
+
 ``make_policy(name, env)`` builds any of them. A saved model (a zip, or a shipped agent) is
 the model layer's: :func:`pneugym.sb3.make_policy` takes a scripted name or a model path.
 """
@@ -55,7 +58,8 @@ import numpy as np
 from pneugym.control.pid import VALVE_BAND, PIDPolicy, reach_task
 from pneugym.errors import ParameterError
 
-SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc", "identify")
+SCRIPTED = ("random", "constant", "static", "bangbang", "pid", "pid_ik", "mpc", "identify", "relay", "relay_seq",
+            "relay_hys", "schedule")
 #: "auto" and the SB3 algorithms of :data:`pneugym.sb3.ALGORITHMS` (kept here: no SB3 import)
 ALGOS = ("auto", "ppo", "a2c", "sac", "td3", "ddpg", "dqn")
 DEFAULT_ENV = "PneuGym/BendReach-v0"
@@ -134,6 +138,10 @@ def make_policy(name: str, env, algo: str = "auto"):
     is :func:`pneugym.sb3.make_policy`'s (``algo`` is accepted for the same signature)."""
     if name == "random":
         return RandomPolicy(env)
+    if name in ("relay", "relay_seq", "relay_hys", "schedule"):  # 3/2 valves (pneugym.control.valves)
+        from pneugym.control.valves import make_valve_policy
+
+        return make_valve_policy(name, env)
     from pneugym.control import arm
 
     if arm.is_arm(env) and name in ARM_POLICIES:

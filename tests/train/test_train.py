@@ -14,6 +14,7 @@ import torch
 import pneugym.envs  # noqa: F401
 from pneugym.control.pid import PIDPolicy
 from pneugym.control.policies import SCRIPTED
+from pneugym.control.valves import VALVE_POLICIES
 from pneugym.errors import ParameterError
 from pneugym.sb3 import load_model_policy, make_policy
 from pneugym.sb3 import normalization_path as vecnormalize_path
@@ -233,6 +234,10 @@ def test_every_baseline_runs(env_id, name):
     env = gym.make(env_id, fluid_model="longwave", max_episode_steps=10)
     if name in ("mpc", "identify") and env_id == VALVE:  # regulator commands only
         with pytest.raises(ParameterError, match="regulator"):
+            make_policy(name, env)
+        return
+    if name in VALVE_POLICIES:  # a valve Robot-v0's (tests/control/test_valve_baselines.py)
+        with pytest.raises(ParameterError, match="Robot-v0"):
             make_policy(name, env)
         return
     if name == "pid_ik":  # ArmReach's (tests/test_control_arm.py): refused here, by name
