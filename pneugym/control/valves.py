@@ -51,11 +51,16 @@ SPACES = {
 }
 SPACES["relay_seq"] = SPACES["relay"]
 SPACES["relay_hys"] = {**SPACES["relay"], "rearm": (0.0, 3e4)}
-DEFAULT_PARAMS = {
-    "relay": {"band": 2e3, "vent_band": 5e3, "lead_0": 0.1, "lead_1": 0.1},
-    "relay_seq": {"band": 2e3, "vent_band": 5e3, "lead_0": 0.1, "lead_1": 0.1},
-    "relay_hys": {"band": 7e3, "vent_band": 1e4, "lead_0": 0.0, "lead_1": 0.02, "rearm": 5e3},
-    "schedule": {"a_0": 0.0, "b_0": 1.0, "a_1": 0.0, "b_1": 0.5, "g": 0.0},
+DEFAULT_PARAMS = {  # tuned on the tuning seeds (train/results/tank_arm_baselines.json)
+    "relay": {"band": 7041.848689317702, "vent_band": 9584.263607859608, "lead_0": 0.0,
+              "lead_1": 0.020716693997382976},
+    "relay_seq": {"band": 7601.863637802307, "vent_band": 15303.07457533994,
+                  "lead_0": 0.006718715340861915, "lead_1": 0.013294629552157697},
+    "relay_hys": {"band": 1356.4978946412498, "vent_band": 16125.645067532605,
+                  "lead_0": 0.008033475516553382, "lead_1": 0.00909830000074752,
+                  "rearm": 7268.723282989536},
+    "schedule": {"a_0": -0.1507754232957662, "b_0": 0.5946620734025496, "a_1": 0.04040610572900061,
+                 "b_1": 1.086138360502183, "g": -0.18605519683633798},
 }
 IK_ITERATIONS = 6          # Gauss-Newton steps from the last solution (36 for a target)
 IK_STEP_PA = 50.0
@@ -120,8 +125,8 @@ class ArmInverse:
             x = self.forward(probe).reshape(k + 1, m, 3)
             r = tips - x[0]
             jac = np.stack([(x[j + 1] - x[0]) / IK_STEP_PA for j in range(k)], axis=2)  # (M, 3, K)
-            step = np.linalg.lstsq(jac[0], r[0], rcond=None)[0][None] if m == 1 else np.stack(
-                [np.linalg.lstsq(jac[i], r[i], rcond=None)[0] for i in range(m)])
+            jt = np.swapaxes(jac, 1, 2)                           # the normal equations, per copy
+            step = np.linalg.solve(jt @ jac + 1e-30 * np.eye(k), (jt @ r[:, :, None]))[:, :, 0]
             p = np.clip(p + step, *IK_RANGE_PA)   # a fixed count: a copy's answer is its own
         return p
 
