@@ -2,17 +2,19 @@
 
     python train/evaluate_robot.py --robot robot_tank_arm.toml \
         --params train/results/tank_arm_baselines.json \
-        --policy relay --policy relay_seq --policy schedule --policy train/models/tank_arm_ppo.zip \
+        --policy relay --policy relay_seq --policy schedule --policy tank_arm_ppo \
         --json train/results/tank_arm_eval.json
 
 Episode i (i = 0 .. episodes-1) resets with seed + i (default: the test seeds 0 .. 99), all
 of them in one batched vector env (copy i is bit for bit what a one-copy env gives with
-reset(seed=seed + i)). Policies: pneugym.control.valves' relay, relay_seq and schedule
-(their tuned parameters from --params, the "best" entry of train/tune_valves.py's JSON;
-else the shipped defaults), hold (every valve on hold), or the path of a saved SB3 model
-(deterministic actions). The JSON has train/evaluate.py's per-episode layout, so
-train/compare.py compares it: the per-episode return, the final distance and the tracking
-error (the mean distance over the steps) in scale_m, the gas drawn and its reward term.
+reset(seed=seed + i)). Policies: pneugym.control.valves' relay, relay_seq, relay_hys and
+schedule (their tuned parameters from --params, the "best" entry of train/tune_valves.py's
+JSON; else the shipped defaults, which are those), hold (every valve on hold), mpc
+(pneugym.control.valves_mpc.ValveMPC: privileged, it copies the env's state), or a saved SB3
+model (a path, or a shipped agent's name such as tank_arm_ppo; deterministic actions).
+The JSON has train/evaluate.py's per-episode layout, so train/compare.py compares it: the
+per-episode return, the final distance and the tracking error (the mean distance over the
+steps) in scale_m, the gas drawn and its reward term.
 """
 
 from __future__ import annotations
@@ -63,7 +65,13 @@ def make(name, venv, params):
         return make_valve_policy(name, venv, params.get(name))
     if name == "hold":
         return Hold()
-    return Agent(name)
+    if name == "mpc":  # privileged: it copies the plant's state
+        from pneugym.control.valves_mpc import ValveMPC
+
+        return ValveMPC(venv, tail_params=params.get("relay"))
+    from pneugym.resources import resolve
+
+    return Agent(str(resolve(name, "agent", (".zip",))))
 
 
 def summary(res, seed) -> dict:
@@ -107,7 +115,7 @@ def main(argv=None) -> int:
         t0 = time.time()
         s = summary(rollout(venv, make(name, venv, params), args.seed), args.seed)
         s["wall_s"] = time.time() - t0
-        label = Path(name).stem if name.endswith(".zip") else name
+        label = Path(name).stem
         out["policies"][label] = s
         print(f"{label:16s} return {s['return_mean']:8.3f} +- {s['return_ci95']:.3f} (median {s['return_median']:.3f})"
               f"  distance {s['reward_distance_mean']:.3f} gas {s['reward_gas_mean']:.3f}  final dist "
