@@ -166,3 +166,20 @@ def test_baselines_tune_command_writes_the_run(tmp_path, capsys):
     assert main(["baselines", "tune", "--env", BEND, "--policy", "lqr"]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "policy" in err[0]
+
+
+def test_baselines_tune_takes_a_valve_robot_by_the_same_protocol(tmp_path, capsys):
+    """One command for every baseline: a valve-driven Robot-v0's relay is tuned by
+    ``pneugym baselines tune --robot`` on the tuning episodes, and a missing or misplaced
+    --robot is one line naming it."""
+    out = tmp_path / "relay.json"
+    assert main(["baselines", "tune", "--env", "PneuGym/Robot-v0", "--robot", "robot_tank_arm.toml",
+                 "--policy", "relay", "--evaluations", "2", "--episodes", "1", "--starts", "1", "--quiet",
+                 "--json", str(out)]) == 0
+    run = json.loads(out.read_text())
+    assert run["policy"] == "relay" and run["evaluations"] == 2 and run["env"] == "PneuGym/Robot-v0"
+    capsys.readouterr()
+    assert main(["baselines", "tune", "--env", "PneuGym/Robot-v0", "--policy", "relay"]) == 2
+    assert main(["baselines", "tune", "--env", BEND, "--robot", "robot_tank_arm.toml"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 2 and all("--robot" in line for line in err)

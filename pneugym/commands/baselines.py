@@ -4,19 +4,23 @@
         --episodes 32 --json train/results/tuning_track_pid.json
     pneugym baselines tune --env PneuGym/BendReachUncertain-v0 --policy identify \\
         --json train/results/tuning_bend_uncertain_identify.json
+    pneugym baselines tune --env PneuGym/Robot-v0 --robot robot_tank_arm.toml --policy relay \\
+        --json train/results/tuning_tank_arm_relay.json
 
     pneugym baselines report                 # rewrite docs/benchmark.md's tables
     pneugym baselines report --check         # exit 1 if the page is not what they give
 
 The protocol (space, score on the tuning seeds, optimiser) is
-:mod:`pneugym.control.tuning`'s (docs/benchmark.md). Prints one JSON line per evaluation,
+:mod:`pneugym.control.tuning`'s (docs/benchmark.md); a valve-driven ``PneuGym/Robot-v0``'s
+relays and schedule (:mod:`pneugym.control.valves`, docs/network_task.md) follow the same
+protocol over one batched env of the tuning episodes. Prints one JSON line per evaluation,
 then the best; ``--json`` keeps the whole run. ``report`` writes the tables of the page from
 the saved per-episode records (:mod:`pneugym.experiments.benchmark_report`).
 """
 
 NAME = "baselines"
-HELP = ("tune a scripted baseline (pid, identify, ValveReach's relay, ArmReach's pid_ik) on the "
-        "tuning seeds by one protocol")
+HELP = ("tune a scripted baseline (pid, identify, ValveReach's relay, ArmReach's pid_ik, a valve "
+        "Robot-v0's relays and schedule) on the tuning seeds by one protocol")
 
 
 def add_arguments(p) -> None:
@@ -29,7 +33,10 @@ def add_arguments(p) -> None:
                    "pid, identify), ValveReach (pid: the relay PID and its band) or ArmReach (pid_ik)")
     t.add_argument("--policy", default="pid", help="pid (PID + lead feed-forward, filtered D) or "
                    "identify (BendReach with c unknown: identify-then-act) or pid_ik (ArmReach: "
-                   "PID on the inverse-kinematics feed-forward); default pid")
+                   "PID on the inverse-kinematics feed-forward) or, on PneuGym/Robot-v0, relay, "
+                   "relay_seq, relay_hys or schedule (3/2 valves); default pid")
+    t.add_argument("--robot", default=None, metavar="FILE",
+                   help="PneuGym/Robot-v0's robot file (a path or a shipped name, e.g. robot_tank_arm.toml)")
     t.add_argument("--evaluations", type=int, default=200, metavar="N",
                    help="objective calls in all (default 200)")
     t.add_argument("--episodes", type=int, default=32, metavar="K",
@@ -60,22 +67,48 @@ def run(args) -> int:
     import pneugym.envs  # noqa: F401
     from pneugym.commands.rollout import check_env_id
     from pneugym.control.tuning import tune
+    from pneugym.errors import ParameterError
     from pneugym.outputs import prepare_output, write_text
 
     check_env_id(args.env)
     if args.json is not None:
         prepare_output(args.json, "--json")
-    env = gym.make(args.env)
-    try:
-        log = None if args.quiet else (lambda row: print(json.dumps(row), flush=True))
-        result = tune(env, args.policy, args.evaluations, args.episodes, args.starts, log)
-    finally:
-        env.close()
+    log = None if args.quiet else (lambda row: print(json.dumps(row), flush=True))
+    if args.env.startswith("PneuGym/Robot-"):
+        result = _tune_robot(args, log)
+    else:
+        if args.robot is not None:
+            raise ParameterError(f"--robot is for PneuGym/Robot-v0, not {args.env}")
+        env = gym.make(args.env)
+        try:
+            result = tune(env, args.policy, args.evaluations, args.episodes, args.starts, log)
+        finally:
+            env.close()
     result["env"] = args.env
     print("best:", json.dumps(result["best"]))
     if args.json is not None:
         write_text(args.json, json.dumps(result, indent=1))
     return 0
+
+
+def _tune_robot(args, log) -> dict:
+    """The protocol on a valve-driven Robot-v0: one vector env of the tuning episodes."""
+    import gymnasium as gym
+
+    from pneugym.control.valves import VALVE_POLICIES, tune_valves
+    from pneugym.errors import ParameterError, check_choice, check_int
+
+    if args.robot is None:
+        raise ParameterError(f"{args.env} needs --robot FILE (its robot file)")
+    policy = check_choice("--policy", args.policy, VALVE_POLICIES)
+    episodes = check_int("--episodes", args.episodes, 1, 1024)
+    venv = gym.make_vec(args.env, num_envs=episodes, vectorization_mode="vector_entry_point", robot=args.robot)
+    try:
+        result = tune_valves(venv, policy, evaluations=check_int("--evaluations", args.evaluations, 1, 100_000),
+                             starts=check_int("--starts", args.starts, 1, 100), log=log)
+    finally:
+        venv.close()
+    return result | {"policy": policy, "robot": args.robot, "episodes": episodes}
 
 
 def _report(args) -> int:
