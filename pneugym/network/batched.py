@@ -333,7 +333,9 @@ class BatchedNetworkStepper:
                                  f"docs/model.md C9), got {p[c]:g}")
         now = self._held_now(self.t)
         for j in js:
-            par.held_p0[:, j], par.held_t0[:, j], par.held_p[:, j] = now[:, j], self.t, p
+            if self._top.held_kind[j] == HELD_REGULATOR:  # its output lags on from what it gives now
+                par.held_p0[:, j], par.held_t0[:, j] = now[:, j], self.t
+            par.held_p[:, j] = p
         self._set_droop()
 
     def _set_point(self, name: str):

@@ -157,6 +157,7 @@ class NetworkStepper:
         self._overshoot = 0.0     # largest accepted max-principle excursion (Pa)
         self._last_live = {}      # held entry -> its pressure at the end of the last interval
         self._stats = dict.fromkeys(STAT_NAMES, 0)
+        self._held_start = [h.pressure for h in lay.held]  # the network's own set points
 
     # --- valves ------------------------------------------------------------------------
     def positions(self) -> dict:
@@ -191,7 +192,9 @@ class NetworkStepper:
         now = held_pressures(self.layout, self.t)
         for j in js:
             h = self.layout.held[j]
-            h.p0, h.t0, h.pressure = float(now[j]) if h.lag >= 0.0 else 0.0, self.t if h.lag >= 0.0 else 0.0, p
+            if h.lag >= 0.0:  # a regulator: its output lags on from what it gives now
+                h.p0, h.t0 = float(now[j]), self.t
+            h.pressure = p
 
     def _held_floor(self, j: int) -> float:
         """The highest floor (Pa gauge) of a channel end joined to held entry ``j``."""
@@ -776,8 +779,7 @@ class NetworkStepper:
         (the network's own where there is none)."""
         lay = self.layout
         if table is None:
-            start = build_layout(self.network).held
-            return [h.pressure for h in start], [0.0] * lay.n_held, [0.0] * lay.n_held
+            return list(self._held_start), [0.0] * lay.n_held, [0.0] * lay.n_held
         check_table("state held", table, HELD_ROWS)
         m = lay.n_held
         low = [max(-self.p_atm, self._held_floor(j)) for j in range(m)]

@@ -100,6 +100,16 @@ def test_set_points_travel_with_the_state():
         c = cls(net)
         c.set_state(old)
         assert np.ravel(c.set_points()["reg"])[0] == 2e5
+    for cls in (BatchedNetworkStepper, NetworkStepper):  # a stepped source travels too
+        a = cls(small_network())
+        a.advance(0.01)
+        a.set_pressure("src", 5e4)
+        a.advance(0.01)
+        b = cls(small_network())
+        b.set_state(json.loads(json.dumps(a.get_state())))
+        a.advance(0.01)
+        b.advance(0.01)
+        assert np.array_equal(a.channel_pressure("act"), b.channel_pressure("act"))
 
 
 @pytest.mark.parametrize("cls", [BatchedNetworkStepper, NetworkStepper])
