@@ -153,7 +153,7 @@ def solver_error(who: str, failure: Failure, *, floor: str, left: str, helps, dr
     what is ``left`` as it was, and what may help (``helps``, a list; a call that ran out of
     steps gets max_steps first)."""
     f = failure
-    h_min = 16.0 * 2.220446049250313e-16 * (f.t1 - f.t0)
+    h_min = ROUNDOFF_FLOOR * (f.t1 - f.t0)
     if f.code == FAILED_TOO_MANY_STEPS:
         why = f"it needed more than max_steps={f.max_steps:,} steps in one call"
         helps = [f"a larger max_steps (now {f.max_steps:,})"] + [h for h in helps if "max_steps" not in h]

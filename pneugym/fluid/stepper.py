@@ -524,7 +524,7 @@ class FluidStepper:
         elif failure.code == sc.FAILED_BELOW_FLOOR:
             helps = ["boundary pressures further above the floor", "a stiffer tube (larger E w / r)",
                      "a ramp instead of a jump", "a smaller rtol"]
-        drive = self._drive_description(k, p_start, p_end, atol, 16.0 * np.finfo(float).eps * (t1 - t0))
+        drive = self._drive_description(k, p_start, p_end, atol, sc.ROUNDOFF_FLOOR * (t1 - t0))
         return sc.solver_error(f"channel {k}", failure,
                                floor=f"every cell above the floor {self.cell_floor[k]:.6g} Pa gauge, {name}",
                                left=f"Every channel is left as it was before this call (t={t0:g} s).", helps=helps,

@@ -527,7 +527,7 @@ class NetworkStepper:
         t, h = 0.0, run.h
         adaptive = run.h_fix <= 0
         first = True
-        h_min = 16.0 * np.finfo(float).eps * run.span
+        h_min = sc.ROUNDOFF_FLOOR * run.span
         x_old = x1_old = None
         h_old, n_acc, attempts = 0.0, 0, 0
         memo = [0.0, 1.0]
