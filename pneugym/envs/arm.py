@@ -30,7 +30,7 @@ from pneugym.envs.config import (
     sample_domain,
 )
 from pneugym.envs.physics import _copy_stepper, uniform_mass
-from pneugym.envs.reach import PneuReachEnv, render_fps
+from pneugym.envs.reach import PneuReachEnv
 from pneugym.envs.rendering import check_render_mode, draw_target
 from pneugym.envs.tasks import FLOW_OBS_BOUND_FILLS, POSITION_OBS_BOUND, PRESSURE_OBS_BOUNDS, SUCCESS_DISTANCE
 from pneugym.envs.vector import PneuReachVectorEnv
@@ -683,17 +683,8 @@ class ArmReachVectorEnv(PneuReachVectorEnv):
                                   else check_int("max_episode_steps", max_episode_steps, low=1))
         self.config, self.segment_lengths_m = _make(config, config_file, segment_lengths_m, settings)
         self.render_mode = check_render_mode(render_mode, ("rgb_array",))
-        self._core = ArmCore(self.config, self.segment_lengths_m, self.num_envs, actuation)
-        low, high = self._core.observation_bounds()
-        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.single_action_space = self._core.task.action_space()
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.metadata = {**type(self).metadata, "render_fps": render_fps(self.config.control_period_s)}
-        self._rngs = None
-        self._steps = np.zeros(self.num_envs, dtype=np.int64)
-        self._prev_done = np.zeros(self.num_envs, dtype=bool)
-        self._needs_reset = True
+        self._use_core(ArmCore(self.config, self.segment_lengths_m, self.num_envs, actuation),
+                       self.config.control_period_s)
 
     def __getstate__(self):
         out = {"args": (self.num_envs, self.max_episode_steps, self.render_mode, self.config, None,

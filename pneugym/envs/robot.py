@@ -19,12 +19,11 @@ import math
 import mujoco
 import numpy as np
 from gymnasium import spaces, utils
-from gymnasium.vector.utils import batch_space
 
 from pneugym.chain.builder import ChainConfig, build_spec
 from pneugym.chain.coupling import JointCoupling, load_spec
 from pneugym.chain.render import LazyRenderer
-from pneugym.envs.reach import PneuReachEnv, render_fps
+from pneugym.envs.reach import PneuReachEnv
 from pneugym.envs.rendering import check_render_mode
 from pneugym.envs.robot_file import DEFAULT_ROBOT, RANDOM_SPECIAL, Robot, load_robot, scaled_network
 from pneugym.envs.vector import PneuReachVectorEnv
@@ -693,17 +692,7 @@ class RobotVectorEnv(PneuReachVectorEnv):
         self.max_episode_steps = check_int("max_episode_steps", self.robot.episode_steps
                                            if max_episode_steps is None else max_episode_steps, low=1)
         self.render_mode = check_render_mode(render_mode, ("rgb_array",))
-        self._core = RobotCore(self.robot, self.num_envs)
-        low, high = self._core.observation_bounds()
-        self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.single_action_space = self._core.task.action_space()
-        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
-        self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.metadata = {**type(self).metadata, "render_fps": render_fps(self.robot.control_period_s)}
-        self._rngs = None
-        self._steps = np.zeros(self.num_envs, dtype=np.int64)
-        self._prev_done = np.zeros(self.num_envs, dtype=bool)
-        self._needs_reset = True
+        self._use_core(RobotCore(self.robot, self.num_envs), self.robot.control_period_s)
 
     def __getstate__(self):
         out = {"args": (self.num_envs, self.max_episode_steps, self.render_mode, self.robot)}

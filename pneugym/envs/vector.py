@@ -63,14 +63,18 @@ class PneuReachVectorEnv(VectorEnv):
                                   else check_int("max_episode_steps", max_episode_steps, low=1))
         self.config = make_config(config, config_file, **settings)
         self.render_mode = check_render_mode(render_mode, ("rgb_array",))
-        self._core = ReachCore(self.config, self.task_class, self.num_envs)
-        low, high = self._core.observation_bounds()
+        self._use_core(ReachCore(self.config, self.task_class, self.num_envs), self.config.control_period_s)
+
+    def _use_core(self, core, control_period_s: float) -> None:
+        """Take ``core`` (B = num_envs copies) and the spaces, metadata and episode counters
+        that follow from it; every vector env of the package starts so."""
+        self._core = core
+        low, high = core.observation_bounds()
         self.single_observation_space = spaces.Box(low, high, dtype=np.float32)
-        self.single_action_space = self._core.task.action_space()
+        self.single_action_space = core.task.action_space()
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self.metadata = {**type(self).metadata,
-                         "render_fps": render_fps(self.config.control_period_s)}
+        self.metadata = {**type(self).metadata, "render_fps": render_fps(control_period_s)}
         self._rngs: list[np.random.Generator] | None = None
         self._steps = np.zeros(self.num_envs, dtype=np.int64)
         self._prev_done = np.zeros(self.num_envs, dtype=bool)
